@@ -1,0 +1,246 @@
+//! Tile plan and binning: the xy extent of the mesh is cut into square tiles of columns, each
+//! with a halo of at least the kernel radius; every vertex is owned by exactly one tile and
+//! every triangle is binned to each tile whose extended range it may touch.
+//!
+//! Key concepts:
+//! - [`GridFrame`]: world → grid (voxel) coordinates, `g = (p − origin)/h`. Columns stand at
+//!   integer (i, j). The frame is global, so a column's content does not depend on the tiling and
+//!   results are identical for any tile size.
+//! - [`TilePlan`]: plain data (tile width, halo, tile counts), testable without running.
+//! - [`Binning`]: CSR lists of the vertices each tile owns and the triangles it needs.
+//!
+//! Tiles span the whole z range of the mesh, so the inside/outside state of every column comes
+//! from the complete column (see `occupancy`); bricks in z are cut later, by the FFT integrator.
+
+use crate::mesh::Mesh;
+use glam::DVec3;
+
+/// World ↔ grid coordinates: `g = (p − origin) / h`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridFrame {
+    /// World position of grid point (0, 0, 0).
+    pub origin: DVec3,
+    /// Grid step in world units.
+    pub h: f64,
+}
+
+impl GridFrame {
+    /// Grid coordinates of a world point.
+    #[inline]
+    pub fn to_grid(&self, p: DVec3) -> DVec3 {
+        (p - self.origin) / self.h
+    }
+}
+
+/// Index of a tile in the plan's row-major tile grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct TileId(pub u32);
+
+/// Half-open rectangle of column indices `[i0, i1) × [j0, j1)`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ColumnRect {
+    pub i0: i64,
+    pub j0: i64,
+    pub i1: i64,
+    pub j1: i64,
+}
+
+impl ColumnRect {
+    pub fn nx(&self) -> usize {
+        (self.i1 - self.i0) as usize
+    }
+    pub fn ny(&self) -> usize {
+        (self.j1 - self.j0) as usize
+    }
+}
+
+/// The tiling of one scale: plain data.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TilePlan {
+    pub frame: GridFrame,
+    /// Kernel radius in grid units.
+    pub radius_vox: f64,
+    /// Core width of a tile in columns.
+    pub tile_cols: i64,
+    /// Halo in columns on each side (≥ radius_vox + the integrator's stencil).
+    pub halo_cols: i64,
+    /// Number of tiles along x and y.
+    pub ntx: i64,
+    pub nty: i64,
+}
+
+impl TilePlan {
+    /// Plans the tiles of `mesh` for a kernel of `radius_world` at grid step `h_world`.
+    /// `extra_halo` is the integrator's stencil beyond the radius (1 for columns, 2 for FFT).
+    pub fn new(mesh: &Mesh, radius_world: f64, h_world: f64, tile_cols: i64, extra_halo: i64) -> TilePlan {
+        let (lo, hi) = mesh.bbox();
+        let radius_vox = radius_world / h_world;
+        let halo_cols = radius_vox.ceil() as i64 + extra_halo;
+        let margin = (halo_cols + 1) as f64 * h_world;
+        let origin = DVec3::new(lo.x - margin, lo.y - margin, lo.z - margin);
+        let frame = GridFrame { origin, h: h_world };
+        let span = frame.to_grid(hi);
+        let tile_cols = tile_cols.max(1);
+        let ntx = (span.x.floor() as i64) / tile_cols + 1;
+        let nty = (span.y.floor() as i64) / tile_cols + 1;
+        TilePlan { frame, radius_vox, tile_cols, halo_cols, ntx, nty }
+    }
+
+    /// The tile that owns a vertex at grid position `g`.
+    #[inline]
+    pub fn owner(&self, g: DVec3) -> TileId {
+        let tx = ((g.x.floor() as i64) / self.tile_cols).clamp(0, self.ntx - 1);
+        let ty = ((g.y.floor() as i64) / self.tile_cols).clamp(0, self.nty - 1);
+        TileId((ty * self.ntx + tx) as u32)
+    }
+
+    /// Columns owned by a tile (its core).
+    pub fn core(&self, t: TileId) -> ColumnRect {
+        let (tx, ty) = (t.0 as i64 % self.ntx, t.0 as i64 / self.ntx);
+        ColumnRect { i0: tx * self.tile_cols, j0: ty * self.tile_cols, i1: (tx + 1) * self.tile_cols, j1: (ty + 1) * self.tile_cols }
+    }
+
+    /// Columns a tile needs: its core plus the halo.
+    pub fn extended(&self, t: TileId) -> ColumnRect {
+        let c = self.core(t);
+        let h = self.halo_cols;
+        ColumnRect { i0: c.i0 - h, j0: c.j0 - h, i1: c.i1 + h, j1: c.j1 + h }
+    }
+
+    /// Checks the plan's invariants; tests call it after each change.
+    pub fn assert_well_formed(&self) {
+        assert!(self.halo_cols as f64 >= self.radius_vox + 1.0, "halo {} below radius {} + 1", self.halo_cols, self.radius_vox);
+        assert!(self.tile_cols >= 1 && self.ntx >= 1 && self.nty >= 1);
+        assert!(self.frame.h > 0.0);
+    }
+}
+
+/// Which vertices each tile owns and which triangles it needs, in CSR form.
+#[derive(Clone, Debug)]
+pub struct Binning {
+    /// Tiles that own at least one vertex, ascending.
+    pub tiles: Vec<TileId>,
+    vert_start: Vec<u32>,
+    verts: Vec<u32>,
+    tri_start: Vec<u32>,
+    tris: Vec<u32>,
+}
+
+impl Binning {
+    /// Bins the referenced vertices (those listed in `eval`) and all triangles.
+    /// `grid` holds the vertices' grid coordinates.
+    pub fn new(plan: &TilePlan, mesh: &Mesh, grid: &[DVec3], eval: &[bool]) -> Binning {
+        let nt = (plan.ntx * plan.nty) as usize;
+        // Vertices: counting sort by owner tile.
+        let mut count = vec![0u32; nt + 1];
+        for (v, g) in grid.iter().enumerate() {
+            if eval[v] {
+                count[plan.owner(*g).0 as usize + 1] += 1;
+            }
+        }
+        let dense: Vec<u32> = (0..nt as u32).filter(|&t| count[t as usize + 1] > 0).collect();
+        let mut slot = vec![u32::MAX; nt];
+        for (k, &t) in dense.iter().enumerate() {
+            slot[t as usize] = k as u32;
+        }
+        let mut vert_start = vec![0u32; dense.len() + 1];
+        for (k, &t) in dense.iter().enumerate() {
+            vert_start[k + 1] = vert_start[k] + count[t as usize + 1];
+        }
+        let mut fill = vert_start.clone();
+        let mut verts = vec![0u32; vert_start[dense.len()] as usize];
+        for (v, g) in grid.iter().enumerate() {
+            if eval[v] {
+                let k = slot[plan.owner(*g).0 as usize] as usize;
+                verts[fill[k] as usize] = v as u32;
+                fill[k] += 1;
+            }
+        }
+        // Triangles: every live tile whose extended rectangle overlaps the triangle's columns.
+        let tiles_of = |t: &[u32; 3], f: &mut dyn FnMut(usize)| {
+            let [a, b, c] = t.map(|v| grid[v as usize]);
+            let (c0, c1) = (a.x.min(b.x).min(c.x).ceil() as i64, a.x.max(b.x).max(c.x).floor() as i64);
+            let (r0, r1) = (a.y.min(b.y).min(c.y).ceil() as i64, a.y.max(b.y).max(c.y).floor() as i64);
+            if c0 > c1 || r0 > r1 {
+                return;
+            }
+            let (h, w) = (plan.halo_cols, plan.tile_cols);
+            let tx0 = (c0 - h).div_euclid(w).max(0);
+            let tx1 = (c1 + h).div_euclid(w).min(plan.ntx - 1);
+            let ty0 = (r0 - h).div_euclid(w).max(0);
+            let ty1 = (r1 + h).div_euclid(w).min(plan.nty - 1);
+            for ty in ty0..=ty1 {
+                for tx in tx0..=tx1 {
+                    let k = slot[(ty * plan.ntx + tx) as usize];
+                    if k != u32::MAX {
+                        f(k as usize);
+                    }
+                }
+            }
+        };
+        let mut tcount = vec![0u32; dense.len() + 1];
+        for t in &mesh.triangles {
+            tiles_of(t, &mut |k| tcount[k + 1] += 1);
+        }
+        for k in 0..dense.len() {
+            tcount[k + 1] += tcount[k];
+        }
+        let mut fill = tcount.clone();
+        let mut tris = vec![0u32; tcount[dense.len()] as usize];
+        for (i, t) in mesh.triangles.iter().enumerate() {
+            tiles_of(t, &mut |k| {
+                tris[fill[k] as usize] = i as u32;
+                fill[k] += 1;
+            });
+        }
+        Binning { tiles: dense.into_iter().map(TileId).collect(), vert_start, verts, tri_start: tcount, tris }
+    }
+
+    /// Vertices owned by the `k`-th live tile.
+    pub fn vertices(&self, k: usize) -> &[u32] {
+        &self.verts[self.vert_start[k] as usize..self.vert_start[k + 1] as usize]
+    }
+
+    /// Triangles needed by the `k`-th live tile.
+    pub fn triangles(&self, k: usize) -> &[u32] {
+        &self.tris[self.tri_start[k] as usize..self.tri_start[k + 1] as usize]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::Shape;
+
+    #[test]
+    fn every_vertex_owned_once_and_triangles_cover_halo() {
+        let m = Shape::Torus { major: 1.0, minor: 0.3 }.mesh(0.05);
+        for tile in [4, 16, 1000] {
+            let plan = TilePlan::new(&m, 0.1, 0.1 / 8.0, tile, 1);
+            plan.assert_well_formed();
+            let grid: Vec<DVec3> = m.positions.iter().map(|p| plan.frame.to_grid(*p)).collect();
+            let b = Binning::new(&plan, &m, &grid, &vec![true; grid.len()]);
+            let mut seen = vec![0; grid.len()];
+            for k in 0..b.tiles.len() {
+                let core = plan.core(b.tiles[k]);
+                for &v in b.vertices(k) {
+                    seen[v as usize] += 1;
+                    let g = grid[v as usize];
+                    assert!(g.x >= core.i0 as f64 && g.x < core.i1 as f64 && g.y >= core.j0 as f64 && g.y < core.j1 as f64);
+                }
+                // Every triangle with a column in the extended rectangle is binned here.
+                let ext = plan.extended(b.tiles[k]);
+                let have: std::collections::HashSet<u32> = b.triangles(k).iter().copied().collect();
+                for (i, t) in m.triangles.iter().enumerate() {
+                    let g = t.map(|v| grid[v as usize]);
+                    let (c0, c1) = (g[0].x.min(g[1].x).min(g[2].x).ceil() as i64, g[0].x.max(g[1].x).max(g[2].x).floor() as i64);
+                    let (r0, r1) = (g[0].y.min(g[1].y).min(g[2].y).ceil() as i64, g[0].y.max(g[1].y).max(g[2].y).floor() as i64);
+                    if c0 <= c1 && r0 <= r1 && c0 < ext.i1 && c1 >= ext.i0 && r0 < ext.j1 && r1 >= ext.j0 {
+                        assert!(have.contains(&(i as u32)), "tile {k} misses triangle {i}");
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&s| s == 1));
+        }
+    }
+}

@@ -1,0 +1,109 @@
+//! Moment integrators of the ball neighbourhood B(r, p) ∩ D: volume, first and second moments
+//! (10 numbers, eq. 3's ingredients), in grid units and centred on p.
+//!
+//! - [`columns`]: exact-in-z column sums, O((r/h)²) per point, with the half-space control
+//!   variate that cancels the discrete kernel's bias (default).
+//! - [`fft`]: the paper's Section 4.1: 10 convolutions of the voxel occupancy by FFT, read at the
+//!   vertices by trilinear interpolation, with the effective-radius correction.
+//! - [`brute`]: slow fine-voxel sums straight from the triangles, used only by tests.
+//!
+//! Precision: all accumulation is in `f64` in coordinates centred on p. Eq. 27 cancels terms
+//! that differ by a factor of about 1/(κr), so moment errors are amplified by that much.
+
+pub mod brute;
+pub mod columns;
+pub mod fft;
+
+use glam::{DMat3, DVec3};
+use std::f64::consts::PI;
+
+/// Volume, first and second moments of a region, about a centre p (grid units).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Moments {
+    /// ∫ 1
+    pub v: f64,
+    /// ∫ x, ∫ y, ∫ z (relative to p)
+    pub m1: [f64; 3],
+    /// ∫ x², ∫ y², ∫ z², ∫ xy, ∫ xz, ∫ yz (relative to p)
+    pub m2: [f64; 6],
+}
+
+impl Moments {
+    /// First moment as a vector.
+    pub fn first(&self) -> DVec3 {
+        DVec3::from(self.m1)
+    }
+
+    /// Second-moment matrix ∫ x xᵀ.
+    pub fn second(&self) -> DMat3 {
+        let [xx, yy, zz, xy, xz, yz] = self.m2;
+        DMat3::from_cols(DVec3::new(xx, xy, xz), DVec3::new(xy, yy, yz), DVec3::new(xz, yz, zz))
+    }
+
+    /// `self + s·o`, component-wise.
+    pub fn add_scaled(&self, o: &Moments, s: f64) -> Moments {
+        let mut r = *self;
+        r.v += s * o.v;
+        for k in 0..3 {
+            r.m1[k] += s * o.m1[k];
+        }
+        for k in 0..6 {
+            r.m2[k] += s * o.m2[k];
+        }
+        r
+    }
+
+    /// Component-wise scaling to world units for a grid step `h`: V·h³, m1·h⁴, m2·h⁵.
+    pub fn to_world(&self, h: f64) -> Moments {
+        let mut r = *self;
+        r.v *= h * h * h;
+        r.m1.iter_mut().for_each(|x| *x *= h.powi(4));
+        r.m2.iter_mut().for_each(|x| *x *= h.powi(5));
+        r
+    }
+
+    /// Largest component-wise difference, each family relative to the ball's own scale
+    /// (V to r³, m1 to r⁴, m2 to r⁵), for comparisons in tests.
+    pub fn rel_diff(&self, o: &Moments, radius: f64) -> f64 {
+        let mut d = ((self.v - o.v) / radius.powi(3)).abs();
+        for k in 0..3 {
+            d = d.max(((self.m1[k] - o.m1[k]) / radius.powi(4)).abs());
+        }
+        for k in 0..6 {
+            d = d.max(((self.m2[k] - o.m2[k]) / radius.powi(5)).abs());
+        }
+        d
+    }
+}
+
+/// Exact moments of the half ball B(r, 0) ∩ {x : n·x ≤ 0} (n unit): V = 2πr³/3,
+/// ∫x = −(πr⁴/4) n (barycenter at −3r/8 n), ∫x xᵀ = (2πr⁵/15) I (half the full ball's).
+pub fn half_ball_exact(radius: f64, n: DVec3) -> Moments {
+    let m1 = n * (-PI * radius.powi(4) / 4.0);
+    let s = 2.0 * PI * radius.powi(5) / 15.0;
+    Moments { v: 2.0 * PI * radius.powi(3) / 3.0, m1: m1.to_array(), m2: [s, s, s, 0.0, 0.0, 0.0] }
+}
+
+/// Which moment integrator to run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+pub enum Integrator {
+    /// Exact-in-z column sums with the control variate (default).
+    Columns,
+    /// The paper's FFT convolution of the voxelized occupancy.
+    Fft,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn half_ball_by_columns_quadrature_converges_to_exact() {
+        // Integrate the half ball numerically with fine columns and compare.
+        let n = DVec3::new(0.3, -0.4, 0.8).normalize();
+        let r = 1.0;
+        let e = half_ball_exact(r, n);
+        let m = columns::half_space_moments(DVec3::ZERO, r * 400.0, n).to_world(1.0 / 400.0);
+        assert!(m.rel_diff(&e, r) < 1e-4, "{m:?} vs {e:?}");
+    }
+}

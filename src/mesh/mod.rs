@@ -1,0 +1,82 @@
+//! Triangle meshes: the in-memory mesh, PLY reading and writing, generated analytic shapes.
+//!
+//! A [`Mesh`] keeps the original polygons (for output) and their fan triangulation (for the
+//! solid). Positions are `f64` world units whatever the file stored; `double_precision` says
+//! whether the file used doubles so that output keeps them.
+
+pub mod ply_read;
+pub mod ply_write;
+pub mod shapes;
+
+use glam::DVec3;
+
+pub use ply_read::{read_ply, MeshError, ReadStats};
+
+/// A polygon mesh in world units.
+#[derive(Clone, Debug, Default)]
+pub struct Mesh {
+    /// Vertex positions (world units).
+    pub positions: Vec<DVec3>,
+    /// Fan-triangulated faces: indices into `positions`, counter-clockwise seen from outside.
+    pub triangles: Vec<[u32; 3]>,
+    /// Original polygons in CSR form: polygon `f` is `poly_indices[poly_start[f]..poly_start[f+1]]`.
+    pub poly_start: Vec<u32>,
+    /// Vertex indices of all polygons, concatenated.
+    pub poly_indices: Vec<u32>,
+    /// Whether the source stored coordinates as `double`.
+    pub double_precision: bool,
+}
+
+impl Mesh {
+    /// Builds a mesh from triangles only (the polygons are the triangles).
+    pub fn from_triangles(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Mesh {
+        let poly_start = (0..=triangles.len() as u32).map(|f| 3 * f).collect();
+        let poly_indices = triangles.iter().flatten().copied().collect();
+        Mesh { positions, triangles, poly_start, poly_indices, double_precision: false }
+    }
+
+    /// Number of original polygons.
+    pub fn polygon_count(&self) -> usize {
+        self.poly_start.len().saturating_sub(1)
+    }
+
+    /// Axis-aligned bounding box (world units) of the vertices referenced by a triangle.
+    pub fn bbox(&self) -> (DVec3, DVec3) {
+        let mut lo = DVec3::splat(f64::INFINITY);
+        let mut hi = DVec3::splat(f64::NEG_INFINITY);
+        for t in &self.triangles {
+            for &v in t {
+                let p = self.positions[v as usize];
+                lo = lo.min(p);
+                hi = hi.max(p);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Length of the bounding-box diagonal (world units).
+    pub fn bbox_diagonal(&self) -> f64 {
+        let (lo, hi) = self.bbox();
+        if lo.x > hi.x { 0.0 } else { (hi - lo).length() }
+    }
+
+    /// Marks the vertices that some triangle uses.
+    pub fn referenced(&self) -> Vec<bool> {
+        let mut used = vec![false; self.positions.len()];
+        for t in &self.triangles {
+            for &v in t {
+                used[v as usize] = true;
+            }
+        }
+        used
+    }
+
+    /// The same mesh moved by `x -> rot * (s * x) + t`; used by invariance tests.
+    pub fn transformed(&self, s: f64, rot: glam::DMat3, t: DVec3) -> Mesh {
+        let mut m = self.clone();
+        for p in &mut m.positions {
+            *p = rot * (*p * s) + t;
+        }
+        m
+    }
+}

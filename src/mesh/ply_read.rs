@@ -1,0 +1,644 @@
+//! PLY input: ASCII, binary little- and big-endian, any scalar types, any face-list types.
+//!
+//! Two paths share one header parser (ours, so that every error can name a line or a byte):
+//! - **mapped** (binary little-endian, the common case): the file is memory-mapped and each
+//!   element is walked in place, reading `x y z` (float or double) and the face lists straight
+//!   from the mapping with no intermediate copy; unknown elements and properties are stepped over.
+//! - **ply-rs-bw** (ASCII and big-endian): the maintained `ply-rs-bw` crate with our own
+//!   `PropertyAccess` structs (never its map-per-element default type), see README for figures.
+//!
+//! Polygons are fan-triangulated; faces with fewer than 3 corners are skipped and counted.
+//! Malformed input yields a [`MeshError`] naming the file, element, index and byte offset or line.
+
+use super::Mesh;
+use glam::DVec3;
+use ply_rs_bw::ply::{Property, PropertyAccess, PropertyAccessResult};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Why a mesh file could not be read. Every variant names the file.
+#[derive(Debug, thiserror::Error)]
+pub enum MeshError {
+    /// The file could not be opened or mapped: check the path and permissions.
+    #[error("{path}: {source}")]
+    Io { path: PathBuf, source: std::io::Error },
+    /// The header is not valid PLY; the line says where.
+    #[error("{path}: header line {line}: {msg}")]
+    Header { path: PathBuf, line: usize, msg: String },
+    /// The data ended before an element record was complete: the file is truncated.
+    #[error("{path}: {element} {index}: file ends at byte {offset} inside this record (truncated file?)")]
+    Truncated { path: PathBuf, element: String, index: usize, offset: usize },
+    /// A face refers to a vertex that does not exist.
+    #[error("{path}: face {face} (byte/line {location}) refers to vertex {vertex} but the file has {count} vertices")]
+    BadIndex { path: PathBuf, face: usize, location: String, vertex: i64, count: usize },
+    /// A vertex coordinate is NaN or infinite.
+    #[error("{path}: vertex {index} (byte/line {location}) has a non-finite coordinate")]
+    NonFinite { path: PathBuf, index: usize, location: String },
+    /// A record could not be parsed by the ASCII/big-endian reader; its message says where.
+    #[error("{path}: element '{element}': {msg}")]
+    Parse { path: PathBuf, element: String, msg: String },
+    /// The file has no usable vertex or face element.
+    #[error("{path}: {msg}")]
+    Missing { path: PathBuf, msg: String },
+}
+
+/// How a file was read, for reports and the README's throughput figures.
+#[derive(Clone, Debug, Default)]
+pub struct ReadStats {
+    /// `"mapped"` or `"ply-rs-bw"`.
+    pub path_used: &'static str,
+    /// Size of the file in bytes.
+    pub bytes: u64,
+    /// Wall time of the read in seconds.
+    pub seconds: f64,
+    /// Faces with fewer than three corners that were skipped.
+    pub skipped_faces: usize,
+}
+
+impl ReadStats {
+    /// Read throughput in MB/s (10⁶ bytes).
+    pub fn mb_per_s(&self) -> f64 {
+        self.bytes as f64 / 1e6 / self.seconds.max(1e-9)
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Scalar {
+    I8,
+    U8,
+    I16,
+    U16,
+    I32,
+    U32,
+    F32,
+    F64,
+}
+
+impl Scalar {
+    fn parse(s: &str) -> Option<Scalar> {
+        Some(match s {
+            "char" | "int8" => Scalar::I8,
+            "uchar" | "uint8" => Scalar::U8,
+            "short" | "int16" => Scalar::I16,
+            "ushort" | "uint16" => Scalar::U16,
+            "int" | "int32" => Scalar::I32,
+            "uint" | "uint32" => Scalar::U32,
+            "float" | "float32" => Scalar::F32,
+            "double" | "float64" => Scalar::F64,
+            _ => return None,
+        })
+    }
+    fn size(self) -> usize {
+        match self {
+            Scalar::I8 | Scalar::U8 => 1,
+            Scalar::I16 | Scalar::U16 => 2,
+            Scalar::I32 | Scalar::U32 | Scalar::F32 => 4,
+            Scalar::F64 => 8,
+        }
+    }
+    /// Reads one little-endian value; the caller has checked the bounds.
+    #[inline]
+    fn read_le(self, b: &[u8]) -> f64 {
+        match self {
+            Scalar::I8 => b[0] as i8 as f64,
+            Scalar::U8 => b[0] as f64,
+            Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
+            Scalar::I32 => i32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
+            Scalar::U32 => u32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
+            Scalar::F32 => f32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
+            Scalar::F64 => f64::from_le_bytes(b[..8].try_into().unwrap()),
+        }
+    }
+}
+
+#[derive(Clone, Debug)]
+struct PropDef {
+    name: String,
+    /// `Some(count type)` for a list property.
+    list: Option<Scalar>,
+    ty: Scalar,
+}
+
+#[derive(Clone, Debug)]
+struct ElemDef {
+    name: String,
+    count: usize,
+    props: Vec<PropDef>,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Format {
+    Ascii,
+    BinaryLe,
+    BinaryBe,
+}
+
+struct Header {
+    format: Format,
+    elements: Vec<ElemDef>,
+    /// Byte offset of the first data byte.
+    data_start: usize,
+    /// Number of header lines (the data's first line in ASCII is `lines + 1`).
+    lines: usize,
+}
+
+fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
+    let err = |line: usize, msg: String| MeshError::Header { path: path.to_owned(), line, msg };
+    let mut pos = 0usize;
+    let mut line_no = 0usize;
+    let mut format = None;
+    let mut elements: Vec<ElemDef> = Vec::new();
+    loop {
+        let Some(nl) = bytes[pos..].iter().position(|&b| b == b'\n') else {
+            return Err(err(line_no + 1, "no 'end_header' line: not a PLY file, or truncated header".into()));
+        };
+        line_no += 1;
+        let raw = &bytes[pos..pos + nl];
+        pos += nl + 1;
+        let line = std::str::from_utf8(raw).map_err(|_| err(line_no, "header line is not text".into()))?;
+        let line = line.trim_end_matches('\r');
+        let mut words = line.split_whitespace();
+        let first = words.next().unwrap_or("");
+        if line_no == 1 {
+            if first != "ply" {
+                return Err(err(1, format!("expected 'ply', found '{}': not a PLY file", line.chars().take(40).collect::<String>())));
+            }
+            continue;
+        }
+        match first {
+            "format" => {
+                format = Some(match words.next() {
+                    Some("ascii") => Format::Ascii,
+                    Some("binary_little_endian") => Format::BinaryLe,
+                    Some("binary_big_endian") => Format::BinaryBe,
+                    other => return Err(err(line_no, format!("unknown format {:?}", other.unwrap_or("")))),
+                })
+            }
+            "comment" | "obj_info" | "" => {}
+            "element" => {
+                let name = words.next().ok_or_else(|| err(line_no, "element without a name".into()))?;
+                let count = words
+                    .next()
+                    .and_then(|c| c.parse::<usize>().ok())
+                    .ok_or_else(|| err(line_no, format!("element '{name}' has no valid count")))?;
+                elements.push(ElemDef { name: name.to_owned(), count, props: Vec::new() });
+            }
+            "property" => {
+                let elem = elements.last_mut().ok_or_else(|| err(line_no, "property before any element".into()))?;
+                let t = words.next().unwrap_or("");
+                let prop = if t == "list" {
+                    let ct = words.next().and_then(Scalar::parse);
+                    let it = words.next().and_then(Scalar::parse);
+                    let name = words.next();
+                    match (ct, it, name) {
+                        (Some(ct), Some(it), Some(n)) => PropDef { name: n.to_owned(), list: Some(ct), ty: it },
+                        _ => return Err(err(line_no, format!("bad list property '{line}'"))),
+                    }
+                } else {
+                    let ty = Scalar::parse(t).ok_or_else(|| err(line_no, format!("unknown property type '{t}'")))?;
+                    let name = words.next().ok_or_else(|| err(line_no, "property without a name".into()))?;
+                    PropDef { name: name.to_owned(), list: None, ty }
+                };
+                elem.props.push(prop);
+            }
+            "end_header" => break,
+            other => return Err(err(line_no, format!("unknown header keyword '{other}'"))),
+        }
+    }
+    let format = format.ok_or_else(|| err(line_no, "no 'format' line".into()))?;
+    Ok(Header { format, elements, data_start: pos, lines: line_no })
+}
+
+/// Reads a PLY file into a [`Mesh`], with statistics about the read.
+///
+/// Errors name the file, the element and record index, and the byte offset (binary) or the
+/// line (ASCII). The file is never modified.
+pub fn read_ply(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
+    let t0 = Instant::now();
+    let io = |source| MeshError::Io { path: path.to_owned(), source };
+    let file = std::fs::File::open(path).map_err(io)?;
+    // SAFETY: the map is read-only and private to this call; a concurrent truncation of the
+    // input by another process is outside what any reader can defend against.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    let header = parse_header(path, &map)?;
+    let (mesh, skipped, used) = match header.format {
+        Format::BinaryLe => {
+            let (m, s) = read_mapped(path, &map, &header)?;
+            (m, s, "mapped")
+        }
+        _ => {
+            let (m, s) = read_with_crate(path, &map, &header)?;
+            (m, s, "ply-rs-bw")
+        }
+    };
+    let stats = ReadStats { path_used: used, bytes: map.len() as u64, seconds: t0.elapsed().as_secs_f64(), skipped_faces: skipped };
+    Ok((mesh, stats))
+}
+
+/// Accumulates vertices and polygons and fan-triangulates them.
+struct Builder {
+    positions: Vec<DVec3>,
+    poly_start: Vec<u32>,
+    poly_indices: Vec<u32>,
+    triangles: Vec<[u32; 3]>,
+    skipped: usize,
+}
+
+impl Builder {
+    fn new(nv: usize, nf: usize) -> Builder {
+        let mut poly_start = Vec::with_capacity(nf + 1);
+        poly_start.push(0);
+        Builder { positions: Vec::with_capacity(nv), poly_start, poly_indices: Vec::with_capacity(3 * nf), triangles: Vec::with_capacity(nf), skipped: 0 }
+    }
+    /// Adds one polygon whose indices have already been validated.
+    fn polygon(&mut self, idx: &[u32]) {
+        if idx.len() < 3 {
+            self.skipped += 1;
+            return;
+        }
+        self.poly_indices.extend_from_slice(idx);
+        self.poly_start.push(self.poly_indices.len() as u32);
+        for k in 1..idx.len() - 1 {
+            self.triangles.push([idx[0], idx[k], idx[k + 1]]);
+        }
+    }
+    fn finish(self, double_precision: bool) -> (Mesh, usize) {
+        let m = Mesh { positions: self.positions, triangles: self.triangles, poly_start: self.poly_start, poly_indices: self.poly_indices, double_precision };
+        (m, self.skipped)
+    }
+}
+
+fn xyz_props(path: &Path, e: &ElemDef) -> Result<[usize; 3], MeshError> {
+    let find = |n: &str| {
+        e.props.iter().position(|p| p.name == n && p.list.is_none()).ok_or_else(|| MeshError::Missing {
+            path: path.to_owned(),
+            msg: format!("element 'vertex' has no scalar property '{n}'"),
+        })
+    };
+    Ok([find("x")?, find("y")?, find("z")?])
+}
+
+fn face_list_prop(e: &ElemDef) -> Option<usize> {
+    e.props.iter().position(|p| p.list.is_some() && (p.name == "vertex_indices" || p.name == "vertex_index"))
+}
+
+fn check_elements<'a>(path: &Path, h: &'a Header) -> Result<(&'a ElemDef, Option<&'a ElemDef>), MeshError> {
+    let v = h.elements.iter().find(|e| e.name == "vertex").ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no 'vertex' element".into() })?;
+    let f = h.elements.iter().find(|e| e.name == "face");
+    if let Some(f) = f {
+        if face_list_prop(f).is_none() {
+            return Err(MeshError::Missing { path: path.to_owned(), msg: "element 'face' has no list property 'vertex_indices'".into() });
+        }
+    }
+    Ok((v, f))
+}
+
+fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshError> {
+    let (ve, fe) = check_elements(path, h)?;
+    let nv = ve.count;
+    let mut bld = Builder::new(nv, fe.map_or(0, |f| f.count));
+    let double = xyz_props(path, ve)?.iter().any(|&i| ve.props[i].ty == Scalar::F64);
+    let mut pos = h.data_start;
+    let mut idx: Vec<u32> = Vec::with_capacity(16);
+    for e in &h.elements {
+        let truncated = |index: usize, offset: usize| MeshError::Truncated { path: path.to_owned(), element: e.name.clone(), index, offset };
+        let fixed: Option<usize> = e.props.iter().map(|p| p.list.is_none().then_some(p.ty.size())).sum();
+        if e.name == "vertex" {
+            let xyz = xyz_props(path, e)?;
+            // Offsets of x, y, z inside a record, when the record has a fixed size.
+            let mut offs = [0usize; 3];
+            if let Some(stride) = fixed {
+                for (k, &pi) in xyz.iter().enumerate() {
+                    offs[k] = e.props[..pi].iter().map(|p| p.ty.size()).sum();
+                }
+                let end = pos.checked_add(stride * e.count).filter(|&end| end <= b.len());
+                if end.is_none() {
+                    let i = (b.len() - pos) / stride.max(1);
+                    return Err(truncated(i, b.len()));
+                }
+                for i in 0..e.count {
+                    let r = &b[pos + i * stride..pos + (i + 1) * stride];
+                    let p = DVec3::new(
+                        e.props[xyz[0]].ty.read_le(&r[offs[0]..]),
+                        e.props[xyz[1]].ty.read_le(&r[offs[1]..]),
+                        e.props[xyz[2]].ty.read_le(&r[offs[2]..]),
+                    );
+                    if !p.is_finite() {
+                        return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: format!("byte {}", pos + i * stride) });
+                    }
+                    bld.positions.push(p);
+                }
+                pos += stride * e.count;
+            } else {
+                for i in 0..e.count {
+                    let start = pos;
+                    let mut p = [0.0f64; 3];
+                    for (pi, pd) in e.props.iter().enumerate() {
+                        let n = step_property(b, &mut pos, pd).ok_or_else(|| truncated(i, b.len()))?;
+                        if let Some(k) = xyz.iter().position(|&x| x == pi) {
+                            p[k] = n;
+                        }
+                    }
+                    let p = DVec3::from(p);
+                    if !p.is_finite() {
+                        return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: format!("byte {start}") });
+                    }
+                    bld.positions.push(p);
+                }
+            }
+        } else if e.name == "face" {
+            let lp = face_list_prop(e).unwrap();
+            for f in 0..e.count {
+                let start = pos;
+                for (pi, pd) in e.props.iter().enumerate() {
+                    if pi != lp {
+                        step_property(b, &mut pos, pd).ok_or_else(|| truncated(f, b.len()))?;
+                        continue;
+                    }
+                    let ct = pd.list.unwrap();
+                    if pos + ct.size() > b.len() {
+                        return Err(truncated(f, b.len()));
+                    }
+                    let n = ct.read_le(&b[pos..]);
+                    pos += ct.size();
+                    if !(0.0..=1e6).contains(&n) {
+                        return Err(MeshError::Parse { path: path.to_owned(), element: "face".into(), msg: format!("face {f} at byte {start} has corner count {n}") });
+                    }
+                    let n = n as usize;
+                    let sz = pd.ty.size();
+                    if pos + n * sz > b.len() {
+                        return Err(truncated(f, b.len()));
+                    }
+                    idx.clear();
+                    for k in 0..n {
+                        let v = pd.ty.read_le(&b[pos + k * sz..]);
+                        if !(v >= 0.0 && (v as usize) < nv) {
+                            return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: format!("byte {start}"), vertex: v as i64, count: nv });
+                        }
+                        idx.push(v as u32);
+                    }
+                    pos += n * sz;
+                }
+                bld.polygon(&idx);
+            }
+        } else if let Some(stride) = fixed {
+            if pos + stride * e.count > b.len() {
+                return Err(truncated((b.len() - pos) / stride.max(1), b.len()));
+            }
+            pos += stride * e.count;
+        } else {
+            for i in 0..e.count {
+                for pd in &e.props {
+                    step_property(b, &mut pos, pd).ok_or_else(|| truncated(i, b.len()))?;
+                }
+            }
+        }
+    }
+    Ok(bld.finish(double))
+}
+
+/// Steps over one (scalar or list) property at `pos`, returning the scalar value or the list
+/// length; `None` when the data ends first.
+fn step_property(b: &[u8], pos: &mut usize, p: &PropDef) -> Option<f64> {
+    match p.list {
+        None => {
+            let v = p.ty.read_le(b.get(*pos..*pos + p.ty.size())?);
+            *pos += p.ty.size();
+            Some(v)
+        }
+        Some(ct) => {
+            let n = ct.read_le(b.get(*pos..*pos + ct.size())?);
+            if n < 0.0 {
+                return None;
+            }
+            let end = *pos + ct.size() + n as usize * p.ty.size();
+            if end > b.len() {
+                return None;
+            }
+            *pos = end;
+            Some(n)
+        }
+    }
+}
+
+// --- The ply-rs-bw path (ASCII and big-endian) ------------------------------------------
+
+#[derive(Default)]
+struct VertexRec {
+    p: [f64; 3],
+}
+
+impl PropertyAccess for VertexRec {
+    fn new() -> Self {
+        Self::default()
+    }
+    fn set_property(&mut self, name: &str, prop: Property) -> PropertyAccessResult {
+        let k = match name {
+            "x" => 0,
+            "y" => 1,
+            "z" => 2,
+            _ => return PropertyAccessResult::Ignored,
+        };
+        self.p[k] = match prop {
+            Property::Char(v) => v as f64,
+            Property::UChar(v) => v as f64,
+            Property::Short(v) => v as f64,
+            Property::UShort(v) => v as f64,
+            Property::Int(v) => v as f64,
+            Property::UInt(v) => v as f64,
+            Property::Float(v) => v as f64,
+            Property::Double(v) => v,
+            _ => return PropertyAccessResult::UnsupportedType,
+        };
+        PropertyAccessResult::Set
+    }
+}
+
+#[derive(Default)]
+struct FaceRec {
+    /// Indices as i64 so that negative values are caught by our own check.
+    idx: Vec<i64>,
+}
+
+impl PropertyAccess for FaceRec {
+    fn new() -> Self {
+        Self::default()
+    }
+    fn set_property(&mut self, name: &str, prop: Property) -> PropertyAccessResult {
+        if name != "vertex_indices" && name != "vertex_index" {
+            return PropertyAccessResult::Ignored;
+        }
+        self.idx = match prop {
+            Property::ListChar(v) => v.into_iter().map(i64::from).collect(),
+            Property::ListUChar(v) => v.into_iter().map(i64::from).collect(),
+            Property::ListShort(v) => v.into_iter().map(i64::from).collect(),
+            Property::ListUShort(v) => v.into_iter().map(i64::from).collect(),
+            Property::ListInt(v) => v.into_iter().map(i64::from).collect(),
+            Property::ListUInt(v) => v.into_iter().map(i64::from).collect(),
+            _ => return PropertyAccessResult::UnsupportedType,
+        };
+        PropertyAccessResult::Set
+    }
+}
+
+/// Elements we do not use: every property is ignored.
+struct Skip;
+
+impl PropertyAccess for Skip {
+    fn new() -> Self {
+        Skip
+    }
+}
+
+fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshError> {
+    use ply_rs_bw::parser::{Parser, Reader};
+    let (ve, fe) = check_elements(path, h)?;
+    xyz_props(path, ve)?;
+    let double = ve.props.iter().any(|p| ["x", "y", "z"].contains(&p.name.as_str()) && p.ty == Scalar::F64);
+    let mut reader = Reader::new(std::io::BufReader::new(b));
+    let vp = Parser::<VertexRec>::new();
+    let header = vp.read_header(&mut reader).map_err(|e| MeshError::Header { path: path.to_owned(), line: e.line().unwrap_or(0), msg: e.to_string() })?;
+    let nv = ve.count;
+    let mut bld = Builder::new(nv, fe.map_or(0, |f| f.count));
+    // First line of each element's records (ASCII: one record per line).
+    let mut first_line = h.lines + 1;
+    let perr = |name: &str, e: ply_rs_bw::parser::ParseError| MeshError::Parse { path: path.to_owned(), element: name.to_owned(), msg: e.to_string() };
+    for (name, def) in &header.elements {
+        match name.as_str() {
+            "vertex" => {
+                let recs = vp.read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
+                for (i, r) in recs.iter().enumerate() {
+                    let p = DVec3::from(r.p);
+                    if !p.is_finite() {
+                        return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: record_location(h, first_line, i) });
+                    }
+                    bld.positions.push(p);
+                }
+            }
+            "face" => {
+                let fp = Parser::<FaceRec>::new();
+                let recs = fp.read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
+                let mut idx = Vec::new();
+                for (f, r) in recs.iter().enumerate() {
+                    idx.clear();
+                    for &v in &r.idx {
+                        if v < 0 || v as usize >= nv {
+                            return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: record_location(h, first_line, f), vertex: v, count: nv });
+                        }
+                        idx.push(v as u32);
+                    }
+                    bld.polygon(&idx);
+                }
+            }
+            _ => {
+                Parser::<Skip>::new().read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
+            }
+        }
+        first_line += def.count;
+    }
+    Ok(bld.finish(double))
+}
+
+fn record_location(h: &Header, first_line: usize, i: usize) -> String {
+    match h.format {
+        Format::Ascii => format!("line {}", first_line + i),
+        _ => "unknown byte (big-endian reader)".to_owned(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write;
+
+    fn write_tmp(bytes: &[u8]) -> tempfile::NamedTempFile {
+        let mut f = tempfile::NamedTempFile::new().unwrap();
+        f.write_all(bytes).unwrap();
+        f
+    }
+
+    const TETRA_ASCII: &str = "ply\nformat ascii 1.0\ncomment test\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 2\nproperty list uchar int vertex_indices\nelement camera 1\nproperty float view_px\nend_header\n0 0 0 1\n1 0 0 2\n0 1 0 3\n0 0 1 4\n3 0 2 1\n4 0 1 3 2\n7\n";
+
+    #[test]
+    fn ascii_with_quad_and_unknown_element() {
+        let f = write_tmp(TETRA_ASCII.as_bytes());
+        let (m, st) = read_ply(f.path()).unwrap();
+        assert_eq!(st.path_used, "ply-rs-bw");
+        assert_eq!(m.positions.len(), 4);
+        assert_eq!(m.triangles, vec![[0, 2, 1], [0, 1, 3], [0, 3, 2]]);
+        assert_eq!(m.polygon_count(), 2);
+    }
+
+    fn binary(le: bool, double: bool, bad_index: bool, truncate: usize) -> Vec<u8> {
+        let fmt = if le { "binary_little_endian" } else { "binary_big_endian" };
+        let t = if double { "double" } else { "float" };
+        let mut b = format!("ply\nformat {fmt} 1.0\nelement vertex 3\nproperty {t} x\nproperty {t} y\nproperty {t} z\nproperty list uchar uchar junk\nelement face 1\nproperty uchar flags\nproperty list ushort uint vertex_indices\nend_header\n").into_bytes();
+        for v in [[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.5]] {
+            for c in v {
+                if double {
+                    b.extend(if le { f64::to_le_bytes(c) } else { f64::to_be_bytes(c) });
+                } else {
+                    b.extend(if le { f32::to_le_bytes(c as f32) } else { f32::to_be_bytes(c as f32) });
+                }
+            }
+            b.extend([2u8, 9, 9]);
+        }
+        b.push(0);
+        b.extend(if le { 3u16.to_le_bytes() } else { 3u16.to_be_bytes() });
+        for i in [0u32, 1, if bad_index { 7 } else { 2 }] {
+            b.extend(if le { i.to_le_bytes() } else { i.to_be_bytes() });
+        }
+        b.truncate(b.len() - truncate);
+        b
+    }
+
+    #[test]
+    fn binary_both_endians_and_precisions_agree() {
+        for le in [true, false] {
+            for double in [true, false] {
+                let f = write_tmp(&binary(le, double, false, 0));
+                let (m, st) = read_ply(f.path()).unwrap();
+                assert_eq!(st.path_used, if le { "mapped" } else { "ply-rs-bw" });
+                assert_eq!(m.triangles, vec![[0, 1, 2]]);
+                assert_eq!(m.positions[2], DVec3::new(0.0, 1.0, 0.5));
+                assert_eq!(m.double_precision, double);
+            }
+        }
+    }
+
+    #[test]
+    fn bad_index_names_face_and_vertex() {
+        let f = write_tmp(&binary(true, false, true, 0));
+        let e = read_ply(f.path()).unwrap_err().to_string();
+        assert!(e.contains("face 0") && e.contains("vertex 7") && e.contains("3 vertices") && e.contains("byte"), "{e}");
+        let f = write_tmp(TETRA_ASCII.replace("4 0 1 3 2", "4 0 1 3 9").as_bytes());
+        let e = read_ply(f.path()).unwrap_err().to_string();
+        assert!(e.contains("face 1") && e.contains("vertex 9") && e.contains("line 19"), "{e}");
+    }
+
+    #[test]
+    fn truncated_file_is_an_error_not_a_panic() {
+        let full = binary(true, false, false, 0);
+        for cut in 1..30 {
+            let f = write_tmp(&binary(true, false, false, cut));
+            let e = read_ply(f.path()).unwrap_err().to_string();
+            assert!(e.contains("truncated") || e.contains("corner count"), "cut {cut}: {e}");
+        }
+        let f = write_tmp(&full[..40]);
+        assert!(read_ply(f.path()).is_err());
+        let f = write_tmp(&binary(false, false, false, 5));
+        assert!(read_ply(f.path()).is_err());
+        let f = write_tmp(TETRA_ASCII.replace("0 0 1 4\n", "0 0\n").as_bytes());
+        assert!(read_ply(f.path()).is_err());
+    }
+
+    #[test]
+    fn garbage_headers() {
+        for h in ["", "obj\n", "ply\nformat ascii 1.0\n", "ply\nformat foo 1.0\nend_header\n", "ply\nformat ascii 1.0\nproperty float x\nend_header\n", "ply\nformat ascii 1.0\nelement vertex x\nend_header\n"] {
+            let f = write_tmp(h.as_bytes());
+            let e = read_ply(f.path()).unwrap_err();
+            assert!(matches!(e, MeshError::Header { .. } | MeshError::Missing { .. }), "{h:?}: {e}");
+        }
+    }
+}

@@ -1,0 +1,244 @@
+//! Occupancy of the solid D as exact per-column z-intervals.
+//!
+//! For every grid column (i, j) of a tile's extended rectangle, the triangles whose xy
+//! projection contains the column point give sorted z-crossings with an orientation
+//! (entering when the outward normal points down, leaving when it points up). The winding
+//! number along the whole column gives the inside intervals: a tile never guesses the state at
+//! its bottom, because tiles span the full z range.
+//!
+//! Robustness: the point-in-triangle test uses Shewchuk's exact `orient2d` (crate `robust`) and
+//! symbolic perturbation of the column point by (ε, ε²). A column through a shared edge or
+//! vertex is thus counted by exactly one of the triangles around it, never missed, never twice;
+//! vertical triangles (zero projected area) are never hit.
+//!
+//! Open meshes: when a column's crossings do not balance (a hole), a point counts as inside only
+//! if both the bottom-up and the top-down winding say so; such columns are counted in
+//! [`ColumnSet::unbalanced`] so that callers can warn.
+
+use glam::DVec3;
+use robust::{orient2d, Coord};
+
+use crate::brick::ColumnRect;
+
+/// Inside intervals of D for a rectangle of columns, in grid units.
+#[derive(Clone, Debug)]
+pub struct ColumnSet {
+    pub rect: ColumnRect,
+    start: Vec<u32>,
+    iv: Vec<[f64; 2]>,
+    /// Columns whose crossings did not balance (open surface there).
+    pub unbalanced: usize,
+}
+
+#[inline]
+fn c(p: DVec3) -> Coord<f64> {
+    Coord { x: p.x, y: p.y }
+}
+
+/// Sign of orient2d(a, b, q + (ε, ε²)) for infinitesimal ε: never zero unless a == b.
+#[inline]
+fn orient_perturbed(a: DVec3, b: DVec3, q: Coord<f64>) -> (f64, f64) {
+    let o = orient2d(c(a), c(b), q);
+    if o != 0.0 {
+        return (o.signum(), o);
+    }
+    let s = a.y - b.y;
+    if s != 0.0 {
+        return (s.signum(), 0.0);
+    }
+    ((b.x - a.x).signum(), 0.0)
+}
+
+/// Calls `f(i, j, z, delta)` for every column (i, j) that the triangle (grid coordinates) crosses,
+/// with `delta` = +1 entering, −1 leaving (bottom-up).
+#[inline]
+pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i64, f64, i8)) {
+    let area = orient2d(c(a), c(b), c(cc));
+    if area == 0.0 {
+        return;
+    }
+    let s = area.signum();
+    let (i0, i1) = (a.x.min(b.x).min(cc.x).ceil() as i64, a.x.max(b.x).max(cc.x).floor() as i64);
+    let (j0, j1) = (a.y.min(b.y).min(cc.y).ceil() as i64, a.y.max(b.y).max(cc.y).floor() as i64);
+    // Counter-clockwise from above means an upward normal: leaving the solid going up.
+    let delta: i8 = if s > 0.0 { -1 } else { 1 };
+    for j in j0..=j1 {
+        for i in i0..=i1 {
+            let q = Coord { x: i as f64, y: j as f64 };
+            let (sa, wa) = orient_perturbed(b, cc, q);
+            if sa != s {
+                continue;
+            }
+            let (sb, wb) = orient_perturbed(cc, a, q);
+            if sb != s {
+                continue;
+            }
+            let (sc, wc) = orient_perturbed(a, b, q);
+            if sc != s {
+                continue;
+            }
+            let z = (wa * a.z + wb * b.z + wc * cc.z) / area;
+            f(i, j, z, delta);
+        }
+    }
+}
+
+/// Turns one column's crossings into inside intervals; returns false if they do not balance.
+pub fn crossings_to_intervals(cr: &mut [(f64, i8)], out: &mut Vec<[f64; 2]>) -> bool {
+    cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let total: i32 = cr.iter().map(|x| x.1 as i32).sum();
+    let mut w = 0i32;
+    let mut open: Option<f64> = None;
+    for &(z, d) in cr.iter() {
+        w += d as i32;
+        let inside = w > 0 && w - total > 0;
+        match (open, inside) {
+            (None, true) => open = Some(z),
+            (Some(z0), false) => {
+                if z > z0 {
+                    out.push([z0, z]);
+                }
+                open = None;
+            }
+            _ => {}
+        }
+    }
+    total == 0
+}
+
+impl ColumnSet {
+    /// Builds the intervals of every column in `rect` from the triangles `tris` (indices into
+    /// `grid`, the vertices' grid coordinates).
+    pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect) -> ColumnSet {
+        let (nx, ny) = (rect.nx(), rect.ny());
+        let mut hits: Vec<(u32, f64, i8)> = Vec::new();
+        for &t in tris {
+            let [a, b, cc] = triangles[t as usize].map(|v| grid[v as usize]);
+            for_each_crossing(a, b, cc, |i, j, z, d| {
+                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 {
+                    hits.push((((j - rect.j0) as usize * nx + (i - rect.i0) as usize) as u32, z, d));
+                }
+            });
+        }
+        // Counting sort by column, then per-column sort by z.
+        let mut cstart = vec![0u32; nx * ny + 1];
+        for h in &hits {
+            cstart[h.0 as usize + 1] += 1;
+        }
+        for k in 0..nx * ny {
+            cstart[k + 1] += cstart[k];
+        }
+        let mut fill = cstart.clone();
+        let mut sorted = vec![(0.0, 0i8); hits.len()];
+        for h in &hits {
+            sorted[fill[h.0 as usize] as usize] = (h.1, h.2);
+            fill[h.0 as usize] += 1;
+        }
+        let mut start = Vec::with_capacity(nx * ny + 1);
+        start.push(0u32);
+        let mut iv = Vec::with_capacity(hits.len() / 2);
+        let mut unbalanced = 0;
+        for k in 0..nx * ny {
+            let seg = &mut sorted[cstart[k] as usize..cstart[k + 1] as usize];
+            if !crossings_to_intervals(seg, &mut iv) {
+                unbalanced += 1;
+            }
+            start.push(iv.len() as u32);
+        }
+        ColumnSet { rect, start, iv, unbalanced }
+    }
+
+    /// Inside intervals of column (i, j) (global indices), sorted, disjoint; empty outside the rect.
+    #[inline]
+    pub fn intervals(&self, i: i64, j: i64) -> &[[f64; 2]] {
+        let r = &self.rect;
+        if i < r.i0 || i >= r.i1 || j < r.j0 || j >= r.j1 {
+            return &[];
+        }
+        let k = (j - r.j0) as usize * r.nx() + (i - r.i0) as usize;
+        &self.iv[self.start[k] as usize..self.start[k + 1] as usize]
+    }
+
+    /// Intervals of a row of columns `j`, starting at column `i`: `row(i, j)[m]` is column `i + m`.
+    /// Returns the CSR offsets for the row so hot loops avoid repeated bounds logic.
+    #[inline]
+    pub fn row(&self, j: i64) -> Option<(&[u32], &[[f64; 2]], i64)> {
+        let r = &self.rect;
+        if j < r.j0 || j >= r.j1 {
+            return None;
+        }
+        let k = (j - r.j0) as usize * r.nx();
+        Some((&self.start[k..k + r.nx() + 1], &self.iv, r.i0))
+    }
+
+    /// Bytes held (for memory estimates).
+    pub fn bytes(&self) -> usize {
+        self.start.len() * 4 + self.iv.len() * 16
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::icosphere;
+
+    /// A fan of triangles around a vertex placed exactly on a column, and edges along grid
+    /// lines: the column through the shared vertex and the ones on shared edges are counted once.
+    #[test]
+    fn shared_vertex_and_edges_counted_exactly_once() {
+        // Square pyramid: apex above (0,0), base corners on integer columns.
+        let p = [DVec3::new(0.0, 0.0, 1.0), DVec3::new(-2.0, -2.0, 0.0), DVec3::new(2.0, -2.0, 0.0), DVec3::new(2.0, 2.0, 0.0), DVec3::new(-2.0, 2.0, 0.0)];
+        // Upper faces (normals up) and a two-triangle base (normal down) split along a diagonal
+        // through column (0, 0).
+        let tris = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1], [1, 3, 2], [1, 4, 3]];
+        let mut count = std::collections::HashMap::new();
+        for t in tris {
+            let [a, b, c] = t.map(|v: usize| p[v]);
+            for_each_crossing(a, b, c, |i, j, _, d| *count.entry((i, j)).or_insert(0) += d as i32 * 10 + 1);
+        }
+        // Every column strictly inside the base is hit once entering (+11) and once leaving (-9).
+        for j in -1..=1 {
+            for i in -1..=1 {
+                assert_eq!(count.get(&(i, j)), Some(&2), "column {i},{j}");
+            }
+        }
+        // Boundary columns of the base are hit by both layers or by neither: balanced.
+        for (k, v) in &count {
+            assert_eq!(*v, 2, "column {k:?}");
+        }
+    }
+
+    #[test]
+    fn sphere_columns_match_chord_lengths() {
+        let m = icosphere(10.0, 5);
+        let rect = ColumnRect { i0: -11, j0: -11, i1: 12, j1: 12 };
+        let tris: Vec<u32> = (0..m.triangles.len() as u32).collect();
+        let cs = ColumnSet::build(&m.positions, &m.triangles, &tris, rect);
+        assert_eq!(cs.unbalanced, 0);
+        for j in -11..12 {
+            for i in -11..12 {
+                let d2 = (i * i + j * j) as f64;
+                let iv = cs.intervals(i, j);
+                if d2 < 9.5 * 9.5 {
+                    assert_eq!(iv.len(), 1);
+                    let half = (100.0 - d2).sqrt();
+                    assert!((iv[0][1] - half).abs() < 0.03 && (iv[0][0] + half).abs() < 0.03, "{i},{j}: {iv:?}");
+                } else if d2 > 100.0 {
+                    assert!(iv.is_empty());
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn open_column_is_outside_and_counted() {
+        let mut cr = vec![(0.0, 1i8), (1.0, -1), (2.0, 1)];
+        let mut out = Vec::new();
+        assert!(!crossings_to_intervals(&mut cr, &mut out));
+        assert!(out.is_empty(), "{out:?}");
+        let mut cr = vec![(3.0, -1i8), (0.0, 1), (2.0, 1), (1.0, -1)];
+        out.clear();
+        assert!(crossings_to_intervals(&mut cr, &mut out));
+        assert_eq!(out, vec![[0.0, 1.0], [2.0, 3.0]]);
+    }
+}
