@@ -159,11 +159,9 @@ impl Binning {
         // Triangles: every live tile whose extended rectangle overlaps the triangle's columns.
         let tiles_of = |t: &[u32; 3], f: &mut dyn FnMut(usize)| {
             let [a, b, c] = t.map(|v| grid[v as usize]);
-            let (c0, c1) = (a.x.min(b.x).min(c.x).ceil() as i64, a.x.max(b.x).max(c.x).floor() as i64);
-            let (r0, r1) = (a.y.min(b.y).min(c.y).ceil() as i64, a.y.max(b.y).max(c.y).floor() as i64);
-            if c0 > c1 || r0 > r1 {
-                return;
-            }
+            // Whole-cell bounds: columns along x and y also cross triangles between z-columns.
+            let (c0, c1) = (a.x.min(b.x).min(c.x).floor() as i64, a.x.max(b.x).max(c.x).ceil() as i64);
+            let (r0, r1) = (a.y.min(b.y).min(c.y).floor() as i64, a.y.max(b.y).max(c.y).ceil() as i64);
             let (h, w) = (plan.halo_cols, plan.tile_cols);
             let tx0 = (c0 - h).div_euclid(w).max(0);
             let tx1 = (c1 + h).div_euclid(w).min(plan.ntx - 1);

@@ -103,7 +103,20 @@ mod tests {
         let n = DVec3::new(0.3, -0.4, 0.8).normalize();
         let r = 1.0;
         let e = half_ball_exact(r, n);
-        let m = columns::half_space_moments(DVec3::ZERO, r * 400.0, n).to_world(1.0 / 400.0);
+        let m = columns::control_moments(DVec3::ZERO, r * 400.0, n, 0.0).to_world(1.0 / 400.0);
         assert!(m.rel_diff(&e, r) < 1e-4, "{m:?} vs {e:?}");
+    }
+
+    #[test]
+    fn control_solids_exact_moments_match_fine_quadrature() {
+        let n = DVec3::new(-0.5, 0.2, 0.6).normalize();
+        for kappa in [0.9, 0.3, 1e-4, 0.0, -1e-4, -0.4, -0.95] {
+            let e = columns::control_exact(1.0, n, kappa);
+            let m = columns::control_moments(DVec3::ZERO, 500.0, n, kappa / 500.0).to_world(1.0 / 500.0);
+            assert!(m.rel_diff(&e, 1.0) < 1e-4, "{kappa}: {m:?} vs {e:?}");
+        }
+        // κ → 0 is continuous with the half ball.
+        assert!(columns::control_exact(1.0, n, 1e-9).rel_diff(&half_ball_exact(1.0, n), 1.0) < 1e-8);
+        assert!(columns::control_exact(1.0, n, -1e-9).rel_diff(&half_ball_exact(1.0, n), 1.0) < 1e-8);
     }
 }

@@ -5,9 +5,9 @@
 //! Morton order so consecutive balls share columns in cache. Every vertex's value depends only
 //! on the global grid frame, so the result does not depend on the tile size or thread count.
 
-use crate::brick::{Binning, TilePlan};
+use crate::brick::{Binning, ColumnRect, TilePlan};
 use crate::estimate::ball_curvature;
-use crate::integrate::{columns, fft, Integrator};
+use crate::integrate::{columns, fft, Integrator, Moments};
 use crate::mesh::Mesh;
 use crate::occupancy::ColumnSet;
 use crate::store::{record, ResultStore, RECORD};
@@ -51,10 +51,14 @@ pub struct ScaleReport {
 /// Called after each finished tile with (scale index, tiles done, tiles total).
 pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 
-/// Runs the job on `mesh`, returning the store and a report per scale.
+/// Runs the job on every referenced vertex of `mesh`, returning the store and a report per scale.
 pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
+    run_at(mesh, cfg, &mesh.referenced(), progress)
+}
+
+/// Runs the job on the vertices marked in `eval` only (the others stay NaN).
+pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
     let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len());
-    let referenced = mesh.referenced();
     let mut reports = Vec::new();
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let t0 = Instant::now();
@@ -68,7 +72,8 @@ pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: Progress) -> (ResultStore, Ve
             }
         };
         let grid: Vec<DVec3> = mesh.positions.iter().map(|p| plan.frame.to_grid(*p)).collect();
-        let binning = Binning::new(&plan, mesh, &grid, &referenced);
+        let axes = ColumnAxes::new(mesh, &grid, cfg.integrator);
+        let binning = Binning::new(&plan, mesh, &grid, eval);
         let done = std::sync::atomic::AtomicUsize::new(0);
         let ntiles = binning.tiles.len();
         let results: Vec<(Vec<(u32, [f32; RECORD])>, usize)> = (0..ntiles)
@@ -76,7 +81,7 @@ pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: Progress) -> (ResultStore, Ve
             .map_init(
                 || kernels.as_ref().map(fft::BrickWork::new),
                 |work, k| {
-                    let out = eval_tile(&plan, &binning, k, mesh, &grid, kernels.as_ref(), work.as_mut());
+                    let out = eval_tile(&plan, &binning, k, mesh, &axes, kernels.as_ref(), work.as_mut());
                     let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
                     progress(s, d, ntiles);
                     out
@@ -111,24 +116,132 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
     spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
+/// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
+/// coordinate `SIGMA[axis][a]` of the grid (rotations, so triangle orientation is kept).
+const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
+
+/// Per scale: the axis each vertex integrates along (the one closest to its mesh normal, so
+/// that columns are never nearly tangent to the surface) and the grid in each permuted frame.
+struct ColumnAxes {
+    axis: Vec<u8>,
+    grids: [Vec<DVec3>; 3],
+}
+
+impl ColumnAxes {
+    fn new(mesh: &Mesh, grid: &[DVec3], integ: Integrator) -> ColumnAxes {
+        let axis: Vec<u8> = match integ {
+            Integrator::Fft => vec![2; grid.len()],
+            Integrator::Columns => mesh.vertex_normals().iter().map(|n| {
+                let a = n.abs();
+                if a.z >= a.x && a.z >= a.y { 2 } else if a.x >= a.y { 0 } else { 1 }
+            }).collect(),
+        };
+        let perm = |s: [usize; 3]| grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
+        ColumnAxes { axis, grids: [perm(SIGMA[0]), perm(SIGMA[1]), grid.to_vec()] }
+    }
+}
+
+/// Moments computed in the frame of `SIGMA[axis]`, back in grid axes.
+fn unpermute(m: &Moments, axis: usize) -> Moments {
+    let s = SIGMA[axis];
+    let pair = |a: usize, b: usize| match (a.min(b), a.max(b)) {
+        (0, 0) => 0,
+        (1, 1) => 1,
+        (2, 2) => 2,
+        (0, 1) => 3,
+        (0, 2) => 4,
+        _ => 5,
+    };
+    let mut out = Moments { v: m.v, ..Default::default() };
+    for a in 0..3 {
+        out.m1[s[a]] = m.m1[a];
+        for b in a..3 {
+            out.m2[pair(s[a], s[b])] = m.m2[pair(a, b)];
+        }
+    }
+    out
+}
+
 /// Evaluates one tile: returns the records of its vertices and its unbalanced column count.
-fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, grid: &[DVec3], kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> (Vec<(u32, [f32; RECORD])>, usize) {
+fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnAxes, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> (Vec<(u32, [f32; RECORD])>, usize) {
     let tid = b.tiles[k];
-    let cols = ColumnSet::build(grid, &mesh.triangles, b.triangles(k), plan.extended(tid));
+    let grid = &axes.grids[2];
+    let ext = plan.extended(tid);
+    let zcols = ColumnSet::build(grid, &mesh.triangles, b.triangles(k), ext);
     let mut verts: Vec<u32> = b.vertices(k).to_vec();
     verts.sort_by_cached_key(|&v| {
         let g = grid[v as usize].max(DVec3::ZERO);
-        morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2)
+        (axes.axis[v as usize], morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2))
     });
-    let pts: Vec<DVec3> = verts.iter().map(|&v| grid[v as usize]).collect();
-    let (moments, r_used) = match (kernels, work) {
-        (Some(kern), Some(w)) => (fft::tile_moments(kern, &cols, &pts, w), kern.radius_eff()),
-        _ => (pts.iter().map(|p| columns::corrected_ball_moments(&cols, *p, plan.radius_vox)).collect(), plan.radius_vox),
+    let r = plan.radius_vox;
+    let mut moments = Vec::with_capacity(verts.len());
+    let r_used = match (kernels, work) {
+        (Some(kern), Some(w)) => {
+            let pts: Vec<DVec3> = verts.iter().map(|&v| grid[v as usize]).collect();
+            moments = fft::tile_moments(kern, &zcols, &pts, w);
+            kern.radius_eff()
+        }
+        _ => {
+            for axis in 0..3 {
+                let vs: Vec<u32> = verts.iter().copied().filter(|&v| axes.axis[v as usize] as usize == axis).collect();
+                if vs.is_empty() {
+                    continue;
+                }
+                let pg = &axes.grids[axis];
+                let built;
+                let cols = if axis == 2 {
+                    &zcols
+                } else {
+                    // Columns along x (axis 0) or y (axis 1), clipped to the tile's extent along
+                    // them, with the state at the tile's edge from the complete z-columns.
+                    // Grid z is coordinate 1 of the x-frame (y, z, x) and 0 of the y-frame (z, x, y).
+                    let zc = 1 - axis;
+                    let (lo, hi) = vs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize][zc]), hi.max(pg[v as usize][zc])));
+                    let (klo, khi) = ((lo - r).floor() as i64 - 2, (hi + r).ceil() as i64 + 3);
+                    let (rect, range, start): (ColumnRect, (f64, f64), Box<dyn Fn(i64, i64) -> bool>) = if axis == 0 {
+                        (ColumnRect { i0: ext.j0, i1: ext.j1, j0: klo, j1: khi }, (ext.i0 as f64, (ext.i1 - 1) as f64), Box::new(|y, z| zcols.inside(ext.i0, y, z as f64)))
+                    } else {
+                        (ColumnRect { i0: klo, i1: khi, j0: ext.i0, j1: ext.i1 }, (ext.j0 as f64, (ext.j1 - 1) as f64), Box::new(|z, x| zcols.inside(x, ext.j0, z as f64)))
+                    };
+                    built = ColumnSet::build_clipped(pg, &mesh.triangles, b.triangles(k), rect, range, &*start);
+                    &built
+                };
+                for &v in &vs {
+                    let m = columns::corrected_ball_moments(cols, pg[v as usize], r);
+                    moments.push(unpermute(&m, axis));
+                }
+            }
+            r
+        }
     };
+    // `moments` follows `verts` grouped by axis, the same order the sort produced.
     let recs = verts
         .iter()
         .zip(&moments)
         .filter_map(|(&v, m)| ball_curvature(m, r_used, plan.frame.h).map(|c| (v, record(&c))))
         .collect();
-    (recs, cols.unbalanced)
+    (recs, zcols.unbalanced)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unpermute_inverts_the_axis_permutations() {
+        let m = Moments { v: 1.0, m1: [1.0, 2.0, 3.0], m2: [11.0, 22.0, 33.0, 12.0, 13.0, 23.0] };
+        for axis in 0..3 {
+            let s = SIGMA[axis];
+            // Moments of the same region expressed in the permuted frame.
+            let pair = |a: usize, b: usize| [[0, 3, 4], [3, 1, 5], [4, 5, 2]][a][b];
+            let mut p = Moments { v: 1.0, ..Default::default() };
+            for a in 0..3 {
+                p.m1[a] = m.m1[s[a]];
+                for b in a..3 {
+                    p.m2[pair(a, b)] = m.m2[pair(s[a], s[b])];
+                }
+            }
+            assert_eq!(unpermute(&p, axis), m, "axis {axis}");
+        }
+    }
 }

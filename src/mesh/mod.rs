@@ -71,6 +71,20 @@ impl Mesh {
         used
     }
 
+    /// Area-weighted vertex normals (unit, outward for an outward-oriented mesh; zero for
+    /// unreferenced vertices).
+    pub fn vertex_normals(&self) -> Vec<DVec3> {
+        let mut n = vec![DVec3::ZERO; self.positions.len()];
+        for t in &self.triangles {
+            let [a, b, c] = t.map(|v| self.positions[v as usize]);
+            let f = (b - a).cross(c - a);
+            for &v in t {
+                n[v as usize] += f;
+            }
+        }
+        n.iter().map(|x| x.normalize_or_zero()).collect()
+    }
+
     /// The same mesh moved by `x -> rot * (s * x) + t`; used by invariance tests.
     pub fn transformed(&self, s: f64, rot: glam::DMat3, t: DVec3) -> Mesh {
         let mut m = self.clone();

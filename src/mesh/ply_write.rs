@@ -48,7 +48,12 @@ pub fn write_ply<W: Write>(w: &mut W, mesh: &Mesh, vals: &dyn VertexValues, comm
                 write!(buf, "{} {} {}", p.x as f32, p.y as f32, p.z as f32)?;
             }
             for x in &rec {
-                write!(buf, " {x}")?;
+                // C's strtod (MeshLab, CloudCompare) reads "nan"; Rust would print "NaN".
+                if x.is_nan() {
+                    buf.extend_from_slice(b" nan");
+                } else {
+                    write!(buf, " {x}")?;
+                }
             }
             buf.push(b'\n');
         } else {
@@ -101,7 +106,7 @@ mod tests {
         }
         fn values(&self, v: usize, out: &mut [f32]) {
             out[0] = v as f32;
-            out[1] = f32::NAN;
+            out[1] = if v == 3 { f32::NAN } else { -0.5 };
         }
     }
 
@@ -116,6 +121,11 @@ mod tests {
             let header: String = text.split("end_header").next().unwrap().into();
             let golden = format!("ply\nformat {} 1.0\ncomment iicurv test\nelement vertex 12\nproperty float x\nproperty float y\nproperty float z\nproperty float ball_k1_r0\nproperty float ball_k2_r0\nelement face 20\nproperty list uchar int vertex_indices\n", if ascii { "ascii" } else { "binary_little_endian" });
             assert_eq!(header, golden);
+            if ascii {
+                assert!(text.contains(" nan\n"), "NaN must be written as nan");
+                // ply-rs-bw's grammar has no NaN: check the round trip on the finite lines.
+                out = text.replace(" nan\n", " 0\n").into_bytes();
+            }
             let f = tempfile::NamedTempFile::new().unwrap();
             std::fs::write(f.path(), &out).unwrap();
             let (back, _) = read_ply(f.path()).unwrap();

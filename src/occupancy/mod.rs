@@ -148,6 +148,58 @@ impl ColumnSet {
         ColumnSet { rect, start, iv, unbalanced }
     }
 
+    /// Intervals of columns along one axis restricted to the range `z_range` (in the permuted
+    /// frame whose third coordinate runs along the columns), starting from the state
+    /// `start_inside(i, j)` at `z_range.0`. Used for columns along x and y, whose state at the
+    /// tile's edge comes from the complete z-columns. `grid` holds permuted grid coordinates.
+    pub fn build_clipped(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), start_inside: &dyn Fn(i64, i64) -> bool) -> ColumnSet {
+        let (nx, ny) = (rect.nx(), rect.ny());
+        let mut cols: Vec<Vec<(f64, i8)>> = vec![Vec::new(); nx * ny];
+        for &t in tris {
+            let [a, b, cc] = triangles[t as usize].map(|v| grid[v as usize]);
+            if a.z.max(b.z).max(cc.z) <= z_range.0 || a.z.min(b.z).min(cc.z) >= z_range.1 {
+                continue;
+            }
+            for_each_crossing(a, b, cc, |i, j, z, d| {
+                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 && z > z_range.0 && z < z_range.1 {
+                    cols[(j - rect.j0) as usize * nx + (i - rect.i0) as usize].push((z, d));
+                }
+            });
+        }
+        let mut start = Vec::with_capacity(nx * ny + 1);
+        start.push(0u32);
+        let mut iv = Vec::new();
+        for (k, cr) in cols.iter_mut().enumerate() {
+            cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            let (i, j) = (rect.i0 + (k % nx) as i64, rect.j0 + (k / nx) as i64);
+            let mut w = start_inside(i, j) as i32;
+            let mut open = (w > 0).then_some(z_range.0);
+            for &(z, d) in cr.iter() {
+                w += d as i32;
+                match (open, w > 0) {
+                    (None, true) => open = Some(z),
+                    (Some(z0), false) => {
+                        if z > z0 {
+                            iv.push([z0, z]);
+                        }
+                        open = None;
+                    }
+                    _ => {}
+                }
+            }
+            if let Some(z0) = open {
+                iv.push([z0, z_range.1]);
+            }
+            start.push(iv.len() as u32);
+        }
+        ColumnSet { rect, start, iv, unbalanced: 0 }
+    }
+
+    /// Whether the point (i, j, z) lies inside D, from the intervals of column (i, j).
+    pub fn inside(&self, i: i64, j: i64, z: f64) -> bool {
+        self.intervals(i, j).iter().any(|&[a, b]| z > a && z < b)
+    }
+
     /// Inside intervals of column (i, j) (global indices), sorted, disjoint; empty outside the rect.
     #[inline]
     pub fn intervals(&self, i: i64, j: i64) -> &[[f64; 2]] {

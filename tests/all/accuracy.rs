@@ -1,0 +1,82 @@
+//! Error against the exact smooth curvature on analytic shapes, shrinking with refinement.
+//!
+//! Bounds: the targets for r = 0.1 on the unit sphere and the 1 × 0.7 × 0.5 ellipsoid
+//! (RMS of k1 and k2 ≤ 3% of max|k| at r/h = 16, ≤ 1% at r/h = 32), and for r/h = 8 the
+//! measured error with a margin (measured: sphere 0.35%, ellipsoid 1.1%, torus 2.7%). Meshes have edges of 0.01 (sagitta 1.3e-5, far
+//! below h/32 = 3e-3) so that the discretization of the kernel, not the facets, is measured.
+use super::util::{run, subset};
+use iicurv::cli::rms_error;
+use iicurv::integrate::Integrator;
+use iicurv::mesh::shapes::Shape;
+
+fn table(shape: Shape, integrator: Integrator, ns: &[f64], bounds: &[f64], radius: f64, margin: f64) {
+    let mesh = shape.mesh(0.01);
+    let eval = subset(&mesh, 0.15, 11);
+    let mut prev = f64::INFINITY;
+    for (&n, &bound) in ns.iter().zip(bounds) {
+        let store = run(&mesh, &eval, radius, n, integrator, 192);
+        let (e1, e2, count) = rms_error(&mesh, &store, 0, &shape, margin);
+        eprintln!("{shape:?} {integrator:?} r={radius} r/h={n}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)", 100.0 * e1, 100.0 * e2);
+        assert!(count > 1000);
+        assert!(e1 <= bound && e2 <= bound, "{shape:?} {integrator:?} r/h={n}: {e1} {e2} above {bound}");
+        // Below 0.5% the floor is reached (eq. 27's own O(r) bias and the facets), so only
+        // errors above it must shrink.
+        let e = e1.max(e2);
+        assert!(e < prev || e < 0.005, "error must shrink with refinement: {e} after {prev}");
+        prev = e;
+    }
+}
+
+#[test]
+fn sphere_columns_meets_targets() {
+    table(Shape::Sphere { radius: 1.0 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.02, 0.03, 0.01], 0.1, 0.0);
+}
+
+#[test]
+fn ellipsoid_columns_meets_targets() {
+    table(Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.03, 0.03, 0.01], 0.1, 0.0);
+}
+
+#[test]
+fn torus_columns_converges() {
+    table(Shape::Torus { major: 1.0, minor: 0.4 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.04, 0.015, 0.01], 0.1, 0.0);
+}
+
+#[test]
+fn sphere_and_ellipsoid_fft_converge() {
+    // The paper's method with the r_eff correction: measured sphere 15.4% / see README.
+    table(Shape::Sphere { radius: 1.0 }, Integrator::Fft, &[8.0, 16.0], &[0.2, 0.1], 0.1, 0.0);
+    table(Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Integrator::Fft, &[8.0, 16.0], &[0.2, 0.1], 0.1, 0.0);
+}
+
+/// On a cylinder k1 = 1/R along the circle and k2 = 0 along the axis, away from the caps.
+#[test]
+fn cylinder_directions_and_values() {
+    let (radius, length, r) = (0.5, 3.0, 0.1);
+    let shape = Shape::Cylinder { radius, length };
+    let mesh = shape.mesh(0.01);
+    let eval = subset(&mesh, 0.2, 5);
+    for n in [16.0, 32.0] {
+        let store = run(&mesh, &eval, r, n, Integrator::Columns, 192);
+        let (mut worst_dir, mut e1, mut e2, mut count) = (1.0f64, 0.0, 0.0, 0);
+        for (v, p) in mesh.positions.iter().enumerate() {
+            let Some((k1, k2, Some(t))) = shape.exact(*p, r + 0.05) else { continue };
+            let rec = store.get(v, 0);
+            if rec[0].is_nan() {
+                continue;
+            }
+            let d1 = glam::DVec3::new(rec[8] as f64, rec[9] as f64, rec[10] as f64);
+            let nrm = glam::DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
+            worst_dir = worst_dir.min(d1.dot(t).abs());
+            assert!(nrm.dot(glam::DVec3::new(p.x, p.y, 0.0).normalize()) > 0.999, "normal must point out");
+            e1 += (rec[0] as f64 - k1).powi(2);
+            e2 += (rec[1] as f64 - k2).powi(2);
+            count += 1;
+        }
+        let (e1, e2) = ((e1 / count as f64).sqrt() * radius, (e2 / count as f64).sqrt() * radius);
+        eprintln!("cylinder r/h={n}: RMS k1 {:.3}% k2 {:.3}% of 1/R, worst |d1·t| {worst_dir:.5} ({count} vertices)", 100.0 * e1, 100.0 * e2);
+        assert!(count > 1000);
+        assert!(e1 < 0.02 && e2 < 0.02, "{e1} {e2}");
+        assert!(worst_dir > 0.99, "d1 must follow the circle: {worst_dir}");
+    }
+}

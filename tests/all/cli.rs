@@ -1,0 +1,77 @@
+//! The real binary: demo, curvature on a written mesh, CSV, and bad input.
+use super::util::bin;
+use iicurv::mesh::ply_write::{write_ply, VertexValues};
+use iicurv::mesh::shapes::Shape;
+use std::process::Command;
+
+struct NoValues;
+impl VertexValues for NoValues {
+    fn names(&self) -> &[String] {
+        &[]
+    }
+    fn values(&self, _: usize, _: &mut [f32]) {}
+}
+
+fn write_mesh(dir: &std::path::Path, ascii: bool) -> std::path::PathBuf {
+    let mesh = Shape::Sphere { radius: 2.0 }.mesh(0.04);
+    let p = dir.join(if ascii { "s-ascii.ply" } else { "s.ply" });
+    let mut f = std::fs::File::create(&p).unwrap();
+    write_ply(&mut f, &mesh, &NoValues, &[], ascii).unwrap();
+    p
+}
+
+#[test]
+fn demo_runs_and_reports_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("demo.ply");
+    let o = Command::new(bin()).args(["demo", "-o"]).arg(&out).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{text}{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("RMS error") && out.exists(), "{text}");
+    // The demo's own figure must be within the r/h = 16 target.
+    let pct: Vec<f64> = text.split("k1 ").nth(1).unwrap().split('%').next().map(|s| s.trim().parse().unwrap()).into_iter().collect();
+    assert!(pct[0] < 3.0, "{text}");
+}
+
+#[test]
+fn curvature_csv_on_a_sphere_with_percent_radius() {
+    let dir = tempfile::tempdir().unwrap();
+    for ascii in [false, true] {
+        let input = write_mesh(dir.path(), ascii);
+        let out = dir.path().join("k.csv");
+        // 2.5% of the diagonal (4√3) is r ≈ 0.173 on a sphere of radius 2.
+        let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "2.5%,0.3", "--format", "csv", "--voxels-per-radius", "12"]).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let csv = std::fs::read_to_string(&out).unwrap();
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        assert_eq!(&header[..6], &["vertex", "x", "y", "z", "ball_k1_r0", "ball_k2_r0"]);
+        let c1 = header.iter().position(|h| *h == "ball_k1_r1").unwrap();
+        for l in lines {
+            let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            // 5% of 1/R: this checks the command-line path; on this coarse mesh (edge 0.04, r/h
+            // = 12) the facets dominate the error, and accuracy is tested in `accuracy`.
+            assert!((f[4] - 0.5).abs() < 0.025 && (f[c1] - 0.5).abs() < 0.025, "{l}");
+        }
+    }
+}
+
+#[test]
+fn bad_input_names_the_file_and_leaves_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.ply");
+    std::fs::write(&bad, "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 5\n").unwrap();
+    let out = dir.path().join("out.ply");
+    let o = Command::new(bin()).arg("curvature").arg(&bad).arg("-o").arg(&out).args(["--radius", "1"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("bad.ply") && err.contains("face 0") && err.contains("vertex 5") && err.contains("line 13"), "{err}");
+    assert!(!out.exists());
+    assert!(std::fs::read_dir(dir.path()).unwrap().count() == 1, "no temporary files may remain");
+    // A usage error exits 2.
+    let o = Command::new(bin()).arg("curvature").arg(&bad).args(["-o", "x.ply", "--radius", "-3"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let o = Command::new(bin()).arg("curvature").arg(dir.path().join("missing.ply")).args(["-o", "x.ply", "--radius", "1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
+}

@@ -1,0 +1,67 @@
+//! Results under rigid motions, scaling and tiling.
+use super::util::{run, subset};
+use iicurv::integrate::Integrator;
+use iicurv::mesh::shapes::Shape;
+use glam::{DMat3, DVec3};
+
+fn k_of(store: &iicurv::store::ResultStore, v: usize) -> (f64, f64) {
+    let r = store.get(v, 0);
+    (r[0] as f64, r[1] as f64)
+}
+
+#[test]
+fn translation_and_scale_change_nothing_but_units() {
+    let mesh = Shape::Torus { major: 1.0, minor: 0.35 }.mesh(0.03);
+    let eval = subset(&mesh, 0.2, 1);
+    let base = run(&mesh, &eval, 0.12, 12.0, Integrator::Columns, 64);
+    for (s, t) in [(1.0, DVec3::new(123.25, -7.5, 1e3)), (2.5, DVec3::ZERO), (0.01, DVec3::new(-4.0, 2.0, 9.0))] {
+        let m2 = mesh.transformed(s, DMat3::IDENTITY, t);
+        let other = run(&m2, &eval, 0.12 * s, 12.0, Integrator::Columns, 64);
+        for v in (0..mesh.positions.len()).filter(|&v| eval[v]) {
+            let (a1, a2) = k_of(&base, v);
+            let (b1, b2) = k_of(&other, v);
+            // Same grid coordinates up to rounding of the transform: agreement far below the
+            // discretization error.
+            assert!((b1 * s - a1).abs() < 1e-3 * a1.abs().max(1.0) && (b2 * s - a2).abs() < 1e-3 * a1.abs().max(1.0), "s={s} v={v}: {a1} {a2} vs {b1} {b2}");
+        }
+    }
+}
+
+#[test]
+fn rotation_changes_results_only_by_the_discretization_error() {
+    let shape = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 };
+    let mesh = shape.mesh(0.015);
+    let eval = subset(&mesh, 0.1, 2);
+    let rot = DMat3::from_euler(glam::EulerRot::XYZ, 0.3, -1.1, 2.0);
+    let a = run(&mesh, &eval, 0.1, 16.0, Integrator::Columns, 192);
+    let b = run(&mesh.transformed(1.0, rot, DVec3::new(0.1, 0.2, 0.3)), &eval, 0.1, 16.0, Integrator::Columns, 192);
+    let (mut d, mut n) = (0.0, 0);
+    for v in (0..mesh.positions.len()).filter(|&v| eval[v]) {
+        let (a1, a2) = k_of(&a, v);
+        let (b1, b2) = k_of(&b, v);
+        d += (a1 - b1).powi(2) + (a2 - b2).powi(2);
+        n += 2;
+        // Normals rotate with the mesh.
+        let ra = a.get(v, 0);
+        let rb = b.get(v, 0);
+        let na = rot * DVec3::new(ra[5] as f64, ra[6] as f64, ra[7] as f64);
+        assert!(na.dot(DVec3::new(rb[5] as f64, rb[6] as f64, rb[7] as f64)) > 0.999);
+    }
+    let kmax = 1.0 / (0.5f64 * 0.5 / 1.0); // largest curvature of the ellipsoid, a/c²
+    let rms = (d / n as f64).sqrt() / kmax;
+    eprintln!("rotation: RMS change of k {:.3}% of max|k|", 100.0 * rms);
+    assert!(rms < 0.015, "{rms}");
+}
+
+#[test]
+fn one_tile_or_many_gives_identical_bits() {
+    let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.03);
+    let eval = subset(&mesh, 0.3, 3);
+    // r/h = 10 at r = 0.1: the torus spans ~300 columns; 1000 gives one tile, 40 gives 64.
+    let one = run(&mesh, &eval, 0.1, 10.0, Integrator::Columns, 1000);
+    let many = run(&mesh, &eval, 0.1, 10.0, Integrator::Columns, 40);
+    for v in 0..mesh.positions.len() {
+        let (a, b) = (one.get(v, 0), many.get(v, 0));
+        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "vertex {v}: {a:?} vs {b:?}");
+    }
+}

@@ -1,0 +1,34 @@
+//! Test helpers: running the pipeline on a generated shape, vertex subsets, the binary.
+use iicurv::integrate::Integrator;
+use iicurv::job::{self, JobConfig};
+use iicurv::mesh::shapes::SplitMix;
+use iicurv::mesh::Mesh;
+use iicurv::store::ResultStore;
+
+/// Runs the ball estimator at one radius on the vertices marked in `eval`.
+pub fn run(mesh: &Mesh, eval: &[bool], radius: f64, n: f64, integrator: Integrator, tile_cols: i64) -> ResultStore {
+    let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator, tile_cols };
+    job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
+}
+
+/// A seeded random subset of about `frac` of the vertices.
+pub fn subset(mesh: &Mesh, frac: f64, seed: u64) -> Vec<bool> {
+    let mut rng = SplitMix(seed);
+    (0..mesh.positions.len()).map(|_| rng.uniform() < frac).collect()
+}
+
+/// Path of the built `iicurv` binary.
+pub fn bin() -> std::path::PathBuf {
+    env!("CARGO_BIN_EXE_iicurv").into()
+}
+
+/// The shared real meshes, or `None` (with a loud note) when they are not on this machine.
+pub fn shared_mesh(name: &str) -> Option<std::path::PathBuf> {
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes").join(name);
+    if p.exists() {
+        Some(p)
+    } else {
+        eprintln!("SKIPPED: {} is absent; real-mesh test not run", p.display());
+        None
+    }
+}
