@@ -108,55 +108,185 @@ pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
 /// the plane n·(x − p) = 0 at p (κ > 0, convex), its complement (κ < 0) or the half-space (κ = 0).
 /// Only the fractional part of p matters. `kappa` is in grid units.
 pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
-    let mut m = Moments::default();
-    for_each_row(p, r, |_j, dy, rem, ilo, ihi| {
-        let mut row = Row::default();
-        for i in ilo..=ihi {
-            let dx = i as f64 - p.x;
-            let w2 = rem - dx * dx;
-            if w2 < 0.0 {
-                continue;
-            }
-            let w = w2.sqrt();
-            // Along the column: κ z² + 2 n_z z + c ≤ 0 with c = κ(dx² + dy²) + 2(n_x dx + n_y dy).
-            let c = kappa * (dx * dx + dy * dy) + 2.0 * (n.x * dx + n.y * dy);
-            let mut seg = |a: f64, b: f64| {
-                let (a, b) = (a.max(-w), b.min(w));
-                if b > a {
-                    add_segment(&mut row, dx, a, b);
-                }
-            };
-            if kappa == 0.0 {
-                if n.z > 0.0 {
-                    seg(-w, -c / (2.0 * n.z));
-                } else if n.z < 0.0 {
-                    seg(-c / (2.0 * n.z), w);
-                } else if c <= 0.0 {
-                    seg(-w, w);
-                }
-                continue;
-            }
-            let disc = n.z * n.z - kappa * c;
-            if disc < 0.0 {
-                if kappa < 0.0 {
-                    seg(-w, w);
-                }
-                continue;
-            }
-            // Roots without cancellation: t = −(b + sign(b)√D), z = t/κ and c/t.
-            let t = -(n.z + if n.z >= 0.0 { disc.sqrt() } else { -disc.sqrt() });
-            let (z1, z2) = if t == 0.0 { (0.0, 0.0) } else { (t / kappa, c / t) };
-            let (lo, hi) = (z1.min(z2), z1.max(z2));
-            if kappa > 0.0 {
-                seg(lo, hi);
-            } else {
-                seg(-w, lo);
-                seg(hi, w);
+    control_pair(p, r, n, [kappa, kappa])[0]
+}
+
+/// Segment of C_κ's column chord between the roots of κz² + 2n_z z + c = 0, clipped to [−w, w],
+/// as (a, b) with b ≥ a (empty: b = a). Branch-free so that the loop vectorizes.
+#[inline(always)]
+fn root_segment(kappa: f64, inv_kappa: f64, nz: f64, c: f64, w: f64) -> (f64, f64) {
+    let disc = nz * nz - kappa * c;
+    let sd = disc.max(0.0).sqrt();
+    // Roots without cancellation: t = −(n_z + sign(n_z)√D), z = t/κ and c/t.
+    let t = -(nz + sd.copysign(nz));
+    let (z1, z2) = (t * inv_kappa, c / t);
+    let a = z1.min(z2).max(-w);
+    let b = z1.max(z2).min(w);
+    let b = if disc >= 0.0 { b.max(a) } else { a };
+    (a, b)
+}
+
+/// Lane width of the control kernel.
+const LANES: usize = 4;
+
+/// Per-lane row sums for the three chords of [`control_pair`] (full ball, C at κ_a, C at κ_b),
+/// each with the six sums of [`Row`].
+#[derive(Clone, Copy, Default)]
+struct Lanes([[[f64; LANES]; 6]; 3]);
+
+/// One row of the control pass: `count` columns starting at offset `dx0`. Written on lanes of
+/// four columns with no branches so that it compiles to SIMD (see [`control_row`]).
+#[inline(always)]
+fn control_row_body(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64; 2], inv: [f64; 2], n: DVec3) -> [Row; 3] {
+    let mut acc = Lanes::default();
+    let mut k = 0;
+    while k < count {
+        let mut dx = [0.0; LANES];
+        let mut w = [0.0; LANES];
+        for l in 0..LANES {
+            dx[l] = dx0 + (k + l) as f64;
+            let w2 = if k + l < count { rem - dx[l] * dx[l] } else { 0.0 };
+            // (The AVX2 path computes the same w with the same operations.)
+            w[l] = w2.max(0.0).sqrt();
+        }
+        let mut seg = [[(0.0, 0.0); LANES]; 3];
+        for l in 0..LANES {
+            seg[0][l] = (-w[l], w[l]);
+            for s in 0..2 {
+                let c = (base[s] + kap[s] * (dx[l] * dx[l])) + (2.0 * n.x) * dx[l];
+                seg[s + 1][l] = root_segment(kap[s], inv[s], n.z, c, w[l]);
             }
         }
-        add_row(&mut m, &row, dy);
+        for (t, sg) in seg.iter().enumerate() {
+            let a = &mut acc.0[t];
+            for l in 0..LANES {
+                let (lo, hi) = sg[l];
+                let len = hi - lo;
+                let (h2, l2) = (hi * hi, lo * lo);
+                let iz = 0.5 * (h2 - l2);
+                let izz = (h2 * hi - l2 * lo) * (1.0 / 3.0);
+                a[0][l] += len;
+                a[1][l] += dx[l] * len;
+                a[2][l] += (dx[l] * dx[l]) * len;
+                a[3][l] += iz;
+                a[4][l] += dx[l] * iz;
+                a[5][l] += izz;
+            }
+        }
+        k += LANES;
+    }
+    acc.0.map(|a| {
+        let sum = |x: [f64; LANES]| (x[0] + x[1]) + (x[2] + x[3]);
+        Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) }
+    })
+}
+
+/// AVX2 version of [`control_row_body`]: the same operations in the same order on 4-lane
+/// vectors (no fused multiply-add), so its results equal the portable version's bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn control_row_avx2(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64; 2], inv: [f64; 2], n: DVec3) -> [Row; 3] {
+    use std::arch::x86_64::*;
+    let zero = _mm256_setzero_pd();
+    let half = _mm256_set1_pd(0.5);
+    let third = _mm256_set1_pd(1.0 / 3.0);
+    let two_nx = _mm256_set1_pd(2.0 * n.x);
+    let nz = _mm256_set1_pd(n.z);
+    let nz2 = _mm256_set1_pd(n.z * n.z);
+    let sign_mask = _mm256_set1_pd(-0.0);
+    let nz_sign = _mm256_and_pd(nz, sign_mask);
+    let remv = _mm256_set1_pd(rem);
+    let countv = _mm256_set1_pd(count as f64);
+    let lane = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    let mut acc = [[zero; 6]; 3];
+    let mut k = 0;
+    while k < count {
+        let idx = _mm256_add_pd(_mm256_set1_pd(k as f64), lane);
+        let dx = _mm256_add_pd(_mm256_set1_pd(dx0), idx);
+        let dx2 = _mm256_mul_pd(dx, dx);
+        let w2 = _mm256_sub_pd(remv, dx2);
+        let w2 = _mm256_blendv_pd(zero, w2, _mm256_cmp_pd::<_CMP_LT_OQ>(idx, countv));
+        let w = _mm256_sqrt_pd(_mm256_max_pd(w2, zero));
+        let neg_w = _mm256_sub_pd(zero, w);
+        let mut segs = [(neg_w, w); 3];
+        for s in 0..2 {
+            let kv = _mm256_set1_pd(kap[s]);
+            let c = _mm256_add_pd(_mm256_add_pd(_mm256_set1_pd(base[s]), _mm256_mul_pd(kv, dx2)), _mm256_mul_pd(two_nx, dx));
+            let disc = _mm256_sub_pd(nz2, _mm256_mul_pd(kv, c));
+            let sd = _mm256_sqrt_pd(_mm256_max_pd(disc, zero));
+            // copysign(sd, n_z): sd is non-negative, so OR in n_z's sign bit.
+            let t = _mm256_sub_pd(zero, _mm256_add_pd(nz, _mm256_or_pd(sd, nz_sign)));
+            let z1 = _mm256_mul_pd(t, _mm256_set1_pd(inv[s]));
+            let z2 = _mm256_div_pd(c, t);
+            let lo = _mm256_max_pd(_mm256_min_pd(z1, z2), neg_w);
+            let hi = _mm256_min_pd(_mm256_max_pd(z1, z2), w);
+            let hi = _mm256_max_pd(hi, lo);
+            let hi = _mm256_blendv_pd(lo, hi, _mm256_cmp_pd::<_CMP_GE_OQ>(disc, zero));
+            segs[s + 1] = (lo, hi);
+        }
+        for (t, &(lo, hi)) in segs.iter().enumerate() {
+            let len = _mm256_sub_pd(hi, lo);
+            let h2 = _mm256_mul_pd(hi, hi);
+            let l2 = _mm256_mul_pd(lo, lo);
+            let iz = _mm256_mul_pd(half, _mm256_sub_pd(h2, l2));
+            let izz = _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(h2, hi), _mm256_mul_pd(l2, lo)), third);
+            let a = &mut acc[t];
+            a[0] = _mm256_add_pd(a[0], len);
+            a[1] = _mm256_add_pd(a[1], _mm256_mul_pd(dx, len));
+            a[2] = _mm256_add_pd(a[2], _mm256_mul_pd(dx2, len));
+            a[3] = _mm256_add_pd(a[3], iz);
+            a[4] = _mm256_add_pd(a[4], _mm256_mul_pd(dx, iz));
+            a[5] = _mm256_add_pd(a[5], izz);
+        }
+        k += LANES;
+    }
+    acc.map(|a| {
+        let sum = |v: __m256d| {
+            let mut x = [0.0f64; 4];
+            // SAFETY: `x` has room for the four lanes.
+            unsafe { _mm256_storeu_pd(x.as_mut_ptr(), v) };
+            (x[0] + x[1]) + (x[2] + x[3])
+        };
+        Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) }
+    })
+}
+
+/// The control row kernel, with AVX2 where the processor has it. Both paths run the same
+/// operations in the same order, so results do not depend on the path.
+fn control_row(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64; 2], inv: [f64; 2], n: DVec3) -> [Row; 3] {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the features were detected at run time.
+        return unsafe { control_row_avx2(dx0, count, rem, base, kap, inv, n) };
+    }
+    control_row_body(dx0, count, rem, base, kap, inv, n)
+}
+
+/// [`control_moments`] for two curvatures at once, sharing the per-column work: the secant
+/// step of [`corrected_ball_moments`] needs both.
+pub fn control_pair(p: DVec3, r: f64, n: DVec3, kappa: [f64; 2]) -> [Moments; 2] {
+    // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
+    let kap = kappa.map(|k| if k == 0.0 { 1e-300 } else { k });
+    let inv = kap.map(|k| 1.0 / k);
+    let mut out = [Moments::default(); 2];
+    let mut full = Moments::default();
+    for_each_row(p, r, |_j, dy, rem, ilo, ihi| {
+        if ihi < ilo {
+            return;
+        }
+        let base = kap.map(|k| k * dy * dy + 2.0 * n.y * dy);
+        let rows = control_row(ilo as f64 - p.x, (ihi - ilo + 1) as usize, rem, base, kap, inv, n);
+        add_row(&mut full, &rows[0], dy);
+        add_row(&mut out[0], &rows[1], dy);
+        add_row(&mut out[1], &rows[2], dy);
     });
-    m
+    // Inside C: between the roots for κ > 0, outside them for κ < 0.
+    for s in 0..2 {
+        if kap[s] < 0.0 {
+            out[s] = full.add_scaled(&out[s], -1.0);
+        }
+    }
+    out
 }
 
 /// ∫_a^b Σ c_k z^k dz.
@@ -220,26 +350,54 @@ fn h_ball(v: f64, r: f64) -> f64 {
 
 /// Bias-corrected moments: `M_disc(D) − M_disc(C) + M_exact(C)` (see module doc).
 ///
-/// The control C must follow D closely for the lattice errors to cancel, and C's curvature is
-/// itself estimated from the corrected volume (eq. 28): a fixed point κ = H_ball(V_corr(κ)).
-/// Plain iteration converges slowly (the slope is close to 1), so two passes are made, C₀ from
-/// the raw moments and C₁ from the corrected ones, and the moments are extrapolated linearly
-/// along C₀ → C₁ to the self-consistent κ (a secant step on the fixed point).
+/// The control C must follow D closely for the lattice errors to cancel. Its normal is the raw
+/// one; its curvature must satisfy the fixed point κ = H_ball(V_corr(κ)) (eq. 28), whose slope
+/// is close to 1, so plain iteration is slow. One pass evaluates C at two curvatures, the raw
+/// volume's κ_a and κ_b = κ_a ± 0.05/r, and a secant step solves the fixed point; the moments
+/// are interpolated linearly in κ to it.
 pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
     let raw = ball_moments(cols, p, r);
-    let correct = |m: &Moments| -> Option<(Moments, f64)> {
-        let n = normal_from(m)?;
-        let kappa = h_ball(m.v, r);
-        Some((raw.add_scaled(&control_moments(p, r, n, kappa), -1.0).add_scaled(&control_exact(r, n, kappa), 1.0), kappa))
-    };
-    let Some((m0, k0)) = correct(&raw) else { return raw };
-    let Some((m1, k1)) = correct(&m0) else { return m0 };
-    // Along t: κ(t) = k0 + t(k1 − k0); the corrected moments give H(t) = k1 + t(h1 − k1).
-    let h1 = h_ball(m1.v, r);
-    let den = 2.0 * k1 - k0 - h1;
-    let t = if den != 0.0 { (k1 - k0) / den } else { 1.0 };
-    if !(0.0..=8.0).contains(&t) {
-        return m1;
+    let Some(n) = normal_from(&raw) else { return raw };
+    let ka = h_ball(raw.v, r);
+    let kb = if ka + 0.05 / r <= 1.0 / r { ka + 0.05 / r } else { ka - 0.05 / r };
+    let disc = control_pair(p, r, n, [ka, kb]);
+    let ma = raw.add_scaled(&disc[0], -1.0).add_scaled(&control_exact(r, n, ka), 1.0);
+    let mb = raw.add_scaled(&disc[1], -1.0).add_scaled(&control_exact(r, n, kb), 1.0);
+    let (ga, gb) = (h_ball(ma.v, r), h_ball(mb.v, r));
+    let slope = (gb - ga) / (kb - ka);
+    if (1.0 - slope).abs() < 1e-6 {
+        return ma;
     }
-    m0.add_scaled(&m1.add_scaled(&m0, -1.0), t)
+    let k_star = ((ga - slope * ka) / (1.0 - slope)).clamp(-1.0 / r, 1.0 / r);
+    ma.add_scaled(&mb.add_scaled(&ma, -1.0), (k_star - ka) / (kb - ka))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::SplitMix;
+
+    /// The AVX2 and portable control kernels give the same bits on random rows.
+    #[test]
+    fn control_kernels_agree_bit_for_bit() {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            let mut rng = SplitMix(5);
+            for _ in 0..2000 {
+                let n = DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+                let kap = [rng.normal() * 0.05, rng.normal() * 0.05];
+                let inv = kap.map(|k| 1.0 / k);
+                let (dx0, count, rem) = (-10.0 * rng.uniform(), (rng.uniform() * 23.0) as usize, 100.0 * rng.uniform());
+                let base = [rng.normal(), rng.normal()];
+                let a = control_row_body(dx0, count, rem, base, kap, inv, n);
+                // SAFETY: AVX2 was detected above.
+                let b = unsafe { control_row_avx2(dx0, count, rem, base, kap, inv, n) };
+                for (x, y) in a.iter().zip(&b) {
+                    for (u, v) in [(x.l, y.l), (x.lx, y.lx), (x.lxx, y.lxx), (x.z, y.z), (x.zx, y.zx), (x.zz, y.zz)] {
+                        assert!(u == v || (u.is_nan() && v.is_nan()), "{u} vs {v}");
+                    }
+                }
+            }
+        }
+    }
 }

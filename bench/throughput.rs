@@ -1,0 +1,45 @@
+//! Throughput and accuracy of both integrators at r/h = 8, 16, 32 on a generated ~655k-vertex
+//! ellipsoid and on ../shared/meshes/armadillo.ply (when present), with a plain 3-D FFT figure
+//! from the same run for reference. Run by `scripts/bench.sh`; prints a Markdown table.
+//! Per-core figures divide by the worker threads used (all cores unless IICURV_BENCH_THREADS).
+use iicurv::cli::rms_error;
+use iicurv::integrate::{fft, Integrator};
+use iicurv::job::{run, JobConfig};
+use iicurv::mesh::shapes::Shape;
+use iicurv::mesh::{read_ply, Mesh};
+use std::time::Instant;
+
+fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Integrator, n: f64, threads: usize) {
+    let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator: integ, tile_cols: JobConfig::DEFAULT_TILE_COLS };
+    let t = Instant::now();
+    let (store, rep) = run(mesh, &cfg, &|_, _, _| {});
+    let secs = t.elapsed().as_secs_f64();
+    let acc = shape.map_or("n/a".to_owned(), |s| {
+        let (e1, e2, _) = rms_error(mesh, &store, 0, s, 0.0);
+        format!("{:.2}% / {:.2}%", 100.0 * e1, 100.0 * e2)
+    });
+    let per_core = rep[0].evaluated as f64 / secs / threads as f64;
+    println!("| {name} | {integ:?} | {n} | {} | {secs:.2} | {:.0} | {acc} |", rep[0].evaluated, per_core);
+}
+
+fn main() {
+    let threads: usize = std::env::var("IICURV_BENCH_THREADS").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().unwrap();
+    let ns: Vec<f64> = std::env::var("IICURV_BENCH_N").map(|s| s.split(',').map(|x| x.parse().unwrap()).collect()).unwrap_or(vec![8.0, 16.0, 32.0]);
+    println!("plain 3-D real FFT (forward + inverse), n = 128: {:.1} Mvoxel/s on one core", fft::plain_fft_voxels_per_s(128, 3) / 1e6);
+    println!();
+    println!("| mesh | integrator | r/h | vertices | wall s | vertices/s/core | RMS k1 / k2 (% of max k) |");
+    println!("|---|---|---|---|---|---|---|");
+    let shape = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 };
+    let mesh = shape.mesh(0.005);
+    let arm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/armadillo.ply");
+    let arm = if arm.exists() { Some(read_ply(&arm).unwrap().0) } else { eprintln!("SKIPPED: {} is absent", arm.display()); None };
+    for integ in [Integrator::Columns, Integrator::Fft] {
+        for &n in &ns {
+            case("ellipsoid 655k", &mesh, Some(&shape), 0.1, integ, n, threads);
+            if let Some(a) = &arm {
+                case("armadillo 43k (r = 1% diag)", a, None, 0.01 * a.bbox_diagonal(), integ, n, threads);
+            }
+        }
+    }
+}
