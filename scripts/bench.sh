@@ -10,5 +10,6 @@ out="bench/runs/$(date -u +%Y-%m-%d)-throughput.md"
 {
   echo "# $(date -u) $(git rev-parse --short HEAD 2>/dev/null || echo unknown)"
   echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(free -g | awk '/Mem/{print $2}') GiB"
+  cargo bench --bench ply_read
   cargo bench --bench throughput
 } | tee -a "$out"

@@ -91,11 +91,10 @@ pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
             }
             let w = w2.sqrt();
             for &[a, b] in ivs {
+                // Branch-free clip: an interval outside the chord adds a zero-length segment.
                 let a = (a - p.z).max(-w);
-                let b = (b - p.z).min(w);
-                if b > a {
-                    add_segment(&mut row, dx, a, b);
-                }
+                let b = (b - p.z).min(w).max(a);
+                add_segment(&mut row, dx, a, b);
             }
         }
         add_row(&mut m, &row, dy);

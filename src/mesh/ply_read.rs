@@ -317,13 +317,19 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
                     let i = (b.len() - pos) / stride.max(1);
                     return Err(truncated(i, b.len()));
                 }
+                let all_f32 = xyz.iter().all(|&pi| e.props[pi].ty == Scalar::F32);
                 for i in 0..e.count {
                     let r = &b[pos + i * stride..pos + (i + 1) * stride];
-                    let p = DVec3::new(
+                    let p = if all_f32 {
+                        let f = |o: usize| f32::from_le_bytes(r[o..o + 4].try_into().unwrap()) as f64;
+                        DVec3::new(f(offs[0]), f(offs[1]), f(offs[2]))
+                    } else {
+                        DVec3::new(
                         e.props[xyz[0]].ty.read_le(&r[offs[0]..]),
                         e.props[xyz[1]].ty.read_le(&r[offs[1]..]),
                         e.props[xyz[2]].ty.read_le(&r[offs[2]..]),
-                    );
+                        )
+                    };
                     if !p.is_finite() {
                         return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: format!("byte {}", pos + i * stride) });
                     }
@@ -349,7 +355,26 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
             }
         } else if e.name == "face" {
             let lp = face_list_prop(e).unwrap();
-            for f in 0..e.count {
+            let pd = &e.props[lp];
+            // Fast path for the common layout (uchar count, 32-bit indices, nothing else):
+            // triangles are copied straight from the mapping; anything else, including every
+            // error, takes the general loop below from the first face it cannot handle.
+            let mut f0 = 0;
+            if e.props.len() == 1 && pd.list == Some(Scalar::U8) && matches!(pd.ty, Scalar::I32 | Scalar::U32) {
+                while f0 < e.count && pos + 13 <= b.len() && b[pos] == 3 {
+                    let r = &b[pos + 1..pos + 13];
+                    let t = [0, 4, 8].map(|o| u32::from_le_bytes(r[o..o + 4].try_into().unwrap()));
+                    if t.iter().any(|&v| v as usize >= nv) {
+                        break;
+                    }
+                    bld.poly_indices.extend_from_slice(&t);
+                    bld.poly_start.push(bld.poly_indices.len() as u32);
+                    bld.triangles.push(t);
+                    pos += 13;
+                    f0 += 1;
+                }
+            }
+            for f in f0..e.count {
                 let start = pos;
                 for (pi, pd) in e.props.iter().enumerate() {
                     if pi != lp {
@@ -631,6 +656,31 @@ mod tests {
         assert!(read_ply(f.path()).is_err());
         let f = write_tmp(TETRA_ASCII.replace("0 0 1 4\n", "0 0\n").as_bytes());
         assert!(read_ply(f.path()).is_err());
+    }
+
+    /// The mapped fast path (uchar count, int indices) hands every problem to the general loop.
+    #[test]
+    fn fast_path_errors_name_face_and_byte() {
+        let m = crate::mesh::shapes::icosphere(1.0, 1);
+        struct No;
+        impl crate::mesh::ply_write::VertexValues for No {
+            fn names(&self) -> &[String] {
+                &[]
+            }
+            fn values(&self, _: usize, _: &mut [f32]) {}
+        }
+        let mut b = Vec::new();
+        crate::mesh::ply_write::write_ply(&mut b, &m, &No, &[], false).unwrap();
+        let (back, _) = read_ply(write_tmp(&b).path()).unwrap();
+        assert_eq!(back.triangles, m.triangles);
+        let hdr = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+        let face7 = hdr + m.positions.len() * 12 + 7 * 13;
+        let mut bad = b.clone();
+        bad[face7 + 5..face7 + 9].copy_from_slice(&1000i32.to_le_bytes());
+        let e = read_ply(write_tmp(&bad).path()).unwrap_err().to_string();
+        assert!(e.contains("face 7") && e.contains("vertex 1000") && e.contains(&format!("byte {face7}")), "{e}");
+        let e = read_ply(write_tmp(&b[..b.len() - 3]).path()).unwrap_err().to_string();
+        assert!(e.contains(&format!("face {}", m.triangles.len() - 1)) && e.contains("truncated"), "{e}");
     }
 
     #[test]
