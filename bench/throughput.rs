@@ -37,7 +37,8 @@ fn main() {
     for integ in [Integrator::Columns, Integrator::Fft] {
         for &n in &ns {
             case("ellipsoid 655k", &mesh, Some(&shape), 0.1, integ, n, threads);
-            if let Some(a) = &arm {
+            // The FFT on a sparse mesh costs minutes per run at r/h = 32 (see README): skipped.
+            if let Some(a) = arm.as_ref().filter(|_| integ == Integrator::Columns || n <= 16.0) {
                 case("armadillo 43k (r = 1% diag)", a, None, 0.01 * a.bbox_diagonal(), integ, n, threads);
             }
         }

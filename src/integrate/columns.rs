@@ -42,19 +42,6 @@ fn add_row(m: &mut Moments, r: &Row, dy: f64) {
     m.m2[5] += dy * r.z;
 }
 
-#[inline]
-fn add_segment(row: &mut Row, dx: f64, a: f64, b: f64) {
-    let l = b - a;
-    let iz = 0.5 * (b * b - a * a);
-    let izz = (b * b * b - a * a * a) * (1.0 / 3.0);
-    row.l += l;
-    row.lx += dx * l;
-    row.lxx += dx * dx * l;
-    row.z += iz;
-    row.zx += dx * iz;
-    row.zz += izz;
-}
-
 /// Visits the disc's columns: `f(j, dy, rem, i_lo, i_hi)` for each row, rem = r² − dy².
 #[inline]
 fn for_each_row(p: DVec3, r: f64, mut f: impl FnMut(i64, f64, f64, i64, i64)) {
@@ -76,30 +63,148 @@ pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
     let mut m = Moments::default();
     for_each_row(p, r, |j, dy, rem, ilo, ihi| {
         let Some((start, iv, i0)) = cols.row(j) else { return };
-        let mut row = Row::default();
         let lo = (ilo - i0).max(0);
         let hi = (ihi - i0).min(start.len() as i64 - 2);
-        for k in lo..=hi {
-            let ivs = &iv[start[k as usize] as usize..start[k as usize + 1] as usize];
-            if ivs.is_empty() {
-                continue;
-            }
-            let dx = (k + i0) as f64 - p.x;
-            let w2 = rem - dx * dx;
-            if w2 < 0.0 {
-                continue;
-            }
-            let w = w2.sqrt();
-            for &[a, b] in ivs {
-                // Branch-free clip: an interval outside the chord adds a zero-length segment.
-                let a = (a - p.z).max(-w);
-                let b = (b - p.z).min(w).max(a);
-                add_segment(&mut row, dx, a, b);
-            }
+        if hi >= lo {
+            let row = ball_row(&start[lo as usize..hi as usize + 2], iv, (lo + i0) as f64 - p.x, rem, p.z);
+            add_row(&mut m, &row, dy);
         }
-        add_row(&mut m, &row, dy);
     });
     m
+}
+
+/// One row of the raw pass: the columns whose CSR offsets are `start` (one more than columns),
+/// the first at offset `dx0`. Lanes of four columns; within a lane group, the k-th interval of
+/// each column is clipped to its chord in turn, so the arithmetic runs on vectors.
+#[inline(always)]
+fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
+    let count = start.len() - 1;
+    let mut acc = [[0.0f64; LANES]; 6];
+    let mut k = 0;
+    while k < count {
+        let mut st = [0usize; LANES];
+        let mut n = [0usize; LANES];
+        for l in 0..LANES {
+            if k + l < count {
+                st[l] = start[k + l] as usize;
+                n[l] = start[k + l + 1] as usize - st[l];
+            }
+        }
+        let most = n.iter().copied().max().unwrap_or(0);
+        if most > 0 {
+            let mut dx = [0.0; LANES];
+            let mut w = [0.0; LANES];
+            for l in 0..LANES {
+                dx[l] = (dx0 + k as f64) + l as f64;
+                w[l] = (rem - dx[l] * dx[l]).max(0.0).sqrt();
+            }
+            for s in 0..most {
+                let mut a = [0.0; LANES];
+                let mut b = [0.0; LANES];
+                for l in 0..LANES {
+                    if s < n[l] {
+                        let [x, y] = iv[st[l] + s];
+                        a[l] = x - pz;
+                        b[l] = y - pz;
+                    }
+                }
+                for l in 0..LANES {
+                    // Branch-free clip: an interval outside the chord adds a zero-length segment.
+                    let lo = a[l].max(0.0 - w[l]);
+                    let hi = b[l].min(w[l]).max(lo);
+                    let len = hi - lo;
+                    let (h2, l2) = (hi * hi, lo * lo);
+                    let iz = 0.5 * (h2 - l2);
+                    let izz = (h2 * hi - l2 * lo) * (1.0 / 3.0);
+                    acc[0][l] += len;
+                    acc[1][l] += dx[l] * len;
+                    acc[2][l] += (dx[l] * dx[l]) * len;
+                    acc[3][l] += iz;
+                    acc[4][l] += dx[l] * iz;
+                    acc[5][l] += izz;
+                }
+            }
+        }
+        k += LANES;
+    }
+    let sum = |x: [f64; LANES]| (x[0] + x[1]) + (x[2] + x[3]);
+    Row { l: sum(acc[0]), lx: sum(acc[1]), lxx: sum(acc[2]), z: sum(acc[3]), zx: sum(acc[4]), zz: sum(acc[5]) }
+}
+
+/// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
+    use std::arch::x86_64::*;
+    let count = start.len() - 1;
+    let zero = _mm256_setzero_pd();
+    let half = _mm256_set1_pd(0.5);
+    let third = _mm256_set1_pd(1.0 / 3.0);
+    let remv = _mm256_set1_pd(rem);
+    let lane = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    let mut acc = [zero; 6];
+    let mut k = 0;
+    while k < count {
+        let mut st = [0usize; LANES];
+        let mut n = [0usize; LANES];
+        for l in 0..LANES {
+            if k + l < count {
+                st[l] = start[k + l] as usize;
+                n[l] = start[k + l + 1] as usize - st[l];
+            }
+        }
+        let most = n.iter().copied().max().unwrap_or(0);
+        if most > 0 {
+            let dx = _mm256_add_pd(_mm256_set1_pd(dx0 + k as f64), lane);
+            let dx2 = _mm256_mul_pd(dx, dx);
+            let w = _mm256_sqrt_pd(_mm256_max_pd(_mm256_sub_pd(remv, dx2), zero));
+            let neg_w = _mm256_sub_pd(zero, w);
+            for s in 0..most {
+                let mut a = [0.0; LANES];
+                let mut b = [0.0; LANES];
+                for l in 0..LANES {
+                    if s < n[l] {
+                        let [x, y] = iv[st[l] + s];
+                        a[l] = x - pz;
+                        b[l] = y - pz;
+                    }
+                }
+                // SAFETY: the arrays hold four lanes each.
+                let (av, bv) = unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr())) };
+                let lo = _mm256_max_pd(av, neg_w);
+                let hi = _mm256_max_pd(_mm256_min_pd(bv, w), lo);
+                let len = _mm256_sub_pd(hi, lo);
+                let h2 = _mm256_mul_pd(hi, hi);
+                let l2 = _mm256_mul_pd(lo, lo);
+                let iz = _mm256_mul_pd(half, _mm256_sub_pd(h2, l2));
+                let izz = _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(h2, hi), _mm256_mul_pd(l2, lo)), third);
+                acc[0] = _mm256_add_pd(acc[0], len);
+                acc[1] = _mm256_add_pd(acc[1], _mm256_mul_pd(dx, len));
+                acc[2] = _mm256_add_pd(acc[2], _mm256_mul_pd(dx2, len));
+                acc[3] = _mm256_add_pd(acc[3], iz);
+                acc[4] = _mm256_add_pd(acc[4], _mm256_mul_pd(dx, iz));
+                acc[5] = _mm256_add_pd(acc[5], izz);
+            }
+        }
+        k += LANES;
+    }
+    let sum = |v: __m256d| {
+        let mut x = [0.0f64; 4];
+        // SAFETY: `x` has room for the four lanes.
+        unsafe { _mm256_storeu_pd(x.as_mut_ptr(), v) };
+        (x[0] + x[1]) + (x[2] + x[3])
+    };
+    Row { l: sum(acc[0]), lx: sum(acc[1]), lxx: sum(acc[2]), z: sum(acc[3]), zx: sum(acc[4]), zz: sum(acc[5]) }
+}
+
+/// [`ball_row_body`], compiled for AVX2 where the processor has it (same operations, same order).
+fn ball_row(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the feature was detected at run time.
+        return unsafe { ball_row_avx2(start, iv, dx0, rem, pz) };
+    }
+    ball_row_body(start, iv, dx0, rem, pz)
 }
 
 /// Discrete moments, with the same columns (integer i, j) as [`ball_moments`], of the control
@@ -117,9 +222,9 @@ fn root_segment(kappa: f64, inv_kappa: f64, nz: f64, c: f64, w: f64) -> (f64, f6
     let disc = nz * nz - kappa * c;
     let sd = disc.max(0.0).sqrt();
     // Roots without cancellation: t = −(n_z + sign(n_z)√D), z = t/κ and c/t.
-    let t = -(nz + sd.copysign(nz));
+    let t = 0.0 - (nz + sd.copysign(nz));
     let (z1, z2) = (t * inv_kappa, c / t);
-    let a = z1.min(z2).max(-w);
+    let a = z1.min(z2).max(0.0 - w);
     let b = z1.max(z2).min(w);
     let b = if disc >= 0.0 { b.max(a) } else { a };
     (a, b)
@@ -143,14 +248,14 @@ fn control_row_body(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64;
         let mut dx = [0.0; LANES];
         let mut w = [0.0; LANES];
         for l in 0..LANES {
-            dx[l] = dx0 + (k + l) as f64;
+            dx[l] = (dx0 + k as f64) + l as f64;
             let w2 = if k + l < count { rem - dx[l] * dx[l] } else { 0.0 };
             // (The AVX2 path computes the same w with the same operations.)
             w[l] = w2.max(0.0).sqrt();
         }
         let mut seg = [[(0.0, 0.0); LANES]; 3];
         for l in 0..LANES {
-            seg[0][l] = (-w[l], w[l]);
+            seg[0][l] = (0.0 - w[l], w[l]);
             for s in 0..2 {
                 let c = (base[s] + kap[s] * (dx[l] * dx[l])) + (2.0 * n.x) * dx[l];
                 seg[s + 1][l] = root_segment(kap[s], inv[s], n.z, c, w[l]);
@@ -201,7 +306,7 @@ unsafe fn control_row_avx2(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap
     let mut k = 0;
     while k < count {
         let idx = _mm256_add_pd(_mm256_set1_pd(k as f64), lane);
-        let dx = _mm256_add_pd(_mm256_set1_pd(dx0), idx);
+        let dx = _mm256_add_pd(_mm256_set1_pd(dx0 + k as f64), lane);
         let dx2 = _mm256_mul_pd(dx, dx);
         let w2 = _mm256_sub_pd(remv, dx2);
         let w2 = _mm256_blendv_pd(zero, w2, _mm256_cmp_pd::<_CMP_LT_OQ>(idx, countv));
@@ -375,6 +480,36 @@ pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
 mod tests {
     use super::*;
     use crate::mesh::shapes::SplitMix;
+
+    /// The AVX2 and portable raw-pass kernels give the same bits on random rows.
+    #[test]
+    fn ball_kernels_agree_bit_for_bit() {
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            let mut rng = SplitMix(9);
+            for _ in 0..2000 {
+                let ncol = 1 + (rng.uniform() * 21.0) as usize;
+                let mut start = vec![0u32];
+                let mut iv = Vec::new();
+                for _ in 0..ncol {
+                    let mut z = rng.normal() * 10.0;
+                    for _ in 0..(rng.uniform() * 3.5) as usize {
+                        let z1 = z + rng.uniform() * 8.0;
+                        iv.push([z, z1]);
+                        z = z1 + rng.uniform() * 4.0;
+                    }
+                    start.push(iv.len() as u32);
+                }
+                let (dx0, rem, pz) = (-10.0 * rng.uniform(), 100.0 * rng.uniform(), rng.normal());
+                let a = ball_row_body(&start, &iv, dx0, rem, pz);
+                // SAFETY: AVX2 was detected above.
+                let b = unsafe { ball_row_avx2(&start, &iv, dx0, rem, pz) };
+                for (u, v) in [(a.l, b.l), (a.lx, b.lx), (a.lxx, b.lxx), (a.z, b.z), (a.zx, b.zx), (a.zz, b.zz)] {
+                    assert_eq!(u.to_bits(), v.to_bits(), "{u} vs {v}");
+                }
+            }
+        }
+    }
 
     /// The AVX2 and portable control kernels give the same bits on random rows.
     #[test]

@@ -110,42 +110,14 @@ impl ColumnSet {
     /// Builds the intervals of every column in `rect` from the triangles `tris` (indices into
     /// `grid`, the vertices' grid coordinates).
     pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect) -> ColumnSet {
-        let (nx, ny) = (rect.nx(), rect.ny());
-        let mut hits: Vec<(u32, f64, i8)> = Vec::new();
-        for &t in tris {
-            let [a, b, cc] = triangles[t as usize].map(|v| grid[v as usize]);
-            for_each_crossing(a, b, cc, |i, j, z, d| {
-                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 {
-                    hits.push((((j - rect.j0) as usize * nx + (i - rect.i0) as usize) as u32, z, d));
-                }
-            });
-        }
-        // Counting sort by column, then per-column sort by z.
-        let mut cstart = vec![0u32; nx * ny + 1];
-        for h in &hits {
-            cstart[h.0 as usize + 1] += 1;
-        }
-        for k in 0..nx * ny {
-            cstart[k + 1] += cstart[k];
-        }
-        let mut fill = cstart.clone();
-        let mut sorted = vec![(0.0, 0i8); hits.len()];
-        for h in &hits {
-            sorted[fill[h.0 as usize] as usize] = (h.1, h.2);
-            fill[h.0 as usize] += 1;
-        }
-        let mut start = Vec::with_capacity(nx * ny + 1);
-        start.push(0u32);
-        let mut iv = Vec::with_capacity(hits.len() / 2);
         let mut unbalanced = 0;
-        for k in 0..nx * ny {
-            let seg = &mut sorted[cstart[k] as usize..cstart[k + 1] as usize];
-            if !crossings_to_intervals(seg, &mut iv) {
+        let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
+            if !crossings_to_intervals(cr, iv) {
                 unbalanced += 1;
             }
-            start.push(iv.len() as u32);
-        }
-        ColumnSet { rect, start, iv, unbalanced }
+        });
+        cs.unbalanced = unbalanced;
+        cs
     }
 
     /// Intervals of columns along one axis restricted to the range `z_range` (in the permuted
@@ -153,25 +125,8 @@ impl ColumnSet {
     /// `start_inside(i, j)` at `z_range.0`. Used for columns along x and y, whose state at the
     /// tile's edge comes from the complete z-columns. `grid` holds permuted grid coordinates.
     pub fn build_clipped(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), start_inside: &dyn Fn(i64, i64) -> bool) -> ColumnSet {
-        let (nx, ny) = (rect.nx(), rect.ny());
-        let mut cols: Vec<Vec<(f64, i8)>> = vec![Vec::new(); nx * ny];
-        for &t in tris {
-            let [a, b, cc] = triangles[t as usize].map(|v| grid[v as usize]);
-            if a.z.max(b.z).max(cc.z) <= z_range.0 || a.z.min(b.z).min(cc.z) >= z_range.1 {
-                continue;
-            }
-            for_each_crossing(a, b, cc, |i, j, z, d| {
-                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 && z > z_range.0 && z < z_range.1 {
-                    cols[(j - rect.j0) as usize * nx + (i - rect.i0) as usize].push((z, d));
-                }
-            });
-        }
-        let mut start = Vec::with_capacity(nx * ny + 1);
-        start.push(0u32);
-        let mut iv = Vec::new();
-        for (k, cr) in cols.iter_mut().enumerate() {
+        Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
             cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-            let (i, j) = (rect.i0 + (k % nx) as i64, rect.j0 + (k / nx) as i64);
             let mut w = start_inside(i, j) as i32;
             let mut open = (w > 0).then_some(z_range.0);
             for &(z, d) in cr.iter() {
@@ -190,6 +145,44 @@ impl ColumnSet {
             if let Some(z0) = open {
                 iv.push([z0, z_range.1]);
             }
+        })
+    }
+
+    /// Gathers the crossings strictly inside `z_range` of every column in `rect`, groups them by
+    /// column (counting sort), and lets `close(column, crossings, out)` append its intervals.
+    fn from_crossings(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), mut close: impl FnMut((i64, i64), &mut [(f64, i8)], &mut Vec<[f64; 2]>)) -> ColumnSet {
+        let (nx, ny) = (rect.nx(), rect.ny());
+        let mut hits: Vec<(u32, f64, i8)> = Vec::new();
+        for &t in tris {
+            let [a, b, cc] = triangles[t as usize].map(|v| grid[v as usize]);
+            if a.z.max(b.z).max(cc.z) <= z_range.0 || a.z.min(b.z).min(cc.z) >= z_range.1 {
+                continue;
+            }
+            for_each_crossing(a, b, cc, |i, j, z, d| {
+                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 && z > z_range.0 && z < z_range.1 {
+                    hits.push((((j - rect.j0) as usize * nx + (i - rect.i0) as usize) as u32, z, d));
+                }
+            });
+        }
+        let mut cstart = vec![0u32; nx * ny + 1];
+        for h in &hits {
+            cstart[h.0 as usize + 1] += 1;
+        }
+        for k in 0..nx * ny {
+            cstart[k + 1] += cstart[k];
+        }
+        let mut fill = cstart.clone();
+        let mut sorted = vec![(0.0, 0i8); hits.len()];
+        for h in &hits {
+            sorted[fill[h.0 as usize] as usize] = (h.1, h.2);
+            fill[h.0 as usize] += 1;
+        }
+        let mut start = Vec::with_capacity(nx * ny + 1);
+        start.push(0u32);
+        let mut iv = Vec::with_capacity(hits.len() / 2);
+        for k in 0..nx * ny {
+            let col = (rect.i0 + (k % nx) as i64, rect.j0 + (k / nx) as i64);
+            close(col, &mut sorted[cstart[k] as usize..cstart[k + 1] as usize], &mut iv);
             start.push(iv.len() as u32);
         }
         ColumnSet { rect, start, iv, unbalanced: 0 }
