@@ -216,170 +216,186 @@ pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
 }
 
 /// Segment of C_κ's column chord between the roots of κz² + 2n_z z + c = 0, clipped to [−w, w],
-/// as (a, b) with b ≥ a (empty: b = a). Branch-free so that the loop vectorizes.
+/// as (a, b) with b ≥ a (empty: b = a). Branch-free, in the operation order of the AVX2 path.
 #[inline(always)]
-fn root_segment(kappa: f64, inv_kappa: f64, nz: f64, c: f64, w: f64) -> (f64, f64) {
-    let disc = nz * nz - kappa * c;
+fn root_segment(kappa: f32, inv_kappa: f32, nz: f32, nz2: f32, c: f32, w: f32) -> (f32, f32) {
+    let disc = nz2 - kappa * c;
     let sd = disc.max(0.0).sqrt();
     // Roots without cancellation: t = −(n_z + sign(n_z)√D), z = t/κ and c/t.
     let t = 0.0 - (nz + sd.copysign(nz));
     let (z1, z2) = (t * inv_kappa, c / t);
     let a = z1.min(z2).max(0.0 - w);
-    let b = z1.max(z2).min(w);
-    let b = if disc >= 0.0 { b.max(a) } else { a };
+    let b = z1.max(z2).min(w).max(a);
+    let b = if disc >= 0.0 { b } else { a };
     (a, b)
 }
 
-/// Lane width of the control kernel.
+/// Lane width of the f64 raw-pass kernel and of the f32 control kernel.
 const LANES: usize = 4;
+const LANES32: usize = 8;
 
-/// Per-lane row sums for the three chords of [`control_pair`] (full ball, C at κ_a, C at κ_b),
-/// each with the six sums of [`Row`].
-#[derive(Clone, Copy, Default)]
-struct Lanes([[[f64; LANES]; 6]; 3]);
+/// Per-row parameters of the control kernel, in `f32`.
+///
+/// Precision: the control pass runs in `f32` with per-row sums widened to `f64`. Chord ends are
+/// relative to p (|z| ≤ r ≤ 256 voxels), so their error is below 1e-5 voxel; a row has at most
+/// ⌈(2r+1)/8⌉ lane groups, so the row sums lose less than 1e-6 relative. The lattice errors the
+/// control cancels are of order 1 voxel in V, five orders above that.
+#[derive(Clone, Copy)]
+struct ControlRow {
+    dx0: f32,
+    count: usize,
+    rem: f32,
+    base: [f32; 2],
+    kap: [f32; 2],
+    inv: [f32; 2],
+    two_nx: f32,
+    nz: f32,
+    nz2: f32,
+}
 
-/// One row of the control pass: `count` columns starting at offset `dx0`. Written on lanes of
-/// four columns with no branches so that it compiles to SIMD (see [`control_row`]).
+/// Widens eight `f32` lane sums to one `f64`, in a fixed order.
 #[inline(always)]
-fn control_row_body(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64; 2], inv: [f64; 2], n: DVec3) -> [Row; 3] {
-    let mut acc = Lanes::default();
+fn widen_sum(x: [f32; LANES32]) -> f64 {
+    let x = x.map(f64::from);
+    ((x[0] + x[1]) + (x[2] + x[3])) + ((x[4] + x[5]) + (x[6] + x[7]))
+}
+
+/// One row of the control pass for the three chords (full ball, C at κ_a, C at κ_b): the six
+/// sums of [`Row`] for each. Portable version of [`control_row_avx2`], same operations.
+#[inline(always)]
+fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
+    let mut acc = [[[0.0f32; LANES32]; 6]; 3];
     let mut k = 0;
-    while k < count {
-        let mut dx = [0.0; LANES];
-        let mut w = [0.0; LANES];
-        for l in 0..LANES {
-            dx[l] = (dx0 + k as f64) + l as f64;
-            let w2 = if k + l < count { rem - dx[l] * dx[l] } else { 0.0 };
-            // (The AVX2 path computes the same w with the same operations.)
-            w[l] = w2.max(0.0).sqrt();
-        }
-        let mut seg = [[(0.0, 0.0); LANES]; 3];
-        for l in 0..LANES {
-            seg[0][l] = (0.0 - w[l], w[l]);
+    while k < q.count {
+        for l in 0..LANES32 {
+            let dx = (q.dx0 + k as f32) + l as f32;
+            let dx2 = dx * dx;
+            let w2 = if ((k as f32) + l as f32) < q.count as f32 { q.rem - dx2 } else { 0.0 };
+            let w = w2.max(0.0).sqrt();
+            let mut seg = [(0.0 - w, w); 3];
             for s in 0..2 {
-                let c = (base[s] + kap[s] * (dx[l] * dx[l])) + (2.0 * n.x) * dx[l];
-                seg[s + 1][l] = root_segment(kap[s], inv[s], n.z, c, w[l]);
+                let c = (q.base[s] + q.kap[s] * dx2) + q.two_nx * dx;
+                seg[s + 1] = root_segment(q.kap[s], q.inv[s], q.nz, q.nz2, c, w);
             }
-        }
-        for (t, sg) in seg.iter().enumerate() {
-            let a = &mut acc.0[t];
-            for l in 0..LANES {
-                let (lo, hi) = sg[l];
+            for (t, &(lo, hi)) in seg.iter().enumerate().skip(if FULL { 0 } else { 1 }) {
                 let len = hi - lo;
                 let (h2, l2) = (hi * hi, lo * lo);
                 let iz = 0.5 * (h2 - l2);
                 let izz = (h2 * hi - l2 * lo) * (1.0 / 3.0);
+                let a = &mut acc[t];
                 a[0][l] += len;
-                a[1][l] += dx[l] * len;
-                a[2][l] += (dx[l] * dx[l]) * len;
+                a[1][l] += dx * len;
+                a[2][l] += dx2 * len;
                 a[3][l] += iz;
-                a[4][l] += dx[l] * iz;
+                a[4][l] += dx * iz;
                 a[5][l] += izz;
             }
         }
-        k += LANES;
+        k += LANES32;
     }
-    acc.0.map(|a| {
-        let sum = |x: [f64; LANES]| (x[0] + x[1]) + (x[2] + x[3]);
-        Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) }
-    })
+    acc.map(|a| Row { l: widen_sum(a[0]), lx: widen_sum(a[1]), lxx: widen_sum(a[2]), z: widen_sum(a[3]), zx: widen_sum(a[4]), zz: widen_sum(a[5]) })
 }
 
-/// AVX2 version of [`control_row_body`]: the same operations in the same order on 4-lane
-/// vectors (no fused multiply-add), so its results equal the portable version's bit for bit.
+/// AVX2 version of [`control_row_body`]: the same `f32` operations in the same order on
+/// 8-lane vectors (no fused multiply-add), so its results equal the portable version's.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn control_row_avx2(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64; 2], inv: [f64; 2], n: DVec3) -> [Row; 3] {
+unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
     use std::arch::x86_64::*;
-    let zero = _mm256_setzero_pd();
-    let half = _mm256_set1_pd(0.5);
-    let third = _mm256_set1_pd(1.0 / 3.0);
-    let two_nx = _mm256_set1_pd(2.0 * n.x);
-    let nz = _mm256_set1_pd(n.z);
-    let nz2 = _mm256_set1_pd(n.z * n.z);
-    let sign_mask = _mm256_set1_pd(-0.0);
-    let nz_sign = _mm256_and_pd(nz, sign_mask);
-    let remv = _mm256_set1_pd(rem);
-    let countv = _mm256_set1_pd(count as f64);
-    let lane = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    let zero = _mm256_setzero_ps();
+    let half = _mm256_set1_ps(0.5);
+    let third = _mm256_set1_ps(1.0 / 3.0);
+    let two_nx = _mm256_set1_ps(q.two_nx);
+    let nz = _mm256_set1_ps(q.nz);
+    let nz2 = _mm256_set1_ps(q.nz2);
+    let nz_sign = _mm256_and_ps(nz, _mm256_set1_ps(-0.0));
+    let remv = _mm256_set1_ps(q.rem);
+    let countv = _mm256_set1_ps(q.count as f32);
+    let lane = _mm256_set_ps(7.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0, 0.0);
     let mut acc = [[zero; 6]; 3];
     let mut k = 0;
-    while k < count {
-        let idx = _mm256_add_pd(_mm256_set1_pd(k as f64), lane);
-        let dx = _mm256_add_pd(_mm256_set1_pd(dx0 + k as f64), lane);
-        let dx2 = _mm256_mul_pd(dx, dx);
-        let w2 = _mm256_sub_pd(remv, dx2);
-        let w2 = _mm256_blendv_pd(zero, w2, _mm256_cmp_pd::<_CMP_LT_OQ>(idx, countv));
-        let w = _mm256_sqrt_pd(_mm256_max_pd(w2, zero));
-        let neg_w = _mm256_sub_pd(zero, w);
+    while k < q.count {
+        let kf = _mm256_set1_ps(k as f32);
+        let dx = _mm256_add_ps(_mm256_set1_ps(q.dx0 + k as f32), lane);
+        let dx2 = _mm256_mul_ps(dx, dx);
+        let w2 = _mm256_blendv_ps(zero, _mm256_sub_ps(remv, dx2), _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_add_ps(kf, lane), countv));
+        let w = _mm256_sqrt_ps(_mm256_max_ps(w2, zero));
+        let neg_w = _mm256_sub_ps(zero, w);
         let mut segs = [(neg_w, w); 3];
         for s in 0..2 {
-            let kv = _mm256_set1_pd(kap[s]);
-            let c = _mm256_add_pd(_mm256_add_pd(_mm256_set1_pd(base[s]), _mm256_mul_pd(kv, dx2)), _mm256_mul_pd(two_nx, dx));
-            let disc = _mm256_sub_pd(nz2, _mm256_mul_pd(kv, c));
-            let sd = _mm256_sqrt_pd(_mm256_max_pd(disc, zero));
+            let kv = _mm256_set1_ps(q.kap[s]);
+            let c = _mm256_add_ps(_mm256_add_ps(_mm256_set1_ps(q.base[s]), _mm256_mul_ps(kv, dx2)), _mm256_mul_ps(two_nx, dx));
+            let disc = _mm256_sub_ps(nz2, _mm256_mul_ps(kv, c));
+            let sd = _mm256_sqrt_ps(_mm256_max_ps(disc, zero));
             // copysign(sd, n_z): sd is non-negative, so OR in n_z's sign bit.
-            let t = _mm256_sub_pd(zero, _mm256_add_pd(nz, _mm256_or_pd(sd, nz_sign)));
-            let z1 = _mm256_mul_pd(t, _mm256_set1_pd(inv[s]));
-            let z2 = _mm256_div_pd(c, t);
-            let lo = _mm256_max_pd(_mm256_min_pd(z1, z2), neg_w);
-            let hi = _mm256_min_pd(_mm256_max_pd(z1, z2), w);
-            let hi = _mm256_max_pd(hi, lo);
-            let hi = _mm256_blendv_pd(lo, hi, _mm256_cmp_pd::<_CMP_GE_OQ>(disc, zero));
+            let t = _mm256_sub_ps(zero, _mm256_add_ps(nz, _mm256_or_ps(sd, nz_sign)));
+            let z1 = _mm256_mul_ps(t, _mm256_set1_ps(q.inv[s]));
+            let z2 = _mm256_div_ps(c, t);
+            let lo = _mm256_max_ps(_mm256_min_ps(z1, z2), neg_w);
+            let hi = _mm256_max_ps(_mm256_min_ps(_mm256_max_ps(z1, z2), w), lo);
+            let hi = _mm256_blendv_ps(lo, hi, _mm256_cmp_ps::<_CMP_GE_OQ>(disc, zero));
             segs[s + 1] = (lo, hi);
         }
-        for (t, &(lo, hi)) in segs.iter().enumerate() {
-            let len = _mm256_sub_pd(hi, lo);
-            let h2 = _mm256_mul_pd(hi, hi);
-            let l2 = _mm256_mul_pd(lo, lo);
-            let iz = _mm256_mul_pd(half, _mm256_sub_pd(h2, l2));
-            let izz = _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(h2, hi), _mm256_mul_pd(l2, lo)), third);
+        for (t, &(lo, hi)) in segs.iter().enumerate().skip(if FULL { 0 } else { 1 }) {
+            let len = _mm256_sub_ps(hi, lo);
+            let h2 = _mm256_mul_ps(hi, hi);
+            let l2 = _mm256_mul_ps(lo, lo);
+            let iz = _mm256_mul_ps(half, _mm256_sub_ps(h2, l2));
+            let izz = _mm256_mul_ps(_mm256_sub_ps(_mm256_mul_ps(h2, hi), _mm256_mul_ps(l2, lo)), third);
             let a = &mut acc[t];
-            a[0] = _mm256_add_pd(a[0], len);
-            a[1] = _mm256_add_pd(a[1], _mm256_mul_pd(dx, len));
-            a[2] = _mm256_add_pd(a[2], _mm256_mul_pd(dx2, len));
-            a[3] = _mm256_add_pd(a[3], iz);
-            a[4] = _mm256_add_pd(a[4], _mm256_mul_pd(dx, iz));
-            a[5] = _mm256_add_pd(a[5], izz);
+            a[0] = _mm256_add_ps(a[0], len);
+            a[1] = _mm256_add_ps(a[1], _mm256_mul_ps(dx, len));
+            a[2] = _mm256_add_ps(a[2], _mm256_mul_ps(dx2, len));
+            a[3] = _mm256_add_ps(a[3], iz);
+            a[4] = _mm256_add_ps(a[4], _mm256_mul_ps(dx, iz));
+            a[5] = _mm256_add_ps(a[5], izz);
         }
-        k += LANES;
+        k += LANES32;
     }
-    acc.map(|a| {
-        let sum = |v: __m256d| {
-            let mut x = [0.0f64; 4];
-            // SAFETY: `x` has room for the four lanes.
-            unsafe { _mm256_storeu_pd(x.as_mut_ptr(), v) };
-            (x[0] + x[1]) + (x[2] + x[3])
-        };
-        Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) }
-    })
+    let sum = |v: __m256| {
+        let mut x = [0.0f32; LANES32];
+        // SAFETY: `x` has room for the eight lanes.
+        unsafe { _mm256_storeu_ps(x.as_mut_ptr(), v) };
+        widen_sum(x)
+    };
+    acc.map(|a| Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) })
 }
 
 /// The control row kernel, with AVX2 where the processor has it. Both paths run the same
-/// operations in the same order, so results do not depend on the path.
-fn control_row(dx0: f64, count: usize, rem: f64, base: [f64; 2], kap: [f64; 2], inv: [f64; 2], n: DVec3) -> [Row; 3] {
+/// operations in the same order, so results do not depend on the path. The full-ball chord
+/// (needed only for κ < 0) is summed only when `full` is set; otherwise its row is zero.
+fn control_row(q: &ControlRow, full: bool) -> [Row; 3] {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the features were detected at run time.
-        return unsafe { control_row_avx2(dx0, count, rem, base, kap, inv, n) };
+        // SAFETY: the feature was detected at run time.
+        return unsafe { if full { control_row_avx2::<true>(q) } else { control_row_avx2::<false>(q) } };
     }
-    control_row_body(dx0, count, rem, base, kap, inv, n)
+    if full { control_row_body::<true>(q) } else { control_row_body::<false>(q) }
 }
 
 /// [`control_moments`] for two curvatures at once, sharing the per-column work: the secant
 /// step of [`corrected_ball_moments`] needs both.
 pub fn control_pair(p: DVec3, r: f64, n: DVec3, kappa: [f64; 2]) -> [Moments; 2] {
     // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
-    let kap = kappa.map(|k| if k == 0.0 { 1e-300 } else { k });
-    let inv = kap.map(|k| 1.0 / k);
+    let kap = kappa.map(|k| if k == 0.0 { 1e-30 } else { k });
     let mut out = [Moments::default(); 2];
     let mut full = Moments::default();
     for_each_row(p, r, |_j, dy, rem, ilo, ihi| {
         if ihi < ilo {
             return;
         }
-        let base = kap.map(|k| k * dy * dy + 2.0 * n.y * dy);
-        let rows = control_row(ilo as f64 - p.x, (ihi - ilo + 1) as usize, rem, base, kap, inv, n);
+        let q = ControlRow {
+            dx0: (ilo as f64 - p.x) as f32,
+            count: (ihi - ilo + 1) as usize,
+            rem: rem as f32,
+            base: kap.map(|k| (k * dy * dy + 2.0 * n.y * dy) as f32),
+            kap: kap.map(|k| k as f32),
+            inv: kap.map(|k| (1.0 / k) as f32),
+            two_nx: (2.0 * n.x) as f32,
+            nz: n.z as f32,
+            nz2: (n.z * n.z) as f32,
+        };
+        let rows = control_row(&q, kap[0] < 0.0 || kap[1] < 0.0);
         add_row(&mut full, &rows[0], dy);
         add_row(&mut out[0], &rows[1], dy);
         add_row(&mut out[1], &rows[2], dy);
@@ -519,16 +535,24 @@ mod tests {
             let mut rng = SplitMix(5);
             for _ in 0..2000 {
                 let n = DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
-                let kap = [rng.normal() * 0.05, rng.normal() * 0.05];
-                let inv = kap.map(|k| 1.0 / k);
-                let (dx0, count, rem) = (-10.0 * rng.uniform(), (rng.uniform() * 23.0) as usize, 100.0 * rng.uniform());
-                let base = [rng.normal(), rng.normal()];
-                let a = control_row_body(dx0, count, rem, base, kap, inv, n);
+                let kap = [rng.normal() as f32 * 0.05, rng.normal() as f32 * 0.05];
+                let q = ControlRow {
+                    dx0: -10.0 * rng.uniform() as f32,
+                    count: (rng.uniform() * 23.0) as usize,
+                    rem: 100.0 * rng.uniform() as f32,
+                    base: [rng.normal() as f32, rng.normal() as f32],
+                    kap,
+                    inv: kap.map(|k| 1.0 / k),
+                    two_nx: 2.0 * n.x as f32,
+                    nz: n.z as f32,
+                    nz2: (n.z * n.z) as f32,
+                };
+                let a = control_row_body::<true>(&q);
                 // SAFETY: AVX2 was detected above.
-                let b = unsafe { control_row_avx2(dx0, count, rem, base, kap, inv, n) };
+                let b = unsafe { control_row_avx2::<true>(&q) };
                 for (x, y) in a.iter().zip(&b) {
                     for (u, v) in [(x.l, y.l), (x.lx, y.lx), (x.lxx, y.lxx), (x.z, y.z), (x.zx, y.zx), (x.zz, y.zz)] {
-                        assert!(u == v || (u.is_nan() && v.is_nan()), "{u} vs {v}");
+                        assert_eq!(u.to_bits(), v.to_bits(), "{u} vs {v}");
                     }
                 }
             }
