@@ -46,15 +46,29 @@ fn add_row(m: &mut Moments, r: &Row, dy: f64) {
 #[inline]
 fn for_each_row(p: DVec3, r: f64, mut f: impl FnMut(i64, f64, f64, i64, i64)) {
     let r2 = r * r;
-    for j in (p.y - r).ceil() as i64..=(p.y + r).floor() as i64 {
+    for j in ceil_i(p.y - r)..=floor_i(p.y + r) {
         let dy = j as f64 - p.y;
         let rem = r2 - dy * dy;
         if rem < 0.0 {
             continue;
         }
         let hw = rem.sqrt();
-        f(j, dy, rem, (p.x - hw).ceil() as i64, (p.x + hw).floor() as i64);
+        f(j, dy, rem, ceil_i(p.x - hw), floor_i(p.x + hw));
     }
+}
+
+/// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction).
+#[inline(always)]
+fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
+
+/// ⌈x⌉ as an integer, see [`floor_i`].
+#[inline(always)]
+fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
 }
 
 /// Raw discrete moments of B(r, p) ∩ D (grid units, centred on p, no bias correction).
@@ -207,14 +221,6 @@ fn ball_row(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row 
     ball_row_body(start, iv, dx0, rem, pz)
 }
 
-/// Discrete moments, with the same columns (integer i, j) as [`ball_moments`], of the control
-/// solid C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0} inside B(r, p): a ball of radius 1/κ tangent to
-/// the plane n·(x − p) = 0 at p (κ > 0, convex), its complement (κ < 0) or the half-space (κ = 0).
-/// Only the fractional part of p matters. `kappa` is in grid units.
-pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
-    control_pair(p, r, n, [kappa, kappa])[0]
-}
-
 /// Segment of C_κ's column chord between the roots of κz² + 2n_z z + c = 0, clipped to [−w, w],
 /// as (a, b) with b ≥ a (empty: b = a). Branch-free, in the operation order of the AVX2 path.
 #[inline(always)]
@@ -245,9 +251,9 @@ struct ControlRow {
     dx0: f32,
     count: usize,
     rem: f32,
-    base: [f32; 2],
-    kap: [f32; 2],
-    inv: [f32; 2],
+    base: f32,
+    kap: f32,
+    inv: f32,
     two_nx: f32,
     nz: f32,
     nz2: f32,
@@ -260,11 +266,11 @@ fn widen_sum(x: [f32; LANES32]) -> f64 {
     ((x[0] + x[1]) + (x[2] + x[3])) + ((x[4] + x[5]) + (x[6] + x[7]))
 }
 
-/// One row of the control pass for the three chords (full ball, C at κ_a, C at κ_b): the six
-/// sums of [`Row`] for each. Portable version of [`control_row_avx2`], same operations.
+/// One row of the control pass for the two chords (full ball, C): the six sums of [`Row`] for
+/// each. Portable version of [`control_row_avx2`], same operations.
 #[inline(always)]
-fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
-    let mut acc = [[[0.0f32; LANES32]; 6]; 3];
+fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
+    let mut acc = [[[0.0f32; LANES32]; 6]; 2];
     let mut k = 0;
     while k < q.count {
         for l in 0..LANES32 {
@@ -272,11 +278,8 @@ fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
             let dx2 = dx * dx;
             let w2 = if ((k as f32) + l as f32) < q.count as f32 { q.rem - dx2 } else { 0.0 };
             let w = w2.max(0.0).sqrt();
-            let mut seg = [(0.0 - w, w); 3];
-            for s in 0..2 {
-                let c = (q.base[s] + q.kap[s] * dx2) + q.two_nx * dx;
-                seg[s + 1] = root_segment(q.kap[s], q.inv[s], q.nz, q.nz2, c, w);
-            }
+            let c = (q.base + q.kap * dx2) + q.two_nx * dx;
+            let seg = [(0.0 - w, w), root_segment(q.kap, q.inv, q.nz, q.nz2, c, w)];
             for (t, &(lo, hi)) in seg.iter().enumerate().skip(if FULL { 0 } else { 1 }) {
                 let len = hi - lo;
                 let (h2, l2) = (hi * hi, lo * lo);
@@ -293,14 +296,15 @@ fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
         }
         k += LANES32;
     }
-    acc.map(|a| Row { l: widen_sum(a[0]), lx: widen_sum(a[1]), lxx: widen_sum(a[2]), z: widen_sum(a[3]), zx: widen_sum(a[4]), zz: widen_sum(a[5]) })
+    let row = |a: &[[f32; LANES32]; 6]| Row { l: widen_sum(a[0]), lx: widen_sum(a[1]), lxx: widen_sum(a[2]), z: widen_sum(a[3]), zx: widen_sum(a[4]), zz: widen_sum(a[5]) };
+    [if FULL { row(&acc[0]) } else { Row::default() }, row(&acc[1])]
 }
 
 /// AVX2 version of [`control_row_body`]: the same `f32` operations in the same order on
 /// 8-lane vectors (no fused multiply-add), so its results equal the portable version's.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
+unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
     use std::arch::x86_64::*;
     let zero = _mm256_setzero_ps();
     let half = _mm256_set1_ps(0.5);
@@ -312,7 +316,10 @@ unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
     let remv = _mm256_set1_ps(q.rem);
     let countv = _mm256_set1_ps(q.count as f32);
     let lane = _mm256_set_ps(7.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0, 0.0);
-    let mut acc = [[zero; 6]; 3];
+    let kv = _mm256_set1_ps(q.kap);
+    let basev = _mm256_set1_ps(q.base);
+    let invv = _mm256_set1_ps(q.inv);
+    let mut acc = [[zero; 6]; 2];
     let mut k = 0;
     while k < q.count {
         let kf = _mm256_set1_ps(k as f32);
@@ -321,21 +328,17 @@ unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
         let w2 = _mm256_blendv_ps(zero, _mm256_sub_ps(remv, dx2), _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_add_ps(kf, lane), countv));
         let w = _mm256_sqrt_ps(_mm256_max_ps(w2, zero));
         let neg_w = _mm256_sub_ps(zero, w);
-        let mut segs = [(neg_w, w); 3];
-        for s in 0..2 {
-            let kv = _mm256_set1_ps(q.kap[s]);
-            let c = _mm256_add_ps(_mm256_add_ps(_mm256_set1_ps(q.base[s]), _mm256_mul_ps(kv, dx2)), _mm256_mul_ps(two_nx, dx));
-            let disc = _mm256_sub_ps(nz2, _mm256_mul_ps(kv, c));
-            let sd = _mm256_sqrt_ps(_mm256_max_ps(disc, zero));
-            // copysign(sd, n_z): sd is non-negative, so OR in n_z's sign bit.
-            let t = _mm256_sub_ps(zero, _mm256_add_ps(nz, _mm256_or_ps(sd, nz_sign)));
-            let z1 = _mm256_mul_ps(t, _mm256_set1_ps(q.inv[s]));
-            let z2 = _mm256_div_ps(c, t);
-            let lo = _mm256_max_ps(_mm256_min_ps(z1, z2), neg_w);
-            let hi = _mm256_max_ps(_mm256_min_ps(_mm256_max_ps(z1, z2), w), lo);
-            let hi = _mm256_blendv_ps(lo, hi, _mm256_cmp_ps::<_CMP_GE_OQ>(disc, zero));
-            segs[s + 1] = (lo, hi);
-        }
+        let c = _mm256_add_ps(_mm256_add_ps(basev, _mm256_mul_ps(kv, dx2)), _mm256_mul_ps(two_nx, dx));
+        let disc = _mm256_sub_ps(nz2, _mm256_mul_ps(kv, c));
+        let sd = _mm256_sqrt_ps(_mm256_max_ps(disc, zero));
+        // copysign(sd, n_z): sd is non-negative, so OR in n_z's sign bit.
+        let t = _mm256_sub_ps(zero, _mm256_add_ps(nz, _mm256_or_ps(sd, nz_sign)));
+        let z1 = _mm256_mul_ps(t, invv);
+        let z2 = _mm256_div_ps(c, t);
+        let lo = _mm256_max_ps(_mm256_min_ps(z1, z2), neg_w);
+        let hi = _mm256_max_ps(_mm256_min_ps(_mm256_max_ps(z1, z2), w), lo);
+        let hi = _mm256_blendv_ps(lo, hi, _mm256_cmp_ps::<_CMP_GE_OQ>(disc, zero));
+        let segs = [(neg_w, w), (lo, hi)];
         for (t, &(lo, hi)) in segs.iter().enumerate().skip(if FULL { 0 } else { 1 }) {
             let len = _mm256_sub_ps(hi, lo);
             let h2 = _mm256_mul_ps(hi, hi);
@@ -358,13 +361,14 @@ unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 3] {
         unsafe { _mm256_storeu_ps(x.as_mut_ptr(), v) };
         widen_sum(x)
     };
-    acc.map(|a| Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) })
+    let row = |a: &[__m256; 6]| Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) };
+    [if FULL { row(&acc[0]) } else { Row::default() }, row(&acc[1])]
 }
 
 /// The control row kernel, with AVX2 where the processor has it. Both paths run the same
 /// operations in the same order, so results do not depend on the path. The full-ball chord
 /// (needed only for κ < 0) is summed only when `full` is set; otherwise its row is zero.
-fn control_row(q: &ControlRow, full: bool) -> [Row; 3] {
+fn control_row(q: &ControlRow, full: bool) -> [Row; 2] {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the feature was detected at run time.
@@ -373,12 +377,14 @@ fn control_row(q: &ControlRow, full: bool) -> [Row; 3] {
     if full { control_row_body::<true>(q) } else { control_row_body::<false>(q) }
 }
 
-/// [`control_moments`] for two curvatures at once, sharing the per-column work: the secant
-/// step of [`corrected_ball_moments`] needs both.
-pub fn control_pair(p: DVec3, r: f64, n: DVec3, kappa: [f64; 2]) -> [Moments; 2] {
+/// Discrete moments, with the same columns (integer i, j) as [`ball_moments`], of the control
+/// solid C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0} inside B(r, p): a ball of radius 1/κ tangent to
+/// the plane n·(x − p) = 0 at p (κ > 0, convex), its complement (κ < 0) or the half-space (κ = 0).
+/// Only the fractional part of p matters. `kappa` is in grid units.
+pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
     // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
-    let kap = kappa.map(|k| if k == 0.0 { 1e-30 } else { k });
-    let mut out = [Moments::default(); 2];
+    let kap = if kappa == 0.0 { 1e-30 } else { kappa };
+    let mut out = Moments::default();
     let mut full = Moments::default();
     for_each_row(p, r, |_j, dy, rem, ilo, ihi| {
         if ihi < ilo {
@@ -388,25 +394,19 @@ pub fn control_pair(p: DVec3, r: f64, n: DVec3, kappa: [f64; 2]) -> [Moments; 2]
             dx0: (ilo as f64 - p.x) as f32,
             count: (ihi - ilo + 1) as usize,
             rem: rem as f32,
-            base: kap.map(|k| (k * dy * dy + 2.0 * n.y * dy) as f32),
-            kap: kap.map(|k| k as f32),
-            inv: kap.map(|k| (1.0 / k) as f32),
+            base: (kap * dy * dy + 2.0 * n.y * dy) as f32,
+            kap: kap as f32,
+            inv: (1.0 / kap) as f32,
             two_nx: (2.0 * n.x) as f32,
             nz: n.z as f32,
             nz2: (n.z * n.z) as f32,
         };
-        let rows = control_row(&q, kap[0] < 0.0 || kap[1] < 0.0);
+        let rows = control_row(&q, kap < 0.0);
         add_row(&mut full, &rows[0], dy);
-        add_row(&mut out[0], &rows[1], dy);
-        add_row(&mut out[1], &rows[2], dy);
+        add_row(&mut out, &rows[1], dy);
     });
     // Inside C: between the roots for κ > 0, outside them for κ < 0.
-    for s in 0..2 {
-        if kap[s] < 0.0 {
-            out[s] = full.add_scaled(&out[s], -1.0);
-        }
-    }
-    out
+    if kap < 0.0 { full.add_scaled(&out, -1.0) } else { out }
 }
 
 /// ∫_a^b Σ c_k z^k dz.
@@ -468,28 +468,17 @@ fn h_ball(v: f64, r: f64) -> f64 {
     (4.0 / (pi * r.powi(4)) * (2.0 * pi / 3.0 * r.powi(3) - v)).clamp(-1.0 / r, 1.0 / r)
 }
 
-/// Bias-corrected moments: `M_disc(D) − M_disc(C) + M_exact(C)` (see module doc).
+/// Bias-corrected moments: `M_disc(D) − M_disc(C) + M_exact(C)` (see module doc), with the
+/// control C tangent at p with the raw normal and the raw volume's mean curvature (eq. 28).
 ///
-/// The control C must follow D closely for the lattice errors to cancel. Its normal is the raw
-/// one; its curvature must satisfy the fixed point κ = H_ball(V_corr(κ)) (eq. 28), whose slope
-/// is close to 1, so plain iteration is slow. One pass evaluates C at two curvatures, the raw
-/// volume's κ_a and κ_b = κ_a ± 0.05/r, and a secant step solves the fixed point; the moments
-/// are interpolated linearly in κ to it.
+/// (A secant step on the fixed point κ = H_ball(V_corr(κ)), with C evaluated at two
+/// curvatures, was measured as well: with the per-vertex column axis it changed the RMS errors
+/// of the accuracy tests by less than 0.02 percentage points at r/h ≥ 16, at twice the cost.)
 pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
     let raw = ball_moments(cols, p, r);
     let Some(n) = normal_from(&raw) else { return raw };
-    let ka = h_ball(raw.v, r);
-    let kb = if ka + 0.05 / r <= 1.0 / r { ka + 0.05 / r } else { ka - 0.05 / r };
-    let disc = control_pair(p, r, n, [ka, kb]);
-    let ma = raw.add_scaled(&disc[0], -1.0).add_scaled(&control_exact(r, n, ka), 1.0);
-    let mb = raw.add_scaled(&disc[1], -1.0).add_scaled(&control_exact(r, n, kb), 1.0);
-    let (ga, gb) = (h_ball(ma.v, r), h_ball(mb.v, r));
-    let slope = (gb - ga) / (kb - ka);
-    if (1.0 - slope).abs() < 1e-6 {
-        return ma;
-    }
-    let k_star = ((ga - slope * ka) / (1.0 - slope)).clamp(-1.0 / r, 1.0 / r);
-    ma.add_scaled(&mb.add_scaled(&ma, -1.0), (k_star - ka) / (kb - ka))
+    let kappa = h_ball(raw.v, r);
+    raw.add_scaled(&control_moments(p, r, n, kappa), -1.0).add_scaled(&control_exact(r, n, kappa), 1.0)
 }
 
 #[cfg(test)]
@@ -535,14 +524,14 @@ mod tests {
             let mut rng = SplitMix(5);
             for _ in 0..2000 {
                 let n = DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
-                let kap = [rng.normal() as f32 * 0.05, rng.normal() as f32 * 0.05];
+                let kap = rng.normal() as f32 * 0.05;
                 let q = ControlRow {
                     dx0: -10.0 * rng.uniform() as f32,
                     count: (rng.uniform() * 23.0) as usize,
                     rem: 100.0 * rng.uniform() as f32,
-                    base: [rng.normal() as f32, rng.normal() as f32],
+                    base: rng.normal() as f32,
                     kap,
-                    inv: kap.map(|k| 1.0 / k),
+                    inv: 1.0 / kap,
                     two_nx: 2.0 * n.x as f32,
                     nz: n.z as f32,
                     nz2: (n.z * n.z) as f32,

@@ -206,10 +206,10 @@ fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnA
                     built = ColumnSet::build_clipped(pg, &mesh.triangles, b.triangles(k), rect, range, &*start);
                     &built
                 };
-                for &v in &vs {
-                    let m = columns::corrected_ball_moments(cols, pg[v as usize], r);
-                    moments.push(unpermute(&m, axis));
-                }
+                // Vertices in parallel too, so that a mesh with few tiles still uses every core;
+                // the order (and so the result) is that of `vs` whatever the thread count.
+                let part: Vec<Moments> = vs.par_iter().with_min_len(64).map(|&v| unpermute(&columns::corrected_ball_moments(cols, pg[v as usize], r), axis)).collect();
+                moments.extend(part);
             }
             r
         }
