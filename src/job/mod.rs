@@ -192,16 +192,27 @@ fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnA
                 let cols = if axis == 2 {
                     &zcols
                 } else {
-                    // Columns along x (axis 0) or y (axis 1), clipped to the tile's extent along
-                    // them, with the state at the tile's edge from the complete z-columns.
-                    // Grid z is coordinate 1 of the x-frame (y, z, x) and 0 of the y-frame (z, x, y).
-                    let zc = 1 - axis;
-                    let (lo, hi) = vs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize][zc]), hi.max(pg[v as usize][zc])));
-                    let (klo, khi) = ((lo - r).floor() as i64 - 2, (hi + r).ceil() as i64 + 3);
-                    let (rect, range, start): (ColumnRect, (f64, f64), Box<dyn Fn(i64, i64) -> bool>) = if axis == 0 {
-                        (ColumnRect { i0: ext.j0, i1: ext.j1, j0: klo, j1: khi }, (ext.i0 as f64, (ext.i1 - 1) as f64), Box::new(|y, z| zcols.inside(ext.i0, y, z as f64)))
+                    // Columns along x (axis 0) or y (axis 1) over the box of this axis's vertices
+                    // plus the radius, with the state at the box's start along the columns from
+                    // the complete z-columns. Coordinates are those of the permuted frame.
+                    let (lo, hi) = vs.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize]), hi.max(pg[v as usize])));
+                    // The permuted frame's (x, y) are grid (y, z) for axis 0, (z, x) for axis 1;
+                    // clamp what lies along grid x or y to the tile's extended rectangle.
+                    let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));
+                    let span = |l: f64, h: f64, clamp: Option<(i64, i64)>| {
+                        let (a, b) = ((l - r).floor() as i64 - 1, (h + r).ceil() as i64 + 1);
+                        clamp.map_or((a, b), |(c0, c1)| (a.max(c0), b.min(c1)))
+                    };
+                    let (cx, cy, along) = if axis == 0 { (Some(ey), None, ex) } else { (None, Some(ex), ey) };
+                    let (i0, i1) = span(lo.x, hi.x, cx);
+                    let (j0, j1) = span(lo.y, hi.y, cy);
+                    let (z0, z1) = span(lo.z, hi.z, Some(along));
+                    let rect = ColumnRect { i0, i1: i1 + 1, j0, j1: j1 + 1 };
+                    let range = (z0 as f64, z1 as f64);
+                    let start: Box<dyn Fn(i64, i64) -> bool> = if axis == 0 {
+                        Box::new(|y, z| zcols.inside(z0, y, z as f64))
                     } else {
-                        (ColumnRect { i0: klo, i1: khi, j0: ext.i0, j1: ext.i1 }, (ext.j0 as f64, (ext.j1 - 1) as f64), Box::new(|z, x| zcols.inside(x, ext.j0, z as f64)))
+                        Box::new(|z, x| zcols.inside(x, z0, z as f64))
                     };
                     built = ColumnSet::build_clipped(pg, &mesh.triangles, b.triangles(k), rect, range, &*start);
                     &built
