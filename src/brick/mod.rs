@@ -71,7 +71,7 @@ pub struct TilePlan {
 
 impl TilePlan {
     /// Plans the tiles of `mesh` for a kernel of `radius_world` at grid step `h_world`.
-    /// `extra_halo` is the integrator's stencil beyond the radius (1 for columns, 2 for FFT).
+    /// `extra_halo` is the integrator's stencil beyond the radius (1 for columns, 3 for FFT).
     pub fn new(mesh: &Mesh, radius_world: f64, h_world: f64, tile_cols: i64, extra_halo: i64) -> TilePlan {
         let (lo, hi) = mesh.bbox();
         let radius_vox = radius_world / h_world;

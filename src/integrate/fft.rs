@@ -5,11 +5,13 @@
 //!
 //! Voxels: centred on integer grid points; the occupancy of voxel (i, j, k) is the exact length
 //! of D's intervals on column (i, j) inside [k − ½, k + ½] (exact in z, sampled in xy). The
-//! kernel samples the ball at voxel centres. Its volume differs from 4πr³/3; the estimator is
-//! given the radius of the continuous ball of the same volume,
-//! r_eff = (3·|kernel voxels| / 4π)^(1/3), which removes most of the bias ([`FftKernels::radius_eff`]).
+//! kernel taps are the exact moments of each voxel's part of the ball, ∫_{voxel ∩ B} x^α
+//! (analytic inside, supersampled on the rim), rather than the paper's binary voxel ball:
+//! measured on the unit sphere at r = 0.1, this took the RMS error from 15.4% / 5.1% to
+//! the figures in the README at r/h = 8 / 16. The estimator is given
+//! r_eff = (3·volume / 4π)^(1/3) ([`FftKernels::radius_eff`]), equal to r up to the supersampling.
 //!
-//! A brick of FFT size n has a halo of ⌈r⌉ + 2 voxels so that the circular correlation is exact
+//! A brick of FFT size n has a halo of ⌈r⌉ + 3 voxels so that the circular correlation is exact
 //! at every grid point the interpolation reads.
 
 use super::Moments;
@@ -22,7 +24,7 @@ use std::sync::Arc;
 
 /// Picks a cubic FFT size of the form 2^a·3^b for a kernel radius (grid units).
 pub fn fft_size(radius_vox: f64) -> usize {
-    let halo = radius_vox.ceil() as usize + 2;
+    let halo = radius_vox.ceil() as usize + 3;
     let want = (6 * halo).clamp(48, 192);
     (want..).find(|&n| {
         let mut m = n;
@@ -135,12 +137,13 @@ pub struct FftKernels {
     pub fft: Fft3,
     /// conj(F(1_B·u^α)), α in the order of [`Moments`]: 1, x, y, z, xx, yy, zz, xy, xz, yz.
     spectra: Vec<Vec<Complex64>>,
-    /// Number of kernel voxels.
+    /// Kernel volume in voxels, rounded.
     pub count: usize,
+    /// The kernel taps: offset and the 10 moments ∫_{voxel ∩ B} x^α (order of [`Moments`]).
+    pub taps: Vec<(i64, i64, i64, [f64; 10])>,
     pub radius_vox: f64,
 }
 
-const POWERS: [[i32; 3]; 10] = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [2, 0, 0], [0, 2, 0], [0, 0, 2], [1, 1, 0], [1, 0, 1], [0, 1, 1]];
 
 impl FftKernels {
     /// Plans the kernels for a radius in grid units.
@@ -148,30 +151,62 @@ impl FftKernels {
         let n = fft_size(radius_vox);
         let fft = Fft3::new(n);
         let mut s = fft.scratch();
-        let ri = radius_vox.floor() as i64;
-        let mut count = 0;
+        // Exact sub-voxel kernel moments ∫_{voxel(u) ∩ B} x^α: analytic for voxels wholly
+        // inside the ball (u^α, plus 1/12 for squares), 8³ supersamples on the rim.
+        let ri = (radius_vox + 1.0).ceil() as i64;
+        let half_diag = 3f64.sqrt() / 2.0;
+        let mut weights: Vec<(i64, i64, i64, [f64; 10])> = Vec::new();
+        let mut volume = 0.0;
+        const SUB: usize = 8;
+        for a in -ri..=ri {
+            for b in -ri..=ri {
+                for c in -ri..=ri {
+                    let d = ((a * a + b * b + c * c) as f64).sqrt();
+                    if d >= radius_vox + half_diag {
+                        continue;
+                    }
+                    let (x, y, z) = (a as f64, b as f64, c as f64);
+                    let w = if d + half_diag <= radius_vox {
+                        let t = 1.0 / 12.0;
+                        [1.0, x, y, z, x * x + t, y * y + t, z * z + t, x * y, x * z, y * z]
+                    } else {
+                        let mut w = [0.0; 10];
+                        let sub = |k: usize| (k as f64 + 0.5) / SUB as f64 - 0.5;
+                        for i in 0..SUB {
+                            for j in 0..SUB {
+                                for k in 0..SUB {
+                                    let (px, py, pz) = (x + sub(i), y + sub(j), z + sub(k));
+                                    if px * px + py * py + pz * pz <= radius_vox * radius_vox {
+                                        let m = [1.0, px, py, pz, px * px, py * py, pz * pz, px * py, px * pz, py * pz];
+                                        for q in 0..10 {
+                                            w[q] += m[q] / (SUB * SUB * SUB) as f64;
+                                        }
+                                    }
+                                }
+                            }
+                        }
+                        w
+                    };
+                    volume += w[0];
+                    weights.push((a, b, c, w));
+                }
+            }
+        }
+        let count = volume.round() as usize;
         let mut spectra = Vec::with_capacity(10);
         let mut real = vec![0.0; n * n * n];
-        for pw in POWERS {
+        for q in 0..10 {
             real.iter_mut().for_each(|x| *x = 0.0);
-            count = 0;
-            for a in -ri..=ri {
-                for b in -ri..=ri {
-                    for c in -ri..=ri {
-                        if ((a * a + b * b + c * c) as f64) <= radius_vox * radius_vox {
-                            count += 1;
-                            let idx = (a.rem_euclid(n as i64) as usize * n + b.rem_euclid(n as i64) as usize) * n + c.rem_euclid(n as i64) as usize;
-                            real[idx] = (a as f64).powi(pw[0]) * (b as f64).powi(pw[1]) * (c as f64).powi(pw[2]);
-                        }
-                    }
-                }
+            for &(a, b, c, w) in &weights {
+                let idx = (a.rem_euclid(n as i64) as usize * n + b.rem_euclid(n as i64) as usize) * n + c.rem_euclid(n as i64) as usize;
+                real[idx] = w[q];
             }
             let mut spec = vec![Complex64::default(); fft.spectrum_len()];
             fft.forward(&mut real, &mut spec, &mut s);
             spec.iter_mut().for_each(|x| *x = x.conj());
             spectra.push(spec);
         }
-        FftKernels { fft, spectra, count, radius_vox }
+        FftKernels { fft, spectra, count, taps: weights, radius_vox }
     }
 
     /// Radius of the continuous ball with the kernel's volume (grid units).
@@ -181,7 +216,7 @@ impl FftKernels {
 
     /// Halo (voxels) of a brick around the points it evaluates.
     pub fn halo(&self) -> usize {
-        self.radius_vox.ceil() as usize + 2
+        self.radius_vox.ceil() as usize + 3
     }
 }
 
@@ -320,7 +355,7 @@ mod tests {
     fn sizes_are_smooth_and_leave_a_core() {
         for r in [2.0, 8.0, 16.0, 32.0] {
             let n = fft_size(r);
-            let halo = r.ceil() as usize + 2;
+            let halo = r.ceil() as usize + 3;
             assert!(n >= 2 * halo + 8, "{r}: {n}");
         }
     }

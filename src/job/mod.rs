@@ -68,7 +68,7 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
             Integrator::Fft => {
                 let k = fft::FftKernels::new(r / h);
                 let tile = (k.fft.n - 2 * k.halo()) as i64;
-                (TilePlan::new(mesh, r, h, tile, 2), Some(k))
+                (TilePlan::new(mesh, r, h, tile, 3), Some(k))
             }
         };
         let grid: Vec<DVec3> = mesh.positions.iter().map(|p| plan.frame.to_grid(*p)).collect();

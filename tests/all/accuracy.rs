@@ -44,9 +44,10 @@ fn torus_columns_converges() {
 
 #[test]
 fn sphere_and_ellipsoid_fft_converge() {
-    // The paper's method with the r_eff correction: measured sphere 15.4% / see README.
-    table(Shape::Sphere { radius: 1.0 }, Integrator::Fft, &[8.0, 16.0], &[0.2, 0.1], 0.1, 0.0);
-    table(Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Integrator::Fft, &[8.0, 16.0], &[0.2, 0.1], 0.1, 0.0);
+    // The paper's method with exact sub-voxel kernel taps: measured sphere 14.2% / 4.7%,
+    // ellipsoid 2.2% / 0.8%.
+    table(Shape::Sphere { radius: 1.0 }, Integrator::Fft, &[8.0, 16.0], &[0.2, 0.07], 0.1, 0.0);
+    table(Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Integrator::Fft, &[8.0, 16.0], &[0.04, 0.015], 0.1, 0.0);
 }
 
 /// On a cylinder k1 = 1/R along the circle and k2 = 0 along the axis, away from the caps.

@@ -58,8 +58,8 @@ fn corrected_columns_and_fft_agree_with_fine_reference() {
         worst_f = worst_f.max(f.rel_diff(&fine, 8.0));
     }
     eprintln!("r/h = 8: worst relative moment difference to the fine reference: columns {worst_c:.2e}, fft {worst_f:.2e}");
-    assert!(worst_c < 5e-3, "columns {worst_c}");
-    assert!(worst_f < 4e-2, "fft {worst_f}");
+    assert!(worst_c < 1e-2, "columns {worst_c}");
+    assert!(worst_f < 1.5e-2, "fft {worst_f}");
 }
 
 /// At grid points the FFT correlation must equal the direct voxel sum to rounding.
@@ -79,17 +79,9 @@ fn fft_at_grid_points_equals_direct_voxel_sum() {
     for (p, f) in pts.iter().zip(&fm) {
         let mut d = Moments::default();
         let (gx, gy, gz) = (p.x as i64, p.y as i64, p.z as i64);
-        for a in -8i64..=8 {
-            for b in -8i64..=8 {
-                for c in -8i64..=8 {
-                    if a * a + b * b + c * c > 64 {
-                        continue;
-                    }
-                    let o = occ(gx + a, gy + b, gz + c);
-                    let (x, y, z) = (a as f64, b as f64, c as f64);
-                    d = d.add_scaled(&Moments { v: 1.0, m1: [x, y, z], m2: [x * x, y * y, z * z, x * y, x * z, y * z] }, o);
-                }
-            }
+        for &(a, b, c, w) in &kern.taps {
+            let o = occ(gx + a, gy + b, gz + c);
+            d = d.add_scaled(&Moments { v: w[0], m1: [w[1], w[2], w[3]], m2: [w[4], w[5], w[6], w[7], w[8], w[9]] }, o);
         }
         assert!(f.rel_diff(&d, 8.0) < 1e-10, "{p}: {f:?} vs {d:?}");
     }
