@@ -63,7 +63,22 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
     // Counter-clockwise from above means an upward normal: leaving the solid going up.
     let delta: i8 = if s > 0.0 { -1 } else { 1 };
     for j in j0..=j1 {
-        for i in i0..=i1 {
+        // Candidate columns of this row: the triangle's x-extent on the line y = j, widened by
+        // one column against rounding; the exact tests below decide.
+        let y = j as f64;
+        let (mut xl, mut xr) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (p, q) in [(a, b), (b, cc), (cc, a)] {
+            if (p.y <= y && y <= q.y) || (q.y <= y && y <= p.y) {
+                let x = if p.y == q.y { p.x } else { p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y) };
+                let x2 = if p.y == q.y { q.x } else { x };
+                xl = xl.min(x.min(x2));
+                xr = xr.max(x.max(x2));
+            }
+        }
+        if xl > xr {
+            continue;
+        }
+        for i in (xl.ceil() as i64 - 1).max(i0)..=(xr.floor() as i64 + 1).min(i1) {
             let q = Coord { x: i as f64, y: j as f64 };
             let (sa, wa) = orient_perturbed(b, cc, q);
             if sa != s {
