@@ -100,14 +100,22 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
 
 /// Turns one column's crossings into inside intervals; returns false if they do not balance.
 pub fn crossings_to_intervals(cr: &mut [(f64, i8)], out: &mut Vec<[f64; 2]>) -> bool {
-    cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
     let total: i32 = cr.iter().map(|x| x.1 as i32).sum();
-    let mut w = 0i32;
-    let mut open: Option<f64> = None;
+    winding_intervals(cr, 0, total, (f64::NEG_INFINITY, f64::INFINITY), out);
+    total == 0
+}
+
+/// Sorts a column's crossings and appends the intervals of `range` where the winding number
+/// w (starting at `w0` at `range.0`) is positive, and so is w − `total` (the winding counted
+/// from the top; `total` = 0 for a column known to balance).
+fn winding_intervals(cr: &mut [(f64, i8)], w0: i32, total: i32, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
+    cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+    let inside = |w: i32| w > 0 && w - total > 0;
+    let mut w = w0;
+    let mut open = inside(w).then_some(range.0);
     for &(z, d) in cr.iter() {
         w += d as i32;
-        let inside = w > 0 && w - total > 0;
-        match (open, inside) {
+        match (open, inside(w)) {
             (None, true) => open = Some(z),
             (Some(z0), false) => {
                 if z > z0 {
@@ -118,7 +126,9 @@ pub fn crossings_to_intervals(cr: &mut [(f64, i8)], out: &mut Vec<[f64; 2]>) -> 
             _ => {}
         }
     }
-    total == 0
+    if let Some(z0) = open {
+        out.push([z0, range.1]);
+    }
 }
 
 impl ColumnSet {
@@ -140,27 +150,7 @@ impl ColumnSet {
     /// `start_inside(i, j)` at `z_range.0`. Used for columns along x and y, whose state at the
     /// tile's edge comes from the complete z-columns. `grid` holds permuted grid coordinates.
     pub fn build_clipped(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), start_inside: &dyn Fn(i64, i64) -> bool) -> ColumnSet {
-        Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
-            cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-            let mut w = start_inside(i, j) as i32;
-            let mut open = (w > 0).then_some(z_range.0);
-            for &(z, d) in cr.iter() {
-                w += d as i32;
-                match (open, w > 0) {
-                    (None, true) => open = Some(z),
-                    (Some(z0), false) => {
-                        if z > z0 {
-                            iv.push([z0, z]);
-                        }
-                        open = None;
-                    }
-                    _ => {}
-                }
-            }
-            if let Some(z0) = open {
-                iv.push([z0, z_range.1]);
-            }
-        })
+        Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| winding_intervals(cr, start_inside(i, j) as i32, 0, z_range, iv))
     }
 
     /// Gathers the crossings strictly inside `z_range` of every column in `rect`, groups them by
@@ -219,8 +209,8 @@ impl ColumnSet {
         &self.iv[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
-    /// Intervals of a row of columns `j`, starting at column `i`: `row(i, j)[m]` is column `i + m`.
-    /// Returns the CSR offsets for the row so hot loops avoid repeated bounds logic.
+    /// Row `j` in CSR form for hot loops: `(offsets, intervals, i0)`, where column `i0 + m` has
+    /// the intervals `intervals[offsets[m]..offsets[m + 1]]`; `None` outside the rectangle.
     #[inline]
     pub fn row(&self, j: i64) -> Option<(&[u32], &[[f64; 2]], i64)> {
         let r = &self.rect;
@@ -229,11 +219,6 @@ impl ColumnSet {
         }
         let k = (j - r.j0) as usize * r.nx();
         Some((&self.start[k..k + r.nx() + 1], &self.iv, r.i0))
-    }
-
-    /// Bytes held (for memory estimates).
-    pub fn bytes(&self) -> usize {
-        self.start.len() * 4 + self.iv.len() * 16
     }
 }
 
