@@ -5,7 +5,7 @@
 //! Morton order so consecutive balls share columns in cache. Every vertex's value depends only
 //! on the global grid frame, so the result does not depend on the tile size or thread count.
 
-use crate::brick::{Binning, ColumnRect, TilePlan};
+use crate::brick::{Binning, TilePlan};
 use crate::estimate::ball_curvature;
 use crate::integrate::{columns, fft, Integrator, Moments};
 use crate::mesh::Mesh;
@@ -14,6 +14,9 @@ use crate::store::{record, ResultStore, RECORD};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
+
+mod axes;
+use axes::{unpermute, ColumnAxes};
 
 /// Resolved configuration of a curvature job: radii in world units, grid step per radius.
 #[derive(Clone, Debug)]
@@ -116,52 +119,6 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
     spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
-/// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
-/// coordinate `SIGMA[axis][a]` of the grid (rotations, so triangle orientation is kept).
-const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
-
-/// Per scale: the axis each vertex integrates along (the one closest to its mesh normal, so
-/// that columns are never nearly tangent to the surface) and the grid in each permuted frame.
-struct ColumnAxes {
-    axis: Vec<u8>,
-    grids: [Vec<DVec3>; 3],
-}
-
-impl ColumnAxes {
-    fn new(mesh: &Mesh, grid: &[DVec3], integ: Integrator) -> ColumnAxes {
-        let axis: Vec<u8> = match integ {
-            Integrator::Fft => vec![2; grid.len()],
-            Integrator::Columns => mesh.vertex_normals().iter().map(|n| {
-                let a = n.abs();
-                if a.z >= a.x && a.z >= a.y { 2 } else if a.x >= a.y { 0 } else { 1 }
-            }).collect(),
-        };
-        let perm = |s: [usize; 3]| grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
-        ColumnAxes { axis, grids: [perm(SIGMA[0]), perm(SIGMA[1]), grid.to_vec()] }
-    }
-}
-
-/// Moments computed in the frame of `SIGMA[axis]`, back in grid axes.
-fn unpermute(m: &Moments, axis: usize) -> Moments {
-    let s = SIGMA[axis];
-    let pair = |a: usize, b: usize| match (a.min(b), a.max(b)) {
-        (0, 0) => 0,
-        (1, 1) => 1,
-        (2, 2) => 2,
-        (0, 1) => 3,
-        (0, 2) => 4,
-        _ => 5,
-    };
-    let mut out = Moments { v: m.v, ..Default::default() };
-    for a in 0..3 {
-        out.m1[s[a]] = m.m1[a];
-        for b in a..3 {
-            out.m2[pair(s[a], s[b])] = m.m2[pair(a, b)];
-        }
-    }
-    out
-}
-
 /// Evaluates one tile: returns the records of its vertices and its unbalanced column count.
 fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnAxes, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> (Vec<(u32, [f32; RECORD])>, usize) {
     let tid = b.tiles[k];
@@ -192,29 +149,7 @@ fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnA
                 let cols = if axis == 2 {
                     &zcols
                 } else {
-                    // Columns along x (axis 0) or y (axis 1) over the box of this axis's vertices
-                    // plus the radius, with the state at the box's start along the columns from
-                    // the complete z-columns. Coordinates are those of the permuted frame.
-                    let (lo, hi) = vs.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize]), hi.max(pg[v as usize])));
-                    // The permuted frame's (x, y) are grid (y, z) for axis 0, (z, x) for axis 1;
-                    // clamp what lies along grid x or y to the tile's extended rectangle.
-                    let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));
-                    let span = |l: f64, h: f64, clamp: Option<(i64, i64)>| {
-                        let (a, b) = ((l - r).floor() as i64 - 1, (h + r).ceil() as i64 + 1);
-                        clamp.map_or((a, b), |(c0, c1)| (a.max(c0), b.min(c1)))
-                    };
-                    let (cx, cy, along) = if axis == 0 { (Some(ey), None, ex) } else { (None, Some(ex), ey) };
-                    let (i0, i1) = span(lo.x, hi.x, cx);
-                    let (j0, j1) = span(lo.y, hi.y, cy);
-                    let (z0, z1) = span(lo.z, hi.z, Some(along));
-                    let rect = ColumnRect { i0, i1: i1 + 1, j0, j1: j1 + 1 };
-                    let range = (z0 as f64, z1 as f64);
-                    let start: Box<dyn Fn(i64, i64) -> bool> = if axis == 0 {
-                        Box::new(|y, z| zcols.inside(z0, y, z as f64))
-                    } else {
-                        Box::new(|z, x| zcols.inside(x, z0, z as f64))
-                    };
-                    built = ColumnSet::build_clipped(pg, &mesh.triangles, b.triangles(k), rect, range, &*start);
+                    built = axes::side_columns(axis, &vs, pg, &zcols, ext, r, &mesh.triangles, b.triangles(k));
                     &built
                 };
                 // Vertices in parallel too, so that a mesh with few tiles still uses every core;
@@ -236,7 +171,8 @@ fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnA
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use super::axes::{unpermute, SIGMA};
+    use crate::integrate::Moments;
 
     #[test]
     fn unpermute_inverts_the_axis_permutations() {

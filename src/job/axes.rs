@@ -1,0 +1,82 @@
+//! The column axis of each vertex and the permuted frames: a vertex integrates along the
+//! coordinate axis closest to its mesh normal, so that its columns are never nearly tangent to
+//! the surface (where the column integrand has a square-root singularity inside the disc).
+//! Columns along x and y are built per tile over the box of the vertices that use them, with
+//! their state at the box's start taken from the complete z-columns.
+
+use crate::brick::ColumnRect;
+use crate::integrate::{Integrator, Moments};
+use crate::mesh::Mesh;
+use crate::occupancy::ColumnSet;
+use glam::DVec3;
+
+/// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
+/// coordinate `SIGMA[axis][a]` of the grid (rotations, so triangle orientation is kept).
+pub(super) const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
+
+/// Per scale: the axis each vertex integrates along (the one closest to its mesh normal, so
+/// that columns are never nearly tangent to the surface) and the grid in each permuted frame.
+pub(super) struct ColumnAxes {
+    pub(super) axis: Vec<u8>,
+    pub(super) grids: [Vec<DVec3>; 3],
+}
+
+impl ColumnAxes {
+    pub(super) fn new(mesh: &Mesh, grid: &[DVec3], integ: Integrator) -> ColumnAxes {
+        let axis: Vec<u8> = match integ {
+            Integrator::Fft => vec![2; grid.len()],
+            Integrator::Columns => mesh.vertex_normals().iter().map(|n| {
+                let a = n.abs();
+                if a.z >= a.x && a.z >= a.y { 2 } else if a.x >= a.y { 0 } else { 1 }
+            }).collect(),
+        };
+        let perm = |s: [usize; 3]| grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
+        ColumnAxes { axis, grids: [perm(SIGMA[0]), perm(SIGMA[1]), grid.to_vec()] }
+    }
+}
+
+/// Moments computed in the frame of `SIGMA[axis]`, back in grid axes.
+pub(super) fn unpermute(m: &Moments, axis: usize) -> Moments {
+    let s = SIGMA[axis];
+    let pair = |a: usize, b: usize| match (a.min(b), a.max(b)) {
+        (0, 0) => 0,
+        (1, 1) => 1,
+        (2, 2) => 2,
+        (0, 1) => 3,
+        (0, 2) => 4,
+        _ => 5,
+    };
+    let mut out = Moments { v: m.v, ..Default::default() };
+    for a in 0..3 {
+        out.m1[s[a]] = m.m1[a];
+        for b in a..3 {
+            out.m2[pair(s[a], s[b])] = m.m2[pair(a, b)];
+        }
+    }
+    out
+}
+
+/// Columns along x (`axis` 0) or y (1) for the vertices `vs` (in the permuted frame `pg`),
+/// over their box plus the radius `r`, clamped to the tile's extended rectangle `ext` along
+/// grid x and y; the state at the box's start along the columns comes from `zcols`.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &ColumnSet, ext: ColumnRect, r: f64, triangles: &[[u32; 3]], tris: &[u32]) -> ColumnSet {
+    let (lo, hi) = vs.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize]), hi.max(pg[v as usize])));
+    // The permuted frame's (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
+    let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));
+    let span = |l: f64, h: f64, clamp: Option<(i64, i64)>| {
+        let (a, b) = ((l - r).floor() as i64 - 1, (h + r).ceil() as i64 + 1);
+        clamp.map_or((a, b), |(c0, c1)| (a.max(c0), b.min(c1)))
+    };
+    let (cx, cy, along) = if axis == 0 { (Some(ey), None, ex) } else { (None, Some(ex), ey) };
+    let (i0, i1) = span(lo.x, hi.x, cx);
+    let (j0, j1) = span(lo.y, hi.y, cy);
+    let (z0, z1) = span(lo.z, hi.z, Some(along));
+    let rect = ColumnRect { i0, i1: i1 + 1, j0, j1: j1 + 1 };
+    let start: Box<dyn Fn(i64, i64) -> bool> = if axis == 0 {
+        Box::new(|y, z| zcols.inside(z0, y, z as f64))
+    } else {
+        Box::new(|z, x| zcols.inside(x, z0, z as f64))
+    };
+    ColumnSet::build_clipped(pg, triangles, tris, rect, (z0 as f64, z1 as f64), &*start)
+}
