@@ -28,7 +28,10 @@ pub fn shared_mesh(name: &str) -> Option<std::path::PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("SKIPPED: {} is absent; real-mesh test not run", p.display());
+        // Written to the stderr handle itself, which the test harness does not capture, so that
+        // the skip shows in every run.
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "SKIPPED: {} is absent; real-mesh test not run", p.display());
         None
     }
 }
