@@ -1,7 +1,8 @@
 //! Throughput and accuracy of both integrators at r/h = 8, 16, 32 on a generated ~655k-vertex
 //! ellipsoid and on ../shared/meshes/armadillo.ply (when present), with a plain 3-D FFT figure
 //! from the same run for reference. Run by `scripts/bench.sh`; prints a Markdown table.
-//! Per-core figures divide by the worker threads used (all cores unless IICURV_BENCH_THREADS).
+//! Per-core figures divide by the worker threads used (all cores unless IICURV_BENCH_THREADS);
+//! times are the best of three runs where a run takes under 5 s.
 use iicurv::cli::rms_error;
 use iicurv::integrate::{fft, Integrator};
 use iicurv::job::{run, JobConfig};
@@ -11,9 +12,18 @@ use std::time::Instant;
 
 fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Integrator, n: f64, threads: usize) {
     let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator: integ, tile_cols: JobConfig::DEFAULT_TILE_COLS };
-    let t = Instant::now();
-    let (store, rep) = run(mesh, &cfg, &|_, _, _| {});
-    let secs = t.elapsed().as_secs_f64();
+    // Best of up to three runs: this shared machine's speed varies by ±20% from run to run.
+    let (mut secs, mut out) = (f64::INFINITY, None);
+    for _ in 0..3 {
+        let t = Instant::now();
+        let o = run(mesh, &cfg, &|_, _, _| {});
+        secs = secs.min(t.elapsed().as_secs_f64());
+        out = Some(o);
+        if secs > 5.0 {
+            break;
+        }
+    }
+    let (store, rep) = out.unwrap();
     let acc = shape.map_or("n/a".to_owned(), |s| {
         let (e1, e2, _) = rms_error(mesh, &store, 0, s, 0.0);
         format!("{:.2}% / {:.2}%", 100.0 * e1, 100.0 * e2)
