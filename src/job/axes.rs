@@ -58,7 +58,7 @@ pub(super) fn unpermute(m: &Moments, axis: usize) -> Moments {
 
 /// Columns along x (`axis` 0) or y (1) for the vertices `vs` (in the permuted frame `pg`),
 /// over their box plus the radius `r`, clamped to the tile's extended rectangle `ext` along
-/// grid x and y; the state at the box's start along the columns comes from `zcols`.
+/// grid x and y; the state at each column's start comes from `zcols`.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &ColumnSet, ext: ColumnRect, r: f64, triangles: &[[u32; 3]], tris: &[u32]) -> ColumnSet {
     let (lo, hi) = vs.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize]), hi.max(pg[v as usize])));
@@ -72,11 +72,26 @@ pub(super) fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &Column
     let (i0, i1) = span(lo.x, hi.x, cx);
     let (j0, j1) = span(lo.y, hi.y, cy);
     let (z0, z1) = span(lo.z, hi.z, Some(along));
+    // Each column starts at the first of z0 + 1, z0, z0 − 1, … (within the tile; z0 + 1 still
+    // lies below every ball) where the surface is not within 1e-6 of the start point, so that
+    // the z-columns' state there is unambiguous. Where every candidate touches the surface (a
+    // column running along a horizontal facet), the state just above is taken, which is what
+    // the column's own upward perturbation sees.
+    let zs = (z0 - 3).max(along.0);
     let rect = ColumnRect { i0, i1: i1 + 1, j0, j1: j1 + 1 };
-    let start: Box<dyn Fn(i64, i64) -> bool> = if axis == 0 {
-        Box::new(|y, z| zcols.inside(z0, y, z as f64))
-    } else {
-        Box::new(|z, x| zcols.inside(x, z0, z as f64))
+    let pick = |point: &dyn Fn(i64) -> (i64, i64, f64)| {
+        let c = (zs..=z0 + 1).rev().find(|&c| {
+            let (x, y, z) = point(c);
+            !zcols.near_surface(x, y, z, 1e-6)
+        });
+        let c = c.unwrap_or(z0 + 1);
+        let (x, y, z) = point(c);
+        (c as f64, zcols.inside_above(x, y, z))
     };
-    ColumnSet::build_clipped(pg, triangles, tris, rect, (z0 as f64, z1 as f64), &*start)
+    let start: Box<dyn Fn(i64, i64) -> (f64, bool)> = if axis == 0 {
+        Box::new(move |y, z| pick(&|c| (c, y, z as f64)))
+    } else {
+        Box::new(move |z, x| pick(&|c| (x, c, z as f64)))
+    };
+    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), &*start)
 }

@@ -1,19 +1,21 @@
 //! Occupancy of the solid D as exact per-column z-intervals.
 //!
 //! For every grid column (i, j) of a tile's extended rectangle, the triangles whose xy
-//! projection contains the column point give sorted z-crossings with an orientation
-//! (entering when the outward normal points down, leaving when it points up). The winding
-//! number along the whole column gives the inside intervals: a tile never guesses the state at
-//! its bottom, because tiles span the full z range.
+//! projection contains the column point give sorted z-crossings. The crossings along the whole
+//! column give the inside intervals by the even-odd rule: a tile never guesses the state at its
+//! bottom, because tiles span the full z range. Even-odd rather than the winding number makes
+//! the solid independent of face orientation: `horse.ply` of the shared meshes is closed with
+//! every face inward, and scans often mix orientations; for a consistently oriented closed mesh
+//! both rules agree. (Each crossing still records its orientation, entering or leaving.)
 //!
 //! Robustness: the point-in-triangle test uses Shewchuk's exact `orient2d` (crate `robust`) and
 //! symbolic perturbation of the column point by (ε, ε²). A column through a shared edge or
 //! vertex is thus counted by exactly one of the triangles around it, never missed, never twice;
 //! vertical triangles (zero projected area) are never hit.
 //!
-//! Open meshes: when a column's crossings do not balance (a hole), a point counts as inside only
-//! if both the bottom-up and the top-down winding say so; such columns are counted in
-//! [`ColumnSet::unbalanced`] so that callers can warn.
+//! Open meshes: when a column has an odd number of crossings (it passes through a hole), a point
+//! counts as inside only if both the crossings below and those above it are odd in number; such
+//! columns are counted in [`ColumnSet::unbalanced`] so that callers can warn.
 
 use glam::DVec3;
 use robust::{orient2d, Coord};
@@ -98,23 +100,24 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
     }
 }
 
-/// Turns one column's crossings into inside intervals; returns false if they do not balance.
+/// Turns one column's crossings into inside intervals; returns false if their number is odd
+/// (the column passes through a hole).
 pub fn crossings_to_intervals(cr: &mut [(f64, i8)], out: &mut Vec<[f64; 2]>) -> bool {
-    let total: i32 = cr.iter().map(|x| x.1 as i32).sum();
-    winding_intervals(cr, 0, total, (f64::NEG_INFINITY, f64::INFINITY), out);
-    total == 0
+    let total = cr.len() as i32;
+    parity_intervals(cr, 0, total, (f64::NEG_INFINITY, f64::INFINITY), out);
+    total % 2 == 0
 }
 
-/// Sorts a column's crossings and appends the intervals of `range` where the winding number
-/// w (starting at `w0` at `range.0`) is positive, and so is w − `total` (the winding counted
-/// from the top; `total` = 0 for a column known to balance).
-fn winding_intervals(cr: &mut [(f64, i8)], w0: i32, total: i32, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
+/// Sorts a column's crossings and appends the intervals of `range` where the count w of
+/// crossings below (starting at `w0` at `range.0`) is odd, and so is `total` − w, the count
+/// above (`total` = 0, even, for a column whose state at `range.0` is known).
+fn parity_intervals(cr: &mut [(f64, i8)], w0: i32, total: i32, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
     cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-    let inside = |w: i32| w > 0 && w - total > 0;
+    let inside = |w: i32| w % 2 != 0 && (total - w) % 2 != 0;
     let mut w = w0;
     let mut open = inside(w).then_some(range.0);
-    for &(z, d) in cr.iter() {
-        w += d as i32;
+    for &(z, _) in cr.iter() {
+        w += 1;
         match (open, inside(w)) {
             (None, true) => open = Some(z),
             (Some(z0), false) => {
@@ -146,11 +149,16 @@ impl ColumnSet {
     }
 
     /// Intervals of columns along one axis restricted to the range `z_range` (in the permuted
-    /// frame whose third coordinate runs along the columns), starting from the state
-    /// `start_inside(i, j)` at `z_range.0`. Used for columns along x and y, whose state at the
-    /// tile's edge comes from the complete z-columns. `grid` holds permuted grid coordinates.
-    pub fn build_clipped(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), start_inside: &dyn Fn(i64, i64) -> bool) -> ColumnSet {
-        Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| winding_intervals(cr, start_inside(i, j) as i32, 0, z_range, iv))
+    /// frame whose third coordinate runs along the columns). `start(i, j)` gives, for each
+    /// column, a start coordinate s ≥ `z_range.0` and the inside state there; crossings at or
+    /// below s are ignored. Used for columns along x and y, whose state at the start comes from
+    /// the complete z-columns. `grid` holds permuted grid coordinates.
+    pub fn build_clipped(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), start: &dyn Fn(i64, i64) -> (f64, bool)) -> ColumnSet {
+        Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
+            let (s, inside) = start(i, j);
+            let mut kept: Vec<(f64, i8)> = cr.iter().copied().filter(|c| c.0 > s).collect();
+            parity_intervals(&mut kept, inside as i32, 0, (s, z_range.1), iv)
+        })
     }
 
     /// Gathers the crossings strictly inside `z_range` of every column in `rect`, groups them by
@@ -196,6 +204,19 @@ impl ColumnSet {
     /// Whether the point (i, j, z) lies inside D, from the intervals of column (i, j).
     pub fn inside(&self, i: i64, j: i64, z: f64) -> bool {
         self.intervals(i, j).iter().any(|&[a, b]| z > a && z < b)
+    }
+
+    /// Whether the point just above (i, j, z) lies inside D: intervals taken half-open [a, b),
+    /// as a column along another axis through (i, j, z), perturbed upwards by its symbolic
+    /// perturbation, sees it when it runs along a horizontal facet.
+    pub fn inside_above(&self, i: i64, j: i64, z: f64) -> bool {
+        self.intervals(i, j).iter().any(|&[a, b]| z >= a && z < b)
+    }
+
+    /// Whether the point (i, j, z) is within `tol` of the surface along column (i, j), where
+    /// [`ColumnSet::inside`] and another column family's perturbation could disagree.
+    pub fn near_surface(&self, i: i64, j: i64, z: f64, tol: f64) -> bool {
+        self.intervals(i, j).iter().any(|&[a, b]| (z - a).abs() <= tol || (z - b).abs() <= tol)
     }
 
     /// Inside intervals of column (i, j) (global indices), sorted, disjoint; empty outside the rect.

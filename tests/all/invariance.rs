@@ -65,3 +65,36 @@ fn one_tile_or_many_gives_identical_bits() {
         assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "vertex {v}: {a:?} vs {b:?}");
     }
 }
+
+/// Regression: with the torus scaled by 2.5 its lowest ring of vertices lies exactly on a grid
+/// plane, and a column along y that ran along those facets took a wrong inside state at a tile
+/// edge from the z-columns (k1 off by 2% at one vertex, only with 64-column tiles).
+#[test]
+fn regression_side_column_start_on_a_horizontal_facet() {
+    let mesh = Shape::Torus { major: 1.0, minor: 0.35 }.mesh(0.03).transformed(2.5, DMat3::IDENTITY, DVec3::ZERO);
+    let eval = subset(&mesh, 0.2, 1);
+    let a = run(&mesh, &eval, 0.3, 12.0, Integrator::Columns, 64);
+    let b = run(&mesh, &eval, 0.3, 12.0, Integrator::Columns, 1000);
+    for v in 0..mesh.positions.len() {
+        assert!(a.get(v, 0).iter().zip(b.get(v, 0)).all(|(x, y)| x.to_bits() == y.to_bits()), "vertex {v}");
+    }
+}
+
+/// Face orientation does not matter (even-odd occupancy): a mesh with every face inward, like
+/// the shared `horse.ply`, gives the same bits as the outward one, normals still outward.
+#[test]
+fn inverted_faces_give_identical_results() {
+    let mesh = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.03);
+    let mut inv = mesh.clone();
+    for t in &mut inv.triangles {
+        t.swap(1, 2);
+    }
+    let eval = subset(&mesh, 0.3, 6);
+    let a = run(&mesh, &eval, 0.1, 10.0, Integrator::Columns, 192);
+    let b = run(&inv, &eval, 0.1, 10.0, Integrator::Columns, 192);
+    for v in (0..mesh.positions.len()).filter(|&v| eval[v]) {
+        assert!(a.get(v, 0).iter().zip(b.get(v, 0)).all(|(x, y)| x.to_bits() == y.to_bits()), "vertex {v}");
+        let r = a.get(v, 0);
+        assert!(DVec3::new(r[5] as f64, r[6] as f64, r[7] as f64).dot(mesh.positions[v]) > 0.0);
+    }
+}
