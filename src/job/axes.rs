@@ -9,6 +9,7 @@ use crate::integrate::{Integrator, Moments};
 use crate::mesh::Mesh;
 use crate::occupancy::ColumnSet;
 use glam::DVec3;
+use rayon::prelude::*;
 
 /// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
 /// coordinate `SIGMA[axis][a]` of the grid (rotations, so triangle orientation is kept).
@@ -25,12 +26,12 @@ impl ColumnAxes {
     pub(super) fn new(mesh: &Mesh, grid: &[DVec3], integ: Integrator) -> ColumnAxes {
         let axis: Vec<u8> = match integ {
             Integrator::Fft => vec![2; grid.len()],
-            Integrator::Columns => mesh.vertex_normals().iter().map(|n| {
+            Integrator::Columns => mesh.vertex_normals().par_iter().map(|n| {
                 let a = n.abs();
                 if a.z >= a.x && a.z >= a.y { 2 } else if a.x >= a.y { 0 } else { 1 }
             }).collect(),
         };
-        let perm = |s: [usize; 3]| grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
+        let perm = |s: [usize; 3]| grid.par_iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
         ColumnAxes { axis, grids: [perm(SIGMA[0]), perm(SIGMA[1]), grid.to_vec()] }
     }
 }

@@ -48,7 +48,9 @@ pub struct ScaleReport {
     pub nan: usize,
     /// Columns whose crossings did not balance (holes in the surface).
     pub unbalanced_columns: usize,
+    /// Wall time of the scale, and of its serial set-up (grid, column axes, binning).
     pub seconds: f64,
+    pub setup_seconds: f64,
 }
 
 /// Called after each finished tile with (scale index, tiles done, tiles total).
@@ -74,9 +76,10 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
                 (TilePlan::new(mesh, r, h, tile, 3), Some(k))
             }
         };
-        let grid: Vec<DVec3> = mesh.positions.iter().map(|p| plan.frame.to_grid(*p)).collect();
+        let grid: Vec<DVec3> = mesh.positions.par_iter().map(|p| plan.frame.to_grid(*p)).collect();
         let axes = ColumnAxes::new(mesh, &grid, cfg.integrator);
         let binning = Binning::new(&plan, mesh, &grid, eval);
+        let setup_seconds = t0.elapsed().as_secs_f64();
         let done = std::sync::atomic::AtomicUsize::new(0);
         let ntiles = binning.tiles.len();
         let results: Vec<(Vec<(u32, [f32; RECORD])>, usize)> = (0..ntiles)
@@ -101,7 +104,7 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
             }
         }
         let radius_used_vox = kernels.as_ref().map_or(plan.radius_vox, |k| k.radius_eff());
-        reports.push(ScaleReport { radius_world: r, h_world: h, radius_used_vox, tiles: ntiles, evaluated, nan: store.nan_count(s), unbalanced_columns: unbalanced, seconds: t0.elapsed().as_secs_f64() });
+        reports.push(ScaleReport { radius_world: r, h_world: h, radius_used_vox, tiles: ntiles, evaluated, nan: store.nan_count(s), unbalanced_columns: unbalanced, seconds: t0.elapsed().as_secs_f64(), setup_seconds });
     }
     (store, reports)
 }
