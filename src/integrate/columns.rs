@@ -4,14 +4,22 @@
 //! [p_z − w, p_z + w], w = √(r² − dx² − dy²), is intersected with D's inside intervals and
 //! 1, z, z² are integrated analytically along z, weighted by 1, dx, dy, dx², dy², dx·dy (column
 //! area h² = 1 in grid units). Exact in z; a 2-D rectangle rule in xy, O((r/h)²) per point.
+//! (The caller picks, per vertex, the axis that plays "z"; see `job::axes`.)
 //!
 //! **Control variate.** The xy rule's error comes mostly from the disc rim, where the chord
-//! vanishes like a square root, and is nearly the same for D and for its tangent half-space
-//! H = {x : n·(x − p) ≤ 0}. We therefore return
-//! `M(D) = M_disc(D) − M_disc(H) + M_exact(H)`, with n the outward direction opposite the raw
-//! barycenter and M_exact(H) the half-ball moments ([`super::half_ball_exact`]). The same
-//! discrete kernel is used for both terms, so its bias cancels to first order in the deviation
-//! of D from H; what remains is the xy rule's error on the curved part only.
+//! vanishes like a square root (a lattice, Gauss-circle, error), and is nearly the same for D and
+//! for a control solid C that follows D near p. We return
+//! `M(D) = M_disc(D) − M_disc(C) + M_exact(C)` with C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0}, the
+//! ball of radius 1/κ tangent at p (its complement for κ < 0, the half-space for κ = 0), n the
+//! outward direction opposite the raw barycenter and κ the raw volume's H_ball (eq. 28). The
+//! same discrete rule is used for both terms, so its bias cancels to first order in the
+//! deviation of D from C. A half-space control (κ = 0) leaves the rim jump κr²/2 of the lens
+//! between plane and surface, which is why C is curved.
+//!
+//! **Kernels.** Both passes run on rows of columns: the raw pass in `f64` on 4 lanes, the control
+//! pass in `f32` on 8 lanes with `f64` row sums (`ControlRow` gives the precision argument);
+//! AVX2 versions are chosen at run time, and the portable versions run the same operations in
+//! the same order, so results do not depend on the processor (tested bit for bit).
 
 use super::{half_ball_exact, Moments};
 use crate::occupancy::ColumnSet;

@@ -1,14 +1,15 @@
 //! Moment integrators of the ball neighbourhood B(r, p) ∩ D: volume, first and second moments
 //! (10 numbers, eq. 3's ingredients), in grid units and centred on p.
 //!
-//! - [`columns`]: exact-in-z column sums, O((r/h)²) per point, with the half-space control
-//!   variate that cancels the discrete kernel's bias (default).
+//! - [`columns`]: exact-in-z column sums, O((r/h)²) per point, with a curved control variate
+//!   that cancels the discrete rule's bias (default).
 //! - [`fft`]: the paper's Section 4.1: 10 convolutions of the voxel occupancy by FFT, read at the
-//!   vertices by trilinear interpolation, with the effective-radius correction.
+//!   vertices by trilinear interpolation, with exact sub-voxel kernel taps.
 //! - [`brute`]: slow fine-voxel sums straight from the triangles, used only by tests.
 //!
-//! Precision: all accumulation is in `f64` in coordinates centred on p. Eq. 27 cancels terms
-//! that differ by a factor of about 1/(κr), so moment errors are amplified by that much.
+//! Precision: coordinates are centred on p and sums are `f64` (the columns control pass computes
+//! per-row terms in `f32`, see its doc). Eq. 27 cancels terms that differ by a factor of about
+//! 1/(κr), so moment errors are amplified by that much.
 
 pub mod brute;
 pub mod columns;
