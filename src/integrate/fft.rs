@@ -88,7 +88,7 @@ impl Fft3 {
         for (c, r) in spec.chunks_exact_mut(nh).zip(real.chunks_exact_mut(n)) {
             // The DC and Nyquist bins of a real signal are real; clear rounding residue.
             c[0].im = 0.0;
-            if n % 2 == 0 {
+            if n.is_multiple_of(2) {
                 c[nh - 1].im = 0.0;
             }
             self.c2r.process_with_scratch(c, r, &mut s.scratch).expect("c2r sizes");

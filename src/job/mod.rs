@@ -82,7 +82,7 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
         let setup_seconds = t0.elapsed().as_secs_f64();
         let done = std::sync::atomic::AtomicUsize::new(0);
         let ntiles = binning.tiles.len();
-        let results: Vec<(Vec<(u32, [f32; RECORD])>, usize)> = (0..ntiles)
+        let results: Vec<TileResult> = (0..ntiles)
             .into_par_iter()
             .map_init(
                 || kernels.as_ref().map(fft::BrickWork::new),
@@ -109,6 +109,9 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
     (store, reports)
 }
 
+/// A tile's records (vertex id and record) and its count of unbalanced columns.
+type TileResult = (Vec<(u32, [f32; RECORD])>, usize);
+
 /// Interleaves the bits of three 21-bit integers.
 fn morton(x: u64, y: u64, z: u64) -> u64 {
     fn spread(mut v: u64) -> u64 {
@@ -123,7 +126,7 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
 }
 
 /// Evaluates one tile: returns the records of its vertices and its unbalanced column count.
-fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnAxes, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> (Vec<(u32, [f32; RECORD])>, usize) {
+fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnAxes, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> TileResult {
     let tid = b.tiles[k];
     let grid = &axes.grids[2];
     let ext = plan.extended(tid);

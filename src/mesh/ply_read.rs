@@ -286,10 +286,8 @@ fn face_list_prop(e: &ElemDef) -> Option<usize> {
 fn check_elements<'a>(path: &Path, h: &'a Header) -> Result<(&'a ElemDef, Option<&'a ElemDef>), MeshError> {
     let v = h.elements.iter().find(|e| e.name == "vertex").ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no 'vertex' element".into() })?;
     let f = h.elements.iter().find(|e| e.name == "face");
-    if let Some(f) = f {
-        if face_list_prop(f).is_none() {
-            return Err(MeshError::Missing { path: path.to_owned(), msg: "element 'face' has no list property 'vertex_indices'".into() });
-        }
+    if f.is_some_and(|f| face_list_prop(f).is_none()) {
+        return Err(MeshError::Missing { path: path.to_owned(), msg: "element 'face' has no list property 'vertex_indices'".into() });
     }
     Ok((v, f))
 }
