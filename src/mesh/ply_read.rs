@@ -1,11 +1,12 @@
 //! PLY input: ASCII, binary little- and big-endian, any scalar types, any face-list types.
 //!
 //! Two paths share one header parser (ours, so that every error can name a line or a byte):
-//! - **mapped** (binary little-endian, the common case): the file is memory-mapped and each
-//!   element is walked in place, reading `x y z` (float or double) and the face lists straight
-//!   from the mapping with no intermediate copy; unknown elements and properties are stepped over.
-//! - **ply-rs-bw** (ASCII and big-endian): the maintained `ply-rs-bw` crate with our own
-//!   `PropertyAccess` structs (never its map-per-element default type), see README for figures.
+//! - **mapped** (binary, either endianness): the file is memory-mapped and each element is
+//!   walked in place, reading `x y z` (any scalar type) and the face lists straight from the
+//!   mapping with no intermediate copy, with fast paths for little-endian `float` vertices and
+//!   `uchar`-count triangle lists; unknown elements and properties are stepped over.
+//! - **ply-rs-bw** (ASCII): the maintained `ply-rs-bw` crate with our own `PropertyAccess`
+//!   structs (never its map-per-element default type), see README for figures.
 //!
 //! Polygons are fan-triangulated; faces with fewer than 3 corners are skipped and counted.
 //! Malformed input yields a [`MeshError`] naming the file, element, index and byte offset or line.
@@ -16,7 +17,8 @@ use ply_rs_bw::ply::{Property, PropertyAccess, PropertyAccessResult};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Why a mesh file could not be read. Every variant names the file.
+/// Why a mesh file could not be read. Every variant names the file and, where there is one,
+/// the element, the record and its byte offset (binary) or line (ASCII).
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     /// The file could not be opened or mapped: check the path and permissions.
@@ -96,18 +98,24 @@ impl Scalar {
             Scalar::F64 => 8,
         }
     }
-    /// Reads one little-endian value; the caller has checked the bounds.
+    /// Reads one value, big-endian if `be`; the caller has checked the bounds.
     #[inline]
-    fn read_le(self, b: &[u8]) -> f64 {
+    fn read(self, b: &[u8], be: bool) -> f64 {
+        macro_rules! get {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b[..$n].try_into().unwrap();
+                (if be { <$t>::from_be_bytes(a) } else { <$t>::from_le_bytes(a) }) as f64
+            }};
+        }
         match self {
             Scalar::I8 => b[0] as i8 as f64,
             Scalar::U8 => b[0] as f64,
-            Scalar::I16 => i16::from_le_bytes([b[0], b[1]]) as f64,
-            Scalar::U16 => u16::from_le_bytes([b[0], b[1]]) as f64,
-            Scalar::I32 => i32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
-            Scalar::U32 => u32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
-            Scalar::F32 => f32::from_le_bytes(b[..4].try_into().unwrap()) as f64,
-            Scalar::F64 => f64::from_le_bytes(b[..8].try_into().unwrap()),
+            Scalar::I16 => get!(i16, 2),
+            Scalar::U16 => get!(u16, 2),
+            Scalar::I32 => get!(i32, 4),
+            Scalar::U32 => get!(u32, 4),
+            Scalar::F32 => get!(f32, 4),
+            Scalar::F64 => get!(f64, 8),
         }
     }
 }
@@ -223,8 +231,8 @@ pub fn read_ply(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     let header = parse_header(path, &map)?;
     let (mesh, skipped, used) = match header.format {
-        Format::BinaryLe => {
-            let (m, s) = read_mapped(path, &map, &header)?;
+        Format::BinaryLe | Format::BinaryBe => {
+            let (m, s) = read_mapped(path, &map, &header, header.format == Format::BinaryBe)?;
             (m, s, "mapped")
         }
         _ => {
@@ -292,7 +300,7 @@ fn check_elements<'a>(path: &Path, h: &'a Header) -> Result<(&'a ElemDef, Option
     Ok((v, f))
 }
 
-fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshError> {
+fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool) -> Result<(Mesh, usize), MeshError> {
     let (ve, fe) = check_elements(path, h)?;
     let nv = ve.count;
     let mut bld = Builder::new(nv, fe.map_or(0, |f| f.count));
@@ -315,7 +323,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
                     let i = (b.len() - pos) / stride.max(1);
                     return Err(truncated(i, b.len()));
                 }
-                let all_f32 = xyz.iter().all(|&pi| e.props[pi].ty == Scalar::F32);
+                let all_f32 = !be && xyz.iter().all(|&pi| e.props[pi].ty == Scalar::F32);
                 for i in 0..e.count {
                     let r = &b[pos + i * stride..pos + (i + 1) * stride];
                     let p = if all_f32 {
@@ -323,9 +331,9 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
                         DVec3::new(f(offs[0]), f(offs[1]), f(offs[2]))
                     } else {
                         DVec3::new(
-                        e.props[xyz[0]].ty.read_le(&r[offs[0]..]),
-                        e.props[xyz[1]].ty.read_le(&r[offs[1]..]),
-                        e.props[xyz[2]].ty.read_le(&r[offs[2]..]),
+                        e.props[xyz[0]].ty.read(&r[offs[0]..], be),
+                        e.props[xyz[1]].ty.read(&r[offs[1]..], be),
+                        e.props[xyz[2]].ty.read(&r[offs[2]..], be),
                         )
                     };
                     if !p.is_finite() {
@@ -339,7 +347,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
                     let start = pos;
                     let mut p = [0.0f64; 3];
                     for (pi, pd) in e.props.iter().enumerate() {
-                        let n = step_property(b, &mut pos, pd).ok_or_else(|| truncated(i, b.len()))?;
+                        let n = step_property(b, &mut pos, pd, be).ok_or_else(|| truncated(i, b.len()))?;
                         if let Some(k) = xyz.iter().position(|&x| x == pi) {
                             p[k] = n;
                         }
@@ -358,7 +366,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
             // triangles are copied straight from the mapping; anything else, including every
             // error, takes the general loop below from the first face it cannot handle.
             let mut f0 = 0;
-            if e.props.len() == 1 && pd.list == Some(Scalar::U8) && matches!(pd.ty, Scalar::I32 | Scalar::U32) {
+            if !be && e.props.len() == 1 && pd.list == Some(Scalar::U8) && matches!(pd.ty, Scalar::I32 | Scalar::U32) {
                 while f0 < e.count && pos + 13 <= b.len() && b[pos] == 3 {
                     let r = &b[pos + 1..pos + 13];
                     let t = [0, 4, 8].map(|o| u32::from_le_bytes(r[o..o + 4].try_into().unwrap()));
@@ -376,14 +384,14 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
                 let start = pos;
                 for (pi, pd) in e.props.iter().enumerate() {
                     if pi != lp {
-                        step_property(b, &mut pos, pd).ok_or_else(|| truncated(f, b.len()))?;
+                        step_property(b, &mut pos, pd, be).ok_or_else(|| truncated(f, b.len()))?;
                         continue;
                     }
                     let ct = pd.list.unwrap();
                     if pos + ct.size() > b.len() {
                         return Err(truncated(f, b.len()));
                     }
-                    let n = ct.read_le(&b[pos..]);
+                    let n = ct.read(&b[pos..], be);
                     pos += ct.size();
                     if !(0.0..=1e6).contains(&n) {
                         return Err(MeshError::Parse { path: path.to_owned(), element: "face".into(), msg: format!("face {f} at byte {start} has corner count {n}") });
@@ -395,7 +403,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
                     }
                     idx.clear();
                     for k in 0..n {
-                        let v = pd.ty.read_le(&b[pos + k * sz..]);
+                        let v = pd.ty.read(&b[pos + k * sz..], be);
                         if !(v >= 0.0 && (v as usize) < nv) {
                             return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: format!("byte {start}"), vertex: v as i64, count: nv });
                         }
@@ -413,7 +421,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
         } else {
             for i in 0..e.count {
                 for pd in &e.props {
-                    step_property(b, &mut pos, pd).ok_or_else(|| truncated(i, b.len()))?;
+                    step_property(b, &mut pos, pd, be).ok_or_else(|| truncated(i, b.len()))?;
                 }
             }
         }
@@ -423,15 +431,15 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshE
 
 /// Steps over one (scalar or list) property at `pos`, returning the scalar value or the list
 /// length; `None` when the data ends first.
-fn step_property(b: &[u8], pos: &mut usize, p: &PropDef) -> Option<f64> {
+fn step_property(b: &[u8], pos: &mut usize, p: &PropDef, be: bool) -> Option<f64> {
     match p.list {
         None => {
-            let v = p.ty.read_le(b.get(*pos..*pos + p.ty.size())?);
+            let v = p.ty.read(b.get(*pos..*pos + p.ty.size())?, be);
             *pos += p.ty.size();
             Some(v)
         }
         Some(ct) => {
-            let n = ct.read_le(b.get(*pos..*pos + ct.size())?);
+            let n = ct.read(b.get(*pos..*pos + ct.size())?, be);
             if n < 0.0 {
                 return None;
             }
@@ -445,7 +453,7 @@ fn step_property(b: &[u8], pos: &mut usize, p: &PropDef) -> Option<f64> {
     }
 }
 
-// --- The ply-rs-bw path (ASCII and big-endian) ------------------------------------------
+// --- The ply-rs-bw path (ASCII) -----------------------------------------------------------
 
 #[derive(Default)]
 struct VertexRec {
@@ -534,7 +542,7 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), M
                 for (i, r) in recs.iter().enumerate() {
                     let p = DVec3::from(r.p);
                     if !p.is_finite() {
-                        return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: record_location(h, first_line, i) });
+                        return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: record_location(first_line, i) });
                     }
                     bld.positions.push(p);
                 }
@@ -547,7 +555,7 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), M
                     idx.clear();
                     for &v in &r.idx {
                         if v < 0 || v as usize >= nv {
-                            return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: record_location(h, first_line, f), vertex: v, count: nv });
+                            return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: record_location(first_line, f), vertex: v, count: nv });
                         }
                         idx.push(v as u32);
                     }
@@ -563,11 +571,9 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), M
     Ok(bld.finish(double))
 }
 
-fn record_location(h: &Header, first_line: usize, i: usize) -> String {
-    match h.format {
-        Format::Ascii => format!("line {}", first_line + i),
-        _ => "unknown byte (big-endian reader)".to_owned(),
-    }
+/// ASCII PLY has one record per line.
+fn record_location(first_line: usize, i: usize) -> String {
+    format!("line {}", first_line + i)
 }
 
 #[cfg(test)]
@@ -622,7 +628,7 @@ mod tests {
             for double in [true, false] {
                 let f = write_tmp(&binary(le, double, false, 0));
                 let (m, st) = read_ply(f.path()).unwrap();
-                assert_eq!(st.path_used, if le { "mapped" } else { "ply-rs-bw" });
+                assert_eq!(st.path_used, "mapped");
                 assert_eq!(m.triangles, vec![[0, 1, 2]]);
                 assert_eq!(m.positions[2], DVec3::new(0.0, 1.0, 0.5));
                 assert_eq!(m.double_precision, double);
@@ -632,9 +638,11 @@ mod tests {
 
     #[test]
     fn bad_index_names_face_and_vertex() {
-        let f = write_tmp(&binary(true, false, true, 0));
-        let e = read_ply(f.path()).unwrap_err().to_string();
-        assert!(e.contains("face 0") && e.contains("vertex 7") && e.contains("3 vertices") && e.contains("byte"), "{e}");
+        for le in [true, false] {
+            let f = write_tmp(&binary(le, false, true, 0));
+            let e = read_ply(f.path()).unwrap_err().to_string();
+            assert!(e.contains("face 0") && e.contains("vertex 7") && e.contains("3 vertices") && e.contains("byte"), "{e}");
+        }
         let f = write_tmp(TETRA_ASCII.replace("4 0 1 3 2", "4 0 1 3 9").as_bytes());
         let e = read_ply(f.path()).unwrap_err().to_string();
         assert!(e.contains("face 1") && e.contains("vertex 9") && e.contains("line 19"), "{e}");
@@ -650,8 +658,8 @@ mod tests {
         }
         let f = write_tmp(&full[..40]);
         assert!(read_ply(f.path()).is_err());
-        let f = write_tmp(&binary(false, false, false, 5));
-        assert!(read_ply(f.path()).is_err());
+        let e = read_ply(write_tmp(&binary(false, false, false, 5)).path()).unwrap_err().to_string();
+        assert!(e.contains("face 0") && e.contains("truncated"), "{e}");
         let f = write_tmp(TETRA_ASCII.replace("0 0 1 4\n", "0 0\n").as_bytes());
         assert!(read_ply(f.path()).is_err());
     }
