@@ -208,6 +208,9 @@ fn warn_nan(reports: &[ScaleReport], mesh: &Mesh) {
 pub fn curvature(a: &CurvatureArgs) -> Result<()> {
     let t0 = Instant::now();
     let (mesh, rs) = read_ply(&a.input)?;
+    if rs.skipped_faces > 0 {
+        eprintln!("iicurv: warning: {}: {} faces with fewer than 3 corners were skipped", a.input.display(), rs.skipped_faces);
+    }
     if mesh.triangles.is_empty() {
         bail!("{}: the mesh has no faces, so it bounds no solid", a.input.display());
     }
