@@ -82,17 +82,40 @@ fn ceil_i(x: f64) -> i64 {
 /// Raw discrete moments of B(r, p) ∩ D (grid units, centred on p, no bias correction).
 /// `p` and `r` are in grid units; `cols` must cover the disc (the tile halo guarantees it).
 pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the feature was detected at run time.
+        return unsafe { ball_disc_avx2(cols, p, r) };
+    }
+    ball_disc::<false>(cols, p, r)
+}
+
+/// The raw pass over the rows of the disc, with the AVX2 row kernel when `AVX` (only called so
+/// from [`ball_disc_avx2`], where the kernel inlines).
+#[inline(always)]
+fn ball_disc<const AVX: bool>(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
     let mut m = Moments::default();
     for_each_row(p, r, |j, dy, rem, ilo, ihi| {
         let Some((start, iv, i0)) = cols.row(j) else { return };
         let lo = (ilo - i0).max(0);
         let hi = (ihi - i0).min(start.len() as i64 - 2);
         if hi >= lo {
-            let row = ball_row(&start[lo as usize..hi as usize + 2], iv, (lo + i0) as f64 - p.x, rem, p.z);
+            let (st, dx0) = (&start[lo as usize..hi as usize + 2], (lo + i0) as f64 - p.x);
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `AVX` is set only by `ball_disc_avx2`, which runs with AVX2 enabled.
+            let row = if AVX { unsafe { ball_row_avx2(st, iv, dx0, rem, p.z) } } else { ball_row_body(st, iv, dx0, rem, p.z) };
+            #[cfg(not(target_arch = "x86_64"))]
+            let row = ball_row_body(st, iv, dx0, rem, p.z);
             add_row(&mut m, &row, dy);
         }
     });
     m
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn ball_disc_avx2(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
+    ball_disc::<true>(cols, p, r)
 }
 
 /// One row of the raw pass: the columns whose CSR offsets are `start` (one more than columns),
@@ -156,6 +179,7 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
 /// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
+#[inline]
 unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
     use std::arch::x86_64::*;
     let count = start.len() - 1;
@@ -219,15 +243,6 @@ unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: 
     Row { l: sum(acc[0]), lx: sum(acc[1]), lxx: sum(acc[2]), z: sum(acc[3]), zx: sum(acc[4]), zz: sum(acc[5]) }
 }
 
-/// [`ball_row_body`], compiled for AVX2 where the processor has it (same operations, same order).
-fn ball_row(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the feature was detected at run time.
-        return unsafe { ball_row_avx2(start, iv, dx0, rem, pz) };
-    }
-    ball_row_body(start, iv, dx0, rem, pz)
-}
 
 /// Segment of C_κ's column chord between the roots of κz² + 2n_z z + c = 0, clipped to [−w, w],
 /// as (a, b) with b ≥ a (empty: b = a). Branch-free, in the operation order of the AVX2 path.
@@ -312,6 +327,7 @@ fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
 /// 8-lane vectors (no fused multiply-add), so its results equal the portable version's.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
+#[inline]
 unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
     use std::arch::x86_64::*;
     let zero = _mm256_setzero_ps();
@@ -373,18 +389,6 @@ unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
     [if FULL { row(&acc[0]) } else { Row::default() }, row(&acc[1])]
 }
 
-/// The control row kernel, with AVX2 where the processor has it. Both paths run the same
-/// operations in the same order, so results do not depend on the path. The full-ball chord
-/// (needed only for κ < 0) is summed only when `full` is set; otherwise its row is zero.
-fn control_row(q: &ControlRow, full: bool) -> [Row; 2] {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the feature was detected at run time.
-        return unsafe { if full { control_row_avx2::<true>(q) } else { control_row_avx2::<false>(q) } };
-    }
-    if full { control_row_body::<true>(q) } else { control_row_body::<false>(q) }
-}
-
 /// Discrete moments, with the same columns (integer i, j) as [`ball_moments`], of the control
 /// solid C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0} inside B(r, p): a ball of radius 1/κ tangent to
 /// the plane n·(x − p) = 0 at p (κ > 0, convex), its complement (κ < 0) or the half-space (κ = 0).
@@ -392,6 +396,19 @@ fn control_row(q: &ControlRow, full: bool) -> [Row; 2] {
 pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
     // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
     let kap = if kappa == 0.0 { 1e-30 } else { kappa };
+    // The full-ball chord is needed only for κ < 0.
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: the feature was detected at run time.
+        return unsafe { if kap < 0.0 { control_disc_avx2::<true>(p, r, n, kap) } else { control_disc_avx2::<false>(p, r, n, kap) } };
+    }
+    if kap < 0.0 { control_disc::<false, true>(p, r, n, kap) } else { control_disc::<false, false>(p, r, n, kap) }
+}
+
+/// The control pass over the rows of the disc (see [`control_moments`]), with the AVX2 row
+/// kernel when `AVX` (only called so from [`control_disc_avx2`], where the kernel inlines).
+#[inline(always)]
+fn control_disc<const AVX: bool, const FULL: bool>(p: DVec3, r: f64, n: DVec3, kap: f64) -> Moments {
     let mut out = Moments::default();
     let mut full = Moments::default();
     for_each_row(p, r, |_j, dy, rem, ilo, ihi| {
@@ -409,12 +426,24 @@ pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
             nz: n.z as f32,
             nz2: (n.z * n.z) as f32,
         };
-        let rows = control_row(&q, kap < 0.0);
-        add_row(&mut full, &rows[0], dy);
+        #[cfg(target_arch = "x86_64")]
+        // SAFETY: `AVX` is set only by `control_disc_avx2`, which runs with AVX2 enabled.
+        let rows = if AVX { unsafe { control_row_avx2::<FULL>(&q) } } else { control_row_body::<FULL>(&q) };
+        #[cfg(not(target_arch = "x86_64"))]
+        let rows = control_row_body::<FULL>(&q);
+        if FULL {
+            add_row(&mut full, &rows[0], dy);
+        }
         add_row(&mut out, &rows[1], dy);
     });
     // Inside C: between the roots for κ > 0, outside them for κ < 0.
     if kap < 0.0 { full.add_scaled(&out, -1.0) } else { out }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn control_disc_avx2<const FULL: bool>(p: DVec3, r: f64, n: DVec3, kap: f64) -> Moments {
+    control_disc::<true, FULL>(p, r, n, kap)
 }
 
 /// ∫_a^b Σ c_k z^k dz.
