@@ -39,16 +39,22 @@ fn columns_raw_equals_brute_force_on_the_same_columns() {
     }
 }
 
+/// The r/h = 8 FFT kernels and the columns of one brick (n × n columns centred on the shape).
+fn fft_brick(grid: &[DVec3], tris: &[[u32; 3]]) -> (fft::FftKernels, ColumnSet) {
+    let kern = fft::FftKernels::new(8.0);
+    let n = kern.fft.n as i64;
+    let (i0, j0) = (52 - n / 2, 52 - n / 2);
+    let cols = ColumnSet::build(grid, tris, &(0..tris.len() as u32).collect::<Vec<_>>(), ColumnRect { i0, j0, i1: i0 + n, j1: j0 + n });
+    (kern, cols)
+}
+
 #[test]
 fn corrected_columns_and_fft_agree_with_fine_reference() {
     let (grid, tris, cols) = setup();
-    let kern = fft::FftKernels::new(8.0);
-    let n = kern.fft.n as i64;
-    let halo = kern.halo() as f64;
-    let (i0, j0) = (52 - n / 2, 52 - n / 2);
-    let in_core = |p: DVec3| p.x >= (i0 as f64 + halo) && p.x < (i0 + n) as f64 - halo && p.y >= j0 as f64 + halo && p.y < (j0 + n) as f64 - halo;
+    let (kern, fcols) = fft_brick(&grid, &tris);
+    let (r, halo) = (fcols.rect, kern.halo() as f64);
+    let in_core = |p: DVec3| p.x >= r.i0 as f64 + halo && p.x < r.i1 as f64 - halo && p.y >= r.j0 as f64 + halo && p.y < r.j1 as f64 - halo;
     let pts = sample(&grid, 30, 9, in_core);
-    let fcols = ColumnSet::build(&grid, &tris, &(0..tris.len() as u32).collect::<Vec<_>>(), ColumnRect { i0, j0, i1: i0 + n, j1: j0 + n });
     let mut work = fft::BrickWork::new(&kern);
     let fm = fft::tile_moments(&kern, &fcols, &pts, &mut work);
     let (mut worst_c, mut worst_f) = (0.0f64, 0.0f64);
@@ -66,10 +72,7 @@ fn corrected_columns_and_fft_agree_with_fine_reference() {
 #[test]
 fn fft_at_grid_points_equals_direct_voxel_sum() {
     let (grid, tris, _) = setup();
-    let kern = fft::FftKernels::new(8.0);
-    let n = kern.fft.n as i64;
-    let (i0, j0) = (52 - n / 2, 52 - n / 2);
-    let cols = ColumnSet::build(&grid, &tris, &(0..tris.len() as u32).collect::<Vec<_>>(), ColumnRect { i0, j0, i1: i0 + n, j1: j0 + n });
+    let (kern, cols) = fft_brick(&grid, &tris);
     let pts: Vec<DVec3> = sample(&grid, 12, 4, |p| (p.x - 52.0).abs() < 15.0 && (p.y - 52.0).abs() < 15.0).iter().map(|p| p.round()).collect();
     let mut work = fft::BrickWork::new(&kern);
     let fm = fft::tile_moments(&kern, &cols, &pts, &mut work);
