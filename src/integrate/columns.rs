@@ -127,15 +127,7 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
     let mut acc = [[0.0f64; LANES]; 6];
     let mut k = 0;
     while k < count {
-        let mut st = [0usize; LANES];
-        let mut n = [0usize; LANES];
-        for l in 0..LANES {
-            if k + l < count {
-                st[l] = start[k + l] as usize;
-                n[l] = start[k + l + 1] as usize - st[l];
-            }
-        }
-        let most = n.iter().copied().max().unwrap_or(0);
+        let (st, n, most) = lane_offsets(start, k, count);
         if most > 0 {
             let mut dx = [0.0; LANES];
             let mut w = [0.0; LANES];
@@ -177,6 +169,21 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
 }
 
 /// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
+/// CSR offsets and interval counts of the four columns from `k` (zero past the row's end), and
+/// the largest count.
+#[inline(always)]
+fn lane_offsets(start: &[u32], k: usize, count: usize) -> ([usize; LANES], [usize; LANES], usize) {
+    let mut st = [0usize; LANES];
+    let mut n = [0usize; LANES];
+    for l in 0..LANES {
+        if k + l < count {
+            st[l] = start[k + l] as usize;
+            n[l] = start[k + l + 1] as usize - st[l];
+        }
+    }
+    (st, n, n.iter().copied().max().unwrap_or(0))
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
@@ -191,15 +198,7 @@ unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: 
     let mut acc = [zero; 6];
     let mut k = 0;
     while k < count {
-        let mut st = [0usize; LANES];
-        let mut n = [0usize; LANES];
-        for l in 0..LANES {
-            if k + l < count {
-                st[l] = start[k + l] as usize;
-                n[l] = start[k + l + 1] as usize - st[l];
-            }
-        }
-        let most = n.iter().copied().max().unwrap_or(0);
+        let (st, n, most) = lane_offsets(start, k, count);
         if most > 0 {
             let dx = _mm256_add_pd(_mm256_set1_pd(dx0 + k as f64), lane);
             let dx2 = _mm256_mul_pd(dx, dx);
@@ -446,9 +445,12 @@ unsafe fn control_disc_avx2<const FULL: bool>(p: DVec3, r: f64, n: DVec3, kap: f
     control_disc::<true, FULL>(p, r, n, kap)
 }
 
-/// ∫_a^b Σ c_k z^k dz.
-fn poly_int(c: &[f64], a: f64, b: f64) -> f64 {
-    c.iter().enumerate().map(|(k, ck)| ck * (b.powi(k as i32 + 1) - a.powi(k as i32 + 1)) / (k as f64 + 1.0)).sum()
+/// ∫_a^b z^m Σ c_k z^k dz.
+fn poly_int(c: &[f64], m: i32, a: f64, b: f64) -> f64 {
+    c.iter().enumerate().map(|(k, ck)| {
+        let e = k as i32 + m + 1;
+        ck * (b.powi(e) - a.powi(e)) / e as f64
+    }).sum()
 }
 
 /// Exact moments of B(r, p) ∩ C (the control solid of [`control_moments`]), centred on p.
@@ -473,12 +475,11 @@ pub fn control_exact(r: f64, n: DVec3, kappa: f64) -> Moments {
         // Piece 2: a² = −2z/κ − z², a⁴ = 4z²/κ² + 4z³/κ + z⁴ on [z0, 0].
         let b2 = [0.0, -2.0 / k, -1.0];
         let b4 = [0.0, 0.0, 4.0 / (k * k), 4.0 / k, 1.0];
-        let shift = |c: &[f64]| -> Vec<f64> { std::iter::once(0.0).chain(c.iter().copied()).collect() };
-        let both = |c1: &[f64], c2: &[f64]| poly_int(c1, -r, z0) + poly_int(c2, z0, 0.0);
-        let v = pi * both(&a2, &b2);
-        let mz = pi * both(&shift(&a2), &shift(&b2));
-        let mzz = pi * both(&shift(&shift(&a2)), &shift(&shift(&b2)));
-        let mxx = pi / 4.0 * both(&a4, &b4);
+        let both = |c1: &[f64], c2: &[f64], m: i32| poly_int(c1, m, -r, z0) + poly_int(c2, m, z0, 0.0);
+        let v = pi * both(&a2, &b2, 0);
+        let mz = pi * both(&a2, &b2, 1);
+        let mzz = pi * both(&a2, &b2, 2);
+        let mxx = pi / 4.0 * both(&a4, &b4, 0);
         if kappa > 0.0 {
             (v, mz, mzz, mxx)
         } else {
