@@ -12,7 +12,7 @@
 //! Tiles span the whole z range of the mesh, so the inside/outside state of every column comes
 //! from the complete column (see `occupancy`); bricks in z are cut later, by the FFT integrator.
 
-use crate::mesh::Mesh;
+use crate::mesh::MeshView;
 use glam::DVec3;
 
 /// World ↔ grid coordinates: `g = (p − origin) / h`.
@@ -70,10 +70,10 @@ pub struct TilePlan {
 }
 
 impl TilePlan {
-    /// Plans the tiles of `mesh` for a kernel of `radius_world` at grid step `h_world`.
+    /// Plans the tiles of a mesh with bounding box `bbox` for a kernel of `radius_world` at grid step `h_world`.
     /// `extra_halo` is the integrator's stencil beyond the radius (1 for columns, 3 for FFT).
-    pub fn new(mesh: &Mesh, radius_world: f64, h_world: f64, tile_cols: i64, extra_halo: i64) -> TilePlan {
-        let (lo, hi) = mesh.bbox();
+    pub fn new(bbox: (DVec3, DVec3), radius_world: f64, h_world: f64, tile_cols: i64, extra_halo: i64) -> TilePlan {
+        let (lo, hi) = bbox;
         let radius_vox = radius_world / h_world;
         let halo_cols = radius_vox.ceil() as i64 + extra_halo;
         let margin = (halo_cols + 1) as f64 * h_world;
@@ -115,50 +115,94 @@ impl TilePlan {
     }
 }
 
-/// Which vertices each tile owns and which triangles it needs, in CSR form.
-#[derive(Clone, Debug)]
+/// A `u32` array in anonymous memory or in a memory-mapped file of the job directory.
+pub enum U32Buf {
+    Mem(Vec<u32>),
+    Map(memmap2::MmapMut),
+}
+
+impl std::ops::Deref for U32Buf {
+    type Target = [u32];
+    fn deref(&self) -> &[u32] {
+        match self {
+            U32Buf::Mem(v) => v,
+            U32Buf::Map(m) => bytemuck::cast_slice(&m[..]),
+        }
+    }
+}
+
+impl std::ops::DerefMut for U32Buf {
+    fn deref_mut(&mut self) -> &mut [u32] {
+        match self {
+            U32Buf::Mem(v) => v,
+            U32Buf::Map(m) => bytemuck::cast_slice_mut(&mut m[..]),
+        }
+    }
+}
+
+/// Makes a zeroed buffer of `len` entries named `name` (a file name in a job directory).
+pub type Alloc<'a> = &'a dyn Fn(&str, usize) -> std::io::Result<U32Buf>;
+
+/// Anonymous-memory buffers, for in-memory runs.
+pub fn mem_alloc(_: &str, len: usize) -> std::io::Result<U32Buf> {
+    Ok(U32Buf::Mem(vec![0; len]))
+}
+
+/// The buffer names of a binning, in the order [`Binning::from_parts`] takes them.
+pub const BIN_PARTS: [&str; 5] = ["tiles", "vert_start", "verts", "tri_start", "tris"];
+
+/// Triangles per chunk of the parallel counting sort; the chunking does not change the result.
+const CHUNK: usize = 1 << 20;
+
+/// Which vertices each tile owns and which triangles it needs, in CSR form, built by counting
+/// sorts that keep vertex and triangle order within each tile.
 pub struct Binning {
     /// Tiles that own at least one vertex, ascending.
-    pub tiles: Vec<TileId>,
-    vert_start: Vec<u32>,
-    verts: Vec<u32>,
-    tri_start: Vec<u32>,
-    tris: Vec<u32>,
+    pub tiles: U32Buf,
+    vert_start: U32Buf,
+    verts: U32Buf,
+    tri_start: U32Buf,
+    tris: U32Buf,
 }
 
 impl Binning {
-    /// Bins the referenced vertices (those listed in `eval`) and all triangles.
-    /// `grid` holds the vertices' grid coordinates.
-    pub fn new(plan: &TilePlan, mesh: &Mesh, grid: &[DVec3], eval: &[bool]) -> Binning {
+    /// Bins the vertices (those marked in `eval`, or all) and all triangles, into buffers from
+    /// `alloc`. Two parallel passes over the triangles (count, fill) per chunk of [`CHUNK`].
+    pub fn new(plan: &TilePlan, mesh: MeshView, eval: Option<&[bool]>, alloc: Alloc) -> std::io::Result<Binning> {
+        use rayon::prelude::*;
         let nt = (plan.ntx * plan.nty) as usize;
-        // Vertices: counting sort by owner tile.
-        let mut count = vec![0u32; nt + 1];
-        for (v, g) in grid.iter().enumerate() {
-            if eval[v] {
-                count[plan.owner(*g).0 as usize + 1] += 1;
+        let grid = |v: u32| plan.frame.to_grid(mesh.positions[v as usize]);
+        let wanted = |v: usize| eval.is_none_or(|e| e[v]);
+        // Vertices: counting sort by owner tile (serial: one cheap pass).
+        let mut count = vec![0u32; nt];
+        for v in 0..mesh.positions.len() {
+            if wanted(v) {
+                count[plan.owner(grid(v as u32)).0 as usize] += 1;
             }
         }
-        let dense: Vec<u32> = (0..nt as u32).filter(|&t| count[t as usize + 1] > 0).collect();
+        let dense: Vec<u32> = (0..nt as u32).filter(|&t| count[t as usize] > 0).collect();
         let mut slot = vec![u32::MAX; nt];
         for (k, &t) in dense.iter().enumerate() {
             slot[t as usize] = k as u32;
         }
-        let mut vert_start = vec![0u32; dense.len() + 1];
+        let mut tiles = alloc(BIN_PARTS[0], dense.len())?;
+        tiles.copy_from_slice(&dense);
+        let mut vert_start = alloc(BIN_PARTS[1], dense.len() + 1)?;
         for (k, &t) in dense.iter().enumerate() {
-            vert_start[k + 1] = vert_start[k] + count[t as usize + 1];
+            vert_start[k + 1] = vert_start[k] + count[t as usize];
         }
-        let mut fill = vert_start.clone();
-        let mut verts = vec![0u32; vert_start[dense.len()] as usize];
-        for (v, g) in grid.iter().enumerate() {
-            if eval[v] {
-                let k = slot[plan.owner(*g).0 as usize] as usize;
+        let mut fill: Vec<u32> = vert_start[..dense.len()].to_vec();
+        let mut verts = alloc(BIN_PARTS[2], vert_start[dense.len()] as usize)?;
+        for v in 0..mesh.positions.len() {
+            if wanted(v) {
+                let k = slot[plan.owner(grid(v as u32)).0 as usize] as usize;
                 verts[fill[k] as usize] = v as u32;
                 fill[k] += 1;
             }
         }
         // Triangles: every live tile whose extended rectangle overlaps the triangle's columns.
         let tiles_of = |t: &[u32; 3], f: &mut dyn FnMut(usize)| {
-            let [a, b, c] = t.map(|v| grid[v as usize]);
+            let [a, b, c] = t.map(grid);
             // Whole-cell bounds: columns along x and y also cross triangles between z-columns.
             let (c0, c1) = (a.x.min(b.x).min(c.x).floor() as i64, a.x.max(b.x).max(c.x).ceil() as i64);
             let (r0, r1) = (a.y.min(b.y).min(c.y).floor() as i64, a.y.max(b.y).max(c.y).ceil() as i64);
@@ -176,32 +220,87 @@ impl Binning {
                 }
             }
         };
-        let mut tcount = vec![0u32; dense.len() + 1];
-        for t in &mesh.triangles {
-            tiles_of(t, &mut |k| tcount[k + 1] += 1);
+        let nd = dense.len();
+        let chunks: Vec<&[[u32; 3]]> = mesh.triangles.chunks(CHUNK).collect();
+        // Per chunk and tile counts, then each chunk's start inside each tile's list.
+        let mut at: Vec<Vec<u32>> = chunks
+            .par_iter()
+            .map(|ch| {
+                let mut c = vec![0u32; nd];
+                for t in *ch {
+                    tiles_of(t, &mut |k| c[k] += 1);
+                }
+                c
+            })
+            .collect();
+        let mut tri_start = alloc(BIN_PARTS[3], nd + 1)?;
+        let mut total = 0u32;
+        for k in 0..nd {
+            tri_start[k] = total;
+            for c in at.iter_mut() {
+                let n = c[k];
+                c[k] = total;
+                total += n;
+            }
         }
-        for k in 0..dense.len() {
-            tcount[k + 1] += tcount[k];
-        }
-        let mut fill = tcount.clone();
-        let mut tris = vec![0u32; tcount[dense.len()] as usize];
-        for (i, t) in mesh.triangles.iter().enumerate() {
-            tiles_of(t, &mut |k| {
-                tris[fill[k] as usize] = i as u32;
-                fill[k] += 1;
-            });
-        }
-        Binning { tiles: dense.into_iter().map(TileId).collect(), vert_start, verts, tri_start: tcount, tris }
+        tri_start[nd] = total;
+        let mut tris = alloc(BIN_PARTS[4], total as usize)?;
+        let out = SharedU32(tris.as_mut_ptr());
+        chunks.par_iter().zip(at.par_iter_mut()).enumerate().for_each(|(ci, (ch, fill))| {
+            for (i, t) in ch.iter().enumerate() {
+                tiles_of(t, &mut |k| {
+                    // SAFETY: the counting sort gives every (chunk, tile, triangle) its own slot.
+                    unsafe { *out.get().add(fill[k] as usize) = (ci * CHUNK + i) as u32 };
+                    fill[k] += 1;
+                });
+            }
+        });
+        Ok(Binning { tiles, vert_start, verts, tri_start, tris })
     }
 
-    /// Vertices owned by the `k`-th live tile.
+    /// A binning from buffers saved earlier, in [`BIN_PARTS`] order.
+    pub fn from_parts([tiles, vert_start, verts, tri_start, tris]: [U32Buf; 5]) -> Binning {
+        Binning { tiles, vert_start, verts, tri_start, tris }
+    }
+
+    /// The buffers, to flush them when they are mapped.
+    pub fn parts(&self) -> [&U32Buf; 5] {
+        [&self.tiles, &self.vert_start, &self.verts, &self.tri_start, &self.tris]
+    }
+
+    /// Number of live tiles.
+    pub fn len(&self) -> usize {
+        self.tiles.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.tiles.is_empty()
+    }
+
+    /// The plan's id of the `k`-th live tile.
+    pub fn tile(&self, k: usize) -> TileId {
+        TileId(self.tiles[k])
+    }
+
+    /// Vertices owned by the `k`-th live tile, ascending.
     pub fn vertices(&self, k: usize) -> &[u32] {
         &self.verts[self.vert_start[k] as usize..self.vert_start[k + 1] as usize]
     }
 
-    /// Triangles needed by the `k`-th live tile.
+    /// Triangles needed by the `k`-th live tile, ascending.
     pub fn triangles(&self, k: usize) -> &[u32] {
         &self.tris[self.tri_start[k] as usize..self.tri_start[k + 1] as usize]
+    }
+}
+
+/// A raw pointer that the parallel fill shares between threads writing disjoint slots.
+#[derive(Clone, Copy)]
+struct SharedU32(*mut u32);
+unsafe impl Send for SharedU32 {}
+unsafe impl Sync for SharedU32 {}
+impl SharedU32 {
+    fn get(self) -> *mut u32 {
+        self.0
     }
 }
 
@@ -214,20 +313,21 @@ mod tests {
     fn every_vertex_owned_once_and_triangles_cover_halo() {
         let m = Shape::Torus { major: 1.0, minor: 0.3 }.mesh(0.05);
         for tile in [4, 16, 1000] {
-            let plan = TilePlan::new(&m, 0.1, 0.1 / 8.0, tile, 1);
+            let plan = TilePlan::new(m.bbox(), 0.1, 0.1 / 8.0, tile, 1);
             plan.assert_well_formed();
             let grid: Vec<DVec3> = m.positions.iter().map(|p| plan.frame.to_grid(*p)).collect();
-            let b = Binning::new(&plan, &m, &grid, &vec![true; grid.len()]);
+            let b = Binning::new(&plan, m.view(), None, &mem_alloc).unwrap();
             let mut seen = vec![0; grid.len()];
-            for k in 0..b.tiles.len() {
-                let core = plan.core(b.tiles[k]);
+            for k in 0..b.len() {
+                let core = plan.core(b.tile(k));
                 for &v in b.vertices(k) {
                     seen[v as usize] += 1;
                     let g = grid[v as usize];
                     assert!(g.x >= core.i0 as f64 && g.x < core.i1 as f64 && g.y >= core.j0 as f64 && g.y < core.j1 as f64);
                 }
                 // Every triangle with a column in the extended rectangle is binned here.
-                let ext = plan.extended(b.tiles[k]);
+                assert!(b.triangles(k).is_sorted() && b.vertices(k).is_sorted());
+                let ext = plan.extended(b.tile(k));
                 let have: std::collections::HashSet<u32> = b.triangles(k).iter().copied().collect();
                 for (i, t) in m.triangles.iter().enumerate() {
                     let g = t.map(|v| grid[v as usize]);

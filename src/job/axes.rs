@@ -5,36 +5,13 @@
 //! their state at the box's start taken from the complete z-columns.
 
 use crate::brick::ColumnRect;
-use crate::integrate::{Integrator, Moments};
-use crate::mesh::Mesh;
+use crate::integrate::Moments;
 use crate::occupancy::ColumnSet;
 use glam::DVec3;
-use rayon::prelude::*;
 
 /// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
 /// coordinate `SIGMA[axis][a]` of the grid (rotations, so triangle orientation is kept).
 pub(super) const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
-
-/// Per scale: the axis each vertex integrates along (the one closest to its mesh normal, so
-/// that columns are never nearly tangent to the surface) and the grid in each permuted frame.
-pub(super) struct ColumnAxes {
-    pub(super) axis: Vec<u8>,
-    pub(super) grids: [Vec<DVec3>; 3],
-}
-
-impl ColumnAxes {
-    pub(super) fn new(mesh: &Mesh, grid: &[DVec3], integ: Integrator) -> ColumnAxes {
-        let axis: Vec<u8> = match integ {
-            Integrator::Fft => vec![2; grid.len()],
-            Integrator::Columns => mesh.vertex_normals().par_iter().map(|n| {
-                let a = n.abs();
-                if a.z >= a.x && a.z >= a.y { 2 } else if a.x >= a.y { 0 } else { 1 }
-            }).collect(),
-        };
-        let perm = |s: [usize; 3]| grid.par_iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
-        ColumnAxes { axis, grids: [perm(SIGMA[0]), perm(SIGMA[1]), grid.to_vec()] }
-    }
-}
 
 /// Moments computed in the frame of `SIGMA[axis]`, back in grid axes.
 pub(super) fn unpermute(m: &Moments, axis: usize) -> Moments {

@@ -1,25 +1,29 @@
-//! The tiled run: for each scale, plan tiles, bin, build each tile's column occupancy,
-//! integrate the ball moments at the tile's own vertices and push records into the store.
+//! The tiled run of one scale, as a bounded pipeline: a loader thread gathers each tile's local
+//! mesh and builds its occupancy ([`tile::prepare`]), the rayon pool evaluates the tile's
+//! vertices ([`tile::evaluate`]), and a writer thread hands finished tiles to a sink (the
+//! in-memory store here, the memory-mapped store and journal in [`dir`]). The stages are joined
+//! by bounded crossbeam channels, so at most a few tiles are in memory whatever the mesh size.
 //!
-//! Tiles are independent and run in parallel (rayon); within a tile, vertices are visited in
-//! Morton order so consecutive balls share columns in cache. Every vertex's value depends only
-//! on the global grid frame, so the result does not depend on the tile size or thread count.
+//! Every vertex's value depends only on the global grid frame, so the result does not depend on
+//! the tile size, the thread count, the order tiles finish in, or which process ran them.
 
-use crate::brick::{Binning, TilePlan};
-use crate::estimate::ball_curvature;
-use crate::integrate::{columns, fft, Integrator, Moments};
-use crate::mesh::Mesh;
-use crate::occupancy::ColumnSet;
-use crate::store::{record, ResultStore, RECORD};
+//pub mod dir;
+//pub mod ingest;
+mod axes;
+mod tile;
+
+pub use tile::TileResult;
+
+use crate::brick::{mem_alloc, Binning, TilePlan};
+use crate::integrate::{fft, Integrator};
+use crate::mesh::{Mesh, MeshView};
+use crate::store::ResultStore;
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
 
-mod axes;
-use axes::{unpermute, ColumnAxes};
-
 /// Resolved configuration of a curvature job: radii in world units, grid step per radius.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct JobConfig {
     /// Kernel radii, world units.
     pub radii_world: Vec<f64>,
@@ -35,8 +39,34 @@ impl JobConfig {
     pub const DEFAULT_TILE_COLS: i64 = 192;
 }
 
+/// The tiling of one scale and, for the FFT integrator, its kernels.
+pub struct ScalePlan {
+    pub plan: TilePlan,
+    pub kernels: Option<fft::FftKernels>,
+}
+
+impl ScalePlan {
+    /// Plans scale `r` (world units) of `cfg` over a mesh with bounding box `bbox`.
+    pub fn new(bbox: (DVec3, DVec3), r: f64, cfg: &JobConfig) -> ScalePlan {
+        let h = r / cfg.voxels_per_radius;
+        match cfg.integrator {
+            Integrator::Columns => ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 1), kernels: None },
+            Integrator::Fft => {
+                let k = fft::FftKernels::new(r / h);
+                let tile = (k.fft.n - 2 * k.halo()) as i64;
+                ScalePlan { plan: TilePlan::new(bbox, r, h, tile, 3), kernels: Some(k) }
+            }
+        }
+    }
+
+    /// Radius actually used by the estimator (grid units): r/h, or r_eff for fft.
+    pub fn radius_used_vox(&self) -> f64 {
+        self.kernels.as_ref().map_or(self.plan.radius_vox, |k| k.radius_eff())
+    }
+}
+
 /// What a run measured, per scale.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Default)]
 pub struct ScaleReport {
     pub radius_world: f64,
     pub h_world: f64,
@@ -48,7 +78,7 @@ pub struct ScaleReport {
     pub nan: usize,
     /// Columns whose crossings did not balance (holes in the surface).
     pub unbalanced_columns: usize,
-    /// Wall time of the scale, and of its serial set-up (grid, column axes, binning).
+    /// Wall time of the scale, and of its serial set-up (plan and binning).
     pub seconds: f64,
     pub setup_seconds: f64,
 }
@@ -56,123 +86,91 @@ pub struct ScaleReport {
 /// Called after each finished tile with (scale index, tiles done, tiles total).
 pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 
-/// Runs the job on every referenced vertex of `mesh`, returning the store and a report per scale.
+/// Runs the tiles `todo` (indices into the binning's live tiles) of one scale through the
+/// loader → evaluator → writer pipeline; `sink` receives each finished tile on the writer
+/// thread, in completion order. A sink error stops the pipeline and is returned.
+pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], integ: Integrator, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
+    // FFT tiles are evaluated one per thread (a tile is one serial brick set); column tiles
+    // one at a time with their vertices in parallel.
+    let batch = if sp.kernels.is_some() { rayon::current_num_threads() } else { 1 };
+    std::thread::scope(|sc| {
+        let (ptx, prx) = crossbeam_channel::bounded(batch);
+        let (rtx, rrx) = crossbeam_channel::bounded::<TileResult>(batch);
+        sc.spawn(move || {
+            for &k in todo {
+                if ptx.send(tile::prepare(&sp.plan, mesh, bin, k, integ)).is_err() {
+                    break;
+                }
+            }
+        });
+        let writer = sc.spawn(move || {
+            for r in rrx {
+                sink(r)?;
+            }
+            Ok(())
+        });
+        let mut buf = Vec::with_capacity(batch);
+        'tiles: while let Ok(p) = prx.recv() {
+            buf.push(p);
+            while buf.len() < batch {
+                match prx.try_recv() {
+                    Ok(p) => buf.push(p),
+                    Err(_) => break,
+                }
+            }
+            let done: Vec<TileResult> = buf
+                .par_drain(..)
+                .map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(&p, &sp.plan, sp.kernels.as_ref(), w.as_mut()))
+                .collect();
+            for r in done {
+                if rtx.send(r).is_err() {
+                    break 'tiles;
+                }
+            }
+        }
+        drop(rtx);
+        drop(prx);
+        writer.join().expect("writer thread panicked")
+    })
+}
+
+/// Runs the job on every vertex of `mesh` in memory, returning the store and a report per
+/// scale. Unreferenced vertices stay NaN.
 pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
-    run_at(mesh, cfg, &mesh.referenced(), progress)
+    run_inner(mesh, cfg, None, progress)
 }
 
 /// Runs the job on the vertices marked in `eval` only (the others stay NaN).
 pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
+    run_inner(mesh, cfg, Some(eval), progress)
+}
+
+fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
     let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len());
     let mut reports = Vec::new();
+    let bbox = mesh.bbox();
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let t0 = Instant::now();
-        let h = r / cfg.voxels_per_radius;
-        let (plan, kernels) = match cfg.integrator {
-            Integrator::Columns => (TilePlan::new(mesh, r, h, cfg.tile_cols, 1), None),
-            Integrator::Fft => {
-                let k = fft::FftKernels::new(r / h);
-                let tile = (k.fft.n - 2 * k.halo()) as i64;
-                (TilePlan::new(mesh, r, h, tile, 3), Some(k))
-            }
-        };
-        let grid: Vec<DVec3> = mesh.positions.par_iter().map(|p| plan.frame.to_grid(*p)).collect();
-        let axes = ColumnAxes::new(mesh, &grid, cfg.integrator);
-        let binning = Binning::new(&plan, mesh, &grid, eval);
-        let setup_seconds = t0.elapsed().as_secs_f64();
-        let done = std::sync::atomic::AtomicUsize::new(0);
-        let ntiles = binning.tiles.len();
-        let results: Vec<TileResult> = (0..ntiles)
-            .into_par_iter()
-            .map_init(
-                || kernels.as_ref().map(fft::BrickWork::new),
-                |work, k| {
-                    let out = eval_tile(&plan, &binning, k, mesh, &axes, kernels.as_ref(), work.as_mut());
-                    let d = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                    progress(s, d, ntiles);
-                    out
-                },
-            )
-            .collect();
-        let mut unbalanced = 0;
-        let mut evaluated = 0;
-        for (recs, ub) in &results {
-            unbalanced += ub;
-            evaluated += recs.len();
-            for (v, rec) in recs {
+        let sp = ScalePlan::new(bbox, r, cfg);
+        let bin = Binning::new(&sp.plan, mesh.view(), eval, &mem_alloc).expect("anonymous buffers do not fail");
+        let mut rep = ScaleReport { radius_world: r, h_world: sp.plan.frame.h, radius_used_vox: sp.radius_used_vox(), tiles: bin.len(), setup_seconds: t0.elapsed().as_secs_f64(), ..Default::default() };
+        let todo: Vec<usize> = (0..bin.len()).collect();
+        let mut done = 0;
+        let _ = run_tiles(&sp, mesh.view(), &bin, &todo, cfg.integrator, |t: TileResult| -> Result<(), ()> {
+            for (v, rec) in &t.recs {
                 store.put(*v, s, rec);
             }
-        }
-        let radius_used_vox = kernels.as_ref().map_or(plan.radius_vox, |k| k.radius_eff());
-        reports.push(ScaleReport { radius_world: r, h_world: h, radius_used_vox, tiles: ntiles, evaluated, nan: store.nan_count(s), unbalanced_columns: unbalanced, seconds: t0.elapsed().as_secs_f64(), setup_seconds });
+            rep.evaluated += t.evaluated;
+            rep.unbalanced_columns += t.unbalanced;
+            done += 1;
+            progress(s, done, todo.len());
+            Ok(())
+        });
+        rep.nan = store.nan_count(s);
+        rep.seconds = t0.elapsed().as_secs_f64();
+        reports.push(rep);
     }
     (store, reports)
-}
-
-/// A tile's records (vertex id and record) and its count of unbalanced columns.
-type TileResult = (Vec<(u32, [f32; RECORD])>, usize);
-
-/// Interleaves the bits of three 21-bit integers.
-fn morton(x: u64, y: u64, z: u64) -> u64 {
-    fn spread(mut v: u64) -> u64 {
-        v &= 0x1f_ffff;
-        v = (v | v << 32) & 0x1f_0000_0000_ffff;
-        v = (v | v << 16) & 0x1f_0000_ff00_00ff;
-        v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
-        v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
-        (v | v << 2) & 0x1249_2492_4924_9249
-    }
-    spread(x) | spread(y) << 1 | spread(z) << 2
-}
-
-/// Evaluates one tile: returns the records of its vertices and its unbalanced column count.
-fn eval_tile(plan: &TilePlan, b: &Binning, k: usize, mesh: &Mesh, axes: &ColumnAxes, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> TileResult {
-    let tid = b.tiles[k];
-    let grid = &axes.grids[2];
-    let ext = plan.extended(tid);
-    let zcols = ColumnSet::build(grid, &mesh.triangles, b.triangles(k), ext);
-    let mut verts: Vec<u32> = b.vertices(k).to_vec();
-    verts.sort_by_cached_key(|&v| {
-        let g = grid[v as usize].max(DVec3::ZERO);
-        (axes.axis[v as usize], morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2))
-    });
-    let r = plan.radius_vox;
-    let mut moments = Vec::with_capacity(verts.len());
-    let r_used = match (kernels, work) {
-        (Some(kern), Some(w)) => {
-            let pts: Vec<DVec3> = verts.iter().map(|&v| grid[v as usize]).collect();
-            moments = fft::tile_moments(kern, &zcols, &pts, w);
-            kern.radius_eff()
-        }
-        _ => {
-            for axis in 0..3 {
-                let vs: Vec<u32> = verts.iter().copied().filter(|&v| axes.axis[v as usize] as usize == axis).collect();
-                if vs.is_empty() {
-                    continue;
-                }
-                let pg = &axes.grids[axis];
-                let built;
-                let cols = if axis == 2 {
-                    &zcols
-                } else {
-                    built = axes::side_columns(axis, &vs, pg, &zcols, ext, r, &mesh.triangles, b.triangles(k));
-                    &built
-                };
-                // Vertices in parallel too, so that a mesh with few tiles still uses every core;
-                // the order (and so the result) is that of `vs` whatever the thread count.
-                let part: Vec<Moments> = vs.par_iter().with_min_len(64).map(|&v| unpermute(&columns::corrected_ball_moments(cols, pg[v as usize], r), axis)).collect();
-                moments.extend(part);
-            }
-            r
-        }
-    };
-    // `moments` follows `verts` grouped by axis, the same order the sort produced.
-    let recs = verts
-        .iter()
-        .zip(&moments)
-        .filter_map(|(&v, m)| ball_curvature(m, r_used, plan.frame.h).map(|c| (v, record(&c))))
-        .collect();
-    (recs, zcols.unbalanced)
 }
 
 #[cfg(test)]

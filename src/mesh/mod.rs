@@ -12,6 +12,27 @@ use glam::DVec3;
 
 pub use ply_read::{read_ply, MeshError, ReadStats};
 
+/// Positions and triangles borrowed from memory or from memory-mapped job files: what the
+/// pipeline needs of a mesh.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshView<'a> {
+    pub positions: &'a [DVec3],
+    pub triangles: &'a [[u32; 3]],
+}
+
+impl MeshView<'_> {
+    /// Axis-aligned bounding box (world units) of the vertices referenced by a triangle
+    /// (empty box, lo > hi, when there are none). Parallel; min and max make it exact in any order.
+    pub fn bbox(&self) -> (DVec3, DVec3) {
+        use rayon::prelude::*;
+        let empty = || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
+        self.triangles
+            .par_iter()
+            .fold(empty, |(lo, hi), t| t.iter().fold((lo, hi), |(lo, hi), &v| (lo.min(self.positions[v as usize]), hi.max(self.positions[v as usize]))))
+            .reduce(empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
+    }
+}
+
 /// A polygon mesh in world units.
 #[derive(Clone, Debug, Default)]
 pub struct Mesh {
@@ -40,18 +61,14 @@ impl Mesh {
         self.poly_start.len().saturating_sub(1)
     }
 
+    /// The positions and triangles, as the pipeline reads them.
+    pub fn view(&self) -> MeshView<'_> {
+        MeshView { positions: &self.positions, triangles: &self.triangles }
+    }
+
     /// Axis-aligned bounding box (world units) of the vertices referenced by a triangle.
     pub fn bbox(&self) -> (DVec3, DVec3) {
-        let mut lo = DVec3::splat(f64::INFINITY);
-        let mut hi = DVec3::splat(f64::NEG_INFINITY);
-        for t in &self.triangles {
-            for &v in t {
-                let p = self.positions[v as usize];
-                lo = lo.min(p);
-                hi = hi.max(p);
-            }
-        }
-        (lo, hi)
+        self.view().bbox()
     }
 
     /// Length of the bounding-box diagonal (world units).

@@ -223,6 +223,25 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
 /// Errors name the file, the element and record index, and the byte offset (binary) or the
 /// line (ASCII). The file is never modified.
 pub fn read_ply(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
+    let mut bld = Builder::default();
+    let stats = stream_ply(path, &mut bld)?;
+    Ok((bld.finish(), stats))
+}
+
+/// Receives a mesh as it is read: the counts first, then vertices in file order and validated
+/// polygons in file order (the face element may come before the vertex element).
+pub trait MeshSink {
+    /// Called once before any record, with the header's counts.
+    fn begin(&mut self, vertices: usize, faces: usize, double_precision: bool);
+    fn vertex(&mut self, p: DVec3);
+    /// A polygon whose indices are all below the vertex count; it may have fewer than 3 corners.
+    fn polygon(&mut self, idx: &[u32]);
+}
+
+/// Streams a PLY file into `sink` without building a mesh: binary files are walked in place
+/// over a memory map, so memory stays flat whatever the size; ASCII goes through ply-rs-bw,
+/// which holds one element's records at a time.
+pub fn stream_ply(path: &Path, sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
     let t0 = Instant::now();
     let io = |source| MeshError::Io { path: path.to_owned(), source };
     let file = std::fs::File::open(path).map_err(io)?;
@@ -230,50 +249,80 @@ pub fn read_ply(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
     // input by another process is outside what any reader can defend against.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     let header = parse_header(path, &map)?;
-    let (mesh, skipped, used) = match header.format {
+    let mut counted = SkipCounter { inner: sink, skipped: 0 };
+    let used = match header.format {
         Format::BinaryLe | Format::BinaryBe => {
-            let (m, s) = read_mapped(path, &map, &header, header.format == Format::BinaryBe)?;
-            (m, s, "mapped")
+            read_mapped(path, &map, &header, header.format == Format::BinaryBe, &mut counted)?;
+            "mapped"
         }
         _ => {
-            let (m, s) = read_with_crate(path, &map, &header)?;
-            (m, s, "ply-rs-bw")
+            read_with_crate(path, &map, &header, &mut counted)?;
+            "ply-rs-bw"
         }
     };
-    let stats = ReadStats { path_used: used, bytes: map.len() as u64, seconds: t0.elapsed().as_secs_f64(), skipped_faces: skipped };
-    Ok((mesh, stats))
+    Ok(ReadStats { path_used: used, bytes: map.len() as u64, seconds: t0.elapsed().as_secs_f64(), skipped_faces: counted.skipped })
 }
 
-/// Accumulates vertices and polygons and fan-triangulates them.
-struct Builder {
-    positions: Vec<DVec3>,
-    poly_start: Vec<u32>,
-    poly_indices: Vec<u32>,
-    triangles: Vec<[u32; 3]>,
+/// Counts the polygons of fewer than 3 corners on their way to the sink.
+struct SkipCounter<'a, S> {
+    inner: &'a mut S,
     skipped: usize,
 }
 
-impl Builder {
-    fn new(nv: usize, nf: usize) -> Builder {
-        let mut poly_start = Vec::with_capacity(nf + 1);
-        poly_start.push(0);
-        Builder { positions: Vec::with_capacity(nv), poly_start, poly_indices: Vec::with_capacity(3 * nf), triangles: Vec::with_capacity(nf), skipped: 0 }
+impl<S: MeshSink> MeshSink for SkipCounter<'_, S> {
+    fn begin(&mut self, v: usize, f: usize, d: bool) {
+        self.inner.begin(v, f, d)
     }
-    /// Adds one polygon whose indices have already been validated.
+    fn vertex(&mut self, p: DVec3) {
+        self.inner.vertex(p)
+    }
+    fn polygon(&mut self, idx: &[u32]) {
+        self.skipped += (idx.len() < 3) as usize;
+        self.inner.polygon(idx)
+    }
+}
+
+/// Accumulates vertices and polygons and fan-triangulates them.
+#[derive(Default)]
+struct Builder {
+    mesh: Mesh,
+}
+
+impl MeshSink for Builder {
+    fn begin(&mut self, nv: usize, nf: usize, double: bool) {
+        let m = &mut self.mesh;
+        m.positions.reserve(nv);
+        m.poly_start = Vec::with_capacity(nf + 1);
+        m.poly_start.push(0);
+        m.poly_indices.reserve(3 * nf);
+        m.triangles.reserve(nf);
+        m.double_precision = double;
+    }
+    fn vertex(&mut self, p: DVec3) {
+        self.mesh.positions.push(p);
+    }
     fn polygon(&mut self, idx: &[u32]) {
         if idx.len() < 3 {
-            self.skipped += 1;
             return;
         }
-        self.poly_indices.extend_from_slice(idx);
-        self.poly_start.push(self.poly_indices.len() as u32);
-        for k in 1..idx.len() - 1 {
-            self.triangles.push([idx[0], idx[k], idx[k + 1]]);
-        }
+        let m = &mut self.mesh;
+        m.poly_indices.extend_from_slice(idx);
+        m.poly_start.push(m.poly_indices.len() as u32);
+        fan(idx, |t| m.triangles.push(t));
     }
-    fn finish(self, double_precision: bool) -> (Mesh, usize) {
-        let m = Mesh { positions: self.positions, triangles: self.triangles, poly_start: self.poly_start, poly_indices: self.poly_indices, double_precision };
-        (m, self.skipped)
+}
+
+impl Builder {
+    fn finish(self) -> Mesh {
+        self.mesh
+    }
+}
+
+/// The fan triangles of a polygon.
+#[inline]
+pub fn fan(idx: &[u32], mut f: impl FnMut([u32; 3])) {
+    for k in 1..idx.len().saturating_sub(1) {
+        f([idx[0], idx[k], idx[k + 1]]);
     }
 }
 
@@ -300,11 +349,11 @@ fn check_elements<'a>(path: &Path, h: &'a Header) -> Result<(&'a ElemDef, Option
     Ok((v, f))
 }
 
-fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool) -> Result<(Mesh, usize), MeshError> {
+fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshSink) -> Result<(), MeshError> {
     let (ve, fe) = check_elements(path, h)?;
     let nv = ve.count;
-    let mut bld = Builder::new(nv, fe.map_or(0, |f| f.count));
     let double = xyz_props(path, ve)?.iter().any(|&i| ve.props[i].ty == Scalar::F64);
+    bld.begin(nv, fe.map_or(0, |f| f.count), double);
     let mut pos = h.data_start;
     let mut idx: Vec<u32> = Vec::with_capacity(16);
     for e in &h.elements {
@@ -339,7 +388,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool) -> Result<(Mesh, usi
                     if !p.is_finite() {
                         return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: format!("byte {}", pos + i * stride) });
                     }
-                    bld.positions.push(p);
+                    bld.vertex(p);
                 }
                 pos += stride * e.count;
             } else {
@@ -356,7 +405,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool) -> Result<(Mesh, usi
                     if !p.is_finite() {
                         return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: format!("byte {start}") });
                     }
-                    bld.positions.push(p);
+                    bld.vertex(p);
                 }
             }
         } else if e.name == "face" {
@@ -373,9 +422,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool) -> Result<(Mesh, usi
                     if t.iter().any(|&v| v as usize >= nv) {
                         break;
                     }
-                    bld.poly_indices.extend_from_slice(&t);
-                    bld.poly_start.push(bld.poly_indices.len() as u32);
-                    bld.triangles.push(t);
+                    bld.polygon(&t);
                     pos += 13;
                     f0 += 1;
                 }
@@ -426,7 +473,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool) -> Result<(Mesh, usi
             }
         }
     }
-    Ok(bld.finish(double))
+    Ok(())
 }
 
 /// Steps over one (scalar or list) property at `pos`, returning the scalar value or the list
@@ -522,7 +569,7 @@ impl PropertyAccess for Skip {
     }
 }
 
-fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), MeshError> {
+fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -> Result<(), MeshError> {
     use ply_rs_bw::parser::{Parser, Reader};
     let (ve, fe) = check_elements(path, h)?;
     xyz_props(path, ve)?;
@@ -531,7 +578,7 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), M
     let vp = Parser::<VertexRec>::new();
     let header = vp.read_header(&mut reader).map_err(|e| MeshError::Header { path: path.to_owned(), line: e.line().unwrap_or(0), msg: e.to_string() })?;
     let nv = ve.count;
-    let mut bld = Builder::new(nv, fe.map_or(0, |f| f.count));
+    bld.begin(nv, fe.map_or(0, |f| f.count), double);
     // First line of each element's records (ASCII: one record per line).
     let mut first_line = h.lines + 1;
     let perr = |name: &str, e: ply_rs_bw::parser::ParseError| MeshError::Parse { path: path.to_owned(), element: name.to_owned(), msg: e.to_string() };
@@ -544,7 +591,7 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), M
                     if !p.is_finite() {
                         return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: record_location(first_line, i) });
                     }
-                    bld.positions.push(p);
+                    bld.vertex(p);
                 }
             }
             "face" => {
@@ -568,7 +615,7 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header) -> Result<(Mesh, usize), M
         }
         first_line += def.count;
     }
-    Ok(bld.finish(double))
+    Ok(())
 }
 
 /// ASCII PLY has one record per line.

@@ -1,0 +1,165 @@
+//! One tile's work, in two steps: [`prepare`] gathers the tile's local mesh from the binning and
+//! builds its column occupancy (serial, run by the pipeline's loader thread), [`evaluate`]
+//! integrates the ball moments at the tile's own vertices (parallel over vertices, or one FFT
+//! brick set per tile) and turns them into records (eq. 3, 27, 28 in `estimate`).
+//!
+//! Everything a vertex's value depends on (its grid coordinates, its column axis, the columns
+//! that its ball meets) is computed in the global grid frame from the triangles in global order,
+//! so the value does not depend on the tile size, the thread count or where the mesh came from.
+
+use super::axes::{self, unpermute, SIGMA};
+use crate::brick::{Binning, TilePlan};
+use crate::estimate::ball_curvature;
+use crate::integrate::{columns, fft, Integrator, Moments};
+use crate::mesh::MeshView;
+use crate::occupancy::ColumnSet;
+use crate::store::{record, RECORD};
+use glam::DVec3;
+use rayon::prelude::*;
+
+/// A tile ready to evaluate: its owned vertices in evaluation order and the occupancy their
+/// balls need, in local indices.
+pub struct Prepared {
+    /// Index of the tile among the binning's live tiles.
+    pub k: usize,
+    /// Owned vertices to evaluate: (global id, local id), grouped by column axis, each group in
+    /// Morton order so that consecutive balls share columns in cache.
+    order: [Vec<(u32, u32)>; 3],
+    /// Owned vertices that no triangle uses: they get NaN records.
+    unused: Vec<u32>,
+    /// Local grid coordinates in each axis' permuted frame (only the axes in use are filled).
+    grids: [Vec<DVec3>; 3],
+    /// Columns along each axis in use.
+    cols: [Option<ColumnSet>; 3],
+    unbalanced: usize,
+}
+
+/// What a finished tile hands to the store.
+pub struct TileResult {
+    pub k: usize,
+    /// One record per owned vertex (NaN where there is no value), by global id.
+    pub recs: Vec<(u32, [f32; RECORD])>,
+    /// Records that hold a value.
+    pub evaluated: usize,
+    /// Columns whose crossings did not balance (holes in the surface).
+    pub unbalanced: usize,
+}
+
+/// Interleaves the bits of three 21-bit integers.
+fn morton(x: u64, y: u64, z: u64) -> u64 {
+    fn spread(mut v: u64) -> u64 {
+        v &= 0x1f_ffff;
+        v = (v | v << 32) & 0x1f_0000_0000_ffff;
+        v = (v | v << 16) & 0x1f_0000_ff00_00ff;
+        v = (v | v << 8) & 0x100f_00f0_0f00_f00f;
+        v = (v | v << 4) & 0x10c3_0c30_c30c_30c3;
+        (v | v << 2) & 0x1249_2492_4924_9249
+    }
+    spread(x) | spread(y) << 1 | spread(z) << 2
+}
+
+/// Gathers tile `k` and builds its occupancy. Serial: the pipeline overlaps it with the
+/// evaluation of the previous tile.
+pub fn prepare(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator) -> Prepared {
+    let gtris = bin.triangles(k);
+    let owned = bin.vertices(k);
+    // Local vertex ids: the sorted distinct vertices of the tile's triangles and owned vertices.
+    let mut ids: Vec<u32> = Vec::with_capacity(3 * gtris.len() + owned.len());
+    for &t in gtris {
+        ids.extend_from_slice(&mesh.triangles[t as usize]);
+    }
+    ids.extend_from_slice(owned);
+    ids.sort_unstable();
+    ids.dedup();
+    let local = |v: u32| ids.binary_search(&v).unwrap() as u32;
+    let grid: Vec<DVec3> = ids.iter().map(|&v| plan.frame.to_grid(mesh.positions[v as usize])).collect();
+    let tris: Vec<[u32; 3]> = gtris.iter().map(|&t| mesh.triangles[t as usize].map(local)).collect();
+    // Area-weighted normals, summed in global triangle order, choose each vertex's column axis:
+    // the one closest to the normal, so that columns are never nearly tangent to the surface.
+    let mut normal = vec![DVec3::ZERO; grid.len()];
+    let mut used = vec![false; grid.len()];
+    for t in &tris {
+        let [a, b, c] = t.map(|v| grid[v as usize]);
+        let f = (b - a).cross(c - a);
+        for &v in t {
+            normal[v as usize] += f;
+            used[v as usize] = true;
+        }
+    }
+    let mut order: [Vec<(u32, u32)>; 3] = Default::default();
+    let mut unused = Vec::new();
+    for &v in owned {
+        let l = local(v);
+        if !used[l as usize] {
+            unused.push(v);
+            continue;
+        }
+        let a = normal[l as usize].abs();
+        let axis = match integ {
+            Integrator::Fft => 2,
+            Integrator::Columns if a.z >= a.x && a.z >= a.y => 2,
+            Integrator::Columns if a.x >= a.y => 0,
+            Integrator::Columns => 1,
+        };
+        order[axis].push((v, l));
+    }
+    for o in &mut order {
+        o.sort_by_cached_key(|&(_, l)| {
+            let g = grid[l as usize].max(DVec3::ZERO);
+            morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2)
+        });
+    }
+    let ext = plan.extended(bin.tile(k));
+    let all: Vec<u32> = (0..tris.len() as u32).collect();
+    let zcols = ColumnSet::build(&grid, &tris, &all, ext);
+    let unbalanced = zcols.unbalanced;
+    let mut grids: [Vec<DVec3>; 3] = Default::default();
+    let mut cols: [Option<ColumnSet>; 3] = Default::default();
+    for axis in 0..2 {
+        if order[axis].is_empty() {
+            continue;
+        }
+        let s = SIGMA[axis];
+        grids[axis] = grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
+        let vs: Vec<u32> = order[axis].iter().map(|&(_, l)| l).collect();
+        cols[axis] = Some(axes::side_columns(axis, &vs, &grids[axis], &zcols, ext, plan.radius_vox, &tris, &all));
+    }
+    grids[2] = grid;
+    cols[2] = Some(zcols);
+    Prepared { k, order, unused, grids, cols, unbalanced }
+}
+
+/// Evaluates a prepared tile: moments, then curvature records.
+pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> TileResult {
+    let r = plan.radius_vox;
+    let (moments, r_used): (Vec<Moments>, f64) = match (kernels, work) {
+        (Some(kern), Some(w)) => {
+            let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
+            (fft::tile_moments(kern, p.cols[2].as_ref().unwrap(), &pts, w), kern.radius_eff())
+        }
+        _ => {
+            let mut all = Vec::with_capacity(p.order.iter().map(Vec::len).sum());
+            for axis in 0..3 {
+                let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
+                // The order (and so the result) is that of `order` whatever the thread count.
+                let part: Vec<Moments> = p.order[axis].par_iter().with_min_len(64).map(|&(_, l)| unpermute(&columns::corrected_ball_moments(cols, g[l as usize], r), axis)).collect();
+                all.extend(part);
+            }
+            (all, r)
+        }
+    };
+    let mut recs = Vec::with_capacity(moments.len() + p.unused.len());
+    let mut evaluated = 0;
+    for (&(v, _), m) in p.order.iter().flatten().zip(&moments) {
+        let rec = match ball_curvature(m, r_used, plan.frame.h) {
+            Some(c) => {
+                evaluated += 1;
+                record(&c)
+            }
+            None => [f32::NAN; RECORD],
+        };
+        recs.push((v, rec));
+    }
+    recs.extend(p.unused.iter().map(|&v| (v, [f32::NAN; RECORD])));
+    TileResult { k: p.k, recs, evaluated, unbalanced: p.unbalanced }
+}
