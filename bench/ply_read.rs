@@ -19,7 +19,7 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     let le = dir.path().join("le.ply");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&le).unwrap());
-    write_ply(&mut f, &mesh, &NoValues, &[], false).unwrap();
+    write_ply(&mut f, mesh.ply_source(), &NoValues, &[], false).unwrap();
     f.flush().unwrap();
     drop(f);
     // Big-endian copy of the same data, converted field by field.
@@ -40,7 +40,7 @@ fn main() {
     std::fs::write(&bep, &be).unwrap();
     let asc = dir.path().join("ascii.ply");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&asc).unwrap());
-    write_ply(&mut f, &mesh, &NoValues, &[], true).unwrap();
+    write_ply(&mut f, mesh.ply_source(), &NoValues, &[], true).unwrap();
     f.flush().unwrap();
     drop(f);
     println!("| file | MB | path | MB/s |");

@@ -4,16 +4,21 @@
 //! [`JobConfig`] with radii in world units. Each command is one documented function. Errors are
 //! reported with their context chain on stderr and exit code 1; usage errors exit 2.
 
+pub mod progress;
+
 use crate::integrate::Integrator;
-use crate::job::{self, JobConfig, ScaleReport};
+use crate::job::dir::{self, JobDir, Params, RunSpec, Shard};
+use crate::job::ingest::MappedMesh;
+use crate::job::{self, budget, JobConfig, ScaleReport};
+use crate::mesh::ply_write::{self, PlySource};
 use crate::mesh::shapes::Shape;
-use crate::mesh::{ply_write, read_ply, Mesh};
+use crate::mesh::Mesh;
 use crate::store::output::{write_atomic, write_csv};
 use crate::store::ResultStore;
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
-use indicatif::{ProgressBar, ProgressStyle};
-use std::io::IsTerminal;
+use glam::DVec3;
+use progress::{ProgressMode, Reporter};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -31,8 +36,10 @@ pub struct Args {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Ball-neighbourhood curvature of a PLY mesh at one or more scales.
+    /// Ball-neighbourhood curvature of a PLY mesh at one or more scales (streaming, resumable).
     Curvature(CurvatureArgs),
+    /// Writes the output of a job directory whose tiles are all done (after `--shard` runs).
+    Merge(MergeArgs),
     /// Generates a closed test surface, runs the whole pipeline and reports the error against
     /// the exact curvature.
     Demo(DemoArgs),
@@ -43,6 +50,25 @@ pub enum Command {
 pub enum RadiusSpec {
     World(f64),
     PercentOfDiagonal(f64),
+}
+
+impl std::fmt::Display for RadiusSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        match self {
+            RadiusSpec::World(v) => write!(f, "{v}"),
+            RadiusSpec::PercentOfDiagonal(v) => write!(f, "{v}%"),
+        }
+    }
+}
+
+fn parse_shard(s: &str) -> Result<Shard, String> {
+    let bad = || format!("'{s}' is not a shard: use K/N with 1 <= K <= N, e.g. 2/8");
+    let (k, n) = s.split_once('/').ok_or_else(bad)?;
+    let (k, n): (usize, usize) = (k.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+    if k == 0 || k > n {
+        return Err(bad());
+    }
+    Ok(Shard { k, n })
 }
 
 fn parse_radius(s: &str) -> Result<RadiusSpec, String> {
@@ -74,9 +100,10 @@ pub struct RunArgs {
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Tile width in grid columns (columns integrator); results do not depend on it.
-    #[arg(long, default_value_t = JobConfig::DEFAULT_TILE_COLS)]
-    pub tile_columns: i64,
+    /// Tile width in grid columns (columns integrator; default: the widest up to 192 that fits
+    /// --memory). Results do not depend on it.
+    #[arg(long)]
+    pub tile_columns: Option<i64>,
 }
 
 #[derive(clap::Args, Debug)]
@@ -97,6 +124,40 @@ pub struct CurvatureArgs {
     pub ascii: bool,
     #[command(flatten)]
     pub run: RunArgs,
+    /// Job directory: makes the run resumable (rerun the same command after a kill) and
+    /// shardable. Without it a temporary job directory next to the output is used and removed.
+    #[arg(long)]
+    pub job: Option<PathBuf>,
+    /// Discard an existing job directory made for another input or other parameters.
+    #[arg(long)]
+    pub restart: bool,
+    /// Memory budget (e.g. 1GiB, 800MiB); sets the tile size. Default: half the available RAM.
+    #[arg(long, value_parser = budget::parse_size)]
+    pub memory: Option<u64>,
+    /// Print the plan (grid, tiles, bytes per stage, time estimate) and exit without running.
+    #[arg(long)]
+    pub plan: bool,
+    /// Run only shard K of N (tiles K-1 mod N) in the shared --job directory; the last shard to
+    /// finish writes the output (or run `iicurv merge`).
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<Shard>,
+    /// Progress: bars on a terminal (auto), JSON lines on stderr (json), or none.
+    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
+    pub progress: ProgressMode,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct MergeArgs {
+    /// The job directory shared by the shards.
+    #[arg(long)]
+    pub job: PathBuf,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    #[arg(long, value_enum, default_value_t = OutFormat::Ply)]
+    pub format: OutFormat,
+    #[arg(long)]
+    pub ascii: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -113,7 +174,7 @@ pub fn resolve(radii: &[RadiusSpec], run: &RunArgs, diag: f64) -> Result<JobConf
     if !(run.voxels_per_radius.is_finite() && run.voxels_per_radius >= 2.0 && run.voxels_per_radius <= 256.0) {
         bail!("--voxels-per-radius must be between 2 and 256, got {}", run.voxels_per_radius);
     }
-    if run.tile_columns < 1 {
+    if run.tile_columns.is_some_and(|t| t < 1) {
         bail!("--tile-columns must be at least 1");
     }
     let radii_world = radii
@@ -129,7 +190,7 @@ pub fn resolve(radii: &[RadiusSpec], run: &RunArgs, diag: f64) -> Result<JobConf
             bail!("radius {r} is too small for this mesh (diagonal {diag}): the grid would exceed 10⁶ steps per axis");
         }
     }
-    Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns })
+    Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS) })
 }
 
 /// Entry point of the binary: returns the process exit code.
@@ -143,6 +204,7 @@ pub fn main() -> i32 {
     };
     let result = match args.command {
         Command::Curvature(a) => with_threads(a.run.threads, || curvature(&a)),
+        Command::Merge(a) => merge(&a),
         Command::Demo(a) => with_threads(a.run.threads, || demo(&a)),
     };
     match result {
@@ -159,76 +221,197 @@ fn with_threads(threads: Option<usize>, f: impl FnOnce() -> Result<()> + Send) -
     pool.install(f)
 }
 
-/// A progress bar over tiles on a terminal; silent otherwise.
+/// An in-memory run (the demo) with a tile bar on a terminal.
 fn run_with_progress(mesh: &Mesh, cfg: &JobConfig) -> (ResultStore, Vec<ScaleReport>) {
-    let bar = if std::io::stderr().is_terminal() { ProgressBar::new(0) } else { ProgressBar::hidden() };
-    bar.set_style(ProgressStyle::with_template("{prefix} [{bar:40}] {pos}/{len} tiles {per_sec} eta {eta}").unwrap().progress_chars("=> "));
-    let cb = |s: usize, done: usize, total: usize| {
-        bar.set_prefix(format!("scale {s}"));
-        bar.set_length(total as u64);
-        bar.set_position(done as u64);
-    };
-    let out = job::run(mesh, cfg, &cb);
-    bar.finish_and_clear();
-    out
+    let rep = Reporter::new(ProgressMode::Auto);
+    job::run(mesh, cfg, &|_, done, total| rep.report("tiles", done as u64, total as u64, "tiles"))
 }
 
-fn header_comments(cfg: &JobConfig, reports: &[ScaleReport]) -> Vec<String> {
+fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)]) -> Vec<String> {
     let mut c = vec![
         format!("iicurv {} ball-neighbourhood curvature, integrator {:?}", env!("CARGO_PKG_VERSION"), cfg.integrator),
         "properties ball_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
     ];
-    for (s, r) in reports.iter().enumerate() {
-        c.push(format!("scale {s} radius {} h {} voxels_per_radius {} radius_used_vox {}", r.radius_world, r.h_world, cfg.voxels_per_radius, r.radius_used_vox));
+    for (s, (r, h, used)) in scales.iter().enumerate() {
+        c.push(format!("scale {s} radius {r} h {h} voxels_per_radius {} radius_used_vox {used}", cfg.voxels_per_radius));
     }
     c
 }
 
-fn write_output(path: &Path, format: OutFormat, ascii: bool, mesh: &Mesh, store: &ResultStore, comments: &[String]) -> Result<()> {
+fn write_output<'a>(path: &Path, format: OutFormat, ascii: bool, mesh: PlySource<'a, impl Iterator<Item = &'a [u32]>>, store: &ResultStore, comments: &[String]) -> Result<()> {
     write_atomic(path, |w| match format {
         OutFormat::Ply => ply_write::write_ply(w, mesh, store, comments, ascii),
-        OutFormat::Csv => write_csv(w, mesh, store),
+        OutFormat::Csv => write_csv(w, mesh.positions, store),
     })
     .with_context(|| format!("writing {}", path.display()))
 }
 
-fn warn_nan(reports: &[ScaleReport], mesh: &Mesh) {
-    let unref = mesh.referenced().iter().filter(|&&u| !u).count();
-    for (s, r) in reports.iter().enumerate() {
-        if r.nan > 0 {
-            eprintln!("iicurv: warning: scale {s}: {} vertices have no value (NaN): {unref} unreferenced, {} degenerate balls", r.nan, r.nan.saturating_sub(unref));
+/// Warnings about vertices without values and open surfaces, per scale.
+fn warn_nan(nan: &[usize], unreferenced: usize, unbalanced: &[usize]) {
+    for (s, (&n, &ub)) in nan.iter().zip(unbalanced).enumerate() {
+        if n > 0 {
+            eprintln!("iicurv: warning: scale {s}: {n} vertices have no value (NaN): {unreferenced} unreferenced, {} degenerate balls", n.saturating_sub(unreferenced));
         }
-        if r.unbalanced_columns > 0 {
-            eprintln!("iicurv: warning: scale {s}: {} grid columns cross an open surface (holes); the solid is taken as outside there", r.unbalanced_columns);
+        if ub > 0 {
+            eprintln!("iicurv: warning: scale {s}: {ub} grid columns cross an open surface (holes); the solid is taken as outside there");
         }
     }
 }
 
-/// `iicurv curvature`: read, run every scale, write PLY or CSV.
+/// Unreferenced vertices of a mapped mesh (one pass over the triangles with a bitmap).
+fn unreferenced(mesh: &MappedMesh) -> usize {
+    let v = mesh.view();
+    let mut used = vec![0u64; v.positions.len().div_ceil(64)];
+    for t in v.triangles {
+        for &i in t {
+            used[i as usize / 64] |= 1 << (i % 64);
+        }
+    }
+    v.positions.len() - used.iter().map(|w| w.count_ones() as usize).sum::<usize>()
+}
+
+/// Writes the output of a complete job and returns the NaN count per scale.
+fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, rep: &Reporter) -> Result<Vec<usize>> {
+    let _merge = job.lock("merge.lock", true, "merge")?;
+    let m = job.read_manifest()?.with_context(|| format!("{} is not a job directory (no manifest)", job.dir.display()))?;
+    let (Some(info), Some(cfg)) = (m.mesh.as_ref(), m.config.as_ref()) else { bail!("job directory {} has not finished its set-up; rerun the curvature command", job.dir.display()) };
+    let total: usize = m.scales.iter().map(|s| s.tiles).sum();
+    let done = job.journal()?.len();
+    if m.scales.len() != cfg.radii_world.len() || done < total {
+        bail!("job directory {}: {done} of {total} tiles are done; run the remaining shards first", job.dir.display());
+    }
+    let mesh = MappedMesh::open(&job.dir).with_context(|| format!("opening the mesh files in {}", job.dir.display()))?;
+    let store = job.store(info.vertices, cfg.radii_world.len())?;
+    let scales: Vec<(f64, f64, f64)> = m.scales.iter().map(|s| (s.radius_world, s.h_world, s.radius_used_vox)).collect();
+    rep.report("output", 0, 1, "files");
+    let src = PlySource { positions: mesh.view().positions, double_precision: info.double_precision, polygon_count: info.polygons, polygons: mesh.polygons() };
+    write_output(path, format, ascii, src, &store, &header_comments(cfg, &scales))?;
+    rep.report("output", 1, 1, "files");
+    let nan: Vec<usize> = (0..cfg.radii_world.len()).map(|s| store.nan_count(s)).collect();
+    let unbalanced: Vec<usize> = dir::totals(job, cfg.radii_world.len())?.iter().map(|t| t.1).collect();
+    warn_nan(&nan, unreferenced(&mesh), &unbalanced);
+    Ok(nan)
+}
+
+/// `iicurv curvature --plan`: reads the input once (nothing is written) and prints the plan.
+fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
+    struct Scan {
+        n: usize,
+        lo: DVec3,
+        hi: DVec3,
+        tris: usize,
+        polys: usize,
+    }
+    impl crate::mesh::ply_read::MeshSink for Scan {
+        fn begin(&mut self, _: usize, _: usize, _: bool) {}
+        fn vertex(&mut self, p: DVec3) {
+            self.n += 1;
+            self.lo = self.lo.min(p);
+            self.hi = self.hi.max(p);
+        }
+        fn polygon(&mut self, idx: &[u32]) {
+            self.polys += (idx.len() >= 3) as usize;
+            self.tris += idx.len().saturating_sub(2);
+        }
+    }
+    let mut sc = Scan { n: 0, lo: DVec3::INFINITY, hi: DVec3::NEG_INFINITY, tris: 0, polys: 0 };
+    crate::mesh::ply_read::stream_ply(&a.input, &mut sc)?;
+    let bbox = (sc.lo, sc.hi);
+    let cfg = resolve(&a.radius, &a.run, (sc.hi - sc.lo).length())?;
+    let size = budget::MeshSize { vertices: sc.n, triangles: sc.tris, bbox };
+    let threads = rayon::current_num_threads();
+    println!("iicurv plan for {} (vertex bbox; the run uses the bbox of referenced vertices)", a.input.display());
+    println!("  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}", sc.n, sc.tris, sc.polys, (sc.hi - sc.lo).length());
+    println!("  memory budget {} MiB, {} threads, integrator {:?}, r/h = {}", memory >> 20, threads, cfg.integrator, cfg.voxels_per_radius);
+    let mut tile_bytes = 0f64;
+    for (s, &r) in cfg.radii_world.iter().enumerate() {
+        let h = r / cfg.voxels_per_radius;
+        let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
+        let tc = match (a.run.tile_columns, cfg.integrator) {
+            (Some(t), _) => t,
+            (None, Integrator::Columns) => budget::tile_cols_for(memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS).unwrap_or(8),
+            (None, Integrator::Fft) => job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols,
+        };
+        let plan = crate::brick::TilePlan::new(bbox, r, h, tc, 1);
+        let tb = budget::tile_bytes(&size, tc, plan.halo_cols, h);
+        tile_bytes = tile_bytes.max(tb);
+        println!("  scale {s}: radius {r:.6}, h {h:.6}, tiles {} x {} of {tc} columns, halo {} columns, ~{:.0} MiB per tile", plan.ntx, plan.nty, plan.halo_cols, tb / 1048576.0);
+    }
+    let mib = |b: f64| b / 1048576.0;
+    let (v, t, f, ns) = (sc.n as f64, sc.tris as f64, sc.polys as f64, cfg.radii_world.len() as f64);
+    println!("  disk: ingest {:.0} MiB (positions, triangles, polygons), bins ~{:.0} MiB per scale, store {:.0} MiB",
+        mib(24.0 * v + 12.0 * t + 4.0 * (f + 3.0 * f)), mib(4.0 * (v + 1.5 * t)), mib(44.0 * ns * v));
+    println!("  anonymous memory: ~{:.0} MiB ({} tiles in flight + {} MiB fixed), budget {} MiB",
+        mib(budget::TILES_IN_FLIGHT * tile_bytes) + mib(budget::FIXED_BYTES as f64), budget::TILES_IN_FLIGHT, budget::FIXED_BYTES >> 20, memory >> 20);
+    println!("  estimated time: {:.0} s on {threads} threads", budget::est_seconds(sc.n, cfg.voxels_per_radius, cfg.integrator, cfg.radii_world.len(), threads));
+    Ok(())
+}
+
+/// `iicurv curvature`: ingest, plan and bin, run this shard's tiles through the streaming
+/// pipeline into the mapped store, then (when every tile is done) stream the output.
 pub fn curvature(a: &CurvatureArgs) -> Result<()> {
     let t0 = Instant::now();
-    let (mesh, rs) = read_ply(&a.input)?;
-    if rs.skipped_faces > 0 {
-        eprintln!("iicurv: warning: {}: {} faces with fewer than 3 corners were skipped", a.input.display(), rs.skipped_faces);
+    let memory = a.memory.unwrap_or_else(budget::default_budget);
+    if a.plan {
+        return print_plan(a, memory);
     }
-    if mesh.triangles.is_empty() {
-        bail!("{}: the mesh has no faces, so it bounds no solid", a.input.display());
+    if a.shard.is_some() && a.job.is_none() {
+        bail!("--shard needs a shared --job directory");
     }
-    let cfg = resolve(&a.radius, &a.run, mesh.bbox_diagonal())?;
-    let (store, reports) = run_with_progress(&mesh, &cfg);
-    write_output(&a.output, a.format, a.ascii, &mesh, &store, &header_comments(&cfg, &reports))?;
-    warn_nan(&reports, &mesh);
-    let evaluated: usize = reports.iter().map(|r| r.evaluated).sum();
+    // Without --job: a private job directory next to the output, removed afterwards.
+    let temp_job = a.job.is_none().then(|| {
+        let out_dir = a.output.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        out_dir.join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id()))
+    });
+    let job_path = a.job.clone().or(temp_job.clone()).unwrap();
+    let result = (|| -> Result<()> {
+        let job = JobDir::open(&job_path)?;
+        let params = Params { radii: a.radius.iter().map(|r| r.to_string()).collect(), voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
+        let resolve = |diag: f64| resolve(&a.radius, &a.run, diag).map_err(|e| format!("{e:#}"));
+        let shard = a.shard.unwrap_or(Shard::ALL);
+        let spec = RunSpec { input: &a.input, params, resolve: &resolve, tile_cols: a.run.tile_columns, memory, restart: a.restart, shard };
+        let rep = Reporter::new(a.progress);
+        // Peak anonymous memory, sampled at every progress event (each tile).
+        let peak_anon = std::sync::atomic::AtomicU64::new(0);
+        let out = dir::run(&job, &spec, &|st, d, t, u| {
+            rep.report(st, d, t, u);
+            peak_anon.fetch_max(budget::memory_now().1, std::sync::atomic::Ordering::Relaxed);
+        })?;
+        if !out.complete {
+            eprintln!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, out.tiles_run, out.tiles_total - job.journal()?.len(), out.tiles_total, job_path.display());
+            return Ok(());
+        }
+        let nan = write_job_output(&job, &a.output, a.format, a.ascii, &rep)?;
+        summary(out.vertices, &nan, t0, &a.output, peak_anon.into_inner().max(budget::memory_now().1));
+        Ok(())
+    })();
+    if let Some(t) = temp_job {
+        let _ = std::fs::remove_dir_all(t);
+    }
+    result
+}
+
+/// The final one-line summary on stderr.
+fn summary(vertices: usize, nan: &[usize], t0: Instant, out: &Path, peak_anon: u64) {
+    let (peak, _) = budget::memory_now();
     eprintln!(
-        "iicurv: {} vertices, {} scales, read {:.0} MB/s ({}), {evaluated} ball evaluations in {:.2} s, total {:.2} s -> {}",
-        mesh.positions.len(),
-        reports.len(),
-        rs.mb_per_s(),
-        rs.path_used,
-        reports.iter().map(|r| r.seconds).sum::<f64>(),
+        "iicurv: {vertices} vertices, {} scales, NaN {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",
+        nan.len(),
+        nan,
         t0.elapsed().as_secs_f64(),
-        a.output.display()
+        peak >> 20,
+        peak_anon >> 20,
+        out.display()
     );
+}
+
+/// `iicurv merge`: writes the output of a job whose shards have all finished.
+pub fn merge(a: &MergeArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let job = JobDir::open(&a.job)?;
+    let nan = write_job_output(&job, &a.output, a.format, a.ascii, &Reporter::new(ProgressMode::Auto))?;
+    let m = job.read_manifest()?.unwrap();
+    summary(m.mesh.map_or(0, |i| i.vertices), &nan, t0, &a.output, budget::memory_now().1);
     Ok(())
 }
 
@@ -261,13 +444,15 @@ pub fn demo(a: &DemoArgs) -> Result<()> {
     let (store, reports) = run_with_progress(&mesh, &cfg);
     let secs = t.elapsed().as_secs_f64();
     let (e1, e2, n) = rms_error(&mesh, &store, 0, &shape, 0.0);
-    write_output(&a.output, OutFormat::Ply, false, &mesh, &store, &header_comments(&cfg, &reports))?;
+    let scales: Vec<(f64, f64, f64)> = reports.iter().map(|r| (r.radius_world, r.h_world, r.radius_used_vox)).collect();
+    write_output(&a.output, OutFormat::Ply, false, mesh.ply_source(), &store, &header_comments(&cfg, &scales))?;
     println!("iicurv demo: ellipsoid 1 x 0.7 x 0.5, {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len());
     println!("  radius 0.1, r/h = {}, integrator {:?}, {} tiles, {} threads", cfg.voxels_per_radius, cfg.integrator, reports[0].tiles, rayon::current_num_threads());
     println!("  RMS error vs exact curvature (relative to max|k|): k1 {:.3}%, k2 {:.3}% over {n} vertices", 100.0 * e1, 100.0 * e2);
     println!("  {:.2} s, {:.0} vertices/s", secs, n as f64 / secs);
     println!("  wrote {}", a.output.display());
-    warn_nan(&reports, &mesh);
+    let unref = mesh.referenced().iter().filter(|&&u| !u).count();
+    warn_nan(&reports.iter().map(|r| r.nan).collect::<Vec<_>>(), unref, &reports.iter().map(|r| r.unbalanced_columns).collect::<Vec<_>>());
     Ok(())
 }
 

@@ -7,8 +7,9 @@
 //! Every vertex's value depends only on the global grid frame, so the result does not depend on
 //! the tile size, the thread count, the order tiles finish in, or which process ran them.
 
-//pub mod dir;
-//pub mod ingest;
+pub mod budget;
+pub mod dir;
+pub mod ingest;
 mod axes;
 mod tile;
 
@@ -89,16 +90,21 @@ pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 /// Runs the tiles `todo` (indices into the binning's live tiles) of one scale through the
 /// loader → evaluator → writer pipeline; `sink` receives each finished tile on the writer
 /// thread, in completion order. A sink error stops the pipeline and is returned.
+///
+/// The loader thread only reads (gathers local meshes from the possibly mapped binning); the
+/// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
+/// so that the cores never wait for a serial stage.
 pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], integ: Integrator, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
     // FFT tiles are evaluated one per thread (a tile is one serial brick set); column tiles
     // one at a time with their vertices in parallel.
     let batch = if sp.kernels.is_some() { rayon::current_num_threads() } else { 1 };
+    let plan = &sp.plan;
     std::thread::scope(|sc| {
-        let (ptx, prx) = crossbeam_channel::bounded(batch);
+        let (gtx, grx) = crossbeam_channel::bounded(batch);
         let (rtx, rrx) = crossbeam_channel::bounded::<TileResult>(batch);
         sc.spawn(move || {
             for &k in todo {
-                if ptx.send(tile::prepare(&sp.plan, mesh, bin, k, integ)).is_err() {
+                if gtx.send(tile::gather(plan, mesh, bin, k, integ)).is_err() {
                     break;
                 }
             }
@@ -109,27 +115,22 @@ pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &
             }
             Ok(())
         });
-        let mut buf = Vec::with_capacity(batch);
-        'tiles: while let Ok(p) = prx.recv() {
-            buf.push(p);
-            while buf.len() < batch {
-                match prx.try_recv() {
-                    Ok(p) => buf.push(p),
-                    Err(_) => break,
-                }
+        let next_batch = || -> Vec<tile::Gathered> { grx.iter().take(batch).collect() };
+        let prepare = |g: Vec<tile::Gathered>| -> Vec<tile::Prepared> { g.into_par_iter().map(|g| tile::prepare(g, plan)).collect() };
+        let mut cur = prepare(next_batch());
+        while !cur.is_empty() {
+            let incoming = next_batch();
+            let (next, done) = rayon::join(
+                || prepare(incoming),
+                || cur.par_iter().map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut())).collect::<Vec<_>>(),
+            );
+            if done.into_iter().any(|r| rtx.send(r).is_err()) {
+                break;
             }
-            let done: Vec<TileResult> = buf
-                .par_drain(..)
-                .map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(&p, &sp.plan, sp.kernels.as_ref(), w.as_mut()))
-                .collect();
-            for r in done {
-                if rtx.send(r).is_err() {
-                    break 'tiles;
-                }
-            }
+            cur = next;
         }
         drop(rtx);
-        drop(prx);
+        drop(grx);
         writer.join().expect("writer thread panicked")
     })
 }

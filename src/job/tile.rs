@@ -8,7 +8,7 @@
 //! so the value does not depend on the tile size, the thread count or where the mesh came from.
 
 use super::axes::{self, unpermute, SIGMA};
-use crate::brick::{Binning, TilePlan};
+use crate::brick::{Binning, ColumnRect, TilePlan};
 use crate::estimate::ball_curvature;
 use crate::integrate::{columns, fft, Integrator, Moments};
 use crate::mesh::MeshView;
@@ -16,6 +16,16 @@ use crate::occupancy::ColumnSet;
 use crate::store::{record, RECORD};
 use glam::DVec3;
 use rayon::prelude::*;
+
+/// A tile's local mesh and its owned vertices in evaluation order, read from the binning.
+pub struct Gathered {
+    k: usize,
+    ext: ColumnRect,
+    grid: Vec<DVec3>,
+    tris: Vec<[u32; 3]>,
+    order: [Vec<(u32, u32)>; 3],
+    unused: Vec<u32>,
+}
 
 /// A tile ready to evaluate: its owned vertices in evaluation order and the occupancy their
 /// balls need, in local indices.
@@ -58,9 +68,9 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
     spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
-/// Gathers tile `k` and builds its occupancy. Serial: the pipeline overlaps it with the
-/// evaluation of the previous tile.
-pub fn prepare(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator) -> Prepared {
+/// Gathers tile `k`: its local mesh, and its owned vertices grouped by column axis. This is the
+/// part that reads the (possibly memory-mapped) mesh; the pipeline's loader thread runs it.
+pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator) -> Gathered {
     let gtris = bin.triangles(k);
     let owned = bin.vertices(k);
     // Local vertex ids: the sorted distinct vertices of the tile's triangles and owned vertices.
@@ -109,21 +119,30 @@ pub fn prepare(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: 
             morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2)
         });
     }
-    let ext = plan.extended(bin.tile(k));
+    Gathered { k, ext: plan.extended(bin.tile(k)), grid, tris, order, unused }
+}
+
+/// Builds the occupancy a gathered tile needs: z-columns over its extended rectangle, and
+/// columns along x and y for the vertices that integrate along them.
+pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
+    let Gathered { k, ext, grid, tris, order, unused } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
     let zcols = ColumnSet::build(&grid, &tris, &all, ext);
     let unbalanced = zcols.unbalanced;
-    let mut grids: [Vec<DVec3>; 3] = Default::default();
-    let mut cols: [Option<ColumnSet>; 3] = Default::default();
-    for axis in 0..2 {
+    // The two side frames are independent: built in parallel.
+    let side = |axis: usize| -> (Vec<DVec3>, Option<ColumnSet>) {
         if order[axis].is_empty() {
-            continue;
+            return (Vec::new(), None);
         }
         let s = SIGMA[axis];
-        grids[axis] = grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
+        let pg: Vec<DVec3> = grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
         let vs: Vec<u32> = order[axis].iter().map(|&(_, l)| l).collect();
-        cols[axis] = Some(axes::side_columns(axis, &vs, &grids[axis], &zcols, ext, plan.radius_vox, &tris, &all));
-    }
+        let c = axes::side_columns(axis, &vs, &pg, &zcols, ext, plan.radius_vox, &tris, &all);
+        (pg, Some(c))
+    };
+    let ((g0, c0), (g1, c1)) = rayon::join(|| side(0), || side(1));
+    let mut grids = [g0, g1, Vec::new()];
+    let mut cols = [c0, c1, None];
     grids[2] = grid;
     cols[2] = Some(zcols);
     Prepared { k, order, unused, grids, cols, unbalanced }
@@ -142,7 +161,7 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
             for axis in 0..3 {
                 let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
                 // The order (and so the result) is that of `order` whatever the thread count.
-                let part: Vec<Moments> = p.order[axis].par_iter().with_min_len(64).map(|&(_, l)| unpermute(&columns::corrected_ball_moments(cols, g[l as usize], r), axis)).collect();
+                let part: Vec<Moments> = p.order[axis].par_iter().with_min_len(256).map(|&(_, l)| unpermute(&columns::corrected_ball_moments(cols, g[l as usize], r), axis)).collect();
                 all.extend(part);
             }
             (all, r)

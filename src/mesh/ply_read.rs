@@ -723,7 +723,7 @@ mod tests {
             fn values(&self, _: usize, _: &mut [f32]) {}
         }
         let mut b = Vec::new();
-        crate::mesh::ply_write::write_ply(&mut b, &m, &No, &[], false).unwrap();
+        crate::mesh::ply_write::write_ply(&mut b, m.ply_source(), &No, &[], false).unwrap();
         let (back, _) = read_ply(write_tmp(&b).path()).unwrap();
         assert_eq!(back.triangles, m.triangles);
         let hdr = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;

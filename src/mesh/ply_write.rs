@@ -6,6 +6,7 @@
 //! fields) both show; `comment` lines record what the properties mean.
 
 use super::Mesh;
+use glam::DVec3;
 use std::io::{self, Write};
 
 /// Per-vertex values to append to each vertex record.
@@ -16,8 +17,25 @@ pub trait VertexValues {
     fn values(&self, v: usize, out: &mut [f32]);
 }
 
+/// What an output file is written from: vertex positions and the original polygons, held in
+/// memory ([`Mesh`]) or mapped from a job directory.
+pub struct PlySource<'a, P: Iterator<Item = &'a [u32]>> {
+    pub positions: &'a [DVec3],
+    pub double_precision: bool,
+    pub polygon_count: usize,
+    pub polygons: P,
+}
+
+impl Mesh {
+    /// The mesh as an output source.
+    pub fn ply_source(&self) -> PlySource<'_, impl Iterator<Item = &[u32]>> {
+        let polys = self.poly_start.windows(2).map(|w| &self.poly_indices[w[0] as usize..w[1] as usize]);
+        PlySource { positions: &self.positions, double_precision: self.double_precision, polygon_count: self.polygon_count(), polygons: polys }
+    }
+}
+
 /// Writes `mesh` with the extra per-vertex properties of `vals` and the given header comments.
-pub fn write_ply<W: Write>(w: &mut W, mesh: &Mesh, vals: &dyn VertexValues, comments: &[String], ascii: bool) -> io::Result<()> {
+pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PlySource<'a, impl Iterator<Item = &'a [u32]>>, vals: &dyn VertexValues, comments: &[String], ascii: bool) -> io::Result<()> {
     let ct = if mesh.double_precision { "double" } else { "float" };
     writeln!(w, "ply")?;
     writeln!(w, "format {} 1.0", if ascii { "ascii" } else { "binary_little_endian" })?;
@@ -33,7 +51,7 @@ pub fn write_ply<W: Write>(w: &mut W, mesh: &Mesh, vals: &dyn VertexValues, comm
     for n in vals.names() {
         writeln!(w, "property float {n}")?;
     }
-    writeln!(w, "element face {}", mesh.polygon_count())?;
+    writeln!(w, "element face {}", mesh.polygon_count)?;
     writeln!(w, "property list uchar int vertex_indices")?;
     writeln!(w, "end_header")?;
     let mut rec = vec![0f32; vals.names().len()];
@@ -70,8 +88,7 @@ pub fn write_ply<W: Write>(w: &mut W, mesh: &Mesh, vals: &dyn VertexValues, comm
         }
         w.write_all(&buf)?;
     }
-    for f in 0..mesh.polygon_count() {
-        let idx = &mesh.poly_indices[mesh.poly_start[f] as usize..mesh.poly_start[f + 1] as usize];
+    for (f, idx) in mesh.polygons.enumerate() {
         // Polygons of more than 255 corners are written as their fan triangles.
         if idx.len() > 255 {
             return Err(io::Error::other(format!("face {f} has {} corners; PLY output supports 255", idx.len())));
@@ -116,7 +133,7 @@ mod tests {
         let vals = Two(vec!["ball_k1_r0".into(), "ball_k2_r0".into()]);
         for ascii in [false, true] {
             let mut out = Vec::new();
-            write_ply(&mut out, &m, &vals, &["iicurv test".into()], ascii).unwrap();
+            write_ply(&mut out, m.ply_source(), &vals, &["iicurv test".into()], ascii).unwrap();
             let text = String::from_utf8_lossy(&out);
             let header: String = text.split("end_header").next().unwrap().into();
             let golden = format!("ply\nformat {} 1.0\ncomment iicurv test\nelement vertex 12\nproperty float x\nproperty float y\nproperty float z\nproperty float ball_k1_r0\nproperty float ball_k2_r0\nelement face 20\nproperty list uchar int vertex_indices\n", if ascii { "ascii" } else { "binary_little_endian" });

@@ -1,9 +1,8 @@
 //! Per-vertex result store: fixed-size `f32` records indexed by vertex id and scale.
 //!
 //! Tile workers push records into the store as they finish; the output writers read from it.
-//! A vertex that never receives a value (unreferenced, or a degenerate ball) stays NaN. The
-//! records have a fixed size so that the streaming issue can back this store by a
-//! memory-mapped file without changing its interface.
+//! A vertex without a value (unreferenced, or a degenerate ball) holds NaN. Records have a
+//! fixed size; the store lives in memory or in a memory-mapped file of the job directory.
 
 pub mod output;
 
@@ -20,23 +19,75 @@ pub fn record(c: &BallCurvature) -> [f32; RECORD] {
     [c.k1, c.k2, c.mean(), c.gauss(), c.h_ball, c.normal.x, c.normal.y, c.normal.z, c.d1.x, c.d1.y, c.d1.z].map(|x| x as f32)
 }
 
+/// Where the records live: anonymous memory, or a memory-mapped file shared by every process
+/// working on a job (each writes only the vertices its tiles own).
+#[derive(Debug)]
+enum Backing {
+    Mem(Vec<f32>),
+    Map(memmap2::MmapMut),
+}
+
 /// Results for `n_vertices` vertices at `n_scales` scales.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct ResultStore {
     n_scales: usize,
-    data: Vec<f32>,
+    data: Backing,
     names: Vec<String>,
 }
 
+/// Bytes of a store file.
+pub fn file_bytes(n_vertices: usize, n_scales: usize) -> u64 {
+    (n_vertices * n_scales * RECORD * 4) as u64
+}
+
 impl ResultStore {
+    /// An in-memory store, every record NaN.
     pub fn new(n_vertices: usize, n_scales: usize) -> ResultStore {
-        let names = (0..n_scales).flat_map(|s| FIELDS.iter().map(move |f| format!("ball_{f}_r{s}"))).collect();
-        ResultStore { n_scales, data: vec![f32::NAN; n_vertices * n_scales * RECORD], names }
+        ResultStore { n_scales, data: Backing::Mem(vec![f32::NAN; n_vertices * n_scales * RECORD]), names: names(n_scales) }
+    }
+
+    /// Maps the store file `path` (created zeroed, under a temporary name then renamed, when
+    /// absent). Every record is written by the tile that owns its vertex before it is read.
+    pub fn open_mapped(path: &std::path::Path, n_vertices: usize, n_scales: usize) -> std::io::Result<ResultStore> {
+        let want = file_bytes(n_vertices, n_scales);
+        if !path.exists() {
+            let tmp = path.with_extension("tmp");
+            std::fs::File::create(&tmp)?.set_len(want)?;
+            std::fs::rename(&tmp, path)?;
+        }
+        let f = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
+        let len = f.metadata()?.len();
+        if len != want {
+            return Err(std::io::Error::other(format!("{} has {len} bytes, expected {want}: the job directory is damaged (use --restart)", path.display())));
+        }
+        let data = if want == 0 {
+            Backing::Mem(Vec::new())
+        } else {
+            // SAFETY: the file has the expected size; processes sharing it write disjoint
+            // records (the tiles own disjoint vertices), and nothing truncates it while mapped.
+            Backing::Map(unsafe { memmap2::MmapMut::map_mut(&f)? })
+        };
+        Ok(ResultStore { n_scales, data, names: names(n_scales) })
+    }
+
+    fn slice(&self) -> &[f32] {
+        match &self.data {
+            Backing::Mem(v) => v,
+            Backing::Map(m) => bytemuck::cast_slice(&m[..]),
+        }
+    }
+
+    /// Writes mapped records through to the file (`msync`); a no-op in memory.
+    pub fn flush(&self) -> std::io::Result<()> {
+        match &self.data {
+            Backing::Mem(_) => Ok(()),
+            Backing::Map(m) => m.flush(),
+        }
     }
 
     /// Number of vertices.
     pub fn len(&self) -> usize {
-        self.data.len() / (self.n_scales * RECORD).max(1)
+        self.slice().len() / (self.n_scales * RECORD).max(1)
     }
 
     pub fn is_empty(&self) -> bool {
@@ -46,13 +97,17 @@ impl ResultStore {
     /// Stores the record of vertex `v` at scale `s`.
     pub fn put(&mut self, v: u32, s: usize, rec: &[f32; RECORD]) {
         let o = (v as usize * self.n_scales + s) * RECORD;
-        self.data[o..o + RECORD].copy_from_slice(rec);
+        let data: &mut [f32] = match &mut self.data {
+            Backing::Mem(v) => v,
+            Backing::Map(m) => bytemuck::cast_slice_mut(&mut m[..]),
+        };
+        data[o..o + RECORD].copy_from_slice(rec);
     }
 
     /// The record of vertex `v` at scale `s`.
     pub fn get(&self, v: usize, s: usize) -> &[f32] {
         let o = (v * self.n_scales + s) * RECORD;
-        &self.data[o..o + RECORD]
+        &self.slice()[o..o + RECORD]
     }
 
     /// Vertices whose record at scale `s` has no value.
@@ -61,12 +116,16 @@ impl ResultStore {
     }
 }
 
+fn names(n_scales: usize) -> Vec<String> {
+    (0..n_scales).flat_map(|s| FIELDS.iter().map(move |f| format!("ball_{f}_r{s}"))).collect()
+}
+
 impl VertexValues for ResultStore {
     fn names(&self) -> &[String] {
         &self.names
     }
     fn values(&self, v: usize, out: &mut [f32]) {
         let o = v * self.n_scales * RECORD;
-        out.copy_from_slice(&self.data[o..o + self.n_scales * RECORD]);
+        out.copy_from_slice(&self.slice()[o..o + self.n_scales * RECORD]);
     }
 }

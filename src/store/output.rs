@@ -4,7 +4,7 @@
 //! when complete, so an interrupted run never leaves a partial file under the final name.
 
 use crate::mesh::ply_write::VertexValues;
-use crate::mesh::Mesh;
+use glam::DVec3;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
@@ -26,14 +26,14 @@ pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<std::fs::File>) -
 }
 
 /// Per-vertex CSV table: `vertex,x,y,z,<names...>`; NaN is written as `nan`.
-pub fn write_csv<W: Write>(w: &mut W, mesh: &Mesh, vals: &dyn VertexValues) -> io::Result<()> {
+pub fn write_csv<W: Write>(w: &mut W, positions: &[DVec3], vals: &dyn VertexValues) -> io::Result<()> {
     write!(w, "vertex,x,y,z")?;
     for n in vals.names() {
         write!(w, ",{n}")?;
     }
     writeln!(w)?;
     let mut rec = vec![0f32; vals.names().len()];
-    for (v, p) in mesh.positions.iter().enumerate() {
+    for (v, p) in positions.iter().enumerate() {
         vals.values(v, &mut rec);
         write!(w, "{v},{},{},{}", p.x, p.y, p.z)?;
         for x in &rec {

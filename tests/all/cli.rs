@@ -1,24 +1,7 @@
 //! The real binary: demo, curvature on a written mesh, CSV, and bad input.
-use super::util::bin;
-use iicurv::mesh::ply_write::{write_ply, VertexValues};
+use super::util::{bin, write_mesh};
 use iicurv::mesh::shapes::Shape;
 use std::process::Command;
-
-struct NoValues;
-impl VertexValues for NoValues {
-    fn names(&self) -> &[String] {
-        &[]
-    }
-    fn values(&self, _: usize, _: &mut [f32]) {}
-}
-
-fn write_mesh(dir: &std::path::Path, ascii: bool) -> std::path::PathBuf {
-    let mesh = Shape::Sphere { radius: 2.0 }.mesh(0.04);
-    let p = dir.join(if ascii { "s-ascii.ply" } else { "s.ply" });
-    let mut f = std::fs::File::create(&p).unwrap();
-    write_ply(&mut f, &mesh, &NoValues, &[], ascii).unwrap();
-    p
-}
 
 #[test]
 fn demo_runs_and_reports_error() {
@@ -37,7 +20,8 @@ fn demo_runs_and_reports_error() {
 fn curvature_csv_on_a_sphere_with_percent_radius() {
     let dir = tempfile::tempdir().unwrap();
     for ascii in [false, true] {
-        let input = write_mesh(dir.path(), ascii);
+        let input = dir.path().join(if ascii { "s-ascii.ply" } else { "s.ply" });
+        write_mesh(&Shape::Sphere { radius: 2.0 }.mesh(0.04), &input, ascii);
         let out = dir.path().join("k.csv");
         // 2.5% of the diagonal (4√3) is r ≈ 0.173 on a sphere of radius 2.
         let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "2.5%,0.3", "--format", "csv", "--voxels-per-radius", "12"]).output().unwrap();

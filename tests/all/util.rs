@@ -35,3 +35,17 @@ pub fn shared_mesh(name: &str) -> Option<std::path::PathBuf> {
         None
     }
 }
+
+struct NoValues;
+impl iicurv::mesh::ply_write::VertexValues for NoValues {
+    fn names(&self) -> &[String] {
+        &[]
+    }
+    fn values(&self, _: usize, _: &mut [f32]) {}
+}
+
+/// Writes `mesh` as a plain PLY file.
+pub fn write_mesh(mesh: &Mesh, path: &std::path::Path, ascii: bool) {
+    let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    iicurv::mesh::ply_write::write_ply(&mut f, mesh.ply_source(), &NoValues, &[], ascii).unwrap();
+}

@@ -1,0 +1,127 @@
+//! The memory budget: how big a tile may be so that the tiles in flight fit in `--memory`, and
+//! the plan that `--plan` prints (grid, tiles, bytes per stage, time) without running.
+//!
+//! Model of one tile's anonymous memory (columns integrator), fitted to measured peaks in
+//! `scripts/scale.sh` (see README): [`BYTES_PER_TRIANGLE`] per triangle binned to it (local
+//! mesh, crossings and intervals along three axes), [`BYTES_PER_COLUMN`] per column of its
+//! extended rectangle, [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
+//! Triangle counts per tile are taken as uniform over the xy footprint times
+//! [`DENSITY_SAFETY`]. At most [`TILES_IN_FLIGHT`] tiles are alive at once (loader, channel,
+//! current, next). Everything else (mesh, bins, store) is memory-mapped from the job directory.
+
+use crate::integrate::Integrator;
+use glam::DVec3;
+
+pub const BYTES_PER_TRIANGLE: f64 = 160.0;
+pub const BYTES_PER_COLUMN: f64 = 120.0;
+pub const BYTES_PER_VERTEX: f64 = 200.0;
+pub const DENSITY_SAFETY: f64 = 2.0;
+pub const TILES_IN_FLIGHT: f64 = 4.0;
+/// Fixed overhead outside the tiles: code, thread stacks, counting arrays, I/O buffers.
+pub const FIXED_BYTES: u64 = 96 << 20;
+
+/// What the budget needs to know about a mesh.
+#[derive(Clone, Copy, Debug)]
+pub struct MeshSize {
+    pub vertices: usize,
+    pub triangles: usize,
+    pub bbox: (DVec3, DVec3),
+}
+
+/// Estimated anonymous bytes of one tile of `tile_cols` columns with halo `halo` at step `h`.
+pub fn tile_bytes(m: &MeshSize, tile_cols: i64, halo: i64, h: f64) -> f64 {
+    let ext = m.bbox.1 - m.bbox.0;
+    let foot = ((ext.x / h).max(1.0)) * ((ext.y / h).max(1.0));
+    let core = (tile_cols as f64).powi(2).min(foot);
+    let cols = ((tile_cols + 2 * halo) as f64).powi(2);
+    let tris = m.triangles as f64 * (cols / foot).min(1.0) * DENSITY_SAFETY;
+    let verts = m.vertices as f64 * (core / foot).min(1.0) * DENSITY_SAFETY;
+    BYTES_PER_TRIANGLE * tris.min(m.triangles as f64) + BYTES_PER_COLUMN * cols + BYTES_PER_VERTEX * verts.min(m.vertices as f64)
+}
+
+/// The widest tile (at most `max_cols`, at least 8) whose tiles in flight fit in `budget` at
+/// the finest scale `(h, halo)`; `None` when even the narrowest does not fit.
+pub fn tile_cols_for(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64) -> Option<i64> {
+    let avail = budget.saturating_sub(FIXED_BYTES) as f64 / TILES_IN_FLIGHT;
+    let mut c = max_cols;
+    while c >= 8 {
+        if tile_bytes(m, c, halo, h) <= avail {
+            return Some(c);
+        }
+        c = c * 3 / 4;
+    }
+    None
+}
+
+/// Throughput used for `--plan`'s time estimate: vertices per second per core at r/h = 16,
+/// from the README's benchmark, scaled by (16 / (r/h))² for columns.
+pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, scales: usize, threads: usize) -> f64 {
+    let per_core = match integ {
+        Integrator::Columns => 120e3 * (16.0 / n).powi(2),
+        Integrator::Fft => 70e3 * (16.0 / n).powi(3),
+    };
+    vertices as f64 * scales as f64 / (per_core * threads.max(1) as f64)
+}
+
+/// Budget from the machine: half of `MemAvailable` (Linux), else 4 GiB.
+pub fn default_budget() -> u64 {
+    std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("MemAvailable:")).and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok()))
+        .map_or(4 << 30, |kb| kb * 1024 / 2)
+}
+
+/// Parses `512MiB`, `1GiB`, `2G`, `800M`, `1000000` (bytes).
+pub fn parse_size(s: &str) -> Result<u64, String> {
+    let t = s.trim();
+    let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
+    let (num, unit) = t.split_at(split);
+    let v: f64 = num.trim().parse().map_err(|_| format!("'{s}' is not a size (e.g. 512MiB, 2GiB)"))?;
+    let mult: f64 = match unit.to_ascii_lowercase().as_str() {
+        "" | "b" => 1.0,
+        "k" | "kb" => 1e3,
+        "kib" => 1024.0,
+        "m" | "mb" => 1e6,
+        "mib" => 1048576.0,
+        "g" | "gb" => 1e9,
+        "gib" => 1073741824.0,
+        "t" | "tb" => 1e12,
+        "tib" => 1099511627776.0,
+        _ => return Err(format!("'{s}': unknown unit '{unit}' (use KiB, MiB, GiB or k, M, G)")),
+    };
+    if !(v.is_finite() && v > 0.0) {
+        return Err(format!("size '{s}' must be positive"));
+    }
+    Ok((v * mult) as u64)
+}
+
+/// Peak resident and current anonymous memory of this process, bytes (Linux; 0 elsewhere).
+pub fn memory_now() -> (u64, u64) {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let kb = |key: &str| status.lines().find(|l| l.starts_with(key)).and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok()).unwrap_or(0) * 1024;
+    (kb("VmHWM:"), kb("RssAnon:"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sizes_parse() {
+        assert_eq!(parse_size("1GiB"), Ok(1 << 30));
+        assert_eq!(parse_size("512MiB"), Ok(512 << 20));
+        assert_eq!(parse_size("2G"), Ok(2_000_000_000));
+        assert!(parse_size("x").is_err() && parse_size("3 parsecs").is_err() && parse_size("-1G").is_err());
+    }
+
+    #[test]
+    fn smaller_budget_gives_narrower_tiles() {
+        let m = MeshSize { vertices: 10_000_000, triangles: 20_000_000, bbox: (DVec3::ZERO, DVec3::ONE) };
+        let h = 1.0 / 1600.0;
+        let big = tile_cols_for(8 << 30, &m, h, 17, 192).unwrap();
+        let small = tile_cols_for(400 << 20, &m, h, 17, 192).unwrap();
+        assert!(small < big, "{small} vs {big}");
+        assert!(TILES_IN_FLIGHT * tile_bytes(&m, small, 17, h) + FIXED_BYTES as f64 <= (400u64 << 20) as f64);
+        assert_eq!(tile_cols_for(100 << 20, &m, h, 17, 192), None);
+    }
+}
