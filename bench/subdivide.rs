@@ -1,5 +1,6 @@
 //! Scale-benchmark input generator (not a benchmark itself): Loop subdivision of a PLY mesh,
-//! `levels` times, then seeded normal noise of `noise` × the bounding-box diagonal, written as
+//! `levels` times, then seeded normal noise of `noise` × the mean edge length of the result (a
+//! range scanner's noise is tied to its sampling step), written as
 //! binary little-endian PLY. Used by `scripts/scale.sh`:
 //! `cargo bench --bench subdivide -- IN OUT LEVELS NOISE SEED`.
 //!
@@ -75,7 +76,8 @@ fn main() {
     for _ in 0..a[3].parse::<usize>().unwrap() {
         m = loop_subdivide(&m);
     }
-    let sigma = a[4].parse::<f64>().unwrap() * m.bbox_diagonal();
+    let mean_edge = m.triangles.iter().map(|t| (m.positions[t[0] as usize] - m.positions[t[1] as usize]).length()).sum::<f64>() / m.triangles.len() as f64;
+    let sigma = a[4].parse::<f64>().unwrap() * mean_edge;
     let mut rng = SplitMix(a[5].parse().unwrap());
     let normals = m.vertex_normals();
     for (p, n) in m.positions.iter_mut().zip(&normals) {

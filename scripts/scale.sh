@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Scale benchmark (issue 3, not a test): Loop subdivision of ../shared/meshes/armadillo.ply with
-# seeded normal noise (0.05% of the diagonal) to ~1.4M, 5.5M, 22M (and with SCALE_LEVELS=2,3,4,5,
+# seeded normal noise (SCALE_NOISE x the mean edge length, default 0.25) to ~1.4M, 5.5M, 22M (and with SCALE_LEVELS=2,3,4,5,
 # 88M) triangles; each runs `iicurv curvature --radius 1% --memory 1GiB` at r/h = 16 and the
 # table row gives wall time, vertices/s, peak RSS (/usr/bin/time) and peak anonymous memory
 # (RssAnon sampled at every tile by iicurv itself), plus the time outside the tile stage.
@@ -9,6 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 W=${1:-/tmp/iicurv-scale}
 LEVELS=${SCALE_LEVELS:-2,3,4}
+NOISE=${SCALE_NOISE:-0.25}
 ARM=../shared/meshes/armadillo.ply
 [ -f "$ARM" ] || { echo "SKIPPED: $ARM is absent" >&2; exit 0; }
 mkdir -p "$W"
@@ -17,8 +18,8 @@ GEN=$(ls -t target/release/deps/subdivide-* | grep -v '\.d$' | head -1)
 echo "| triangles | vertices | wall s | tiles s | outside tiles % | vertices/s | peak RSS MiB | peak anon MiB |"
 echo "|---|---|---|---|---|---|---|---|"
 for L in ${LEVELS//,/ }; do
-  M="$W/arm-l$L.ply"
-  [ -f "$M" ] || "$GEN" "$ARM" "$M" "$L" 0.0005 7 >&2
+  M="$W/arm-l$L-n$NOISE.ply"
+  [ -f "$M" ] || "$GEN" "$ARM" "$M" "$L" "$NOISE" 7 >&2
   rm -rf "$W/job-l$L"
   /usr/bin/time -f "%e %M" -o "$W/time-l$L" ./target/release/iicurv curvature "$M" -o "$W/out-l$L.ply" \
     --radius 1% --memory 1GiB --job "$W/job-l$L" --progress json 2> "$W/log-l$L"

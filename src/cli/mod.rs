@@ -10,7 +10,7 @@ use crate::integrate::Integrator;
 use crate::job::dir::{self, JobDir, Params, RunSpec, Shard};
 use crate::job::ingest::MappedMesh;
 use crate::job::{self, budget, JobConfig, ScaleReport};
-use crate::mesh::ply_write::{self, PlySource};
+use crate::mesh::ply_write::{self, PlySource, VertexValues};
 use crate::mesh::shapes::Shape;
 use crate::mesh::Mesh;
 use crate::store::output::{write_atomic, write_csv};
@@ -238,7 +238,26 @@ fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)]) -> Vec<String> {
     c
 }
 
-fn write_output<'a>(path: &Path, format: OutFormat, ascii: bool, mesh: PlySource<'a, impl Iterator<Item = &'a [u32]>>, store: &ResultStore, comments: &[String]) -> Result<()> {
+/// The store as output values, reporting output progress every 2²⁰ vertices.
+struct Reporting<'a> {
+    store: &'a ResultStore,
+    rep: &'a Reporter,
+    n: u64,
+}
+
+impl VertexValues for Reporting<'_> {
+    fn names(&self) -> &[String] {
+        self.store.names()
+    }
+    fn values(&self, v: usize, out: &mut [f32]) {
+        self.store.values(v, out);
+        if v > 0 && v % (1 << 20) == 0 {
+            self.rep.report("output", v as u64, self.n, "vertices");
+        }
+    }
+}
+
+fn write_output<'a>(path: &Path, format: OutFormat, ascii: bool, mesh: PlySource<'a, impl Iterator<Item = &'a [u32]>>, store: &dyn VertexValues, comments: &[String]) -> Result<()> {
     write_atomic(path, |w| match format {
         OutFormat::Ply => ply_write::write_ply(w, mesh, store, comments, ascii),
         OutFormat::Csv => write_csv(w, mesh.positions, store),
@@ -283,10 +302,11 @@ fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, r
     let mesh = MappedMesh::open(&job.dir).with_context(|| format!("opening the mesh files in {}", job.dir.display()))?;
     let store = job.store(info.vertices, cfg.radii_world.len())?;
     let scales: Vec<(f64, f64, f64)> = m.scales.iter().map(|s| (s.radius_world, s.h_world, s.radius_used_vox)).collect();
-    rep.report("output", 0, 1, "files");
+    let n = info.vertices as u64;
+    rep.report("output", 0, n, "vertices");
     let src = PlySource { positions: mesh.view().positions, double_precision: info.double_precision, polygon_count: info.polygons, polygons: mesh.polygons() };
-    write_output(path, format, ascii, src, &store, &header_comments(cfg, &scales))?;
-    rep.report("output", 1, 1, "files");
+    write_output(path, format, ascii, src, &Reporting { store: &store, rep, n }, &header_comments(cfg, &scales))?;
+    rep.report("output", n, n, "vertices");
     let nan: Vec<usize> = (0..cfg.radii_world.len()).map(|s| store.nan_count(s)).collect();
     let unbalanced: Vec<usize> = dir::totals(job, cfg.radii_world.len())?.iter().map(|t| t.1).collect();
     warn_nan(&nan, unreferenced(&mesh), &unbalanced);

@@ -348,11 +348,10 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
     .unwrap_or_else(|| Manifest { tool_version: env!("CARGO_PKG_VERSION").into(), input: id, params: spec.params.clone(), mesh: None, bbox: None, config: None, scales: Vec::new() });
     job.write_manifest(&m)?;
     if m.mesh.is_none() {
-        let (info, _) = ingest::ingest(spec.input, &job.dir)?;
+        let (info, _) = ingest::ingest(spec.input, &job.dir, &|d, t| report("ingest", d, t, "records"))?;
         m.mesh = Some(info);
         job.write_manifest(&m)?;
     }
-    report("ingest", 1, 1, "files");
     let mapped = MappedMesh::open(&job.dir).map_err(io_at(&job.dir))?;
     let mesh = mapped.view();
     if mesh.triangles.is_empty() {
@@ -411,7 +410,8 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
     let shard_lock = format!("shard-{}of{}.lock", spec.shard.k, spec.shard.n);
     let _shard = job.lock(&shard_lock, false, &format!("shard {}/{}", spec.shard.k, spec.shard.n))?;
     let done: HashSet<(usize, usize)> = job.journal()?.iter().map(|e| (e.0, e.1)).collect();
-    let (mut journal, jpath) = job.journal_file(spec.shard)?;
+    let (file, path) = job.journal_file(spec.shard)?;
+    let mut journal = Journal { file, path, pending: String::new(), last: std::time::Instant::now() };
     let total: usize = bins.iter().map(Binning::len).sum();
     let mut out = RunOutcome { tiles_total: total, vertices: mesh.positions.len(), ..Default::default() };
     let mut finished = done.len() as u64;
@@ -422,17 +422,47 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
             for (v, rec) in &t.recs {
                 store.put(*v, s, rec);
             }
-            // The journal line goes after the records are on disk: a journalled tile is done.
-            store.flush().map_err(io_at(&job.dir.join(STORE)))?;
-            journal.write_all(format!("{s} {} {} {}\n", t.k, t.evaluated, t.unbalanced).as_bytes()).and_then(|_| journal.sync_data()).map_err(io_at(&jpath))?;
+            journal.pending.push_str(&format!("{s} {} {} {}\n", t.k, t.evaluated, t.unbalanced));
+            if journal.last.elapsed() >= COMMIT_EVERY {
+                journal.commit(&store, &job.dir)?;
+            }
             finished += 1;
             out.tiles_run += 1;
             report("tiles", finished, total as u64, "tiles");
             Ok(())
         })?;
+        journal.commit(&store, &job.dir)?;
     }
     out.complete = job.journal()?.len() == total;
     Ok(out)
+}
+
+/// Finished tiles are journalled in batches at most this far apart: one `msync` of the store
+/// per batch instead of per tile (a store page holds records of many tiles when vertex ids are
+/// not spatially ordered, and each `msync` would write it again).
+const COMMIT_EVERY: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// This process's journal file and the lines of finished tiles not yet committed.
+struct Journal {
+    file: File,
+    path: PathBuf,
+    pending: String,
+    last: std::time::Instant,
+}
+
+impl Journal {
+    /// Flushes the store, then appends and syncs the pending lines: a journalled tile's records
+    /// are on disk. A kill before this only costs the pending tiles being run again.
+    fn commit(&mut self, store: &ResultStore, dir: &Path) -> Result<(), JobError> {
+        self.last = std::time::Instant::now();
+        if self.pending.is_empty() {
+            return Ok(());
+        }
+        store.flush_vertices(0, store.len().saturating_sub(1) as u32).map_err(io_at(&dir.join(STORE)))?;
+        self.file.write_all(self.pending.as_bytes()).and_then(|_| self.file.sync_data()).map_err(io_at(&self.path))?;
+        self.pending.clear();
+        Ok(())
+    }
 }
 
 /// Per-scale totals from the journal: (evaluated vertices, unbalanced columns).

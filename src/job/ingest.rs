@@ -29,7 +29,13 @@ pub struct MeshInfo {
     pub double_precision: bool,
 }
 
-struct Writers {
+/// Records between two progress reports of the ingest.
+const REPORT_EVERY: u64 = 1 << 20;
+
+struct Writers<'a> {
+    report: &'a dyn Fn(u64, u64),
+    records: u64,
+    total: u64,
     pos: BufWriter<File>,
     tri: BufWriter<File>,
     poly: BufWriter<File>,
@@ -37,7 +43,13 @@ struct Writers {
     err: Option<io::Error>,
 }
 
-impl Writers {
+impl Writers<'_> {
+    fn tick(&mut self) {
+        self.records += 1;
+        if self.records % REPORT_EVERY == 0 {
+            (self.report)(self.records, self.total);
+        }
+    }
     fn keep(&mut self, r: io::Result<()>) {
         if let Err(e) = r {
             self.err.get_or_insert(e);
@@ -45,16 +57,19 @@ impl Writers {
     }
 }
 
-impl MeshSink for Writers {
-    fn begin(&mut self, _: usize, _: usize, double: bool) {
+impl MeshSink for Writers<'_> {
+    fn begin(&mut self, nv: usize, nf: usize, double: bool) {
         self.info.double_precision = double;
+        self.total = (nv + nf) as u64;
     }
     fn vertex(&mut self, p: DVec3) {
+        self.tick();
         self.info.vertices += 1;
         let r = self.pos.write_all(bytemuck::bytes_of(&p.to_array()));
         self.keep(r);
     }
     fn polygon(&mut self, idx: &[u32]) {
+        self.tick();
         if idx.len() < 3 {
             return;
         }
@@ -84,15 +99,15 @@ pub enum IngestError {
 }
 
 /// Streams `input` into the three flat files under `dir` (written under temporary names and
-/// renamed when complete).
-pub fn ingest(input: &Path, dir: &Path) -> Result<(MeshInfo, ReadStats), IngestError> {
+/// renamed when complete); `report(records done, records total)` is called every 2²⁰ records.
+pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(MeshInfo, ReadStats), IngestError> {
     let werr = |path: &Path| {
         let path = path.to_owned();
         move |source| IngestError::Write { path, source }
     };
     let tmp = |n: &str| dir.join(format!("{n}.tmp"));
     let open = |n: &str| File::create(tmp(n)).map(|f| BufWriter::with_capacity(1 << 20, f)).map_err(werr(&tmp(n)));
-    let mut w = Writers { pos: open(POSITIONS)?, tri: open(TRIANGLES)?, poly: open(POLYGONS)?, info: MeshInfo::default(), err: None };
+    let mut w = Writers { report, records: 0, total: 0, pos: open(POSITIONS)?, tri: open(TRIANGLES)?, poly: open(POLYGONS)?, info: MeshInfo::default(), err: None };
     let stats = stream_ply(input, &mut w)?;
     w.info.skipped_faces = stats.skipped_faces;
     if let Some(e) = w.err.take() {
@@ -102,6 +117,7 @@ pub fn ingest(input: &Path, dir: &Path) -> Result<(MeshInfo, ReadStats), IngestE
         bw.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).map_err(werr(&tmp(n)))?;
         std::fs::rename(tmp(n), dir.join(n)).map_err(werr(&dir.join(n)))?;
     }
+    report(w.records, w.records);
     Ok((w.info, stats))
 }
 
