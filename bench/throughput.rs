@@ -2,7 +2,8 @@
 //! ellipsoid and on ../shared/meshes/armadillo.ply (when present), with a plain 3-D FFT figure
 //! from the same run for reference. Run by `scripts/bench.sh`; prints a Markdown table.
 //! Per-core figures divide by the worker threads used (all cores unless IICURV_BENCH_THREADS);
-//! times are the best of three runs where a run takes under 5 s.
+//! times are the best of three runs where a run takes under 5 s. IICURV_BENCH_N (r/h list),
+//! IICURV_BENCH_INTEGRATORS (columns|fft) and IICURV_BENCH_TILE (tile width) narrow a run.
 use iicurv::cli::rms_error;
 use iicurv::integrate::{fft, Integrator};
 use iicurv::job::{run, JobConfig};
@@ -10,8 +11,9 @@ use iicurv::mesh::shapes::Shape;
 use iicurv::mesh::{read_ply, Mesh};
 use std::time::Instant;
 
-fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Integrator, n: f64, threads: usize) {
-    let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator: integ, tile_cols: JobConfig::DEFAULT_TILE_COLS };
+#[allow(clippy::too_many_arguments)]
+fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Integrator, n: f64, threads: usize, tile_cols: i64) {
+    let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator: integ, tile_cols };
     // Best of up to three runs: this shared machine's speed varies by ±20% from run to run.
     let (mut secs, mut out) = (f64::INFINITY, None);
     for _ in 0..3 {
@@ -44,12 +46,18 @@ fn main() {
     let mesh = shape.mesh(0.005);
     let arm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/armadillo.ply");
     let arm = if arm.exists() { Some(read_ply(&arm).unwrap().0) } else { eprintln!("SKIPPED: {} is absent", arm.display()); None };
-    for integ in [Integrator::Columns, Integrator::Fft] {
+    let integs: Vec<Integrator> = match std::env::var("IICURV_BENCH_INTEGRATORS").as_deref() {
+        Ok("columns") => vec![Integrator::Columns],
+        Ok("fft") => vec![Integrator::Fft],
+        _ => vec![Integrator::Columns, Integrator::Fft],
+    };
+    let tile_cols: i64 = std::env::var("IICURV_BENCH_TILE").ok().and_then(|s| s.parse().ok()).unwrap_or(JobConfig::DEFAULT_TILE_COLS);
+    for integ in integs {
         for &n in &ns {
-            case("ellipsoid 655k", &mesh, Some(&shape), 0.1, integ, n, threads);
+            case("ellipsoid 655k", &mesh, Some(&shape), 0.1, integ, n, threads, tile_cols);
             // The FFT on a sparse mesh costs minutes per run at r/h = 32 (see README): skipped.
             if let Some(a) = arm.as_ref().filter(|_| integ == Integrator::Columns || n <= 16.0) {
-                case("armadillo 43k (r = 1% diag)", a, None, 0.01 * a.bbox_diagonal(), integ, n, threads);
+                case("armadillo 43k (r = 1% diag)", a, None, 0.01 * a.bbox_diagonal(), integ, n, threads, tile_cols);
             }
         }
     }

@@ -349,7 +349,7 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
         let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
         let tc = match (a.run.tile_columns, cfg.integrator) {
             (Some(t), _) => t,
-            (None, Integrator::Columns) => budget::tile_cols_for(memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS).unwrap_or(8),
+            (None, Integrator::Columns) => budget::tile_cols_for(memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, threads).unwrap_or(8),
             (None, Integrator::Fft) => job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols,
         };
         let plan = crate::brick::TilePlan::new(bbox, r, h, tc, 1);
@@ -362,7 +362,7 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
     println!("  disk: ingest {:.0} MiB (positions, triangles, polygons), bins ~{:.0} MiB per scale, store {:.0} MiB",
         mib(24.0 * v + 12.0 * t + 4.0 * (f + 3.0 * f)), mib(4.0 * (v + 1.5 * t)), mib(44.0 * ns * v));
     println!("  anonymous memory: ~{:.0} MiB ({} tiles in flight + {} MiB fixed), budget {} MiB",
-        mib(budget::TILES_IN_FLIGHT * tile_bytes) + mib(budget::FIXED_BYTES as f64), budget::TILES_IN_FLIGHT, budget::FIXED_BYTES >> 20, memory >> 20);
+        mib(budget::tiles_in_flight(threads) * tile_bytes) + mib(budget::FIXED_BYTES as f64), budget::tiles_in_flight(threads), budget::FIXED_BYTES >> 20, memory >> 20);
     println!("  estimated time: {:.0} s on {threads} threads", budget::est_seconds(sc.n, cfg.voxels_per_radius, cfg.integrator, cfg.radii_world.len(), threads));
     Ok(())
 }

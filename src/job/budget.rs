@@ -6,8 +6,10 @@
 //! mesh, crossings and intervals along three axes), [`BYTES_PER_COLUMN`] per column of its
 //! extended rectangle, [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
 //! Triangle counts per tile are taken as uniform over the xy footprint times
-//! [`DENSITY_SAFETY`]. At most [`TILES_IN_FLIGHT`] tiles are alive at once (loader, channel,
-//! current, next). Everything else (mesh, bins, store) is memory-mapped from the job directory.
+//! [`DENSITY_SAFETY`]. At most [`tiles_in_flight`] tiles are alive at once (a batch of one
+//! tile per thread evaluating, the next batch being prepared, one batch in the loader's channel,
+//! and the loader's own). Everything else (mesh, bins, store) is memory-mapped from the job
+//! directory.
 
 use crate::integrate::Integrator;
 use glam::DVec3;
@@ -16,7 +18,10 @@ pub const BYTES_PER_TRIANGLE: f64 = 160.0;
 pub const BYTES_PER_COLUMN: f64 = 120.0;
 pub const BYTES_PER_VERTEX: f64 = 200.0;
 pub const DENSITY_SAFETY: f64 = 2.0;
-pub const TILES_IN_FLIGHT: f64 = 4.0;
+/// Tiles alive at once with `threads` worker threads.
+pub fn tiles_in_flight(threads: usize) -> f64 {
+    (3 * threads.max(1) + 1) as f64
+}
 /// Fixed overhead outside the tiles: code, thread stacks, counting arrays, I/O buffers.
 pub const FIXED_BYTES: u64 = 96 << 20;
 
@@ -39,10 +44,11 @@ pub fn tile_bytes(m: &MeshSize, tile_cols: i64, halo: i64, h: f64) -> f64 {
     BYTES_PER_TRIANGLE * tris.min(m.triangles as f64) + BYTES_PER_COLUMN * cols + BYTES_PER_VERTEX * verts.min(m.vertices as f64)
 }
 
-/// The widest tile (at most `max_cols`, at least 8) whose tiles in flight fit in `budget` at
-/// the finest scale `(h, halo)`; `None` when even the narrowest does not fit.
-pub fn tile_cols_for(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64) -> Option<i64> {
-    let avail = budget.saturating_sub(FIXED_BYTES) as f64 / TILES_IN_FLIGHT;
+/// The widest tile (at most `max_cols`, at least 8) whose tiles in flight with `threads`
+/// threads fit in `budget` at the finest scale `(h, halo)`; `None` when even the narrowest does
+/// not fit.
+pub fn tile_cols_for(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64, threads: usize) -> Option<i64> {
+    let avail = budget.saturating_sub(FIXED_BYTES) as f64 / tiles_in_flight(threads);
     let mut c = max_cols;
     while c >= 8 {
         if tile_bytes(m, c, halo, h) <= avail {
@@ -118,10 +124,11 @@ mod tests {
     fn smaller_budget_gives_narrower_tiles() {
         let m = MeshSize { vertices: 10_000_000, triangles: 20_000_000, bbox: (DVec3::ZERO, DVec3::ONE) };
         let h = 1.0 / 1600.0;
-        let big = tile_cols_for(8 << 30, &m, h, 17, 192).unwrap();
-        let small = tile_cols_for(400 << 20, &m, h, 17, 192).unwrap();
+        let big = tile_cols_for(8 << 30, &m, h, 17, 192, 2).unwrap();
+        let small = tile_cols_for(600 << 20, &m, h, 17, 192, 2).unwrap();
         assert!(small < big, "{small} vs {big}");
-        assert!(TILES_IN_FLIGHT * tile_bytes(&m, small, 17, h) + FIXED_BYTES as f64 <= (400u64 << 20) as f64);
-        assert_eq!(tile_cols_for(100 << 20, &m, h, 17, 192), None);
+        assert!(tiles_in_flight(2) * tile_bytes(&m, small, 17, h) + FIXED_BYTES as f64 <= (600u64 << 20) as f64);
+        assert!(tile_cols_for(600 << 20, &m, h, 17, 192, 8).unwrap() < small, "more threads, more tiles in flight");
+        assert_eq!(tile_cols_for(100 << 20, &m, h, 17, 192, 2), None);
     }
 }

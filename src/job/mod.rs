@@ -93,12 +93,21 @@ pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 ///
 /// The loader thread only reads (gathers local meshes from the possibly mapped binning); the
 /// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
-/// so that the cores never wait for a serial stage.
+/// so that the cores never wait for a serial stage. Tiles alive at once: a batch (one tile per
+/// thread) evaluating, one being prepared, one in the channel, and the loader's: see `budget`.
 pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], integ: Integrator, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
-    // FFT tiles are evaluated one per thread (a tile is one serial brick set); column tiles
-    // one at a time with their vertices in parallel.
-    let batch = if sp.kernels.is_some() { rayon::current_num_threads() } else { 1 };
+    // As many tiles at a time as threads. Each thread then works mostly on its own tile's
+    // columns: measured on the 655k ellipsoid at r/h = 16, 2.38 s against 3.2 s with both
+    // threads on one tile's vertices (the vertices are still split when a tile finishes early).
+    let batch = rayon::current_num_threads();
     let plan = &sp.plan;
+    // The first tile's gather and occupancy cannot overlap anything: start with the smallest.
+    let mut order = todo.to_vec();
+    if let Some(i) = (0..order.len()).min_by_key(|&i| bin.triangles(order[i]).len()) {
+        let first = order.remove(i);
+        order.insert(0, first);
+    }
+    let todo = &order;
     std::thread::scope(|sc| {
         let (gtx, grx) = crossbeam_channel::bounded(batch);
         let (rtx, rrx) = crossbeam_channel::bounded::<TileResult>(batch);

@@ -68,22 +68,61 @@ fn morton(x: u64, y: u64, z: u64) -> u64 {
     spread(x) | spread(y) << 1 | spread(z) << 2
 }
 
+/// The sorted distinct values of `ids` and, for each entry of `ids`, the index of its value
+/// there: an LSD radix sort of (value, position) pairs, 11 bits per pass, as many passes as the
+/// largest value needs. Linear time: the gather is the one per-triangle serial step of a tile.
+fn compact(ids: &[u32]) -> (Vec<u32>, Vec<u32>) {
+    const BITS: u32 = 11;
+    let max = ids.iter().copied().max().unwrap_or(0);
+    let passes = (32 - max.leading_zeros()).div_ceil(BITS).max(1);
+    let mut a: Vec<u64> = ids.iter().enumerate().map(|(i, &v)| (v as u64) << 32 | i as u64).collect();
+    let mut b = vec![0u64; a.len()];
+    for pass in 0..passes {
+        let shift = 32 + BITS * pass;
+        let digit = |x: u64| ((x >> shift) & ((1 << BITS) - 1)) as usize;
+        let mut at = [0usize; 1 << BITS];
+        for &x in &a {
+            at[digit(x)] += 1;
+        }
+        let mut sum = 0;
+        for c in at.iter_mut() {
+            (*c, sum) = (sum, sum + *c);
+        }
+        for &x in &a {
+            let d = digit(x);
+            b[at[d]] = x;
+            at[d] += 1;
+        }
+        std::mem::swap(&mut a, &mut b);
+    }
+    let mut distinct = Vec::new();
+    let mut local = vec![0u32; ids.len()];
+    for &x in &a {
+        let v = (x >> 32) as u32;
+        if distinct.last() != Some(&v) {
+            distinct.push(v);
+        }
+        local[(x & 0xffff_ffff) as usize] = distinct.len() as u32 - 1;
+    }
+    (distinct, local)
+}
+
 /// Gathers tile `k`: its local mesh, and its owned vertices grouped by column axis. This is the
 /// part that reads the (possibly memory-mapped) mesh; the pipeline's loader thread runs it.
 pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator) -> Gathered {
     let gtris = bin.triangles(k);
     let owned = bin.vertices(k);
     // Local vertex ids: the sorted distinct vertices of the tile's triangles and owned vertices.
-    let mut ids: Vec<u32> = Vec::with_capacity(3 * gtris.len() + owned.len());
+    let mut corners: Vec<u32> = Vec::with_capacity(3 * gtris.len() + owned.len());
     for &t in gtris {
-        ids.extend_from_slice(&mesh.triangles[t as usize]);
+        corners.extend_from_slice(&mesh.triangles[t as usize]);
     }
-    ids.extend_from_slice(owned);
-    ids.sort_unstable();
-    ids.dedup();
-    let local = |v: u32| ids.binary_search(&v).unwrap() as u32;
+    corners.extend_from_slice(owned);
+    let (ids, local_of) = compact(&corners);
+    drop(corners);
     let grid: Vec<DVec3> = ids.iter().map(|&v| plan.frame.to_grid(mesh.positions[v as usize])).collect();
-    let tris: Vec<[u32; 3]> = gtris.iter().map(|&t| mesh.triangles[t as usize].map(local)).collect();
+    let tris: Vec<[u32; 3]> = local_of[..3 * gtris.len()].chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
+    let owned_local = &local_of[3 * gtris.len()..];
     // Area-weighted normals, summed in global triangle order, choose each vertex's column axis:
     // the one closest to the normal, so that columns are never nearly tangent to the surface.
     let mut normal = vec![DVec3::ZERO; grid.len()];
@@ -98,8 +137,7 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     }
     let mut order: [Vec<(u32, u32)>; 3] = Default::default();
     let mut unused = Vec::new();
-    for &v in owned {
-        let l = local(v);
+    for (&v, &l) in owned.iter().zip(owned_local) {
         if !used[l as usize] {
             unused.push(v);
             continue;
@@ -181,4 +219,21 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
     }
     recs.extend(p.unused.iter().map(|&v| (v, [f32::NAN; RECORD])));
     TileResult { k: p.k, recs, evaluated, unbalanced: p.unbalanced }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn compact_maps_every_entry_to_its_distinct_value() {
+        let mut rng = crate::mesh::shapes::SplitMix(3);
+        for max in [1u32, 100, 5000, u32::MAX] {
+            let ids: Vec<u32> = (0..10_000).map(|_| (rng.uniform() * max as f64) as u32).collect();
+            let (distinct, local) = super::compact(&ids);
+            let mut want = ids.clone();
+            want.sort_unstable();
+            want.dedup();
+            assert_eq!(distinct, want);
+            assert!(ids.iter().zip(&local).all(|(&v, &l)| distinct[l as usize] == v));
+        }
+    }
 }
