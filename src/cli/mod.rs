@@ -1,4 +1,4 @@
-//! Command line: `iicurv curvature` and `iicurv demo`.
+//! Command line: `iicurv curvature`, `iicurv merge` and `iicurv demo`.
 //!
 //! [`Args`] is what the user typed (validated flag values, no I/O); [`resolve`] turns it into a
 //! [`JobConfig`] with radii in world units. Each command is one documented function. Errors are
@@ -9,7 +9,7 @@ pub mod progress;
 use crate::integrate::Integrator;
 use crate::job::dir::{self, JobDir, Params, RunSpec, Shard};
 use crate::job::ingest::MappedMesh;
-use crate::job::{self, budget, JobConfig, ScaleReport};
+use crate::job::{self, budget, JobConfig};
 use crate::mesh::ply_write::{self, PlySource, VertexValues};
 use crate::mesh::shapes::Shape;
 use crate::mesh::Mesh;
@@ -221,12 +221,6 @@ fn with_threads(threads: Option<usize>, f: impl FnOnce() -> Result<()> + Send) -
     pool.install(f)
 }
 
-/// An in-memory run (the demo) with a tile bar on a terminal.
-fn run_with_progress(mesh: &Mesh, cfg: &JobConfig) -> (ResultStore, Vec<ScaleReport>) {
-    let rep = Reporter::new(ProgressMode::Auto);
-    job::run(mesh, cfg, &|_, done, total| rep.report("tiles", done as u64, total as u64, "tiles"))
-}
-
 fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)]) -> Vec<String> {
     let mut c = vec![
         format!("iicurv {} ball-neighbourhood curvature, integrator {:?}", env!("CARGO_PKG_VERSION"), cfg.integrator),
@@ -251,7 +245,7 @@ impl VertexValues for Reporting<'_> {
     }
     fn values(&self, v: usize, out: &mut [f32]) {
         self.store.values(v, out);
-        if v > 0 && v % (1 << 20) == 0 {
+        if v > 0 && v.is_multiple_of(1 << 20) {
             self.rep.report("output", v as u64, self.n, "vertices");
         }
     }
@@ -455,25 +449,48 @@ pub fn rms_error(mesh: &Mesh, store: &ResultStore, scale: usize, shape: &Shape, 
     ((e1 / n1).sqrt() / kmax, (e2 / n1).sqrt() / kmax, n)
 }
 
-/// `iicurv demo`: an ellipsoid (semi-axes 1, 0.7, 0.5) at r = 0.1, against its exact curvature.
+/// `iicurv demo`: an ellipsoid (semi-axes 1, 0.7, 0.5) at r = 0.1 through the same streaming
+/// job as `curvature` (ingest, binning, tiles, mapped store, output), against its exact
+/// curvature. The generated input and the job directory are temporary files next to the output.
 pub fn demo(a: &DemoArgs) -> Result<()> {
     let shape = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 };
     let mesh = shape.mesh(0.01);
-    let cfg = resolve(&[RadiusSpec::World(0.1)], &a.run, mesh.bbox_diagonal())?;
-    let t = Instant::now();
-    let (store, reports) = run_with_progress(&mesh, &cfg);
-    let secs = t.elapsed().as_secs_f64();
-    let (e1, e2, n) = rms_error(&mesh, &store, 0, &shape, 0.0);
-    let scales: Vec<(f64, f64, f64)> = reports.iter().map(|r| (r.radius_world, r.h_world, r.radius_used_vox)).collect();
-    write_output(&a.output, OutFormat::Ply, false, mesh.ply_source(), &store, &header_comments(&cfg, &scales))?;
-    println!("iicurv demo: ellipsoid 1 x 0.7 x 0.5, {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len());
-    println!("  radius 0.1, r/h = {}, integrator {:?}, {} tiles, {} threads", cfg.voxels_per_radius, cfg.integrator, reports[0].tiles, rayon::current_num_threads());
-    println!("  RMS error vs exact curvature (relative to max|k|): k1 {:.3}%, k2 {:.3}% over {n} vertices", 100.0 * e1, 100.0 * e2);
-    println!("  {:.2} s, {:.0} vertices/s", secs, n as f64 / secs);
-    println!("  wrote {}", a.output.display());
-    let unref = mesh.referenced().iter().filter(|&&u| !u).count();
-    warn_nan(&reports.iter().map(|r| r.nan).collect::<Vec<_>>(), unref, &reports.iter().map(|r| r.unbalanced_columns).collect::<Vec<_>>());
-    Ok(())
+    let dir = a.output.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let input = dir.join(format!(".iicurv-demo-input-{}.ply", std::process::id()));
+    let job_path = dir.join(format!(".iicurv-demo-job-{}", std::process::id()));
+    let result = (|| -> Result<()> {
+        let none: Vec<String> = Vec::new();
+        struct NoValues<'a>(&'a [String]);
+        impl VertexValues for NoValues<'_> {
+            fn names(&self) -> &[String] {
+                self.0
+            }
+            fn values(&self, _: usize, _: &mut [f32]) {}
+        }
+        write_atomic(&input, |w| ply_write::write_ply(w, mesh.ply_source(), &NoValues(&none), &[], false)).with_context(|| format!("writing {}", input.display()))?;
+        let radius = [RadiusSpec::World(0.1)];
+        let cfg = resolve(&radius, &a.run, mesh.bbox_diagonal())?;
+        let job = JobDir::open(&job_path)?;
+        let params = Params { radii: vec![radius[0].to_string()], voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
+        let resolve = |diag: f64| resolve(&radius, &a.run, diag).map_err(|e| format!("{e:#}"));
+        let spec = RunSpec { input: &input, params, resolve: &resolve, tile_cols: a.run.tile_columns, memory: budget::default_budget(), restart: false, shard: Shard::ALL };
+        let rep = Reporter::new(ProgressMode::Auto);
+        let t = Instant::now();
+        let out = dir::run(&job, &spec, &|st, d, t, u| rep.report(st, d, t, u))?;
+        write_job_output(&job, &a.output, OutFormat::Ply, false, &rep)?;
+        let secs = t.elapsed().as_secs_f64();
+        let store = job.store(mesh.positions.len(), 1)?;
+        let (e1, e2, n) = rms_error(&mesh, &store, 0, &shape, 0.0);
+        println!("iicurv demo: ellipsoid 1 x 0.7 x 0.5, {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len());
+        println!("  radius 0.1, r/h = {}, integrator {:?}, {} tiles, {} threads", cfg.voxels_per_radius, cfg.integrator, out.tiles_total, rayon::current_num_threads());
+        println!("  RMS error vs exact curvature (relative to max|k|): k1 {:.3}%, k2 {:.3}% over {n} vertices", 100.0 * e1, 100.0 * e2);
+        println!("  {:.2} s for the whole job (ingest, binning, tiles, output), {:.0} vertices/s", secs, n as f64 / secs);
+        println!("  wrote {}", a.output.display());
+        Ok(())
+    })();
+    let _ = std::fs::remove_file(&input);
+    let _ = std::fs::remove_dir_all(&job_path);
+    result
 }
 
 #[cfg(test)]

@@ -127,7 +127,8 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
     let mut acc = [[0.0f64; LANES]; 6];
     let mut k = 0;
     while k < count {
-        let (st, n, most) = lane_offsets(start, k, count);
+        let single = single_intervals(start, k, count);
+        let (st, n, most) = if single { ([start[k] as usize; LANES], [1; LANES], 1) } else { lane_offsets(start, k, count) };
         if most > 0 {
             let mut dx = [0.0; LANES];
             let mut w = [0.0; LANES];
@@ -139,8 +140,8 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
                 let mut a = [0.0; LANES];
                 let mut b = [0.0; LANES];
                 for l in 0..LANES {
-                    if s < n[l] {
-                        let [x, y] = iv[st[l] + s];
+                    if single || s < n[l] {
+                        let [x, y] = iv[if single { st[0] + l } else { st[l] + s }];
                         a[l] = x - pz;
                         b[l] = y - pz;
                     }
@@ -168,7 +169,16 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
     Row { l: sum(acc[0]), lx: sum(acc[1]), lxx: sum(acc[2]), z: sum(acc[3]), zx: sum(acc[4]), zz: sum(acc[5]) }
 }
 
-/// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
+/// Whether the four columns from `k` all exist and hold exactly one interval each (the common
+/// case away from thin parts): their intervals are then consecutive in memory.
+#[inline(always)]
+fn single_intervals(start: &[u32], k: usize, count: usize) -> bool {
+    k + LANES <= count && {
+        let s0 = start[k];
+        start[k + 1] == s0 + 1 && start[k + 2] == s0 + 2 && start[k + 3] == s0 + 3 && start[k + 4] == s0 + 4
+    }
+}
+
 /// CSR offsets and interval counts of the four columns from `k` (zero past the row's end), and
 /// the largest count.
 #[inline(always)]
@@ -184,6 +194,7 @@ fn lane_offsets(start: &[u32], k: usize, count: usize) -> ([usize; LANES], [usiz
     (st, n, n.iter().copied().max().unwrap_or(0))
 }
 
+/// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
@@ -197,25 +208,36 @@ unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: 
     let lane = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
     let mut acc = [zero; 6];
     let mut k = 0;
+    let pzv = _mm256_set1_pd(pz);
     while k < count {
-        let (st, n, most) = lane_offsets(start, k, count);
+        let single = single_intervals(start, k, count);
+        let (st, n, most) = if single { ([0; LANES], [1; LANES], 1) } else { lane_offsets(start, k, count) };
         if most > 0 {
             let dx = _mm256_add_pd(_mm256_set1_pd(dx0 + k as f64), lane);
             let dx2 = _mm256_mul_pd(dx, dx);
             let w = _mm256_sqrt_pd(_mm256_max_pd(_mm256_sub_pd(remv, dx2), zero));
             let neg_w = _mm256_sub_pd(zero, w);
             for s in 0..most {
-                let mut a = [0.0; LANES];
-                let mut b = [0.0; LANES];
-                for l in 0..LANES {
-                    if s < n[l] {
-                        let [x, y] = iv[st[l] + s];
-                        a[l] = x - pz;
-                        b[l] = y - pz;
+                let (av, bv) = if single {
+                    // Four consecutive [a, b] pairs: two loads, then de-interleave.
+                    let p = iv[start[k] as usize..start[k] as usize + LANES].as_ptr() as *const f64;
+                    // SAFETY: the slice above holds the eight values.
+                    let (v0, v1) = unsafe { (_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4))) };
+                    let (lo, hi) = (_mm256_unpacklo_pd(v0, v1), _mm256_unpackhi_pd(v0, v1));
+                    (_mm256_sub_pd(_mm256_permute4x64_pd::<0b11_01_10_00>(lo), pzv), _mm256_sub_pd(_mm256_permute4x64_pd::<0b11_01_10_00>(hi), pzv))
+                } else {
+                    let mut a = [0.0; LANES];
+                    let mut b = [0.0; LANES];
+                    for l in 0..LANES {
+                        if s < n[l] {
+                            let [x, y] = iv[st[l] + s];
+                            a[l] = x - pz;
+                            b[l] = y - pz;
+                        }
                     }
-                }
-                // SAFETY: the arrays hold four lanes each.
-                let (av, bv) = unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr())) };
+                    // SAFETY: the arrays hold four lanes each.
+                    unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr())) }
+                };
                 let lo = _mm256_max_pd(av, neg_w);
                 let hi = _mm256_max_pd(_mm256_min_pd(bv, w), lo);
                 let len = _mm256_sub_pd(hi, lo);

@@ -46,7 +46,7 @@ struct Writers<'a> {
 impl Writers<'_> {
     fn tick(&mut self) {
         self.records += 1;
-        if self.records % REPORT_EVERY == 0 {
+        if self.records.is_multiple_of(REPORT_EVERY) {
             (self.report)(self.records, self.total);
         }
     }

@@ -74,7 +74,8 @@ fn resume_after_kill_is_byte_identical() {
     ok(&mut cmd(&input, &reference, &["--tile-columns", "12"]));
     let want = std::fs::read(&reference).unwrap();
     let stage = |name: &'static str, at: u64| move |v: &serde_json::Value| v["stage"] == name && v["done"].as_u64() >= Some(at);
-    let points: Vec<(&str, Box<dyn Fn(&serde_json::Value) -> bool>)> = vec![
+    type Stop = Box<dyn Fn(&serde_json::Value) -> bool>;
+    let points: Vec<(&str, Stop)> = vec![
         ("after ingest", Box::new(stage("ingest", 1))),
         ("after the first binning", Box::new(stage("bin", 1))),
         ("after 3 tiles", Box::new(stage("tiles", 3))),
