@@ -13,7 +13,7 @@ use std::time::Instant;
 
 #[allow(clippy::too_many_arguments)]
 fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Integrator, n: f64, threads: usize, tile_cols: i64) {
-    let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator: integ, tile_cols };
+    let cfg = JobConfig::ball(vec![radius], n, integ, tile_cols);
     // Best of up to three runs: this shared machine's speed varies by ±20% from run to run.
     let (mut secs, mut out) = (f64::INFINITY, None);
     for _ in 0..3 {

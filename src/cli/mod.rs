@@ -97,6 +97,9 @@ pub struct RunArgs {
     /// Moment integrator.
     #[arg(long, value_enum, default_value_t = Integrator::Columns)]
     pub integrator: Integrator,
+    /// Neighbourhoods, comma separated: ball (eq. 27), sphere (Thm 4; columns integrator only).
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "ball")]
+    pub estimator: Vec<crate::estimate::Estimator>,
     /// Worker threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -190,7 +193,12 @@ pub fn resolve(radii: &[RadiusSpec], run: &RunArgs, diag: f64) -> Result<JobConf
             bail!("radius {r} is too small for this mesh (diagonal {diag}): the grid would exceed 10⁶ steps per axis");
         }
     }
-    Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS) })
+    let mut estimators = run.estimator.clone();
+    estimators.dedup();
+    if run.integrator == Integrator::Fft && estimators.contains(&crate::estimate::Estimator::Sphere) {
+        bail!("--estimator sphere needs --integrator columns (its moments are r-derivatives of the exact-in-z ball moments)");
+    }
+    Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS), estimators })
 }
 
 /// Entry point of the binary: returns the process exit code.
@@ -224,7 +232,7 @@ fn with_threads(threads: Option<usize>, f: impl FnOnce() -> Result<()> + Send) -
 fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)]) -> Vec<String> {
     let mut c = vec![
         format!("iicurv {} ball-neighbourhood curvature, integrator {:?}", env!("CARGO_PKG_VERSION"), cfg.integrator),
-        "properties ball_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
+        "properties <ball|sphere>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28 or Hsphere from the sphere area, nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
     ];
     for (s, (r, h, used)) in scales.iter().enumerate() {
         c.push(format!("scale {s} radius {r} h {h} voxels_per_radius {} radius_used_vox {used}", cfg.voxels_per_radius));
@@ -294,14 +302,14 @@ fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, r
         bail!("job directory {}: {done} of {total} tiles are done; run the remaining shards first", job.dir.display());
     }
     let mesh = MappedMesh::open(&job.dir).with_context(|| format!("opening the mesh files in {}", job.dir.display()))?;
-    let store = job.store(info.vertices, cfg.radii_world.len())?;
+    let store = job.store(info.vertices, cfg)?;
     let scales: Vec<(f64, f64, f64)> = m.scales.iter().map(|s| (s.radius_world, s.h_world, s.radius_used_vox)).collect();
     let n = info.vertices as u64;
     rep.report("output", 0, n, "vertices");
     let src = PlySource { positions: mesh.view().positions, double_precision: info.double_precision, polygon_count: info.polygons, polygons: mesh.polygons() };
     write_output(path, format, ascii, src, &Reporting { store: &store, rep, n }, &header_comments(cfg, &scales))?;
     rep.report("output", n, n, "vertices");
-    let nan: Vec<usize> = (0..cfg.radii_world.len()).map(|s| store.nan_count(s)).collect();
+    let nan: Vec<usize> = (0..cfg.radii_world.len()).map(|s| store.nan_count(s * cfg.estimators.len())).collect();
     let unbalanced: Vec<usize> = dir::totals(job, cfg.radii_world.len())?.iter().map(|t| t.1).collect();
     warn_nan(&nan, unreferenced(&mesh), &unbalanced);
     Ok(nan)
@@ -380,7 +388,7 @@ pub fn curvature(a: &CurvatureArgs) -> Result<()> {
     let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let result = (|| -> Result<()> {
         let job = JobDir::open(&job_path)?;
-        let params = Params { radii: a.radius.iter().map(|r| r.to_string()).collect(), voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
+        let params = Params { radii: a.radius.iter().map(|r| r.to_string()).collect(), estimators: a.run.estimator.clone(), voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
         let resolve = |diag: f64| resolve(&a.radius, &a.run, diag).map_err(|e| format!("{e:#}"));
         let shard = a.shard.unwrap_or(Shard::ALL);
         let spec = RunSpec { input: &a.input, params, resolve: &resolve, tile_cols: a.run.tile_columns, memory, restart: a.restart, shard };
@@ -471,7 +479,7 @@ pub fn demo(a: &DemoArgs) -> Result<()> {
         let radius = [RadiusSpec::World(0.1)];
         let cfg = resolve(&radius, &a.run, mesh.bbox_diagonal())?;
         let job = JobDir::open(&job_path)?;
-        let params = Params { radii: vec![radius[0].to_string()], voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
+        let params = Params { radii: vec![radius[0].to_string()], estimators: a.run.estimator.clone(), voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
         let resolve = |diag: f64| resolve(&radius, &a.run, diag).map_err(|e| format!("{e:#}"));
         let spec = RunSpec { input: &input, params, resolve: &resolve, tile_cols: a.run.tile_columns, memory: budget::default_budget(), restart: false, shard: Shard::ALL };
         let rep = Reporter::new(ProgressMode::Auto);
@@ -479,7 +487,7 @@ pub fn demo(a: &DemoArgs) -> Result<()> {
         let out = dir::run(&job, &spec, &|st, d, t, u| rep.report(st, d, t, u))?;
         write_job_output(&job, &a.output, OutFormat::Ply, false, &rep)?;
         let secs = t.elapsed().as_secs_f64();
-        let store = job.store(mesh.positions.len(), 1)?;
+        let store = job.store(mesh.positions.len(), &cfg)?;
         let (e1, e2, n) = rms_error(&mesh, &store, 0, &shape, 0.0);
         println!("iicurv demo: ellipsoid 1 x 0.7 x 0.5, {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len());
         println!("  radius 0.1, r/h = {}, integrator {:?}, {} tiles, {} threads", cfg.voxels_per_radius, cfg.integrator, out.tiles_total, rayon::current_num_threads());

@@ -95,6 +95,7 @@ impl InputId {
 pub struct Params {
     /// Radii as typed (`0.1`, `2%`).
     pub radii: Vec<String>,
+    pub estimators: Vec<crate::estimate::Estimator>,
     pub voxels_per_radius: f64,
     pub integrator: Integrator,
 }
@@ -232,9 +233,9 @@ impl JobDir {
         Ok(Binning::from_parts([part(BIN_PARTS[0])?, part(BIN_PARTS[1])?, part(BIN_PARTS[2])?, part(BIN_PARTS[3])?, part(BIN_PARTS[4])?]))
     }
 
-    pub fn store(&self, n_vertices: usize, n_scales: usize) -> Result<ResultStore, JobError> {
+    pub fn store(&self, n_vertices: usize, cfg: &JobConfig) -> Result<ResultStore, JobError> {
         let p = self.path(STORE);
-        ResultStore::open_mapped(&p, n_vertices, n_scales).map_err(io_at(&p))
+        ResultStore::open_mapped(&p, n_vertices, cfg.radii_world.len(), &cfg.estimators).map_err(io_at(&p))
     }
 
     /// Every journalled (scale, tile), with its evaluated and unbalanced counts, from all shards.
@@ -328,6 +329,9 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
                 if o.voxels_per_radius != n.voxels_per_radius {
                     d.push(format!("voxels per radius {} (now {})", o.voxels_per_radius, n.voxels_per_radius));
                 }
+                if o.estimators != n.estimators {
+                    d.push(format!("estimators {:?} (now {:?})", o.estimators, n.estimators));
+                }
                 if o.integrator != n.integrator {
                     d.push(format!("integrator {:?} (now {:?})", o.integrator, n.integrator));
                 }
@@ -404,7 +408,8 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
         bins.push(b);
     }
     job.write_manifest(&m)?;
-    let mut store = job.store(mesh.positions.len(), cfg.radii_world.len())?;
+    let mut store = job.store(mesh.positions.len(), &cfg)?;
+    let ne = cfg.estimators.len();
     drop(setup);
 
     let shard_lock = format!("shard-{}of{}.lock", spec.shard.k, spec.shard.n);
@@ -418,9 +423,9 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
     for (s, (sp, b)) in plans.iter().zip(&bins).enumerate() {
         let todo: Vec<usize> = (0..b.len()).filter(|&k| spec.shard.owns(k) && !done.contains(&(s, k))).collect();
         report("tiles", finished, total as u64, "tiles");
-        run_tiles(sp, mesh, b, &todo, cfg.integrator, |t: TileResult| -> Result<(), JobError> {
-            for (v, rec) in &t.recs {
-                store.put(*v, s, rec);
+        run_tiles(sp, mesh, b, &todo, &cfg, |t: TileResult| -> Result<(), JobError> {
+            for (v, e, rec) in &t.recs {
+                store.put(*v, s * ne + *e as usize, rec);
             }
             journal.pending.push_str(&format!("{s} {} {} {}\n", t.k, t.evaluated, t.unbalanced));
             if journal.last.elapsed() >= COMMIT_EVERY {

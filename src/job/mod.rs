@@ -16,6 +16,7 @@ mod tile;
 pub use tile::TileResult;
 
 use crate::brick::{mem_alloc, Binning, TilePlan};
+use crate::estimate::Estimator;
 use crate::integrate::{fft, Integrator};
 use crate::mesh::{Mesh, MeshView};
 use crate::store::ResultStore;
@@ -33,9 +34,26 @@ pub struct JobConfig {
     pub integrator: Integrator,
     /// Tile core width in columns for the columns integrator (the FFT size fixes it for fft).
     pub tile_cols: i64,
+    /// Neighbourhoods to estimate from, each at every radius.
+    #[serde(default = "ball_only")]
+    pub estimators: Vec<Estimator>,
+}
+
+fn ball_only() -> Vec<Estimator> {
+    vec![Estimator::Ball]
 }
 
 impl JobConfig {
+    /// A ball-neighbourhood job.
+    pub fn ball(radii_world: Vec<f64>, voxels_per_radius: f64, integrator: Integrator, tile_cols: i64) -> JobConfig {
+        JobConfig { radii_world, voxels_per_radius, integrator, tile_cols, estimators: ball_only() }
+    }
+
+    /// Store slots: one per scale and estimator.
+    pub fn slots(&self) -> usize {
+        self.radii_world.len() * self.estimators.len()
+    }
+
     /// Default tile width for the columns integrator: wide enough that the halo costs little.
     pub const DEFAULT_TILE_COLS: i64 = 192;
 }
@@ -95,7 +113,9 @@ pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 /// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
 /// so that the cores never wait for a serial stage. Tiles alive at once: a batch (one tile per
 /// thread) evaluating, one being prepared, one in the channel, and the loader's: see `budget`.
-pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], integ: Integrator, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
+pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], cfg: &JobConfig, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
+    let integ = cfg.integrator;
+    let est = &cfg.estimators;
     // As many tiles at a time as threads. Each thread then works mostly on its own tile's
     // columns: measured on the 655k ellipsoid at r/h = 16, 2.38 s against 3.2 s with both
     // threads on one tile's vertices (the vertices are still split when a tile finishes early).
@@ -131,7 +151,7 @@ pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &
             let incoming = next_batch();
             let (next, done) = rayon::join(
                 || prepare(incoming),
-                || cur.par_iter().map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut())).collect::<Vec<_>>(),
+                || cur.par_iter().map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut(), est)).collect::<Vec<_>>(),
             );
             if done.into_iter().any(|r| rtx.send(r).is_err()) {
                 break;
@@ -156,7 +176,8 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
 }
 
 fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
-    let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len());
+    let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len(), &cfg.estimators);
+    let ne = cfg.estimators.len();
     let mut reports = Vec::new();
     let bbox = mesh.bbox();
     for (s, &r) in cfg.radii_world.iter().enumerate() {
@@ -166,9 +187,9 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Prog
         let mut rep = ScaleReport { radius_world: r, h_world: sp.plan.frame.h, radius_used_vox: sp.radius_used_vox(), tiles: bin.len(), setup_seconds: t0.elapsed().as_secs_f64(), ..Default::default() };
         let todo: Vec<usize> = (0..bin.len()).collect();
         let mut done = 0;
-        let _ = run_tiles(&sp, mesh.view(), &bin, &todo, cfg.integrator, |t: TileResult| -> Result<(), ()> {
-            for (v, rec) in &t.recs {
-                store.put(*v, s, rec);
+        let _ = run_tiles(&sp, mesh.view(), &bin, &todo, cfg, |t: TileResult| -> Result<(), ()> {
+            for (v, e, rec) in &t.recs {
+                store.put(*v, s * ne + *e as usize, rec);
             }
             rep.evaluated += t.evaluated;
             rep.unbalanced_columns += t.unbalanced;
@@ -176,7 +197,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Prog
             progress(s, done, todo.len());
             Ok(())
         });
-        rep.nan = store.nan_count(s);
+        rep.nan = store.nan_count(s * ne);
         rep.seconds = t0.elapsed().as_secs_f64();
         reports.push(rep);
     }

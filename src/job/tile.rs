@@ -9,7 +9,7 @@
 
 use super::axes::{self, unpermute, SIGMA};
 use crate::brick::{Binning, ColumnRect, TilePlan};
-use crate::estimate::ball_curvature;
+use crate::estimate::{ball_curvature, sphere_curvature, Estimator};
 use crate::integrate::{columns, fft, Integrator, Moments};
 use crate::mesh::MeshView;
 use crate::occupancy::ColumnSet;
@@ -47,8 +47,9 @@ pub struct Prepared {
 /// What a finished tile hands to the store.
 pub struct TileResult {
     pub k: usize,
-    /// One record per owned vertex (NaN where there is no value), by global id.
-    pub recs: Vec<(u32, [f32; RECORD])>,
+    /// One record per owned vertex and estimator (NaN where there is no value): global id,
+    /// index into the job's estimators, record.
+    pub recs: Vec<(u32, u8, [f32; RECORD])>,
     /// Records that hold a value.
     pub evaluated: usize,
     /// Columns whose crossings did not balance (holes in the surface).
@@ -186,9 +187,14 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     Prepared { k, order, unused, grids, cols, unbalanced }
 }
 
-/// Evaluates a prepared tile: moments, then curvature records.
-pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>) -> TileResult {
+/// Half-width, in grid steps, of the central difference in r that gives the sphere
+/// neighbourhood's moments from the ball's (eq. 22). Its O(δ²) error is below the grid's.
+pub const SPHERE_DR: f64 = 0.5;
+
+/// Evaluates a prepared tile: moments, then curvature records for each estimator.
+pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>, est: &[Estimator]) -> TileResult {
     let r = plan.radius_vox;
+    let mut sphere = Vec::new();
     let (moments, r_used): (Vec<Moments>, f64) = match (kernels, work) {
         (Some(kern), Some(w)) => {
             let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
@@ -201,23 +207,40 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
                 // The order (and so the result) is that of `order` whatever the thread count.
                 let part: Vec<Moments> = p.order[axis].par_iter().with_min_len(256).map(|&(_, l)| unpermute(&columns::corrected_ball_moments(cols, g[l as usize], r), axis)).collect();
                 all.extend(part);
+                if est.contains(&Estimator::Sphere) {
+                    // eq. (22): the sphere's moments are the r-derivative of the ball's.
+                    let d = SPHERE_DR;
+                    let sph: Vec<Moments> = p.order[axis]
+                        .par_iter()
+                        .with_min_len(256)
+                        .map(|&(_, l)| {
+                            let hi = columns::corrected_ball_moments(cols, g[l as usize], r + d);
+                            let lo = columns::corrected_ball_moments(cols, g[l as usize], r - d);
+                            unpermute(&Moments::default().add_scaled(&hi.add_scaled(&lo, -1.0), 0.5 / d), axis)
+                        })
+                        .collect();
+                    sphere.extend(sph);
+                }
             }
             (all, r)
         }
     };
-    let mut recs = Vec::with_capacity(moments.len() + p.unused.len());
+    let mut recs = Vec::with_capacity((moments.len() + p.unused.len()) * est.len());
     let mut evaluated = 0;
-    for (&(v, _), m) in p.order.iter().flatten().zip(&moments) {
-        let rec = match ball_curvature(m, r_used, plan.frame.h) {
-            Some(c) => {
-                evaluated += 1;
-                record(&c)
-            }
-            None => [f32::NAN; RECORD],
-        };
-        recs.push((v, rec));
+    let rec = |c: Option<crate::estimate::BallCurvature>| c.map_or([f32::NAN; RECORD], |c| record(&c));
+    for (i, (&(v, _), m)) in p.order.iter().flatten().zip(&moments).enumerate() {
+        for (e, &kind) in est.iter().enumerate() {
+            let c = match kind {
+                Estimator::Ball => ball_curvature(m, r_used, plan.frame.h),
+                Estimator::Sphere => sphere.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
+            };
+            evaluated += (e == 0 && c.is_some()) as usize;
+            recs.push((v, e as u8, rec(c)));
+        }
     }
-    recs.extend(p.unused.iter().map(|&v| (v, [f32::NAN; RECORD])));
+    for &v in &p.unused {
+        recs.extend((0..est.len()).map(|e| (v, e as u8, [f32::NAN; RECORD])));
+    }
     TileResult { k: p.k, recs, evaluated, unbalanced: p.unbalanced }
 }
 

@@ -6,11 +6,12 @@
 
 pub mod output;
 
-use crate::estimate::BallCurvature;
+use crate::estimate::{BallCurvature, Estimator};
 use crate::mesh::ply_write::VertexValues;
 
-/// Fields of one record, in order; output names are `ball_<field>_r<scale>`.
-pub const FIELDS: [&str; 11] = ["k1", "k2", "H", "K", "Hball", "nx", "ny", "nz", "d1x", "d1y", "d1z"];
+/// Fields of one record, in order; output names are `<estimator>_<field>_r<scale>`, where the
+/// fifth field is `Hball` or `Hsphere` (the mean curvature from the volume or the area).
+pub const FIELDS: [&str; 11] = ["k1", "k2", "H", "K", "H*", "nx", "ny", "nz", "d1x", "d1y", "d1z"];
 /// Number of `f32` values per vertex and scale.
 pub const RECORD: usize = FIELDS.len();
 
@@ -27,29 +28,34 @@ enum Backing {
     Map(memmap2::MmapMut),
 }
 
-/// Results for `n_vertices` vertices at `n_scales` scales.
+/// Results for `n_vertices` vertices in `n_slots` slots (one per scale and estimator, scale
+/// major: slot = scale × estimators + estimator).
 #[derive(Debug)]
 pub struct ResultStore {
-    n_scales: usize,
+    n_slots: usize,
     data: Backing,
     names: Vec<String>,
 }
 
 /// Bytes of a store file.
-pub fn file_bytes(n_vertices: usize, n_scales: usize) -> u64 {
-    (n_vertices * n_scales * RECORD * 4) as u64
+pub fn file_bytes(n_vertices: usize, n_slots: usize) -> u64 {
+    (n_vertices * n_slots * RECORD * 4) as u64
 }
 
 impl ResultStore {
-    /// An in-memory store, every record NaN.
-    pub fn new(n_vertices: usize, n_scales: usize) -> ResultStore {
-        ResultStore { n_scales, data: Backing::Mem(vec![f32::NAN; n_vertices * n_scales * RECORD]), names: names(n_scales) }
+    /// An in-memory store, every record NaN, with one slot per scale and estimator.
+    pub fn new(n_vertices: usize, n_slots: usize, estimators: &[Estimator]) -> ResultStore {
+        let names = names(n_slots, estimators);
+        let n = names.len() / RECORD;
+        ResultStore { n_slots: n, data: Backing::Mem(vec![f32::NAN; n_vertices * n * RECORD]), names }
     }
 
     /// Maps the store file `path` (created zeroed, under a temporary name then renamed, when
     /// absent). Every record is written by the tile that owns its vertex before it is read.
-    pub fn open_mapped(path: &std::path::Path, n_vertices: usize, n_scales: usize) -> std::io::Result<ResultStore> {
-        let want = file_bytes(n_vertices, n_scales);
+    pub fn open_mapped(path: &std::path::Path, n_vertices: usize, n_slots: usize, estimators: &[Estimator]) -> std::io::Result<ResultStore> {
+        let names = names(n_slots, estimators);
+        let n_slots = names.len() / RECORD;
+        let want = file_bytes(n_vertices, n_slots);
         if !path.exists() {
             let tmp = path.with_extension("tmp");
             std::fs::File::create(&tmp)?.set_len(want)?;
@@ -67,7 +73,7 @@ impl ResultStore {
             // records (the tiles own disjoint vertices), and nothing truncates it while mapped.
             Backing::Map(unsafe { memmap2::MmapMut::map_mut(&f)? })
         };
-        Ok(ResultStore { n_scales, data, names: names(n_scales) })
+        Ok(ResultStore { n_slots, data, names })
     }
 
     fn slice(&self) -> &[f32] {
@@ -82,7 +88,7 @@ impl ResultStore {
     pub fn flush_vertices(&self, lo: u32, hi: u32) -> std::io::Result<()> {
         match &self.data {
             Backing::Map(m) if lo <= hi => {
-                let rec = 4 * self.n_scales * RECORD;
+                let rec = 4 * self.n_slots * RECORD;
                 m.flush_range(lo as usize * rec, (hi - lo + 1) as usize * rec)
             }
             _ => Ok(()),
@@ -91,16 +97,16 @@ impl ResultStore {
 
     /// Number of vertices.
     pub fn len(&self) -> usize {
-        self.slice().len() / (self.n_scales * RECORD).max(1)
+        self.slice().len() / (self.n_slots * RECORD).max(1)
     }
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
     }
 
-    /// Stores the record of vertex `v` at scale `s`.
+    /// Stores the record of vertex `v` in slot `s`.
     pub fn put(&mut self, v: u32, s: usize, rec: &[f32; RECORD]) {
-        let o = (v as usize * self.n_scales + s) * RECORD;
+        let o = (v as usize * self.n_slots + s) * RECORD;
         let data: &mut [f32] = match &mut self.data {
             Backing::Mem(v) => v,
             Backing::Map(m) => bytemuck::cast_slice_mut(&mut m[..]),
@@ -108,20 +114,30 @@ impl ResultStore {
         data[o..o + RECORD].copy_from_slice(rec);
     }
 
-    /// The record of vertex `v` at scale `s`.
+    /// The record of vertex `v` in slot `s`.
     pub fn get(&self, v: usize, s: usize) -> &[f32] {
-        let o = (v * self.n_scales + s) * RECORD;
+        let o = (v * self.n_slots + s) * RECORD;
         &self.slice()[o..o + RECORD]
     }
 
-    /// Vertices whose record at scale `s` has no value.
+    /// Vertices whose record in slot `s` has no value.
     pub fn nan_count(&self, s: usize) -> usize {
         (0..self.len()).filter(|&v| self.get(v, s)[0].is_nan()).count()
     }
 }
 
-fn names(n_scales: usize) -> Vec<String> {
-    (0..n_scales).flat_map(|s| FIELDS.iter().map(move |f| format!("ball_{f}_r{s}"))).collect()
+/// Property names of every slot, scale major.
+fn names(n_slots: usize, estimators: &[Estimator]) -> Vec<String> {
+    let mut out = Vec::new();
+    for s in 0..n_slots {
+        for e in estimators {
+            for f in FIELDS {
+                let f = if f == "H*" { if *e == Estimator::Ball { "Hball" } else { "Hsphere" } } else { f };
+                out.push(format!("{}_{f}_r{s}", e.name()));
+            }
+        }
+    }
+    out
 }
 
 impl VertexValues for ResultStore {
@@ -129,7 +145,7 @@ impl VertexValues for ResultStore {
         &self.names
     }
     fn values(&self, v: usize, out: &mut [f32]) {
-        let o = v * self.n_scales * RECORD;
-        out.copy_from_slice(&self.slice()[o..o + self.n_scales * RECORD]);
+        let o = v * self.n_slots * RECORD;
+        out.copy_from_slice(&self.slice()[o..o + self.n_slots * RECORD]);
     }
 }

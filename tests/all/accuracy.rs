@@ -81,3 +81,32 @@ fn cylinder_directions_and_values() {
         assert!(worst_dir > 0.99, "d1 must follow the circle: {worst_dir}");
     }
 }
+
+/// The sphere neighbourhood (Thm 4 inverted, moments by eq. 22 from the ball's) on the same
+/// shapes: converges, and agrees with the ball estimator.
+#[test]
+fn sphere_estimator_converges() {
+    use super::util::run_ball_and_sphere;
+    for (shape, bounds) in [
+        // Measured at r/h = 16 / 32: sphere 1.96/2.33% → 0.43/0.47%, ellipsoid 1.22/0.72% →
+        // 0.88/0.24%, torus 1.61/2.01% → 0.73/1.04% (the ball: 0.34/0.23% → 0.28/0.27% etc.).
+        (Shape::Sphere { radius: 1.0 }, [0.03, 0.012]),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.03, 0.012]),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, [0.03, 0.012]),
+    ] {
+        let mesh = shape.mesh(0.01);
+        let eval = subset(&mesh, 0.1, 12);
+        let mut prev = f64::INFINITY;
+        for (n, bound) in [16.0, 32.0].into_iter().zip(bounds) {
+            let store = run_ball_and_sphere(&mesh, &eval, 0.1, n);
+            let (b1, b2, _) = rms_error(&mesh, &store, 0, &shape, 0.0);
+            let (e1, e2, count) = rms_error(&mesh, &store, 1, &shape, 0.0);
+            eprintln!("{shape:?} sphere estimator r/h={n}: RMS k1 {:.3}% k2 {:.3}% (ball {:.3}% {:.3}%, {count} vertices)", 100.0 * e1, 100.0 * e2, 100.0 * b1, 100.0 * b2);
+            assert!(count > 1000);
+            assert!(e1 <= bound && e2 <= bound, "{shape:?} r/h={n}: {e1} {e2} above {bound}");
+            let e = e1.max(e2);
+            assert!(e < prev || e < 0.005, "error must shrink with refinement: {e} after {prev}");
+            prev = e;
+        }
+    }
+}

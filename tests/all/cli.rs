@@ -59,3 +59,36 @@ fn bad_input_names_the_file_and_leaves_no_output() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
 }
+
+#[test]
+fn ball_and_sphere_estimators_in_one_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("s.ply");
+    write_mesh(&Shape::Sphere { radius: 2.0 }.mesh(0.02), &input, false);
+    let out = dir.path().join("k.csv");
+    let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3,0.5", "--estimator", "ball,sphere", "--format", "csv"]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let csv = std::fs::read_to_string(&out).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| header.iter().position(|h| *h == n).unwrap_or_else(|| panic!("no column {n} in {header:?}"));
+    let (b0, s0, s1, hs) = (col("ball_k1_r0"), col("sphere_k1_r0"), col("sphere_k2_r1"), col("sphere_Hsphere_r1"));
+    assert_eq!(s0, b0 + 11, "slots are scale major, estimators in the order given");
+    // The ball estimator per vertex; the sphere one (a derivative, noisier) in RMS.
+    let (mut sq, mut n) = ([0.0; 3], 0.0);
+    for l in lines {
+        let f: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+        assert!((f[b0] - 0.5).abs() < 0.03, "{l}");
+        for (k, c) in [s0, s1, hs].into_iter().enumerate() {
+            sq[k] += (f[c] - 0.5).powi(2);
+        }
+        n += 1.0;
+    }
+    for (k, c) in [s0, s1, hs].into_iter().enumerate() {
+        let rms = (sq[k] / n).sqrt();
+        assert!(rms < 0.015, "{}: RMS error {rms} of 1/R = 0.5", header[c]);
+    }
+    let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3", "--estimator", "sphere", "--integrator", "fft"]).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && err.contains("--estimator sphere needs --integrator columns"), "{err}");
+}

@@ -7,7 +7,14 @@ use iicurv::store::ResultStore;
 
 /// Runs the ball estimator at one radius on the vertices marked in `eval`.
 pub fn run(mesh: &Mesh, eval: &[bool], radius: f64, n: f64, integrator: Integrator, tile_cols: i64) -> ResultStore {
-    let cfg = JobConfig { radii_world: vec![radius], voxels_per_radius: n, integrator, tile_cols };
+    let cfg = JobConfig::ball(vec![radius], n, integrator, tile_cols);
+    job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
+}
+
+/// Runs the ball and sphere estimators at one radius (slots 0 and 1 of the store).
+pub fn run_ball_and_sphere(mesh: &Mesh, eval: &[bool], radius: f64, n: f64) -> ResultStore {
+    let mut cfg = JobConfig::ball(vec![radius], n, Integrator::Columns, 192);
+    cfg.estimators = vec![iicurv::estimate::Estimator::Ball, iicurv::estimate::Estimator::Sphere];
     job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
 }
 
