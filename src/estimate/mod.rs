@@ -86,7 +86,7 @@ impl BallCurvature {
 /// that (d1, n × d1, n) is right-handed. `None` when the barycenter is at p.
 fn pca(m: &Moments, mass: f64) -> Option<(DVec3, f64, f64, DVec3)> {
     let s = m.first() / mass;
-    if !(s.length_squared() > 0.0) {
+    if !s.is_finite() || s.length_squared() <= 0.0 {
         return None;
     }
     // eq. (3): covariance about the barycenter.
