@@ -198,7 +198,7 @@ pub fn resolve(radii: &[RadiusSpec], run: &RunArgs, diag: f64) -> Result<JobConf
     if run.integrator == Integrator::Fft && estimators.contains(&crate::estimate::Estimator::Sphere) {
         bail!("--estimator sphere needs --integrator columns (its moments are r-derivatives of the exact-in-z ball moments)");
     }
-    Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS), estimators })
+    Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS), estimators, max_batch: 0 })
 }
 
 /// Entry point of the binary: returns the process exit code.
@@ -346,14 +346,16 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
     println!("  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}", sc.n, sc.tris, sc.polys, (sc.hi - sc.lo).length());
     println!("  memory budget {} MiB, {} threads, integrator {:?}, r/h = {}", memory >> 20, threads, cfg.integrator, cfg.voxels_per_radius);
     let mut tile_bytes = 0f64;
+    let mut in_flight = budget::tiles_in_flight(threads);
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let h = r / cfg.voxels_per_radius;
         let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
-        let tc = match (a.run.tile_columns, cfg.integrator) {
-            (Some(t), _) => t,
-            (None, Integrator::Columns) => budget::tile_cols_for(memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, threads).unwrap_or(8),
-            (None, Integrator::Fft) => job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols,
+        let (tc, batch) = match (a.run.tile_columns, cfg.integrator) {
+            (Some(t), _) => (t, threads),
+            (None, Integrator::Columns) => budget::plan_tiles(memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, threads).unwrap_or((8, 1)),
+            (None, Integrator::Fft) => (job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols, threads),
         };
+        in_flight = in_flight.min(budget::tiles_in_flight(batch));
         let plan = crate::brick::TilePlan::new(bbox, r, h, tc, 1);
         let tb = budget::tile_bytes(&size, tc, plan.halo_cols, h);
         tile_bytes = tile_bytes.max(tb);
@@ -364,7 +366,7 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
     println!("  disk: ingest {:.0} MiB (positions, triangles, polygons), bins ~{:.0} MiB per scale, store {:.0} MiB",
         mib(24.0 * v + 12.0 * t + 4.0 * (f + 3.0 * f)), mib(4.0 * (v + 1.5 * t)), mib(44.0 * ns * v));
     println!("  anonymous memory: ~{:.0} MiB ({} tiles in flight + {} MiB fixed), budget {} MiB",
-        mib(budget::tiles_in_flight(threads) * tile_bytes) + mib(budget::FIXED_BYTES as f64), budget::tiles_in_flight(threads), budget::FIXED_BYTES >> 20, memory >> 20);
+        mib(in_flight * tile_bytes) + mib(budget::FIXED_BYTES as f64), in_flight, budget::FIXED_BYTES >> 20, memory >> 20);
     println!("  estimated time: {:.0} s on {threads} threads", budget::est_seconds(sc.n, cfg.voxels_per_radius, cfg.integrator, cfg.radii_world.len(), threads));
     Ok(())
 }

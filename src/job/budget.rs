@@ -59,6 +59,28 @@ pub fn tile_cols_for(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64
     None
 }
 
+/// Narrowest tile worth running with every thread busy: below it the halo dominates and it is
+/// better to keep fewer tiles in flight.
+pub const MIN_GOOD_COLS: i64 = 32;
+
+/// Tile width and tiles evaluated at once (the batch, at most `threads`) for `budget`: the
+/// full batch while tiles of at least [`MIN_GOOD_COLS`] fit, else smaller batches, down to one
+/// tile at a time. `None` when nothing fits.
+pub fn plan_tiles(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64, threads: usize) -> Option<(i64, usize)> {
+    let mut best = None;
+    for batch in (1..=threads.max(1)).rev() {
+        if let Some(c) = tile_cols_for(budget, m, h, halo, max_cols, batch) {
+            if c >= MIN_GOOD_COLS.min(max_cols) {
+                return Some((c, batch));
+            }
+            if best.is_none_or(|b: (i64, usize)| c > b.0) {
+                best = Some((c, batch));
+            }
+        }
+    }
+    best
+}
+
 /// Throughput used for `--plan`'s time estimate: vertices per second per core at r/h = 16,
 /// from the README's benchmark, scaled by (16 / (r/h))² for columns.
 pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, scales: usize, threads: usize) -> f64 {
@@ -130,5 +152,11 @@ mod tests {
         assert!(tiles_in_flight(2) * tile_bytes(&m, small, 17, h) + FIXED_BYTES as f64 <= (600u64 << 20) as f64);
         assert!(tile_cols_for(600 << 20, &m, h, 17, 192, 8).unwrap() < small, "more threads, more tiles in flight");
         assert_eq!(tile_cols_for(100 << 20, &m, h, 17, 192, 2), None);
+        // The budget also sets the tiles in flight: a tight one keeps fewer in flight rather
+        // than running tiles narrower than MIN_GOOD_COLS.
+        assert_eq!(plan_tiles(8 << 30, &m, h, 17, 192, 2), Some((big, 2)));
+        let (c, batch) = plan_tiles(300 << 20, &m, h, 17, 192, 8).unwrap();
+        assert!(batch < 8 && c >= MIN_GOOD_COLS, "{c} {batch}");
+        assert!(tiles_in_flight(batch) * tile_bytes(&m, c, 17, h) + FIXED_BYTES as f64 <= (300u64 << 20) as f64);
     }
 }

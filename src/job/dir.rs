@@ -375,14 +375,14 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
         Some(c) => c.clone(),
         None => {
             let mut c = (spec.resolve)((bbox.1 - bbox.0).length()).map_err(|what| JobError::Parameter { what })?;
-            c.tile_cols = match spec.tile_cols {
-                Some(t) => t,
+            (c.tile_cols, c.max_batch) = match spec.tile_cols {
+                Some(t) => (t, 0),
                 None => {
                     let size = budget::MeshSize { vertices: mesh.positions.len(), triangles: mesh.triangles.len(), bbox };
                     let r = c.radii_world.iter().copied().fold(f64::INFINITY, f64::min);
                     let h = r / c.voxels_per_radius;
                     let halo = c.voxels_per_radius.ceil() as i64 + 1;
-                    budget::tile_cols_for(spec.memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, rayon::current_num_threads()).ok_or_else(|| JobError::Parameter {
+                    budget::plan_tiles(spec.memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, rayon::current_num_threads()).ok_or_else(|| JobError::Parameter {
                         what: format!("--memory {} MiB is too small for this mesh at r/h = {}: even 8-column tiles need more (see --plan)", spec.memory >> 20, c.voxels_per_radius),
                     })?
                 }

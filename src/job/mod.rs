@@ -37,6 +37,9 @@ pub struct JobConfig {
     /// Neighbourhoods to estimate from, each at every radius.
     #[serde(default = "ball_only")]
     pub estimators: Vec<Estimator>,
+    /// Most tiles evaluated at once (0: one per thread); set from the memory budget.
+    #[serde(default)]
+    pub max_batch: usize,
 }
 
 fn ball_only() -> Vec<Estimator> {
@@ -46,7 +49,7 @@ fn ball_only() -> Vec<Estimator> {
 impl JobConfig {
     /// A ball-neighbourhood job.
     pub fn ball(radii_world: Vec<f64>, voxels_per_radius: f64, integrator: Integrator, tile_cols: i64) -> JobConfig {
-        JobConfig { radii_world, voxels_per_radius, integrator, tile_cols, estimators: ball_only() }
+        JobConfig { radii_world, voxels_per_radius, integrator, tile_cols, estimators: ball_only(), max_batch: 0 }
     }
 
     /// Store slots: one per scale and estimator.
@@ -119,7 +122,8 @@ pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &
     // As many tiles at a time as threads. Each thread then works mostly on its own tile's
     // columns: measured on the 655k ellipsoid at r/h = 16, 2.38 s against 3.2 s with both
     // threads on one tile's vertices (the vertices are still split when a tile finishes early).
-    let batch = rayon::current_num_threads();
+    let threads = rayon::current_num_threads();
+    let batch = if cfg.max_batch > 0 { threads.min(cfg.max_batch) } else { threads };
     let plan = &sp.plan;
     // The first tile's gather and occupancy cannot overlap anything: start with the smallest.
     let mut order = todo.to_vec();
