@@ -97,7 +97,9 @@ pub struct RunArgs {
     /// Moment integrator.
     #[arg(long, value_enum, default_value_t = Integrator::Columns)]
     pub integrator: Integrator,
-    /// Neighbourhoods, comma separated: ball (eq. 27), sphere (Thm 4; columns integrator only).
+    /// Neighbourhoods, comma separated: ball (eq. 27), sphere (Thm 4, moments by eq. 22),
+    /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation); sphere ones need
+    /// the columns integrator.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "ball")]
     pub estimator: Vec<crate::estimate::Estimator>,
     /// Worker threads (default: all cores).
@@ -195,8 +197,8 @@ pub fn resolve(radii: &[RadiusSpec], run: &RunArgs, diag: f64) -> Result<JobConf
     }
     let mut estimators = run.estimator.clone();
     estimators.dedup();
-    if run.integrator == Integrator::Fft && estimators.contains(&crate::estimate::Estimator::Sphere) {
-        bail!("--estimator sphere needs --integrator columns (its moments are r-derivatives of the exact-in-z ball moments)");
+    if run.integrator == Integrator::Fft && estimators.iter().any(|e| *e != crate::estimate::Estimator::Ball) {
+        bail!("--estimator sphere and sphere-tri need --integrator columns (they integrate on the column occupancy)");
     }
     Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS), estimators, max_batch: 0 })
 }

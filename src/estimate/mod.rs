@@ -36,6 +36,8 @@ pub enum Estimator {
     Ball,
     /// N_s = S(r, p) ∩ D: Thm 4 inverted, H_sphere; moments by eq. 22 from the ball's.
     Sphere,
+    /// The same estimator with the paper's hierarchical sphere triangulation (Section 4.2).
+    SphereTri,
 }
 
 impl Estimator {
@@ -43,6 +45,7 @@ impl Estimator {
         match self {
             Estimator::Ball => "ball",
             Estimator::Sphere => "sphere",
+            Estimator::SphereTri => "spheretri",
         }
     }
 }

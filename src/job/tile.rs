@@ -195,6 +195,7 @@ pub const SPHERE_DR: f64 = 0.5;
 pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>, est: &[Estimator]) -> TileResult {
     let r = plan.radius_vox;
     let mut sphere = Vec::new();
+    let mut sphere_tri = Vec::new();
     let (moments, r_used): (Vec<Moments>, f64) = match (kernels, work) {
         (Some(kern), Some(w)) => {
             let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
@@ -221,6 +222,10 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
                         .collect();
                     sphere.extend(sph);
                 }
+                if est.contains(&Estimator::SphereTri) {
+                    let sph: Vec<Moments> = p.order[axis].par_iter().with_min_len(64).map(|&(_, l)| unpermute(&crate::integrate::sphere_tri::sphere_moments(cols, g[l as usize], r), axis)).collect();
+                    sphere_tri.extend(sph);
+                }
             }
             (all, r)
         }
@@ -233,6 +238,7 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
             let c = match kind {
                 Estimator::Ball => ball_curvature(m, r_used, plan.frame.h),
                 Estimator::Sphere => sphere.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
+                Estimator::SphereTri => sphere_tri.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
             };
             evaluated += (e == 0 && c.is_some()) as usize;
             recs.push((v, e as u8, rec(c)));

@@ -82,8 +82,10 @@ fn cylinder_directions_and_values() {
     }
 }
 
-/// The sphere neighbourhood (Thm 4 inverted, moments by eq. 22 from the ball's) on the same
-/// shapes: converges, and agrees with the ball estimator.
+/// The sphere neighbourhood (Thm 4 inverted) with both integrators, moments by eq. 22 from the
+/// ball's and the paper's hierarchical sphere triangulation, on the same shapes: both converge
+/// and they agree. Measured triangulation errors at r/h = 16 / 32: sphere 3.06/2.80% →
+/// 1.42/1.18%, ellipsoid 1.06/0.61% → 0.85/0.30%, torus 1.12/0.96% → 0.51/0.55%.
 #[test]
 fn sphere_estimator_converges() {
     use super::util::run_ball_and_sphere;
@@ -101,12 +103,30 @@ fn sphere_estimator_converges() {
             let store = run_ball_and_sphere(&mesh, &eval, 0.1, n);
             let (b1, b2, _) = rms_error(&mesh, &store, 0, &shape, 0.0);
             let (e1, e2, count) = rms_error(&mesh, &store, 1, &shape, 0.0);
-            eprintln!("{shape:?} sphere estimator r/h={n}: RMS k1 {:.3}% k2 {:.3}% (ball {:.3}% {:.3}%, {count} vertices)", 100.0 * e1, 100.0 * e2, 100.0 * b1, 100.0 * b2);
+            let (t1, t2, _) = rms_error(&mesh, &store, 2, &shape, 0.0);
+            eprintln!("{shape:?} sphere estimator r/h={n}: RMS k1 {:.3}% k2 {:.3}% (triangulation {:.3}% {:.3}%; ball {:.3}% {:.3}%, {count} vertices)", 100.0 * e1, 100.0 * e2, 100.0 * t1, 100.0 * t2, 100.0 * b1, 100.0 * b2);
             assert!(count > 1000);
             assert!(e1 <= bound && e2 <= bound, "{shape:?} r/h={n}: {e1} {e2} above {bound}");
             let e = e1.max(e2);
             assert!(e < prev || e < 0.005, "error must shrink with refinement: {e} after {prev}");
             prev = e;
+            // The paper's triangulation integrator: within 2 × the bound, and agreeing with the
+            // eq. 22 one to within the two errors (RMS of the difference, % of max|k|).
+            assert!(t1 <= 2.0 * bound && t2 <= 2.0 * bound, "{shape:?} triangulation r/h={n}: {t1} {t2}");
+            let (mut d2, mut kmax, mut cnt) = (0.0, 0.0f64, 0.0);
+            for (v, p) in mesh.positions.iter().enumerate() {
+                let (a, b) = (store.get(v, 1), store.get(v, 2));
+                if a[0].is_nan() || b[0].is_nan() {
+                    continue;
+                }
+                let (k1, k2, _) = shape.exact(*p, 0.0).unwrap();
+                kmax = kmax.max(k1.abs()).max(k2.abs());
+                d2 += ((a[0] - b[0]) as f64).powi(2) + ((a[1] - b[1]) as f64).powi(2);
+                cnt += 2.0;
+            }
+            let diff = (d2 / cnt).sqrt() / kmax;
+            eprintln!("  sphere integrators differ by {:.3}% RMS", 100.0 * diff);
+            assert!(diff <= e1.max(e2) + t1.max(t2), "{shape:?} r/h={n}: the two sphere integrators differ by {diff}");
         }
     }
 }

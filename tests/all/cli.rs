@@ -90,5 +90,5 @@ fn ball_and_sphere_estimators_in_one_run() {
     }
     let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3", "--estimator", "sphere", "--integrator", "fft"]).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.code() == Some(1) && err.contains("--estimator sphere needs --integrator columns"), "{err}");
+    assert!(o.status.code() == Some(1) && err.contains("need --integrator columns"), "{err}");
 }

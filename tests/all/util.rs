@@ -11,10 +11,12 @@ pub fn run(mesh: &Mesh, eval: &[bool], radius: f64, n: f64, integrator: Integrat
     job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
 }
 
-/// Runs the ball and sphere estimators at one radius (slots 0 and 1 of the store).
+/// Runs the ball, sphere (eq. 22) and sphere-triangulation estimators at one radius (slots 0,
+/// 1 and 2 of the store).
 pub fn run_ball_and_sphere(mesh: &Mesh, eval: &[bool], radius: f64, n: f64) -> ResultStore {
+    use iicurv::estimate::Estimator;
     let mut cfg = JobConfig::ball(vec![radius], n, Integrator::Columns, 192);
-    cfg.estimators = vec![iicurv::estimate::Estimator::Ball, iicurv::estimate::Estimator::Sphere];
+    cfg.estimators = vec![Estimator::Ball, Estimator::Sphere, Estimator::SphereTri];
     job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
 }
 
