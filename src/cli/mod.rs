@@ -392,29 +392,36 @@ pub fn curvature(a: &CurvatureArgs) -> Result<()> {
     let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let result = (|| -> Result<()> {
         let job = JobDir::open(&job_path)?;
-        let params = Params { radii: a.radius.iter().map(|r| r.to_string()).collect(), estimators: a.run.estimator.clone(), voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
-        let resolve = |diag: f64| resolve(&a.radius, &a.run, diag).map_err(|e| format!("{e:#}"));
         let shard = a.shard.unwrap_or(Shard::ALL);
-        let spec = RunSpec { input: &a.input, params, resolve: &resolve, tile_cols: a.run.tile_columns, memory, restart: a.restart, shard };
         let rep = Reporter::new(a.progress);
-        // Peak anonymous memory, sampled at every progress event (each tile).
-        let peak_anon = std::sync::atomic::AtomicU64::new(0);
-        let out = dir::run(&job, &spec, &|st, d, t, u| {
-            rep.report(st, d, t, u);
-            peak_anon.fetch_max(budget::memory_now().1, std::sync::atomic::Ordering::Relaxed);
-        })?;
+        let (out, peak_anon) = run_job(&job, &a.input, &a.radius, &a.run, memory, a.restart, shard, &rep)?;
         if !out.complete {
             eprintln!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, out.tiles_run, out.tiles_total - job.journal()?.len(), out.tiles_total, job_path.display());
             return Ok(());
         }
         let nan = write_job_output(&job, &a.output, a.format, a.ascii, &rep)?;
-        summary(out.vertices, &nan, t0, &a.output, peak_anon.into_inner().max(budget::memory_now().1));
+        summary(out.vertices, &nan, t0, &a.output, peak_anon.max(budget::memory_now().1));
         Ok(())
     })();
     if let Some(t) = temp_job {
         let _ = std::fs::remove_dir_all(t);
     }
     result
+}
+
+/// Runs (or resumes) the curvature job in `job` on `input`, reporting progress to `rep`;
+/// returns what it did and the peak anonymous memory sampled at every progress event.
+#[allow(clippy::too_many_arguments)]
+fn run_job(job: &JobDir, input: &Path, radii: &[RadiusSpec], run: &RunArgs, memory: u64, restart: bool, shard: Shard, rep: &Reporter) -> Result<(dir::RunOutcome, u64)> {
+    let params = Params { radii: radii.iter().map(|r| r.to_string()).collect(), estimators: run.estimator.clone(), voxels_per_radius: run.voxels_per_radius, integrator: run.integrator };
+    let resolve = |diag: f64| resolve(radii, run, diag).map_err(|e| format!("{e:#}"));
+    let spec = RunSpec { input, params, resolve: &resolve, tile_cols: run.tile_columns, memory, restart, shard };
+    let peak_anon = std::sync::atomic::AtomicU64::new(0);
+    let out = dir::run(job, &spec, &|st, d, t, u| {
+        rep.report(st, d, t, u);
+        peak_anon.fetch_max(budget::memory_now().1, std::sync::atomic::Ordering::Relaxed);
+    })?;
+    Ok((out, peak_anon.into_inner()))
 }
 
 /// The final one-line summary on stderr.
@@ -483,12 +490,9 @@ pub fn demo(a: &DemoArgs) -> Result<()> {
         let radius = [RadiusSpec::World(0.1)];
         let cfg = resolve(&radius, &a.run, mesh.bbox_diagonal())?;
         let job = JobDir::open(&job_path)?;
-        let params = Params { radii: vec![radius[0].to_string()], estimators: a.run.estimator.clone(), voxels_per_radius: a.run.voxels_per_radius, integrator: a.run.integrator };
-        let resolve = |diag: f64| resolve(&radius, &a.run, diag).map_err(|e| format!("{e:#}"));
-        let spec = RunSpec { input: &input, params, resolve: &resolve, tile_cols: a.run.tile_columns, memory: budget::default_budget(), restart: false, shard: Shard::ALL };
         let rep = Reporter::new(ProgressMode::Auto);
         let t = Instant::now();
-        let out = dir::run(&job, &spec, &|st, d, t, u| rep.report(st, d, t, u))?;
+        let (out, _) = run_job(&job, &input, &radius, &a.run, budget::default_budget(), false, Shard::ALL, &rep)?;
         write_job_output(&job, &a.output, OutFormat::Ply, false, &rep)?;
         let secs = t.elapsed().as_secs_f64();
         let store = job.store(mesh.positions.len(), &cfg)?;
