@@ -14,7 +14,7 @@ use crate::mesh::ply_write::{self, PlySource, VertexValues};
 use crate::mesh::shapes::Shape;
 use crate::mesh::Mesh;
 use crate::store::output::{write_atomic, write_csv};
-use crate::store::ResultStore;
+use crate::store::{ResultStore, RECORD};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
 use glam::DVec3;
@@ -242,11 +242,16 @@ fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)]) -> Vec<String> {
     c
 }
 
-/// The store as output values, reporting output progress every 2²⁰ vertices.
+/// The store as output values, reporting output progress every 2²⁰ vertices and counting, per
+/// scale, the vertices without a value (NaN k1 in the scale's first estimator), so that the
+/// output pass is the only read of the store.
 struct Reporting<'a> {
     store: &'a ResultStore,
     rep: &'a Reporter,
     n: u64,
+    /// Offset of each scale's first k1 in a vertex's values.
+    first_field: Vec<usize>,
+    nan: Vec<std::cell::Cell<usize>>,
 }
 
 impl VertexValues for Reporting<'_> {
@@ -255,6 +260,9 @@ impl VertexValues for Reporting<'_> {
     }
     fn values(&self, v: usize, out: &mut [f32]) {
         self.store.values(v, out);
+        for (n, &o) in self.nan.iter().zip(&self.first_field) {
+            n.set(n.get() + out[o].is_nan() as usize);
+        }
         if v > 0 && v.is_multiple_of(1 << 20) {
             self.rep.report("output", v as u64, self.n, "vertices");
         }
@@ -281,18 +289,6 @@ fn warn_nan(nan: &[usize], unreferenced: usize, unbalanced: &[usize]) {
     }
 }
 
-/// Unreferenced vertices of a mapped mesh (one pass over the triangles with a bitmap).
-fn unreferenced(mesh: &MappedMesh) -> usize {
-    let v = mesh.view();
-    let mut used = vec![0u64; v.positions.len().div_ceil(64)];
-    for t in v.triangles {
-        for &i in t {
-            used[i as usize / 64] |= 1 << (i % 64);
-        }
-    }
-    v.positions.len() - used.iter().map(|w| w.count_ones() as usize).sum::<usize>()
-}
-
 /// Writes the output of a complete job and returns the NaN count per scale.
 fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, rep: &Reporter) -> Result<Vec<usize>> {
     let _merge = job.lock("merge.lock", true, "merge")?;
@@ -309,11 +305,13 @@ fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, r
     let n = info.vertices as u64;
     rep.report("output", 0, n, "vertices");
     let src = PlySource { positions: mesh.view().positions, double_precision: info.double_precision, polygon_count: info.polygons, polygons: mesh.polygons() };
-    write_output(path, format, ascii, src, &Reporting { store: &store, rep, n }, &header_comments(cfg, &scales))?;
+    let first_field = (0..cfg.radii_world.len()).map(|s| s * cfg.estimators.len() * RECORD).collect();
+    let vals = Reporting { store: &store, rep, n, first_field, nan: vec![Default::default(); cfg.radii_world.len()] };
+    write_output(path, format, ascii, src, &vals, &header_comments(cfg, &scales))?;
     rep.report("output", n, n, "vertices");
-    let nan: Vec<usize> = (0..cfg.radii_world.len()).map(|s| store.nan_count(s * cfg.estimators.len())).collect();
+    let nan: Vec<usize> = vals.nan.iter().map(std::cell::Cell::get).collect();
     let unbalanced: Vec<usize> = dir::totals(job, cfg.radii_world.len())?.iter().map(|t| t.1).collect();
-    warn_nan(&nan, unreferenced(&mesh), &unbalanced);
+    warn_nan(&nan, info.unreferenced, &unbalanced);
     Ok(nan)
 }
 

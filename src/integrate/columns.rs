@@ -127,8 +127,7 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
     let mut acc = [[0.0f64; LANES]; 6];
     let mut k = 0;
     while k < count {
-        let single = single_intervals(start, k, count);
-        let (st, n, most) = if single { ([start[k] as usize; LANES], [1; LANES], 1) } else { lane_offsets(start, k, count) };
+        let (st, n, most) = lane_offsets(start, k, count);
         if most > 0 {
             let mut dx = [0.0; LANES];
             let mut w = [0.0; LANES];
@@ -140,8 +139,8 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
                 let mut a = [0.0; LANES];
                 let mut b = [0.0; LANES];
                 for l in 0..LANES {
-                    if single || s < n[l] {
-                        let [x, y] = iv[if single { st[0] + l } else { st[l] + s }];
+                    if s < n[l] {
+                        let [x, y] = iv[st[l] + s];
                         a[l] = x - pz;
                         b[l] = y - pz;
                     }
@@ -170,7 +169,10 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
 }
 
 /// Whether the four columns from `k` all exist and hold exactly one interval each (the common
-/// case away from thin parts): their intervals are then consecutive in memory.
+/// case away from thin parts): their intervals are then consecutive in memory, which the AVX2
+/// kernel loads with two vector loads (the values, and so the results, are those of the
+/// portable kernel's lane-by-lane loads).
+#[cfg(target_arch = "x86_64")]
 #[inline(always)]
 fn single_intervals(start: &[u32], k: usize, count: usize) -> bool {
     k + LANES <= count && {

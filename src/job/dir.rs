@@ -304,52 +304,50 @@ pub struct RunOutcome {
     pub vertices: usize,
 }
 
+/// Why a job directory made with manifest `old` cannot continue with input `id` and `params`,
+/// or `None` when it can.
+fn mismatch(old: &Manifest, id: &InputId, params: &Params) -> Option<String> {
+    if old.tool_version != env!("CARGO_PKG_VERSION") {
+        return Some(format!("made by iicurv {}, this is {}", old.tool_version, env!("CARGO_PKG_VERSION")));
+    }
+    if old.input != *id {
+        return Some(format!("input was {} ({} bytes, hash {}), now {} ({} bytes, hash {})", old.input.path.display(), old.input.size, old.input.sample_hash, id.path.display(), id.size, id.sample_hash));
+    }
+    let (o, n) = (&old.params, params);
+    let mut d = Vec::new();
+    if o.radii != n.radii {
+        d.push(format!("radii {} (now {})", o.radii.join(","), n.radii.join(",")));
+    }
+    if o.voxels_per_radius != n.voxels_per_radius {
+        d.push(format!("voxels per radius {} (now {})", o.voxels_per_radius, n.voxels_per_radius));
+    }
+    if o.estimators != n.estimators {
+        d.push(format!("estimators {:?} (now {:?})", o.estimators, n.estimators));
+    }
+    if o.integrator != n.integrator {
+        d.push(format!("integrator {:?} (now {:?})", o.integrator, n.integrator));
+    }
+    (!d.is_empty()).then(|| format!("it was made with {}", d.join(", ")))
+}
+
 /// Checks or creates the manifest, ingests, plans and bins every scale, creates the store
 /// (all under the setup lock), then runs this shard's unfinished tiles.
 pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, JobError> {
     let setup = job.lock("setup.lock", true, "setup")?;
     let id = InputId::of(spec.input)?;
     let mut m = match job.read_manifest()? {
-        Some(old) if spec.restart => {
-            drop(old);
-            job.wipe()?;
-            None
-        }
-        Some(old) => {
-            let what = if old.tool_version != env!("CARGO_PKG_VERSION") {
-                Some(format!("made by iicurv {}, this is {}", old.tool_version, env!("CARGO_PKG_VERSION")))
-            } else if old.input != id {
-                Some(format!("input was {} ({} bytes, hash {}), now {} ({} bytes, hash {})", old.input.path.display(), old.input.size, old.input.sample_hash, id.path.display(), id.size, id.sample_hash))
-            } else if old.params != spec.params {
-                let (o, n) = (&old.params, &spec.params);
-                let mut d = Vec::new();
-                if o.radii != n.radii {
-                    d.push(format!("radii {} (now {})", o.radii.join(","), n.radii.join(",")));
-                }
-                if o.voxels_per_radius != n.voxels_per_radius {
-                    d.push(format!("voxels per radius {} (now {})", o.voxels_per_radius, n.voxels_per_radius));
-                }
-                if o.estimators != n.estimators {
-                    d.push(format!("estimators {:?} (now {:?})", o.estimators, n.estimators));
-                }
-                if o.integrator != n.integrator {
-                    d.push(format!("integrator {:?} (now {:?})", o.integrator, n.integrator));
-                }
-                Some(format!("it was made with {}", d.join(", ")))
-            } else {
-                None
-            };
-            if let Some(what) = what {
+        Some(old) if !spec.restart => {
+            if let Some(what) = mismatch(&old, &id, &spec.params) {
                 return Err(JobError::Mismatch { dir: job.dir.clone(), what });
             }
-            Some(old)
+            old
         }
-        None => {
+        // A new job, a restart, or files left by a run killed before its manifest: start clean.
+        _ => {
             job.wipe()?;
-            None
+            Manifest { tool_version: env!("CARGO_PKG_VERSION").into(), input: id, params: spec.params.clone(), mesh: None, bbox: None, config: None, scales: Vec::new() }
         }
-    }
-    .unwrap_or_else(|| Manifest { tool_version: env!("CARGO_PKG_VERSION").into(), input: id, params: spec.params.clone(), mesh: None, bbox: None, config: None, scales: Vec::new() });
+    };
     job.write_manifest(&m)?;
     if m.mesh.is_none() {
         let (info, _) = ingest::ingest(spec.input, &job.dir, &|d, t| report("ingest", d, t, "records"))?;
@@ -463,7 +461,7 @@ impl Journal {
         if self.pending.is_empty() {
             return Ok(());
         }
-        store.flush_vertices(0, store.len().saturating_sub(1) as u32).map_err(io_at(&dir.join(STORE)))?;
+        store.flush().map_err(io_at(&dir.join(STORE)))?;
         self.file.write_all(self.pending.as_bytes()).and_then(|_| self.file.sync_data()).map_err(io_at(&self.path))?;
         self.pending.clear();
         Ok(())

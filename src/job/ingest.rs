@@ -26,6 +26,9 @@ pub struct MeshInfo {
     /// Polygons with at least 3 corners (those written back to the output).
     pub polygons: usize,
     pub skipped_faces: usize,
+    /// Vertices that no polygon of 3 or more corners uses.
+    #[serde(default)]
+    pub unreferenced: usize,
     pub double_precision: bool,
 }
 
@@ -40,6 +43,8 @@ struct Writers<'a> {
     tri: BufWriter<File>,
     poly: BufWriter<File>,
     info: MeshInfo,
+    /// One bit per vertex: used by a polygon (1 bit, so 6 MB at 50M vertices).
+    used: Vec<u64>,
     err: Option<io::Error>,
 }
 
@@ -61,6 +66,7 @@ impl MeshSink for Writers<'_> {
     fn begin(&mut self, nv: usize, nf: usize, double: bool) {
         self.info.double_precision = double;
         self.total = (nv + nf) as u64;
+        self.used = vec![0; nv.div_ceil(64)];
     }
     fn vertex(&mut self, p: DVec3) {
         self.tick();
@@ -74,6 +80,9 @@ impl MeshSink for Writers<'_> {
             return;
         }
         self.info.polygons += 1;
+        for &i in idx {
+            self.used[i as usize / 64] |= 1 << (i % 64);
+        }
         let r = self.poly.write_all(bytemuck::bytes_of(&(idx.len() as u32))).and_then(|_| self.poly.write_all(bytemuck::cast_slice(idx)));
         self.keep(r);
         let (tri, mut n) = (&mut self.tri, 0);
@@ -107,9 +116,10 @@ pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(Me
     };
     let tmp = |n: &str| dir.join(format!("{n}.tmp"));
     let open = |n: &str| File::create(tmp(n)).map(|f| BufWriter::with_capacity(1 << 20, f)).map_err(werr(&tmp(n)));
-    let mut w = Writers { report, records: 0, total: 0, pos: open(POSITIONS)?, tri: open(TRIANGLES)?, poly: open(POLYGONS)?, info: MeshInfo::default(), err: None };
+    let mut w = Writers { report, records: 0, total: 0, pos: open(POSITIONS)?, tri: open(TRIANGLES)?, poly: open(POLYGONS)?, info: MeshInfo::default(), used: Vec::new(), err: None };
     let stats = stream_ply(input, &mut w)?;
     w.info.skipped_faces = stats.skipped_faces;
+    w.info.unreferenced = w.info.vertices - w.used.iter().map(|b| b.count_ones() as usize).sum::<usize>();
     if let Some(e) = w.err.take() {
         return Err(IngestError::Write { path: dir.to_owned(), source: e });
     }

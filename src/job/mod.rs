@@ -1,8 +1,9 @@
 //! The tiled run of one scale, as a bounded pipeline: a loader thread gathers each tile's local
-//! mesh and builds its occupancy ([`tile::prepare`]), the rayon pool evaluates the tile's
-//! vertices ([`tile::evaluate`]), and a writer thread hands finished tiles to a sink (the
-//! in-memory store here, the memory-mapped store and journal in [`dir`]). The stages are joined
-//! by bounded crossbeam channels, so at most a few tiles are in memory whatever the mesh size.
+//! mesh ([`tile::gather`]), the rayon pool builds the next tiles' occupancy ([`tile::prepare`])
+//! while it evaluates the current ones ([`tile::evaluate`]), and a writer thread hands finished
+//! tiles to a sink (the in-memory store here, the memory-mapped store and journal in [`dir`]).
+//! The stages are joined by bounded crossbeam channels, so at most a few tiles are in memory
+//! whatever the mesh size.
 //!
 //! Every vertex's value depends only on the global grid frame, so the result does not depend on
 //! the tile size, the thread count, the order tiles finish in, or which process ran them.
@@ -50,11 +51,6 @@ impl JobConfig {
     /// A ball-neighbourhood job.
     pub fn ball(radii_world: Vec<f64>, voxels_per_radius: f64, integrator: Integrator, tile_cols: i64) -> JobConfig {
         JobConfig { radii_world, voxels_per_radius, integrator, tile_cols, estimators: ball_only(), max_batch: 0 }
-    }
-
-    /// Store slots: one per scale and estimator.
-    pub fn slots(&self) -> usize {
-        self.radii_world.len() * self.estimators.len()
     }
 
     /// Default tile width for the columns integrator: wide enough that the halo costs little.

@@ -1,7 +1,7 @@
-//! One tile's work, in two steps: [`prepare`] gathers the tile's local mesh from the binning and
-//! builds its column occupancy (serial, run by the pipeline's loader thread), [`evaluate`]
-//! integrates the ball moments at the tile's own vertices (parallel over vertices, or one FFT
-//! brick set per tile) and turns them into records (eq. 3, 27, 28 in `estimate`).
+//! One tile's work, in three steps: [`gather`] reads the tile's local mesh from the binning (the
+//! pipeline's loader thread), [`prepare`] builds its column occupancy, and [`evaluate`]
+//! integrates the moments at the tile's own vertices (parallel over vertices, or one FFT brick
+//! set per tile) and turns them into records (eqs. 3, 22, 27, 28 and Thm 4 in `estimate`).
 //!
 //! Everything a vertex's value depends on (its grid coordinates, its column axis, the columns
 //! that its ball meets) is computed in the global grid frame from the triangles in global order,

@@ -225,7 +225,7 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
 pub fn read_ply(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
     let mut bld = Builder::default();
     let stats = stream_ply(path, &mut bld)?;
-    Ok((bld.finish(), stats))
+    Ok((bld.mesh, stats))
 }
 
 /// Receives a mesh as it is read: the counts first, then vertices in file order and validated
@@ -309,12 +309,6 @@ impl MeshSink for Builder {
         m.poly_indices.extend_from_slice(idx);
         m.poly_start.push(m.poly_indices.len() as u32);
         fan(idx, |t| m.triangles.push(t));
-    }
-}
-
-impl Builder {
-    fn finish(self) -> Mesh {
-        self.mesh
     }
 }
 

@@ -83,15 +83,11 @@ impl ResultStore {
         }
     }
 
-    /// Writes the mapped records of vertices `lo..=hi` through to the file (`msync`); a no-op
-    /// in memory or when `lo > hi`.
-    pub fn flush_vertices(&self, lo: u32, hi: u32) -> std::io::Result<()> {
+    /// Writes the mapped records through to the file (`msync`); a no-op in memory.
+    pub fn flush(&self) -> std::io::Result<()> {
         match &self.data {
-            Backing::Map(m) if lo <= hi => {
-                let rec = 4 * self.n_slots * RECORD;
-                m.flush_range(lo as usize * rec, (hi - lo + 1) as usize * rec)
-            }
-            _ => Ok(()),
+            Backing::Map(m) => m.flush(),
+            Backing::Mem(_) => Ok(()),
         }
     }
 
