@@ -13,7 +13,7 @@ use crate::job::{self, budget, JobConfig};
 use crate::mesh::ply_write::{self, PlySource, VertexValues};
 use crate::mesh::shapes::Shape;
 use crate::mesh::Mesh;
-use crate::store::output::{write_atomic, write_csv};
+use crate::store::output::{dir_of, write_atomic, write_csv};
 use crate::store::{ResultStore, RECORD};
 use anyhow::{bail, Context, Result};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -345,17 +345,19 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
     println!("iicurv plan for {} (vertex bbox; the run uses the bbox of referenced vertices)", a.input.display());
     println!("  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}", sc.n, sc.tris, sc.polys, (sc.hi - sc.lo).length());
     println!("  memory budget {} MiB, {} threads, integrator {:?}, r/h = {}", memory >> 20, threads, cfg.integrator, cfg.voxels_per_radius);
+    // The tile width and batch the run would choose (the same call as `job::dir::run`).
+    let (cols, batch) = match a.run.tile_columns {
+        Some(t) => (t, threads),
+        None => budget::plan_job(memory, &size, &cfg, threads).unwrap_or((8, 1)),
+    };
+    let in_flight = budget::tiles_in_flight(batch);
     let mut tile_bytes = 0f64;
-    let mut in_flight = budget::tiles_in_flight(threads);
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let h = r / cfg.voxels_per_radius;
-        let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
-        let (tc, batch) = match (a.run.tile_columns, cfg.integrator) {
-            (Some(t), _) => (t, threads),
-            (None, Integrator::Columns) => budget::plan_tiles(memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, threads).unwrap_or((8, 1)),
-            (None, Integrator::Fft) => (job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols, threads),
+        let tc = match cfg.integrator {
+            Integrator::Columns => cols,
+            Integrator::Fft => job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols,
         };
-        in_flight = in_flight.min(budget::tiles_in_flight(batch));
         let plan = crate::brick::TilePlan::new(bbox, r, h, tc, 1);
         let tb = budget::tile_bytes(&size, tc, plan.halo_cols, h);
         tile_bytes = tile_bytes.max(tb);
@@ -384,8 +386,7 @@ pub fn curvature(a: &CurvatureArgs) -> Result<()> {
     }
     // Without --job: a private job directory next to the output, removed afterwards.
     let temp_job = a.job.is_none().then(|| {
-        let out_dir = a.output.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        out_dir.join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id()))
+        dir_of(&a.output).join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id()))
     });
     let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let result = (|| -> Result<()> {
@@ -472,7 +473,7 @@ pub fn rms_error(mesh: &Mesh, store: &ResultStore, scale: usize, shape: &Shape, 
 pub fn demo(a: &DemoArgs) -> Result<()> {
     let shape = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 };
     let mesh = shape.mesh(0.01);
-    let dir = a.output.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = dir_of(&a.output);
     let input = dir.join(format!(".iicurv-demo-input-{}.ply", std::process::id()));
     let job_path = dir.join(format!(".iicurv-demo-job-{}", std::process::id()));
     let result = (|| -> Result<()> {

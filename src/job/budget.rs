@@ -11,6 +11,7 @@
 //! and the loader's own). Everything else (mesh, bins, store) is memory-mapped from the job
 //! directory.
 
+use super::JobConfig;
 use crate::integrate::Integrator;
 use glam::DVec3;
 
@@ -79,6 +80,14 @@ pub fn plan_tiles(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64, t
         }
     }
     best
+}
+
+/// [`plan_tiles`] for a job: at its finest scale (the most columns per tile), with the columns
+/// integrator's halo, tiles at most [`JobConfig::DEFAULT_TILE_COLS`] wide.
+pub fn plan_job(budget: u64, m: &MeshSize, cfg: &JobConfig, threads: usize) -> Option<(i64, usize)> {
+    let r = cfg.radii_world.iter().copied().fold(f64::INFINITY, f64::min);
+    let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
+    plan_tiles(budget, m, r / cfg.voxels_per_radius, halo, JobConfig::DEFAULT_TILE_COLS, threads)
 }
 
 /// Throughput used for `--plan`'s time estimate: vertices per second per core at r/h = 16,

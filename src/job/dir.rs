@@ -377,10 +377,7 @@ pub fn run(job: &JobDir, spec: &RunSpec, report: Report) -> Result<RunOutcome, J
                 Some(t) => (t, 0),
                 None => {
                     let size = budget::MeshSize { vertices: mesh.positions.len(), triangles: mesh.triangles.len(), bbox };
-                    let r = c.radii_world.iter().copied().fold(f64::INFINITY, f64::min);
-                    let h = r / c.voxels_per_radius;
-                    let halo = c.voxels_per_radius.ceil() as i64 + 1;
-                    budget::plan_tiles(spec.memory, &size, h, halo, JobConfig::DEFAULT_TILE_COLS, rayon::current_num_threads()).ok_or_else(|| JobError::Parameter {
+                    budget::plan_job(spec.memory, &size, &c, rayon::current_num_threads()).ok_or_else(|| JobError::Parameter {
                         what: format!("--memory {} MiB is too small for this mesh at r/h = {}: even 8-column tiles need more (see --plan)", spec.memory >> 20, c.voxels_per_radius),
                     })?
                 }

@@ -8,9 +8,14 @@ use glam::DVec3;
 use std::io::{self, BufWriter, Write};
 use std::path::Path;
 
+/// The directory a file path is in (`.` for a bare file name).
+pub fn dir_of(path: &Path) -> &Path {
+    path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
 /// Writes `path` through `f` into a temporary sibling, then renames it into place.
 pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<std::fs::File>) -> io::Result<()>) -> io::Result<()> {
-    let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let dir = dir_of(path);
     let name = path.file_name().ok_or_else(|| io::Error::other("output path has no file name"))?;
     let tmp = dir.join(format!(".{}.tmp-{}", name.to_string_lossy(), std::process::id()));
     let result = (|| {
