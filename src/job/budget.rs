@@ -82,10 +82,11 @@ pub fn plan_tiles(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64, t
     best
 }
 
-/// [`plan_tiles`] for a job: at its finest scale (the most columns per tile), with the columns
-/// integrator's halo, tiles at most [`JobConfig::DEFAULT_TILE_COLS`] wide.
+/// [`plan_tiles`] for a job: at its coarsest scale, where a tile of a given width in columns
+/// covers the most surface and so holds the most triangles (the halo in columns is the same at
+/// every scale), with tiles at most [`JobConfig::DEFAULT_TILE_COLS`] wide.
 pub fn plan_job(budget: u64, m: &MeshSize, cfg: &JobConfig, threads: usize) -> Option<(i64, usize)> {
-    let r = cfg.radii_world.iter().copied().fold(f64::INFINITY, f64::min);
+    let r = cfg.radii_world.iter().copied().fold(0.0, f64::max);
     let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
     plan_tiles(budget, m, r / cfg.voxels_per_radius, halo, JobConfig::DEFAULT_TILE_COLS, threads)
 }
