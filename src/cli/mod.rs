@@ -352,13 +352,11 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
     };
     let in_flight = budget::tiles_in_flight(batch);
     let mut tile_bytes = 0f64;
+    let sized = JobConfig { tile_cols: cols, ..cfg.clone() };
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let h = r / cfg.voxels_per_radius;
-        let tc = match cfg.integrator {
-            Integrator::Columns => cols,
-            Integrator::Fft => job::ScalePlan::new(bbox, r, &cfg).plan.tile_cols,
-        };
-        let plan = crate::brick::TilePlan::new(bbox, r, h, tc, 1);
+        let plan = job::ScalePlan::new(bbox, r, &sized).plan;
+        let tc = plan.tile_cols;
         let tb = budget::tile_bytes(&size, tc, plan.halo_cols, h);
         tile_bytes = tile_bytes.max(tb);
         println!("  scale {s}: radius {r:.6}, h {h:.6}, tiles {} x {} of {tc} columns, halo {} columns, ~{:.0} MiB per tile", plan.ntx, plan.nty, plan.halo_cols, tb / 1048576.0);

@@ -26,6 +26,35 @@
 //! The mean curvature from the area: A_s = dV_b/dr = 2πr² − πHr³ + O(r⁴), so
 //! H_sphere = (2πr² − A_s)/(πr³), exact on a sphere (the cap of S(r) inside a ball of radius R
 //! has area 2πr² − πr³/R).
+//!
+//! **Surface patch** N_p = B(r, p) ∩ Φ (Thm 6, eq. 26) and **intersection curve**
+//! c_s = S(r, p) ∩ Φ (Thm 5, eqs. 23–25). Their moments come from the mesh itself (exact triangle
+//! clipping, `integrate::surface`); the covariance is again about the barycenter and not divided
+//! by the measure (the printed "J_c = (1/L_c)∫…" would make M_c1 ≈ r²/2, not πr³). Re-derived in
+//! the principal frame of z = ½(κ1x² + κ2y²), with κ_n(φ) = κ1cos²φ + κ2sin²φ, and checked by
+//! quadrature on exact paraboloids and spheres (tests below):
+//!
+//! - curve: ρ(φ) = r − κ_n²r³/8, z(φ) = κ_n r²/2 (eq. 24 prints κ_n²r², and eq. 23's text
+//!   ½κ_n(φ)²ρ², both typos for ½κ_nρ²); L_c as eq. 25; s_c = [0, 0, (κ1+κ2)r²/4] as printed;
+//!   along d1 (the κ1 direction) M = πr³ + π/64((κ1−κ2)² − 12κ1(κ1+κ2))r⁵ (Thm 5 prints κ2 in
+//!   the last factor of M_c1: the index is swapped), along d2 the same with 1 ↔ 2, and
+//!   M_c3 = π(κ1−κ2)²r⁵/16 as printed;
+//! - patch: A_p as eq. 26, s_p = [0, 0, (κ1+κ2)r²/8], M_p1 (along d1) and M_p3 as printed in
+//!   Thm 6: M_p1 = πr⁴/4 + π/192(κ2² − 3κ1² − 6κ1κ2)r⁶, M_p3 = π/192(3κ1² + 3κ2² − 2κ1κ2)r⁶.
+//!
+//! The tangential eigenvalues depend on the curvatures quadratically (their difference is
+//! −(3π/16)(κ1−κ2)(κ1+κ2)r⁵ for the curve, −(π/48)(κ1−κ2)(κ1+κ2)r⁶ for the patch), so the
+//! estimators take the sum from the barycenter and the difference from the normal eigenvalue:
+//!
+//!   S = κ1 + κ2 = c·δ/r² with δ = (p − s)·n the barycenter's depth below p (c = 4 curve, 8 patch),
+//!   D = κ1 − κ2 = √(16M_c3/(πr⁵)) (curve), √(max(0, 192M_p3/(πr⁶) − S²)/2) (patch),
+//!   κ1 = (S + D)/2 ≥ κ2 = (S − D)/2,
+//!
+//! and d1 is the tangential eigenvector of the smaller eigenvalue when S ≥ 0, of the larger when
+//! S < 0 (the sign of the difference above). On a sphere both are exact. The normal is the
+//! eigenvector most aligned with an outward reference, the ball neighbourhood's (the barycenter
+//! of B(r, p) ∩ D lies inside D whatever the curvature's sign), since the barycenter of a patch or
+//! curve lies outside D where κ1 + κ2 < 0. The record's fifth field (`Hbary`) is S/2.
 
 pub mod eigen;
 
@@ -38,6 +67,10 @@ pub enum Estimator {
     Sphere,
     /// The same estimator with the paper's hierarchical sphere triangulation (Section 4.2).
     SphereTri,
+    /// N_p = B(r, p) ∩ Φ: Thm 6 with exact triangle clipping.
+    Patch,
+    /// c_s = S(r, p) ∩ Φ: Thm 5 on the exact arcs where the mesh meets the sphere.
+    Curve,
 }
 
 impl Estimator {
@@ -46,7 +79,24 @@ impl Estimator {
             Estimator::Ball => "ball",
             Estimator::Sphere => "sphere",
             Estimator::SphereTri => "spheretri",
+            Estimator::Patch => "patch",
+            Estimator::Curve => "curve",
         }
+    }
+
+    /// Name of the record's fifth field: the mean curvature from the measure (volume, area) or,
+    /// for the patch and the curve, from the barycenter.
+    pub fn h_field(self) -> &'static str {
+        match self {
+            Estimator::Ball => "Hball",
+            Estimator::Sphere | Estimator::SphereTri => "Hsphere",
+            Estimator::Patch | Estimator::Curve => "Hbary",
+        }
+    }
+
+    /// Whether the estimator integrates the mesh surface (patch, curve) rather than the solid.
+    pub fn on_surface(self) -> bool {
+        matches!(self, Estimator::Patch | Estimator::Curve)
     }
 }
 
@@ -83,32 +133,54 @@ impl BallCurvature {
     }
 }
 
-/// PCA of a neighbourhood with measure `mass` (volume or area) and moments `m` about p (eq. 3,
-/// Thm 3): the outward normal (the eigenvector most aligned with the barycenter offset, pointed
-/// away from it), the tangential eigenvalues M1 ≤ M2 and the eigenvector d1 of M1, oriented so
-/// that (d1, n × d1, n) is right-handed. `None` when the barycenter is at p.
-fn pca(m: &Moments, mass: f64) -> Option<(DVec3, f64, f64, DVec3)> {
-    let s = m.first() / mass;
-    if !s.is_finite() || s.length_squared() <= 0.0 {
-        return None;
+/// PCA of a neighbourhood (eq. 3, Thm 3).
+struct Pca {
+    /// Outward unit normal.
+    normal: DVec3,
+    /// Tangential eigenvalues M1 ≤ M2 and the eigenvalue along the normal.
+    m1: f64,
+    m2: f64,
+    m3: f64,
+    /// Unit eigenvectors of M1 and M2.
+    t1: DVec3,
+    t2: DVec3,
+    /// Barycenter offset from p.
+    s: DVec3,
+}
+
+impl Pca {
+    /// PCA of moments `m` about p with measure `mass` (volume, area or length). The normal is the
+    /// eigenvector most aligned with `outward` (Thm 3: with s − p for the ball and sphere,
+    /// `outward` = p − s), pointed along it. `None` when `outward` is zero or not finite.
+    fn new(m: &Moments, mass: f64, outward: impl FnOnce(DVec3) -> DVec3) -> Option<Pca> {
+        let s = m.first() / mass;
+        let out = outward(s);
+        if !s.is_finite() || !out.is_finite() || out.length_squared() <= 0.0 {
+            return None;
+        }
+        // eq. (3): covariance about the barycenter.
+        let j = m.second() - glam::DMat3::from_cols(s * s.x, s * s.y, s * s.z) * mass;
+        let (vals, vecs) = eigen::sym_eigen(j);
+        let kn = (0..3).max_by(|&a, &b| vecs[a].dot(out).abs().total_cmp(&vecs[b].dot(out).abs())).unwrap();
+        let normal = if vecs[kn].dot(out) < 0.0 { -vecs[kn] } else { vecs[kn] };
+        let (a, b) = match kn {
+            0 => (1, 2),
+            1 => (0, 2),
+            _ => (0, 1),
+        };
+        // Eigenvalues are ascending, so M1 ≤ M2.
+        Some(Pca { normal, m1: vals[a], m2: vals[b], m3: vals[kn], t1: vecs[a], t2: vecs[b], s })
     }
-    // eq. (3): covariance about the barycenter.
-    let j = m.second() - glam::DMat3::from_cols(s * s.x, s * s.y, s * s.z) * mass;
-    let (vals, vecs) = eigen::sym_eigen(j);
-    // Thm 3: the normal is the eigenvector most aligned with s − p.
-    let kn = (0..3).max_by(|&a, &b| vecs[a].dot(s).abs().total_cmp(&vecs[b].dot(s).abs())).unwrap();
-    let mut normal = vecs[kn];
-    if normal.dot(s) > 0.0 {
-        normal = -normal;
+
+    /// `d` with its sign fixed so that (d, n × d, n) is right-handed with `other` as n × d: a
+    /// line field has no sign, this makes the output's deterministic.
+    fn oriented(&self, d: DVec3, other: DVec3) -> DVec3 {
+        if self.normal.cross(d).dot(other) < 0.0 { -d } else { d }
     }
-    let tang: Vec<usize> = (0..3).filter(|&k| k != kn).collect();
-    let (m1, m2) = (vals[tang[0]], vals[tang[1]]); // ascending, so M1 ≤ M2
-    let mut d1 = vecs[tang[0]];
-    // A right-handed (d1, d2, n) frame; d1's sign is arbitrary (a line field), fix it for output.
-    if normal.cross(d1).dot(vecs[tang[1]]) < 0.0 {
-        d1 = -d1;
-    }
-    Some((normal, m1, m2, d1))
+}
+
+fn curvature(k1: f64, k2: f64, h_star: f64, p: &Pca, d1: DVec3, other: DVec3, h_world: f64) -> BallCurvature {
+    BallCurvature { k1: k1 / h_world, k2: k2 / h_world, h_ball: h_star / h_world, normal: p.normal, d1: p.oriented(d1, other) }
 }
 
 /// Estimates curvature from moments `m` (grid units, about p) of a ball of radius `radius_vox`
@@ -120,12 +192,12 @@ pub fn ball_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<Ball
     if !(m.v > 1e-9 * full && m.v < full * (1.0 - 1e-9)) {
         return None;
     }
-    let (normal, m1, m2, d1) = pca(m, m.v)?;
+    let p = Pca::new(m, m.v, |s| -s)?;
     let c = 6.0 / (PI * r.powi(6));
-    let k1 = c * (m2 - 3.0 * m1) + 8.0 / (5.0 * r); // eq. (27)
-    let k2 = c * (m1 - 3.0 * m2) + 8.0 / (5.0 * r); // eq. (27)
+    let k1 = c * (p.m2 - 3.0 * p.m1) + 8.0 / (5.0 * r); // eq. (27)
+    let k2 = c * (p.m1 - 3.0 * p.m2) + 8.0 / (5.0 * r); // eq. (27)
     let h_ball = 4.0 / (PI * r.powi(4)) * (2.0 * PI / 3.0 * r.powi(3) - m.v); // eq. (28)
-    Some(BallCurvature { k1: k1 / h_world, k2: k2 / h_world, h_ball: h_ball / h_world, normal, d1 })
+    Some(curvature(k1, k2, h_ball, &p, p.t1, p.t2, h_world))
 }
 
 /// Estimates curvature from the sphere-neighbourhood moments `ms` (grid units, about p: `ms.v`
@@ -138,12 +210,49 @@ pub fn sphere_curvature(ms: &Moments, radius_vox: f64, h_world: f64) -> Option<B
     if !(ms.v > 1e-6 * full && ms.v < full * (1.0 - 1e-6)) {
         return None;
     }
-    let (normal, m1, m2, d1) = pca(ms, ms.v)?;
+    let p = Pca::new(ms, ms.v, |s| -s)?;
     let c = 1.0 / (PI * r.powi(5));
-    let k1 = c * (m2 - 3.0 * m1) + 4.0 / (3.0 * r); // eqs. (19)–(20) inverted
-    let k2 = c * (m1 - 3.0 * m2) + 4.0 / (3.0 * r);
+    let k1 = c * (p.m2 - 3.0 * p.m1) + 4.0 / (3.0 * r); // eqs. (19)–(20) inverted
+    let k2 = c * (p.m1 - 3.0 * p.m2) + 4.0 / (3.0 * r);
     let h_sphere = (2.0 * PI * r * r - ms.v) / (PI * r.powi(3));
-    Some(BallCurvature { k1: k1 / h_world, k2: k2 / h_world, h_ball: h_sphere / h_world, normal, d1 })
+    Some(curvature(k1, k2, h_sphere, &p, p.t1, p.t2, h_world))
+}
+
+/// Which surface neighbourhood [`surface_curvature`] reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SurfaceKind {
+    /// B(r, p) ∩ Φ, moments with `v` the area.
+    Patch,
+    /// S(r, p) ∩ Φ, moments with `v` the length.
+    Curve,
+}
+
+/// Estimates curvature from the patch or curve moments `m` (grid units, about p) at radius
+/// `radius_vox`, by the inversion of Thms 5–6 in the module doc. `outward` points out of D (the
+/// ball neighbourhood's p − s). `None` when the neighbourhood is (nearly) empty.
+pub fn surface_curvature(kind: SurfaceKind, m: &Moments, outward: DVec3, radius_vox: f64, h_world: f64) -> Option<BallCurvature> {
+    let r = radius_vox;
+    let small = match kind {
+        SurfaceKind::Patch => 1e-3 * PI * r * r,
+        SurfaceKind::Curve => 1e-3 * 2.0 * PI * r,
+    };
+    if !(m.v > small) {
+        return None;
+    }
+    let p = Pca::new(m, m.v, |_| outward)?;
+    let depth = -p.s.dot(p.normal);
+    let (sum, diff) = match kind {
+        // Thm 6: s_p = (κ1+κ2)r²/8, M_p3 = π/192(2(κ1−κ2)² + (κ1+κ2)²)r⁶.
+        SurfaceKind::Patch => {
+            let sum = 8.0 * depth / (r * r);
+            (sum, (0.5 * (192.0 * p.m3 / (PI * r.powi(6)) - sum * sum)).max(0.0).sqrt())
+        }
+        // Thm 5: s_c = (κ1+κ2)r²/4, M_c3 = π(κ1−κ2)²r⁵/16.
+        SurfaceKind::Curve => (4.0 * depth / (r * r), (16.0 * p.m3.max(0.0) / (PI * r.powi(5))).sqrt()),
+    };
+    // The κ1 direction has the smaller tangential eigenvalue when κ1 + κ2 > 0.
+    let (d1, other) = if sum >= 0.0 { (p.t1, p.t2) } else { (p.t2, p.t1) };
+    Some(curvature(0.5 * (sum + diff), 0.5 * (sum - diff), 0.5 * sum, &p, d1, other, h_world))
 }
 
 #[cfg(test)]
@@ -193,6 +302,122 @@ mod tests {
             assert!((c.k1 - 1.0).abs() < 0.1 * r * r && (c.k2 - 1.0).abs() < 0.1 * r * r, "{r}: {c:?}");
             assert!((c.h_ball - 1.0).abs() < 1e-5, "{r}: H_sphere {}", c.h_ball);
             assert!((c.normal - DVec3::Z).length() < 1e-9);
+        }
+    }
+
+    /// Patch and curve moments about p = 0 on the exact paraboloid z = ½(k1x² + k2y²) with the
+    /// sphere |x| = r, by quadrature in polar coordinates: the curve's ρ(φ) by Newton, Simpson in
+    /// ρ, the periodic trapezoid rule in φ (spectrally accurate).
+    fn paraboloid(k1: f64, k2: f64, r: f64) -> (Moments, Moments) {
+        let z = |x: f64, y: f64| 0.5 * (k1 * x * x + k2 * y * y);
+        let add = |m: &mut Moments, x: DVec3, w: f64| {
+            m.v += w;
+            for k in 0..3 {
+                m.m1[k] += w * x[k];
+            }
+            for (k, (i, j)) in [(0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
+                m.m2[k] += w * x[i] * x[j];
+            }
+        };
+        let (mut patch, mut curve) = (Moments::default(), Moments::default());
+        let (nphi, nrho) = (720, 400);
+        for i in 0..nphi {
+            let phi = i as f64 / nphi as f64 * 2.0 * PI;
+            let (sn, cs) = phi.sin_cos();
+            let kn = k1 * cs * cs + k2 * sn * sn;
+            // ρ² + (½κ_n ρ²)² = r²
+            let mut rho = r;
+            for _ in 0..50 {
+                let zz = 0.5 * kn * rho * rho;
+                rho -= (rho * rho + zz * zz - r * r) / (2.0 * rho + 2.0 * zz * kn * rho);
+            }
+            let dphi = 2.0 * PI / nphi as f64;
+            // Curve: x(φ) = (ρc, ρs, z), ds = |x'(φ)| dφ with ρ'(φ) from the implicit equation.
+            let zc = 0.5 * kn * rho * rho;
+            let (z_rho, z_phi) = (kn * rho, rho * rho * (k2 - k1) * sn * cs);
+            let drho = -(2.0 * zc * z_phi) / (2.0 * rho + 2.0 * zc * z_rho);
+            let dx = DVec3::new(drho * cs - rho * sn, drho * sn + rho * cs, z_rho * drho + z_phi);
+            add(&mut curve, DVec3::new(rho * cs, rho * sn, zc), dx.length() * dphi);
+            // Patch: dA = √(1 + |∇z|²) t dt dφ.
+            for j in 0..=nrho {
+                let t = rho * j as f64 / nrho as f64;
+                let wj = if j == 0 || j == nrho { 1.0 } else if j % 2 == 1 { 4.0 } else { 2.0 };
+                let (x, y) = (t * cs, t * sn);
+                let g2 = (k1 * x).powi(2) + (k2 * y).powi(2);
+                add(&mut patch, DVec3::new(x, y, z(x, y)), (1.0 + g2).sqrt() * t * wj * rho / nrho as f64 / 3.0 * dphi);
+            }
+        }
+        (patch, curve)
+    }
+
+    /// Covariance eigenvalues about the barycenter along x, y, z (the principal frame).
+    fn axis_eigen(m: &Moments) -> [f64; 3] {
+        let s = m.first() / m.v;
+        [0, 1, 2].map(|k| m.m2[k] - m.v * s[k] * s[k])
+    }
+
+    /// Thms 5 and 6 (as corrected in the module doc) against quadrature on exact paraboloids:
+    /// the measured r⁴/r⁵/r⁶ coefficients match the expansions to within O(r²).
+    #[test]
+    fn patch_and_curve_expansions_match_quadrature() {
+        for (k1, k2) in [(1.0, 0.3), (0.8, -0.5), (-0.2, -0.9)] {
+            for r in [0.1, 0.05] {
+                let (mp, mc) = paraboloid(k1, k2, r);
+                let rel = |got: f64, want: f64| (got - want).abs() / want.abs().max(0.1);
+                let (s, d) = (k1 + k2, k1 - k2);
+                let tol = 2.0 * r * r;
+                // Curve: eq. 25, Thm 5 (M along x with κ1, as corrected).
+                let [cx, cy, cz] = axis_eigen(&mc);
+                let c5 = PI / 64.0;
+                assert!(rel((mc.v - 2.0 * PI * r) / r.powi(3), PI / 32.0 * (k1 * k1 - 10.0 * k1 * k2 + k2 * k2)) < tol, "L {k1} {k2} {r}");
+                assert!(rel(mc.m1[2] / mc.v / (r * r), s / 4.0) < tol, "s_c {k1} {k2} {r}");
+                assert!(rel((cx - PI * r.powi(3)) / r.powi(5), c5 * (d * d - 12.0 * k1 * s)) < tol, "M_c1 {k1} {k2} {r}");
+                assert!(rel((cy - PI * r.powi(3)) / r.powi(5), c5 * (d * d - 12.0 * k2 * s)) < tol, "M_c2 {k1} {k2} {r}");
+                assert!(rel(cz / r.powi(5), PI / 16.0 * d * d) < tol, "M_c3 {k1} {k2} {r}");
+                // Patch: eq. 26, Thm 6.
+                let [px, py, pz] = axis_eigen(&mp);
+                let c6 = PI / 192.0;
+                assert!(rel((mp.v - PI * r * r) / r.powi(4), PI / 32.0 * d * d) < tol, "A_p {k1} {k2} {r}");
+                assert!(rel(mp.m1[2] / mp.v / (r * r), s / 8.0) < tol, "s_p {k1} {k2} {r}");
+                assert!(rel((px - PI * r.powi(4) / 4.0) / r.powi(6), c6 * (k2 * k2 - 3.0 * k1 * k1 - 6.0 * k1 * k2)) < tol, "M_p1 {k1} {k2} {r}");
+                assert!(rel((py - PI * r.powi(4) / 4.0) / r.powi(6), c6 * (k1 * k1 - 3.0 * k2 * k2 - 6.0 * k1 * k2)) < tol, "M_p2 {k1} {k2} {r}");
+                assert!(rel(pz / r.powi(6), c6 * (3.0 * k1 * k1 + 3.0 * k2 * k2 - 2.0 * k1 * k2)) < tol, "M_p3 {k1} {k2} {r}");
+                // The estimators invert them: κ1, κ2 and d1 = x, with the normal along −z
+                // (the paraboloid's solid lies above it, z > ½(k1x² + k2y²)).
+                for kind in [SurfaceKind::Patch, SurfaceKind::Curve] {
+                    let m = if kind == SurfaceKind::Patch { &mp } else { &mc };
+                    let c = surface_curvature(kind, m, -DVec3::Z, r, 1.0).unwrap();
+                    assert!((c.k1 - k1).abs() < 0.05 * r && (c.k2 - k2).abs() < 0.05 * r, "{kind:?} {k1} {k2} {r}: {c:?}");
+                    assert!(c.d1.x.abs() > 0.999 && (c.normal + DVec3::Z).length() < 1e-9, "{kind:?} {k1} {k2} {r}: {c:?}");
+                }
+            }
+        }
+    }
+
+    /// On a sphere the patch (a cap: area πr², depth uniform on [0, r²/2]) and the curve (a
+    /// circle of radius r√(1 − r²/4) at depth r²/2) give the curvature exactly, and their
+    /// tangential eigenvalues have the leading terms of Thms 5–6 in sign and size.
+    #[test]
+    fn patch_and_curve_on_exact_sphere_caps() {
+        for r in [0.4, 0.1, 0.02] {
+            let h = r * r / 2.0;
+            // Cap about p = (0, 0, 0) on the unit sphere centred at (0, 0, −1).
+            let mxx = PI * (h * h - h * h * h / 3.0);
+            let cap = Moments { v: PI * r * r, m1: [0.0, 0.0, -PI * r * r * h / 2.0], m2: [mxx, mxx, PI * r * r * h * h / 3.0, 0.0, 0.0, 0.0] };
+            let rho = r * (1.0 - r * r / 4.0).sqrt();
+            let l = 2.0 * PI * rho;
+            let circle = Moments { v: l, m1: [0.0, 0.0, -l * h], m2: [PI * rho.powi(3), PI * rho.powi(3), l * h * h, 0.0, 0.0, 0.0] };
+            for (kind, m) in [(SurfaceKind::Patch, &cap), (SurfaceKind::Curve, &circle)] {
+                let c = surface_curvature(kind, m, DVec3::Z, r, 1.0).unwrap();
+                // D = √(cancelling difference): rounding of 1e-16 shows as 1e-8.
+                assert!((c.k1 - 1.0).abs() < 1e-6 && (c.k2 - 1.0).abs() < 1e-6, "{kind:?} {r}: {c:?}");
+                assert!((c.normal - DVec3::Z).length() < 1e-12);
+            }
+            // Leading bias terms: −πr⁶/24 (patch, Thm 6 with κ = 1) and −3πr⁵/8 (curve, Thm 5).
+            let [px, ..] = axis_eigen(&cap);
+            let [cx, ..] = axis_eigen(&circle);
+            assert!(((px - PI * r.powi(4) / 4.0) / (-PI * r.powi(6) / 24.0) - 1.0).abs() < 1e-12);
+            assert!(((cx - PI * r.powi(3)) / (-3.0 * PI * r.powi(5) / 8.0) - 1.0).abs() < 0.2 * r * r);
         }
     }
 

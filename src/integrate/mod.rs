@@ -15,6 +15,7 @@ pub mod brute;
 pub mod columns;
 pub mod fft;
 pub mod sphere_tri;
+pub mod surface;
 
 use glam::{DMat3, DVec3};
 use std::f64::consts::PI;

@@ -43,7 +43,8 @@ pub(super) fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &Column
     // The permuted frame's (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
     let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));
     let span = |l: f64, h: f64, clamp: Option<(i64, i64)>| {
-        let (a, b) = ((l - r).floor() as i64 - 1, (h + r).ceil() as i64 + 1);
+        // One column of stencil beyond the radius, and SPHERE_DR more for the sphere estimator.
+        let (a, b) = ((l - r).floor() as i64 - 2, (h + r).ceil() as i64 + 2);
         clamp.map_or((a, b), |(c0, c1)| (a.max(c0), b.min(c1)))
     };
     let (cx, cy, along) = if axis == 0 { (Some(ey), None, ex) } else { (None, Some(ex), ey) };

@@ -68,7 +68,9 @@ impl ScalePlan {
     pub fn new(bbox: (DVec3, DVec3), r: f64, cfg: &JobConfig) -> ScalePlan {
         let h = r / cfg.voxels_per_radius;
         match cfg.integrator {
-            Integrator::Columns => ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 1), kernels: None },
+            // The columns kernel reads one column beyond its radius, and the sphere estimator
+            // integrates balls up to r + SPHERE_DR (eq. 22): a halo of ⌈r⌉ + 2.
+            Integrator::Columns => ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 2), kernels: None },
             Integrator::Fft => {
                 let k = fft::FftKernels::new(r / h);
                 let tile = (k.fft.n - 2 * k.halo()) as i64;

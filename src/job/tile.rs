@@ -1,7 +1,8 @@
 //! One tile's work, in three steps: [`gather`] reads the tile's local mesh from the binning (the
 //! pipeline's loader thread), [`prepare`] builds its column occupancy, and [`evaluate`]
 //! integrates the moments at the tile's own vertices (parallel over vertices, or one FFT brick
-//! set per tile) and turns them into records (eqs. 3, 22, 27, 28 and Thm 4 in `estimate`).
+//! set per tile), clips the tile's triangles for the patch and curve neighbourhoods, and turns
+//! them into records (eqs. 3, 22, 27, 28 and Thms 4–6 in `estimate`).
 //!
 //! Everything a vertex's value depends on (its grid coordinates, its column axis, the columns
 //! that its ball meets) is computed in the global grid frame from the triangles in global order,
@@ -9,8 +10,8 @@
 
 use super::axes::{self, unpermute, SIGMA};
 use crate::brick::{Binning, ColumnRect, TilePlan};
-use crate::estimate::{ball_curvature, sphere_curvature, Estimator};
-use crate::integrate::{columns, fft, Integrator, Moments};
+use crate::estimate::{ball_curvature, sphere_curvature, surface_curvature, Estimator, SurfaceKind};
+use crate::integrate::{columns, fft, surface::SurfaceIndex, Integrator, Moments};
 use crate::mesh::MeshView;
 use crate::occupancy::ColumnSet;
 use crate::store::{record, RECORD};
@@ -41,6 +42,8 @@ pub struct Prepared {
     grids: [Vec<DVec3>; 3],
     /// Columns along each axis in use.
     cols: [Option<ColumnSet>; 3],
+    /// The local triangles (in global order), for the patch and curve estimators.
+    tris: Vec<[u32; 3]>,
     unbalanced: usize,
 }
 
@@ -184,7 +187,7 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     let mut cols = [c0, c1, None];
     grids[2] = grid;
     cols[2] = Some(zcols);
-    Prepared { k, order, unused, grids, cols, unbalanced }
+    Prepared { k, order, unused, grids, cols, tris, unbalanced }
 }
 
 /// Half-width, in grid steps, of the central difference in r that gives the sphere
@@ -230,6 +233,15 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
             (all, r)
         }
     };
+    // Thms 5–6: the mesh's own patch and curve in the ball, exactly, at the true radius.
+    let (want_patch, want_curve) = (est.contains(&Estimator::Patch), est.contains(&Estimator::Curve));
+    let surface: Vec<(Moments, Moments)> = if want_patch || want_curve {
+        let index = SurfaceIndex::new(&p.grids[2], &p.tris, r);
+        let pts: Vec<u32> = p.order.iter().flatten().map(|&(_, l)| l).collect();
+        pts.par_iter().with_min_len(64).map_init(Vec::new, |scratch, &l| index.moments(p.grids[2][l as usize], r, want_patch, want_curve, scratch)).collect()
+    } else {
+        Vec::new()
+    };
     let mut recs = Vec::with_capacity((moments.len() + p.unused.len()) * est.len());
     let mut evaluated = 0;
     let rec = |c: Option<crate::estimate::BallCurvature>| c.map_or([f32::NAN; RECORD], |c| record(&c));
@@ -239,6 +251,9 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
                 Estimator::Ball => ball_curvature(m, r_used, plan.frame.h),
                 Estimator::Sphere => sphere.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
                 Estimator::SphereTri => sphere_tri.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
+                // The ball's barycenter lies inside D: p − s points out whatever the curvature.
+                Estimator::Patch => surface_curvature(SurfaceKind::Patch, &surface[i].0, -m.first(), r, plan.frame.h),
+                Estimator::Curve => surface_curvature(SurfaceKind::Curve, &surface[i].1, -m.first(), r, plan.frame.h),
             };
             evaluated += (e == 0 && c.is_some()) as usize;
             recs.push((v, e as u8, rec(c)));

@@ -10,7 +10,8 @@ use crate::estimate::{BallCurvature, Estimator};
 use crate::mesh::ply_write::VertexValues;
 
 /// Fields of one record, in order; output names are `<estimator>_<field>_r<scale>`, where the
-/// fifth field is `Hball` or `Hsphere` (the mean curvature from the volume or the area).
+/// fifth field is `Hball`, `Hsphere` or `Hbary` (the mean curvature from the volume, the area,
+/// or the patch's or curve's barycenter).
 pub const FIELDS: [&str; 11] = ["k1", "k2", "H", "K", "H*", "nx", "ny", "nz", "d1x", "d1y", "d1z"];
 /// Number of `f32` values per vertex and scale.
 pub const RECORD: usize = FIELDS.len();
@@ -128,7 +129,7 @@ fn names(n_slots: usize, estimators: &[Estimator]) -> Vec<String> {
     for s in 0..n_slots {
         for e in estimators {
             for f in FIELDS {
-                let f = if f == "H*" { if *e == Estimator::Ball { "Hball" } else { "Hsphere" } } else { f };
+                let f = if f == "H*" { e.h_field() } else { f };
                 out.push(format!("{}_{f}_r{s}", e.name()));
             }
         }

@@ -130,3 +130,56 @@ fn sphere_estimator_converges() {
         }
     }
 }
+
+/// The surface patch (Thm 6) and intersection curve (Thm 5) estimators, on exact triangle
+/// clipping, converge as r → 0 with the mesh refined. Their error has two parts: the O(r) term
+/// the expansions drop (the surface's cubic terms), and the facets' O((e/r)²) for edges e (the
+/// estimators measure the mesh as it is). With e = r/10 the second is constant, about 0.45% on
+/// the sphere, so the error shrinks with r down to that floor; halving e at r = 0.1 then cuts
+/// it. Measured (RMS k1/k2, % of max|k|), r = 0.2 / 0.1 / 0.05, e = r/10: patch sphere 0.45/0.45
+/// flat, ellipsoid 2.05/0.80 → 0.50/0.28 → 0.14/0.22, torus 1.27/0.58 → 0.44/0.56 → 0.24/0.56;
+/// curve sphere 0.31/0.14 flat, ellipsoid 2.18/0.49 → 0.56/0.15 → 0.14/0.07, torus 0.78/0.21 →
+/// 0.25/0.19 → 0.16/0.19; at r = 0.1 with e = 0.005 the sphere drops to 0.11/0.11 (patch) and
+/// 0.08/0.04 (curve).
+fn surface_errors(shape: &Shape, r: f64, edge: f64) -> [(f64, f64); 2] {
+    use iicurv::estimate::Estimator;
+    let mesh = shape.mesh(edge);
+    let eval = subset(&mesh, 3000.0 / mesh.positions.len() as f64, 13);
+    let mut cfg = iicurv::job::JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
+    cfg.estimators = vec![Estimator::Patch, Estimator::Curve];
+    let store = iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
+    [0, 1].map(|slot| {
+        let (e1, e2, count) = rms_error(&mesh, &store, slot, shape, 0.0);
+        eprintln!("{shape:?} {} r={r} edge={edge}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)", ["patch", "curve"][slot], 100.0 * e1, 100.0 * e2);
+        assert!(count > 2000);
+        (e1, e2)
+    })
+}
+
+#[test]
+fn patch_and_curve_converge() {
+    for shape in [Shape::Sphere { radius: 1.0 }, Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Shape::Torus { major: 1.0, minor: 0.4 }] {
+        let mut prev = [f64::INFINITY; 2];
+        let mut at_01 = [0.0; 2];
+        for (r, bound) in [(0.2, 0.03), (0.1, 0.01), (0.05, 0.007)] {
+            for (k, (e1, e2)) in surface_errors(&shape, r, r / 10.0).into_iter().enumerate() {
+                let e = e1.max(e2);
+                assert!(e <= bound, "{shape:?} estimator {k} r={r}: {e} above {bound}");
+                assert!(e < prev[k] || e < 0.006, "{shape:?} estimator {k}: error must shrink with r to the facet floor: {e} after {}", prev[k]);
+                prev[k] = e;
+                if r == 0.1 {
+                    at_01[k] = e;
+                }
+            }
+        }
+        // The facet term: on the sphere, where the expansions are exact and the facets are all
+        // the error, halving the edge at r = 0.1 cuts the error about 4×. (Elsewhere the O(r)
+        // term dominates at r = 0.1, and the facet term partly cancels it.)
+        if matches!(shape, Shape::Sphere { .. }) {
+            for (k, (e1, e2)) in surface_errors(&shape, 0.1, 0.005).into_iter().enumerate() {
+                let e = e1.max(e2);
+                assert!(e <= 0.35 * at_01[k], "{shape:?} estimator {k}: edge 0.005 gives {e} against {} at 0.01", at_01[k]);
+            }
+        }
+    }
+}

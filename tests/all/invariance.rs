@@ -58,11 +58,19 @@ fn one_tile_or_many_gives_identical_bits() {
     let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.03);
     let eval = subset(&mesh, 0.3, 3);
     // r/h = 10 at r = 0.1: the torus spans ~300 columns; 1000 gives one tile, 40 gives 64.
-    let one = run(&mesh, &eval, 0.1, 10.0, Integrator::Columns, 1000);
-    let many = run(&mesh, &eval, 0.1, 10.0, Integrator::Columns, 40);
+    // Every estimator: the solid's (ball, sphere) and the surface's (patch, curve).
+    use iicurv::estimate::Estimator;
+    let run_all = |tile: i64| {
+        let mut cfg = iicurv::job::JobConfig::ball(vec![0.1], 10.0, Integrator::Columns, tile);
+        cfg.estimators = vec![Estimator::Ball, Estimator::Sphere, Estimator::Patch, Estimator::Curve];
+        iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0
+    };
+    let (one, many) = (run_all(1000), run_all(40));
     for v in 0..mesh.positions.len() {
-        let (a, b) = (one.get(v, 0), many.get(v, 0));
-        assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "vertex {v}: {a:?} vs {b:?}");
+        for slot in 0..4 {
+            let (a, b) = (one.get(v, slot), many.get(v, slot));
+            assert!(a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()), "vertex {v} slot {slot}: {a:?} vs {b:?}");
+        }
     }
 }
 
