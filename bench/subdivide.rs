@@ -8,7 +8,6 @@
 //! midpoint otherwise; an old vertex of valence n moves to (1 − nβ) v + β Σ neighbours with
 //! β = 3/16 (n = 3) or 3/(8n), and stays put when it touches an edge with other than two faces.
 use glam::DVec3;
-use iicurv::mesh::shapes::SplitMix;
 use iicurv::mesh::{read_ply, Mesh};
 use std::io::Write;
 
@@ -78,11 +77,7 @@ fn main() {
     }
     let mean_edge = m.triangles.iter().map(|t| (m.positions[t[0] as usize] - m.positions[t[1] as usize]).length()).sum::<f64>() / m.triangles.len() as f64;
     let sigma = a[4].parse::<f64>().unwrap() * mean_edge;
-    let mut rng = SplitMix(a[5].parse().unwrap());
-    let normals = m.vertex_normals();
-    for (p, n) in m.positions.iter_mut().zip(&normals) {
-        *p += *n * (sigma * rng.normal());
-    }
+    m = m.with_normal_noise(sigma, a[5].parse().unwrap());
     let mut w = std::io::BufWriter::with_capacity(1 << 22, std::fs::File::create(&a[2]).unwrap());
     write!(w, "ply\nformat binary_little_endian 1.0\ncomment Loop subdivision x{} of {} with normal noise {}\nelement vertex {}\nproperty float x\nproperty float y\nproperty float z\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n", a[3], a[1], a[4], m.positions.len(), m.triangles.len()).unwrap();
     for p in &m.positions {

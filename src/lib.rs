@@ -15,6 +15,7 @@
 pub mod brick;
 pub mod cli;
 pub mod estimate;
+pub mod features;
 pub mod integrate;
 pub mod job;
 pub mod mesh;

@@ -1,4 +1,4 @@
-//! Command line: `iicurv curvature`, `iicurv merge` and `iicurv demo`.
+//! Command line: `iicurv curvature`, `iicurv features`, `iicurv merge` and `iicurv demo`.
 //!
 //! [`Args`] is what the user typed (validated flag values, no I/O); [`resolve`] turns it into a
 //! [`JobConfig`] with radii in world units. Each command is one documented function. Errors are
@@ -40,6 +40,9 @@ pub enum Command {
     Curvature(CurvatureArgs),
     /// Writes the output of a job directory whose tiles are all done (after `--shard` runs).
     Merge(MergeArgs),
+    /// Ridges and ravines at several scales and their persistence (Section 3.1): the curvature
+    /// job, then a per-vertex classification relative to 1/r.
+    Features(FeaturesArgs),
     /// Generates a closed test surface, runs the whole pipeline and reports the error against
     /// the exact curvature.
     Demo(DemoArgs),
@@ -98,8 +101,9 @@ pub struct RunArgs {
     #[arg(long, value_enum, default_value_t = Integrator::Columns)]
     pub integrator: Integrator,
     /// Neighbourhoods, comma separated: ball (eq. 27), sphere (Thm 4, moments by eq. 22),
-    /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation); sphere ones need
-    /// the columns integrator.
+    /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation), patch (Thm 6, the
+    /// mesh inside the ball) and curve (Thm 5, where the mesh meets the sphere); the sphere ones
+    /// need the columns integrator.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "ball")]
     pub estimator: Vec<crate::estimate::Estimator>,
     /// Worker threads (default: all cores).
@@ -152,6 +156,16 @@ pub struct CurvatureArgs {
 }
 
 #[derive(clap::Args, Debug)]
+pub struct FeaturesArgs {
+    #[command(flatten)]
+    pub job: CurvatureArgs,
+    /// Threshold τ on the dimensionless strengths r·(k1 − max(k2, 0)) (ridge) and
+    /// r·(min(k1, 0) − k2) (ravine); the first --estimator gives k1, k2.
+    #[arg(long, default_value_t = crate::features::DEFAULT_THRESHOLD)]
+    pub threshold: f64,
+}
+
+#[derive(clap::Args, Debug)]
 pub struct MergeArgs {
     /// The job directory shared by the shards.
     #[arg(long)]
@@ -197,7 +211,8 @@ pub fn resolve(radii: &[RadiusSpec], run: &RunArgs, diag: f64) -> Result<JobConf
     }
     let mut estimators = run.estimator.clone();
     estimators.dedup();
-    if run.integrator == Integrator::Fft && estimators.iter().any(|e| *e != crate::estimate::Estimator::Ball) {
+    use crate::estimate::Estimator;
+    if run.integrator == Integrator::Fft && estimators.iter().any(|e| matches!(e, Estimator::Sphere | Estimator::SphereTri)) {
         bail!("--estimator sphere and sphere-tri need --integrator columns (they integrate on the column occupancy)");
     }
     Ok(JobConfig { radii_world, voxels_per_radius: run.voxels_per_radius, integrator: run.integrator, tile_cols: run.tile_columns.unwrap_or(JobConfig::DEFAULT_TILE_COLS), estimators, max_batch: 0 })
@@ -213,7 +228,8 @@ pub fn main() -> i32 {
         }
     };
     let result = match args.command {
-        Command::Curvature(a) => with_threads(a.run.threads, || curvature(&a)),
+        Command::Curvature(a) => with_threads(a.run.threads, || curvature(&a, None)),
+        Command::Features(a) => with_threads(a.job.run.threads, || features(&a)),
         Command::Merge(a) => merge(&a),
         Command::Demo(a) => with_threads(a.run.threads, || demo(&a)),
     };
@@ -231,22 +247,25 @@ fn with_threads(threads: Option<usize>, f: impl FnOnce() -> Result<()> + Send) -
     pool.install(f)
 }
 
-fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)]) -> Vec<String> {
+fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)], features: Option<f64>) -> Vec<String> {
     let mut c = vec![
-        format!("iicurv {} ball-neighbourhood curvature, integrator {:?}", env!("CARGO_PKG_VERSION"), cfg.integrator),
-        "properties <ball|sphere>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28 or Hsphere from the sphere area, nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
+        format!("iicurv {} integral-invariant curvature, estimators {}, integrator {:?}", env!("CARGO_PKG_VERSION"), cfg.estimators.iter().map(|e| e.name()).collect::<Vec<_>>().join(","), cfg.integrator),
+        "properties <ball|sphere|spheretri|patch|curve>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, Hsphere from the sphere area or Hbary from the patch or curve barycenter, nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
     ];
+    if let Some(tau) = features {
+        c[1] = format!("properties feature_r<scale>: +1 ridge, -1 ravine, 0 neither, NaN no value, from {} k1>=k2: ridge if r*(k1-max(k2,0)) >= tau and >= r*(min(k1,0)-k2), ravine likewise; strength_r<scale>: the larger of the two (ravine negative); ridge_persistence, ravine_persistence: number of scales; tau {tau}", cfg.estimators[0].name());
+    }
     for (s, (r, h, used)) in scales.iter().enumerate() {
         c.push(format!("scale {s} radius {r} h {h} voxels_per_radius {} radius_used_vox {used}", cfg.voxels_per_radius));
     }
     c
 }
 
-/// The store as output values, reporting output progress every 2²⁰ vertices and counting, per
-/// scale, the vertices without a value (NaN k1 in the scale's first estimator), so that the
-/// output pass is the only read of the store.
+/// Output values (the store's, or features from it), reporting output progress every 2²⁰
+/// vertices and counting, per scale, the vertices without a value (NaN in the scale's first
+/// field), so that the output pass is the only read of the store.
 struct Reporting<'a> {
-    store: &'a ResultStore,
+    inner: &'a dyn VertexValues,
     rep: &'a Reporter,
     n: u64,
     /// Offset of each scale's first k1 in a vertex's values.
@@ -256,10 +275,10 @@ struct Reporting<'a> {
 
 impl VertexValues for Reporting<'_> {
     fn names(&self) -> &[String] {
-        self.store.names()
+        self.inner.names()
     }
     fn values(&self, v: usize, out: &mut [f32]) {
-        self.store.values(v, out);
+        self.inner.values(v, out);
         for (n, &o) in self.nan.iter().zip(&self.first_field) {
             n.set(n.get() + out[o].is_nan() as usize);
         }
@@ -289,8 +308,9 @@ fn warn_nan(nan: &[usize], unreferenced: usize, unbalanced: &[usize]) {
     }
 }
 
-/// Writes the output of a complete job and returns the NaN count per scale.
-fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, rep: &Reporter) -> Result<Vec<usize>> {
+/// Writes the output of a complete job (the curvature records, or with `features` = Some(τ)
+/// the ridge/ravine classification) and returns the NaN count per scale.
+fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, features: Option<f64>, rep: &Reporter) -> Result<Vec<usize>> {
     let _merge = job.lock("merge.lock", true, "merge")?;
     let m = job.read_manifest()?.with_context(|| format!("{} is not a job directory (no manifest)", job.dir.display()))?;
     let (Some(info), Some(cfg)) = (m.mesh.as_ref(), m.config.as_ref()) else { bail!("job directory {} has not finished its set-up; rerun the curvature command", job.dir.display()) };
@@ -305,9 +325,14 @@ fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, r
     let n = info.vertices as u64;
     rep.report("output", 0, n, "vertices");
     let src = PlySource { positions: mesh.view().positions, double_precision: info.double_precision, polygon_count: info.polygons, polygons: mesh.polygons() };
-    let first_field = (0..cfg.radii_world.len()).map(|s| s * cfg.estimators.len() * RECORD).collect();
-    let vals = Reporting { store: &store, rep, n, first_field, nan: vec![Default::default(); cfg.radii_world.len()] };
-    write_output(path, format, ascii, src, &vals, &header_comments(cfg, &scales))?;
+    let ns = cfg.radii_world.len();
+    let feats = features.map(|tau| crate::features::FeatureValues::new(&store, &cfg.radii_world, 0, cfg.estimators.len(), tau));
+    let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match &feats {
+        None => (&store, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
+        Some(f) => (f, (0..ns).map(|s| 2 * s).collect()),
+    };
+    let vals = Reporting { inner, rep, n, first_field, nan: vec![Default::default(); ns] };
+    write_output(path, format, ascii, src, &vals, &header_comments(cfg, &scales, features))?;
     rep.report("output", n, n, "vertices");
     let nan: Vec<usize> = vals.nan.iter().map(std::cell::Cell::get).collect();
     let unbalanced: Vec<usize> = dir::totals(job, cfg.radii_world.len())?.iter().map(|t| t.1).collect();
@@ -371,9 +396,18 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
     Ok(())
 }
 
+/// `iicurv features`: the curvature job, then the feature output (see [`crate::features`]).
+pub fn features(a: &FeaturesArgs) -> Result<()> {
+    if !(a.threshold.is_finite() && a.threshold > 0.0) {
+        bail!("--threshold must be positive, got {}", a.threshold);
+    }
+    curvature(&a.job, Some(a.threshold))
+}
+
 /// `iicurv curvature`: ingest, plan and bin, run this shard's tiles through the streaming
-/// pipeline into the mapped store, then (when every tile is done) stream the output.
-pub fn curvature(a: &CurvatureArgs) -> Result<()> {
+/// pipeline into the mapped store, then (when every tile is done) stream the output: the
+/// curvature records, or with `features` = Some(τ) the feature classification.
+pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
     let t0 = Instant::now();
     let memory = a.memory.unwrap_or_else(budget::default_budget);
     if a.plan {
@@ -396,7 +430,7 @@ pub fn curvature(a: &CurvatureArgs) -> Result<()> {
             eprintln!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, out.tiles_run, out.tiles_total - job.journal()?.len(), out.tiles_total, job_path.display());
             return Ok(());
         }
-        let nan = write_job_output(&job, &a.output, a.format, a.ascii, &rep)?;
+        let nan = write_job_output(&job, &a.output, a.format, a.ascii, features, &rep)?;
         summary(out.vertices, &nan, t0, &a.output, peak_anon.max(budget::memory_now().1));
         Ok(())
     })();
@@ -439,7 +473,7 @@ fn summary(vertices: usize, nan: &[usize], t0: Instant, out: &Path, peak_anon: u
 pub fn merge(a: &MergeArgs) -> Result<()> {
     let t0 = Instant::now();
     let job = JobDir::open(&a.job)?;
-    let nan = write_job_output(&job, &a.output, a.format, a.ascii, &Reporter::new(ProgressMode::Auto))?;
+    let nan = write_job_output(&job, &a.output, a.format, a.ascii, None, &Reporter::new(ProgressMode::Auto))?;
     let m = job.read_manifest()?.unwrap();
     summary(m.mesh.map_or(0, |i| i.vertices), &nan, t0, &a.output, budget::memory_now().1);
     Ok(())
@@ -490,7 +524,7 @@ pub fn demo(a: &DemoArgs) -> Result<()> {
         let rep = Reporter::new(ProgressMode::Auto);
         let t = Instant::now();
         let (out, _) = run_job(&job, &input, &radius, &a.run, budget::default_budget(), false, Shard::ALL, &rep)?;
-        write_job_output(&job, &a.output, OutFormat::Ply, false, &rep)?;
+        write_job_output(&job, &a.output, OutFormat::Ply, false, None, &rep)?;
         let secs = t.elapsed().as_secs_f64();
         let store = job.store(mesh.positions.len(), &cfg)?;
         let (e1, e2, n) = rms_error(&mesh, &store, 0, &shape, 0.0);

@@ -236,7 +236,7 @@ pub fn surface_curvature(kind: SurfaceKind, m: &Moments, outward: DVec3, radius_
         SurfaceKind::Patch => 1e-3 * PI * r * r,
         SurfaceKind::Curve => 1e-3 * 2.0 * PI * r,
     };
-    if !(m.v > small) {
+    if m.v.is_nan() || m.v <= small {
         return None;
     }
     let p = Pca::new(m, m.v, |_| outward)?;

@@ -102,6 +102,17 @@ impl Mesh {
         n.iter().map(|x| x.normalize_or_zero()).collect()
     }
 
+    /// The same mesh with each vertex moved along its normal by seeded Gaussian noise of
+    /// standard deviation `sigma` (a range scanner's error is mostly along the line of sight).
+    pub fn with_normal_noise(&self, sigma: f64, seed: u64) -> Mesh {
+        let mut rng = shapes::SplitMix(seed);
+        let mut m = self.clone();
+        for (p, n) in m.positions.iter_mut().zip(self.vertex_normals()) {
+            *p += n * (sigma * rng.normal());
+        }
+        m
+    }
+
     /// The same mesh moved by `x -> rot * (s * x) + t`; used by invariance tests.
     pub fn transformed(&self, s: f64, rot: glam::DMat3, t: DVec3) -> Mesh {
         let mut m = self.clone();

@@ -18,6 +18,9 @@ pub enum Shape {
     Torus { major: f64, minor: f64 },
     /// Cylinder of `radius` around the z axis for |z| ≤ length/2, closed by flat caps.
     Cylinder { radius: f64, length: f64 },
+    /// The cube [−half, half]³ grown by `radius` (its Minkowski sum with a ball): flat faces,
+    /// edges rounded to cylinders of `radius`, corners to spheres; for feature detection.
+    RoundedCube { half: f64, radius: f64 },
 }
 
 impl Shape {
@@ -34,6 +37,7 @@ impl Shape {
             }
             Shape::Torus { major, minor } => torus(major, minor, (2.0 * PI * (major + minor) / edge).ceil() as usize, (2.0 * PI * minor / edge).ceil() as usize),
             Shape::Cylinder { radius, length } => capped_cylinder(radius, length, (2.0 * PI * radius / edge).ceil() as usize, (length / edge).ceil() as usize, (radius / edge).ceil() as usize),
+            Shape::RoundedCube { half, radius } => rounded_cube(half, radius, edge),
         }
     }
 
@@ -70,7 +74,42 @@ impl Shape {
                 let t = DVec3::new(-p.y, p.x, 0.0).normalize();
                 Some((1.0 / radius, 0.0, Some(t)))
             }
+            Shape::RoundedCube { half, radius } => {
+                // Undefined where a face meets a rounded edge (|p_i| = half for some i).
+                if (0..3).any(|i| (p[i].abs() - half).abs() < margin) {
+                    return None;
+                }
+                let out: Vec<usize> = (0..3).filter(|&i| p[i].abs() > half).collect();
+                match out.len() {
+                    1 => Some((0.0, 0.0, None)),
+                    2 => {
+                        let axis = (0..3).find(|i| !out.contains(i)).unwrap();
+                        let n = (p - p.clamp(DVec3::splat(-half), DVec3::splat(half))).normalize();
+                        let mut e = DVec3::ZERO;
+                        e[axis] = 1.0;
+                        Some((1.0 / radius, 0.0, Some(n.cross(e))))
+                    }
+                    _ => Some((1.0 / radius, 1.0 / radius, None)),
+                }
+            }
         }
+    }
+
+    /// For a rounded cube: the distance from `p` to the nearest edge of the inner cube (the axis
+    /// of a rounded edge), and whether `p` is within `corner` of an inner corner. `None` for
+    /// other shapes.
+    pub fn crease_distance(&self, p: DVec3, corner: f64) -> Option<(f64, bool)> {
+        let Shape::RoundedCube { half, .. } = *self else { return None };
+        let near_corner = (p.abs() - DVec3::splat(half)).length() < corner;
+        // The nearest inner edge: the two largest |p_i| pushed to ±half, the third clamped.
+        let a = p.abs();
+        let mut d = f64::INFINITY;
+        for axis in 0..3 {
+            let (i, j) = ((axis + 1) % 3, (axis + 2) % 3);
+            let along = (a[axis] - half).max(0.0);
+            d = d.min(((a[i] - half).powi(2) + (a[j] - half).powi(2) + along * along).sqrt());
+        }
+        Some((d, near_corner))
     }
 }
 
@@ -196,6 +235,52 @@ pub fn capped_cylinder(radius: f64, length: f64, nt: usize, nz: usize, nr: usize
     Mesh::from_triangles(pos, tris)
 }
 
+/// The rounded cube of [`Shape::RoundedCube`]: a grid on each face of the cube of half-size
+/// half + radius, with lines at ±half so that no triangle straddles a face and a rounded edge,
+/// each point x moved to c + radius·(x − c)/|x − c| with c = clamp(x, −half, half).
+pub fn rounded_cube(half: f64, radius: f64, edge: f64) -> Mesh {
+    let (nb, nf) = ((PI / 2.0 * radius / edge).ceil() as usize, (2.0 * half / edge).ceil() as usize);
+    let mut coord = Vec::new();
+    coord.extend((0..nb).map(|k| -half - radius + radius * k as f64 / nb as f64));
+    coord.extend((0..nf).map(|k| -half + 2.0 * half * k as f64 / nf as f64));
+    coord.extend((0..=nb).map(|k| half + radius * k as f64 / nb as f64));
+    let last = coord.len() - 1;
+    let mut ids: HashMap<[usize; 3], u32> = HashMap::new();
+    let mut pos = Vec::new();
+    let mut tris = Vec::new();
+    let lo = DVec3::splat(-half);
+    let hi = DVec3::splat(half);
+    let mut vertex = |g: [usize; 3], pos: &mut Vec<DVec3>| {
+        *ids.entry(g).or_insert_with(|| {
+            let x = DVec3::new(coord[g[0]], coord[g[1]], coord[g[2]]);
+            let c = x.clamp(lo, hi);
+            pos.push(c + (x - c).normalize() * radius);
+            pos.len() as u32 - 1
+        })
+    };
+    for axis in 0..3 {
+        for side in [0, last] {
+            let (i, j) = ((axis + 1) % 3, (axis + 2) % 3);
+            for a in 0..last {
+                for b in 0..last {
+                    let g = |da: usize, db: usize| {
+                        let mut g = [0; 3];
+                        g[axis] = side;
+                        g[i] = a + da;
+                        g[j] = b + db;
+                        g
+                    };
+                    let q = [g(0, 0), g(1, 0), g(1, 1), g(0, 1)].map(|g| vertex(g, &mut pos));
+                    tris.push([q[0], q[1], q[2]]);
+                    tris.push([q[0], q[2], q[3]]);
+                }
+            }
+        }
+    }
+    orient_outward(&pos, &mut tris);
+    Mesh::from_triangles(pos, tris)
+}
+
 /// Flips faces whose normal points towards the origin (valid for star-shaped, convex surfaces).
 fn orient_outward(pos: &[DVec3], tris: &mut [[u32; 3]]) {
     for t in tris {
@@ -257,6 +342,8 @@ mod tests {
             (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 4.0 / 3.0 * PI * 0.35),
             (Shape::Torus { major: 1.0, minor: 0.4 }, 2.0 * PI * PI * 0.16),
             (Shape::Cylinder { radius: 0.5, length: 2.0 }, PI * 0.25 * 2.0),
+            // Cube 2³, six slabs 4 × 0.1, twelve quarter cylinders, one ball.
+            (Shape::RoundedCube { half: 1.0, radius: 0.1 }, 8.0 + 6.0 * 4.0 * 0.1 + 3.0 * 2.0 * PI * 0.01 + 4.0 / 3.0 * PI * 1e-3),
         ];
         for (s, exact) in cases {
             let m = s.mesh(0.02);

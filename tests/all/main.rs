@@ -2,8 +2,10 @@
 //! invariances, the command line, the streaming job (resume after kill -9, shards, locks), and the shared real meshes (skipped loudly when absent).
 mod accuracy;
 mod cli;
+mod features;
 mod integrators;
 mod invariance;
+mod noise;
 mod real_meshes;
 mod streaming;
 mod util;

@@ -1,0 +1,59 @@
+//! Robustness under scanner noise (Section 3.3, after Yang et al.): on a sphere and a torus with
+//! normal noise of σ = 0.5% and 2% of the bounding-box diagonal, the RMS error of the four
+//! estimators at three radii, against the exact curvature of the clean surface at each vertex.
+//! Evaluated at the noisy vertices themselves, as a user would.
+//!
+//! The table printed by this test (measured, RMS of k1 and k2 together, % of max|k|) is in the
+//! README. The asserted ordering, at every radius and noise level, with the margins measured
+//! (smallest ratios in brackets): patch > 1.5 × max(ball, sphere) [2.0], patch > 1.25 × curve
+//! [1.35], curve > 1.2 × sphere [1.47], sphere < ball [0.85].
+use super::util::subset;
+use iicurv::estimate::Estimator;
+use iicurv::integrate::Integrator;
+use iicurv::job::{self, JobConfig};
+use iicurv::mesh::shapes::Shape;
+
+const ESTIMATORS: [Estimator; 4] = [Estimator::Ball, Estimator::Sphere, Estimator::Patch, Estimator::Curve];
+
+/// RMS error (k1 and k2 pooled, relative to max|k|) of each estimator.
+fn errors(shape: &Shape, sigma_frac: f64, r: f64) -> [f64; 4] {
+    let clean = shape.mesh(0.02);
+    let noisy = clean.with_normal_noise(sigma_frac * clean.bbox_diagonal(), 17);
+    let eval = subset(&clean, 1500.0 / clean.positions.len() as f64, 4);
+    let mut cfg = JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
+    cfg.estimators = ESTIMATORS.to_vec();
+    let store = job::run_at(&noisy, &cfg, &eval, &|_, _, _| {}).0;
+    std::array::from_fn(|e| {
+        let (mut sum, mut kmax, mut n) = (0.0, 0.0f64, 0);
+        for (v, p) in clean.positions.iter().enumerate() {
+            let rec = store.get(v, e);
+            if !eval[v] {
+                continue;
+            }
+            let (k1, k2, _) = shape.exact(*p, 0.0).unwrap();
+            kmax = kmax.max(k1.abs()).max(k2.abs());
+            // A vertex without a value counts as an error of max|k|.
+            let (a, b) = if rec[0].is_nan() { (k1 + kmax, k2 + kmax) } else { (rec[0] as f64, rec[1] as f64) };
+            sum += (a - k1).powi(2) + (b - k2).powi(2);
+            n += 2;
+        }
+        (sum / n as f64).sqrt() / kmax
+    })
+}
+
+#[test]
+fn patch_is_the_most_noise_sensitive() {
+    for (shape, radii) in [(Shape::Sphere { radius: 1.0 }, [0.2, 0.35, 0.5]), (Shape::Torus { major: 1.0, minor: 0.4 }, [0.1, 0.15, 0.2])] {
+        for sigma in [0.005, 0.02] {
+            for r in radii {
+                let [ball, sphere, patch, curve] = errors(&shape, sigma, r);
+                eprintln!("| {shape:?} | σ {:.1}% | r {r} | ball {:.2}% | sphere {:.2}% | patch {:.2}% | curve {:.2}% |", 100.0 * sigma, 100.0 * ball, 100.0 * sphere, 100.0 * patch, 100.0 * curve);
+                let row = format!("{shape:?} σ {sigma} r {r}: ball {ball} sphere {sphere} patch {patch} curve {curve}");
+                assert!(patch > 1.5 * ball.max(sphere), "patch must be the most sensitive: {row}");
+                assert!(patch > 1.25 * curve, "patch must be worse than the curve: {row}");
+                assert!(curve > 1.2 * sphere, "the curve must be worse than the sphere: {row}");
+                assert!(sphere < ball, "the sphere must be better than the ball: {row}");
+            }
+        }
+    }
+}
