@@ -27,6 +27,25 @@
 //! H_sphere = (2πr² − A_s)/(πr³), exact on a sphere (the cap of S(r) inside a ball of radius R
 //! has area 2πr² − πr³/R).
 //!
+//! **Offset-robust ball** (`ballrobust`, beyond the paper). Eq. 27 assumes p on the surface. A
+//! vertex at distance δ outside it (scanner noise) shifts the moments at first order,
+//! V → V − πr²δ and M1 + M2 → M1 + M2 − πr⁴δ/2 (the disc where the surface cuts the ball), which
+//! moves both eq. 27 curvatures by +3δ/r²: 130% of 1/R for δ = 0.017, r = 0.2 on the unit
+//! sphere. The combination (M1 + M2) − (r²/2)V is free of δ to first order, and with eqs. 11–12
+//! and V = 2πr³/3 − πHr⁴/4 (eq. 28) it equals −πr⁵/15 − πHr⁶/24, so
+//!
+//!   H_c = −24/(πr⁶)·(M1 + M2 − r²V/2 + πr⁵/15),  k1, k2 = H_c ± 12(M2 − M1)/(πr⁶)
+//!
+//! (M2 − M1 = π(κ1 − κ2)r⁶/24 does not move with δ), and δ = (2πr³/3 − πH_c r⁴/4 − V)/(πr²).
+//! The flat cap's exact volume and trace, V_cap(δ) = π(2r³ − 3r²δ + δ³)/3 and a remainder
+//! π(r²δ³/6 − δ⁵/10) of the combination, are solved for δ and H_c together (a few fixed-point
+//! steps), since that δ³/r⁴ term alone is 64% of 1/R at δ = r/5 on the unit sphere. What
+//! remains, measured on exact offset lenses: 6(δ/r)² + 2.8κδ relative (the curvature–offset
+//! cross terms), against 3δ/(κr²) for eq. 27. On clean meshes its O(r) bias is
+//! larger than eq. 27's (the ellipsoid at r/h = 16: 1.09/0.53% against 0.65/0.31%), so `ball`
+//! stays the default. The sphere neighbourhood has no such combination: its area and trace move
+//! with δ in the same ratio (r²) as with H.
+//!
 //! **Surface patch** N_p = B(r, p) ∩ Φ (Thm 6, eq. 26) and **intersection curve**
 //! c_s = S(r, p) ∩ Φ (Thm 5, eqs. 23–25). Their moments come from the mesh itself (exact triangle
 //! clipping, `integrate::surface`); the covariance is again about the barycenter and not divided
@@ -67,6 +86,9 @@ pub enum Estimator {
     Sphere,
     /// The same estimator with the paper's hierarchical sphere triangulation (Section 4.2).
     SphereTri,
+    /// N_b with the vertex's offset from the surface eliminated (not in the paper): for noisy
+    /// scans, where vertices lie off the surface that the scale r sees.
+    BallRobust,
     /// N_p = B(r, p) ∩ Φ: Thm 6 with exact triangle clipping.
     Patch,
     /// c_s = S(r, p) ∩ Φ: Thm 5 on the exact arcs where the mesh meets the sphere.
@@ -79,18 +101,20 @@ impl Estimator {
             Estimator::Ball => "ball",
             Estimator::Sphere => "sphere",
             Estimator::SphereTri => "spheretri",
+            Estimator::BallRobust => "ballrobust",
             Estimator::Patch => "patch",
             Estimator::Curve => "curve",
         }
     }
 
     /// Name of the record's fifth field: the mean curvature from the measure (volume, area) or,
-    /// for the patch and the curve, from the barycenter.
+    /// for the patch and the curve, from the barycenter; for `ballrobust` the vertex's offset.
     pub fn h_field(self) -> &'static str {
         match self {
             Estimator::Ball => "Hball",
             Estimator::Sphere | Estimator::SphereTri => "Hsphere",
             Estimator::Patch | Estimator::Curve => "Hbary",
+            Estimator::BallRobust => "offset",
         }
     }
 
@@ -200,6 +224,35 @@ pub fn ball_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<Ball
     Some(curvature(k1, k2, h_ball, &p, p.t1, p.t2, h_world))
 }
 
+/// The ball estimator with the evaluation point's offset from the surface eliminated (module
+/// doc, "offset"): k1, k2 = H_c ± 12(M2 − M1)/(πr⁶). The record's fifth field holds the offset δ
+/// (world units, positive outside). `None` as for [`ball_curvature`].
+pub fn ball_robust_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<BallCurvature> {
+    let r = radius_vox;
+    let full = 4.0 / 3.0 * PI * r * r * r;
+    if !(m.v > 1e-9 * full && m.v < full * (1.0 - 1e-9)) {
+        return None;
+    }
+    let p = Pca::new(m, m.v, |s| -s)?;
+    let r6 = r.powi(6);
+    // δ-free combination, with its exact flat-cap remainder G(δ) = π(r²δ³/6 − δ⁵/10).
+    let comb = p.m1 + p.m2 - 0.5 * r * r * m.v + PI * r.powi(5) / 15.0;
+    let (mut h, mut offset) = (-24.0 / (PI * r6) * comb, 0.0);
+    for _ in 0..4 {
+        // δ from V = V_cap(δ) − πHr⁴/4, V_cap(δ) = π(2r³ − 3r²δ + δ³)/3 (Newton), then H.
+        let want = m.v + PI / 4.0 * h * r.powi(4);
+        for _ in 0..3 {
+            let f = PI * (2.0 * r.powi(3) - 3.0 * r * r * offset + offset.powi(3)) / 3.0 - want;
+            offset -= f / (PI * (offset * offset - r * r));
+        }
+        offset = offset.clamp(-0.9 * r, 0.9 * r);
+        let g = PI * (r * r * offset.powi(3) / 6.0 - offset.powi(5) / 10.0);
+        h = -24.0 / (PI * r6) * (comb - g);
+    }
+    let half = 12.0 * (p.m2 - p.m1) / (PI * r6);
+    Some(curvature(h + half, h - half, offset * h_world * h_world, &p, p.t1, p.t2, h_world))
+}
+
 /// Estimates curvature from the sphere-neighbourhood moments `ms` (grid units, about p: `ms.v`
 /// is the area A_s) of the sphere of radius `radius_vox`, by the inversion of Thm 4 in the
 /// module doc. The result's `h_ball` field holds H_sphere. `None` when the sphere is (nearly)
@@ -262,17 +315,23 @@ mod tests {
     /// Exact lens moments of B(r, p) ∩ {unit ball}, p on the unit sphere at +z, by a fine
     /// Simpson rule along z (cross-sections are discs).
     fn lens(r: f64) -> Moments {
-        let rho2 = |z: f64| (1.0 - z * z).min(r * r - (z - 1.0) * (z - 1.0)).max(0.0);
-        let zc = (2.0 - r * r) / 2.0;
+        lens_at(r, 1.0)
+    }
+
+    /// The same with p at (0, 0, zp).
+    fn lens_at(r: f64, zp: f64) -> Moments {
+        let rho2 = |z: f64| (1.0 - z * z).min(r * r - (z - zp) * (z - zp)).max(0.0);
+        // Where the two spheres' cross-sections are equal: 1 − z² = r² − (z − zp)².
+        let zc = (1.0 - r * r + zp * zp) / (2.0 * zp);
         let simpson = |f: &dyn Fn(f64) -> f64, a: f64, b: f64| {
             let n = 20000;
             let h = (b - a) / n as f64;
             (0..=n).map(|i| f(a + i as f64 * h) * if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 }).sum::<f64>() * h / 3.0
         };
-        let tot = |f: &dyn Fn(f64) -> f64| simpson(f, 1.0 - r, zc) + simpson(f, zc, 1.0);
+        let tot = |f: &dyn Fn(f64) -> f64| simpson(f, zp - r, zc) + simpson(f, zc, 1.0);
         let v = tot(&|z| PI * rho2(z));
-        let mz = tot(&|z| PI * rho2(z) * (z - 1.0));
-        let mzz = tot(&|z| PI * rho2(z) * (z - 1.0) * (z - 1.0));
+        let mz = tot(&|z| PI * rho2(z) * (z - zp));
+        let mzz = tot(&|z| PI * rho2(z) * (z - zp) * (z - zp));
         let mxx = tot(&|z| PI * rho2(z) * rho2(z) / 4.0);
         Moments { v, m1: [0.0, 0.0, mz], m2: [mxx, mxx, mzz, 0.0, 0.0, 0.0] }
     }
@@ -286,6 +345,25 @@ mod tests {
             assert!((c.h_ball - 1.0).abs() < 1e-6, "{r}: {}", c.h_ball);
             assert!((c.normal - DVec3::Z).length() < 1e-9);
         }
+    }
+
+    /// The exact lens with p at distance δ outside the unit sphere: eq. 27 moves by +3δ/r², the
+    /// offset-robust estimator by O(δ²/r²), and recovers δ.
+    #[test]
+    fn offset_robust_ball_on_exact_offset_lens() {
+        for (r, d) in [(0.4, 0.02), (0.2, 0.01), (0.2, -0.01), (0.1, 0.01), (0.05, 0.005)] {
+            let m = lens_at(r, 1.0 + d);
+            let plain = ball_curvature(&m, r, 1.0).unwrap();
+            let c = ball_robust_curvature(&m, r, 1.0).unwrap();
+            assert!((plain.k1 - 1.0 - 3.0 * d / (r * r)).abs() < 0.2 * (3.0 * d / (r * r)).abs(), "{r} {d}: eq. 27 gives {}", plain.k1);
+            // Measured: 6(δ/r)² + 2.8κδ + r²/4 (the module doc's remainders) within 10%.
+            let bound = 1.1 * (6.0 * (d / r).powi(2) + 2.8 * d.abs() + r * r / 4.0);
+            assert!((c.k1 - 1.0).abs() < bound && (c.k2 - 1.0).abs() < bound, "{r} {d}: {c:?} beyond {bound}");
+            assert!((c.h_ball - d).abs() < 0.1 * d.abs() + r.powi(4) / 8.0, "{r} {d}: offset {}", c.h_ball);
+        }
+        // On the surface it agrees with eq. 27 to the formulas' O(r) bias.
+        let c = ball_robust_curvature(&lens(0.1), 0.1, 1.0).unwrap();
+        assert!((c.k1 - 1.0).abs() < 0.01 && c.h_ball.abs() < 1e-3, "{c:?}");
     }
 
     /// Sphere moments by eq. 22 from the exact lens: central differences in r.

@@ -10,7 +10,7 @@
 
 use super::axes::{self, unpermute, SIGMA};
 use crate::brick::{Binning, ColumnRect, TilePlan};
-use crate::estimate::{ball_curvature, sphere_curvature, surface_curvature, Estimator, SurfaceKind};
+use crate::estimate::{ball_curvature, ball_robust_curvature, sphere_curvature, surface_curvature, Estimator, SurfaceKind};
 use crate::integrate::{columns, fft, surface::SurfaceIndex, Integrator, Moments};
 use crate::mesh::MeshView;
 use crate::occupancy::ColumnSet;
@@ -249,6 +249,7 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
         for (e, &kind) in est.iter().enumerate() {
             let c = match kind {
                 Estimator::Ball => ball_curvature(m, r_used, plan.frame.h),
+                Estimator::BallRobust => ball_robust_curvature(m, r_used, plan.frame.h),
                 Estimator::Sphere => sphere.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
                 Estimator::SphereTri => sphere_tri.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
                 // The ball's barycenter lies inside D: p − s points out whatever the curvature.

@@ -183,3 +183,27 @@ fn patch_and_curve_converge() {
         }
     }
 }
+
+/// The offset-robust ball on clean meshes: it converges too, with a larger O(r) bias than
+/// eq. 27 (measured RMS k1/k2 at r/h = 16 → 32: sphere 0.20/0.31% → 0.24/0.26%, ellipsoid
+/// 1.11/0.53% → 1.05/0.42%, torus 1.05/1.02% → 0.65/0.39%).
+#[test]
+fn ball_robust_converges() {
+    use iicurv::estimate::Estimator;
+    for (shape, bounds) in [(Shape::Sphere { radius: 1.0 }, [0.01, 0.006]), (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.015, 0.012]), (Shape::Torus { major: 1.0, minor: 0.4 }, [0.02, 0.015])] {
+        let mesh = shape.mesh(0.01);
+        let eval = subset(&mesh, 0.1, 21);
+        for (n, bound) in [16.0, 32.0].into_iter().zip(bounds) {
+            let mut cfg = iicurv::job::JobConfig::ball(vec![0.1], n, Integrator::Columns, 192);
+            cfg.estimators = vec![Estimator::BallRobust];
+            let store = iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
+            let (e1, e2, count) = rms_error(&mesh, &store, 0, &shape, 0.0);
+            eprintln!("{shape:?} ballrobust r/h={n}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)", 100.0 * e1, 100.0 * e2);
+            assert!(count > 1000 && e1 <= bound && e2 <= bound, "{shape:?} r/h={n}: {e1} {e2} above {bound}");
+            // The vertices lie on the surface: the estimated offset is a small part of h.
+            let h = 0.1 / n;
+            let worst = (0..mesh.positions.len()).filter(|&v| eval[v]).map(|v| store.get(v, 0)[4].abs() as f64).fold(0.0, f64::max);
+            assert!(worst < 0.1 * h, "{shape:?}: offset {worst} on a clean mesh");
+        }
+    }
+}

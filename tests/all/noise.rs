@@ -6,17 +6,19 @@
 //! The table printed by this test (measured, RMS of k1 and k2 together, % of max|k|) is in the
 //! README. The asserted ordering, at every radius and noise level, with the margins measured
 //! (smallest ratios in brackets): patch > 1.5 × max(ball, sphere) [2.0], patch > 1.25 × curve
-//! [1.35], curve > 1.2 × sphere [1.47], sphere < ball [0.85].
+//! [1.35], curve > 1.2 × sphere [1.47], sphere < ball [0.85]; and our offset-robust ball (not
+//! in the paper, see `estimate`) beats them all: ballrobust < 0.6 × ball [0.51] and
+//! < 0.85 × sphere [0.74].
 use super::util::subset;
 use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
 use iicurv::job::{self, JobConfig};
 use iicurv::mesh::shapes::Shape;
 
-const ESTIMATORS: [Estimator; 4] = [Estimator::Ball, Estimator::Sphere, Estimator::Patch, Estimator::Curve];
+const ESTIMATORS: [Estimator; 5] = [Estimator::Ball, Estimator::Sphere, Estimator::Patch, Estimator::Curve, Estimator::BallRobust];
 
 /// RMS error (k1 and k2 pooled, relative to max|k|) of each estimator.
-fn errors(shape: &Shape, sigma_frac: f64, r: f64) -> [f64; 4] {
+fn errors(shape: &Shape, sigma_frac: f64, r: f64) -> [f64; 5] {
     let clean = shape.mesh(0.02);
     let noisy = clean.with_normal_noise(sigma_frac * clean.bbox_diagonal(), 17);
     let eval = subset(&clean, 1500.0 / clean.positions.len() as f64, 4);
@@ -46,13 +48,14 @@ fn patch_is_the_most_noise_sensitive() {
     for (shape, radii) in [(Shape::Sphere { radius: 1.0 }, [0.2, 0.35, 0.5]), (Shape::Torus { major: 1.0, minor: 0.4 }, [0.1, 0.15, 0.2])] {
         for sigma in [0.005, 0.02] {
             for r in radii {
-                let [ball, sphere, patch, curve] = errors(&shape, sigma, r);
-                eprintln!("| {shape:?} | σ {:.1}% | r {r} | ball {:.2}% | sphere {:.2}% | patch {:.2}% | curve {:.2}% |", 100.0 * sigma, 100.0 * ball, 100.0 * sphere, 100.0 * patch, 100.0 * curve);
-                let row = format!("{shape:?} σ {sigma} r {r}: ball {ball} sphere {sphere} patch {patch} curve {curve}");
+                let [ball, sphere, patch, curve, robust] = errors(&shape, sigma, r);
+                eprintln!("| {shape:?} | σ {:.1}% | r {r} | ball {:.2}% | sphere {:.2}% | patch {:.2}% | curve {:.2}% | ballrobust {:.2}% |", 100.0 * sigma, 100.0 * ball, 100.0 * sphere, 100.0 * patch, 100.0 * curve, 100.0 * robust);
+                let row = format!("{shape:?} σ {sigma} r {r}: ball {ball} sphere {sphere} patch {patch} curve {curve} ballrobust {robust}");
                 assert!(patch > 1.5 * ball.max(sphere), "patch must be the most sensitive: {row}");
                 assert!(patch > 1.25 * curve, "patch must be worse than the curve: {row}");
                 assert!(curve > 1.2 * sphere, "the curve must be worse than the sphere: {row}");
                 assert!(sphere < ball, "the sphere must be better than the ball: {row}");
+                assert!(robust < 0.6 * ball && robust < 0.85 * sphere, "the offset-robust ball must beat the others: {row}");
             }
         }
     }
