@@ -12,4 +12,5 @@ out="bench/runs/$(date -u +%Y-%m-%d)-throughput.md"
   echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), $(free -g | awk '/Mem/{print $2}') GiB"
   cargo bench --bench ply_read
   cargo bench --bench throughput
+  cargo bench --bench estimators
 } | tee -a "$out"

@@ -11,8 +11,8 @@
 //!   midpoints lie inside the triangle (on a mesh the curve is made of circular arcs, not chords).
 //!
 //! Moments (∫1, ∫x, ∫x xᵀ: area or length, first and second moments) are about p, in f64, with
-//! coordinates centred on p. [`SurfaceIndex`] finds the triangles near a point (a uniform grid of
-//! cell size r) and sums them in triangle order, so the result does not depend on the tiling.
+//! coordinates centred on p. [`SurfaceIndex`] finds the triangles near a point and sums them in
+//! an order that does not depend on the tiling.
 
 use super::Moments;
 use glam::{DVec2, DVec3};
@@ -157,11 +157,10 @@ pub fn add_patch(t: [DVec3; 3], r: f64, out: &mut Moments) {
 /// Adds the moments of the arcs of S(r, p) ∩ triangle `t` (corners relative to p) to `out`.
 pub fn add_curve(t: [DVec3; 3], r: f64, out: &mut Moments) {
     let r2 = r * r;
-    let inside = t.iter().filter(|x| x.length_squared() <= r2).count();
-    let Some(pl) = Plane::new(t, r) else { return };
-    if inside == 3 {
+    if t.iter().all(|x| x.length_squared() <= r2) {
         return;
     }
+    let Some(pl) = Plane::new(t, r) else { return };
     let rho = pl.rho2.sqrt();
     let mut angles = [0.0f64; 6];
     let mut n = 0;
@@ -200,61 +199,55 @@ pub fn add_curve(t: [DVec3; 3], r: f64, out: &mut Moments) {
     pl.lift(m, out);
 }
 
-/// The triangles of a tile bucketed in a uniform grid of cell size r, for the patch and curve
-/// moments at points of the tile.
+/// The triangles of a tile bucketed by the cell (size r/2, anchored at the grid origin) of
+/// their centroid, for the patch and curve moments at points of the tile.
+///
+/// A point's candidates are the cells within r + (the largest centroid-to-corner distance) of
+/// it, visited in (z, y, x) cell order and, within a cell, in triangle order. Cells are anchored
+/// in the global grid frame and a tile's triangles are in global order, so every triangle that
+/// meets the ball is summed in the same order whatever the tiling, without sorting.
 pub struct SurfaceIndex<'a> {
     pos: &'a [DVec3],
     tris: &'a [[u32; 3]],
-    origin: DVec3,
     cell: f64,
+    /// First cell (in global cell coordinates) and cells per axis.
+    lo: [i64; 3],
     dims: [usize; 3],
     start: Vec<u32>,
     items: Vec<u32>,
+    reach: f64,
 }
 
 impl<'a> SurfaceIndex<'a> {
-    /// Buckets `tris` (corners in `pos`) by cells of size `r` over their bounding box.
+    /// Buckets `tris` (corners in `pos`) for balls of radius `r`.
     pub fn new(pos: &'a [DVec3], tris: &'a [[u32; 3]], r: f64) -> SurfaceIndex<'a> {
-        let (mut lo, mut hi) = (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
-        for t in tris {
-            for &v in t {
-                lo = lo.min(pos[v as usize]);
-                hi = hi.max(pos[v as usize]);
-            }
+        let cell = 0.5 * r;
+        let mut reach = 0.0f64;
+        let cells: Vec<[i64; 3]> = tris
+            .iter()
+            .map(|t| {
+                let c = t.map(|v| pos[v as usize]);
+                let m = (c[0] + c[1] + c[2]) / 3.0;
+                reach = reach.max(c.iter().map(|x| (*x - m).length()).fold(0.0, f64::max));
+                (m / cell).floor().as_i64vec3().to_array()
+            })
+            .collect();
+        let lo = cells.iter().fold([i64::MAX; 3], |a, c| [0, 1, 2].map(|k| a[k].min(c[k])));
+        let hi = cells.iter().fold([i64::MIN; 3], |a, c| [0, 1, 2].map(|k| a[k].max(c[k])));
+        let (lo, dims) = if tris.is_empty() { ([0; 3], [1; 3]) } else { (lo, [0, 1, 2].map(|k| (hi[k] - lo[k] + 1) as usize)) };
+        let mut idx = SurfaceIndex { pos, tris, cell, lo, dims, start: vec![0; dims[0] * dims[1] * dims[2] + 1], items: vec![0; tris.len()], reach };
+        // Counting sort by cell, stable: triangles stay in order within a cell.
+        let flat: Vec<usize> = cells.iter().map(|c| idx.flat([0, 1, 2].map(|k| (c[k] - lo[k]) as usize))).collect();
+        for &f in &flat {
+            idx.start[f + 1] += 1;
         }
-        if tris.is_empty() {
-            (lo, hi) = (DVec3::ZERO, DVec3::ZERO);
+        for c in 1..idx.start.len() {
+            idx.start[c] += idx.start[c - 1];
         }
-        let dims = ((hi - lo) / r).floor().as_uvec3().to_array().map(|d| d as usize + 1);
-        let mut idx = SurfaceIndex { pos, tris, origin: lo, cell: r, dims, start: vec![0; dims[0] * dims[1] * dims[2] + 1], items: Vec::new() };
-        // Counting sort of (cell, triangle) pairs: count, prefix sums, fill in triangle order.
-        for pass in 0..2 {
-            for (k, t) in tris.iter().enumerate() {
-                let (a, b) = idx.cell_range(t.map(|v| pos[v as usize]));
-                for z in a[2]..=b[2] {
-                    for y in a[1]..=b[1] {
-                        for x in a[0]..=b[0] {
-                            let c = idx.flat([x, y, z]);
-                            if pass == 0 {
-                                idx.start[c + 1] += 1;
-                            } else {
-                                idx.items[idx.start[c] as usize] = k as u32;
-                                idx.start[c] += 1;
-                            }
-                        }
-                    }
-                }
-            }
-            if pass == 0 {
-                for c in 1..idx.start.len() {
-                    idx.start[c] += idx.start[c - 1];
-                }
-                idx.items = vec![0; *idx.start.last().unwrap() as usize];
-            } else {
-                // Filling advanced each start to the next cell's: shift back.
-                idx.start.rotate_right(1);
-                idx.start[0] = 0;
-            }
+        let mut at = idx.start.clone();
+        for (k, &f) in flat.iter().enumerate() {
+            idx.items[at[f] as usize] = k as u32;
+            at[f] += 1;
         }
         idx
     }
@@ -263,52 +256,37 @@ impl<'a> SurfaceIndex<'a> {
         (c[2] * self.dims[1] + c[1]) * self.dims[0] + c[0]
     }
 
-    /// Cells overlapped by the box of `pts`, clamped to the grid.
-    fn cell_range(&self, pts: [DVec3; 3]) -> ([usize; 3], [usize; 3]) {
-        let lo = pts.iter().fold(pts[0], |a, &b| a.min(b));
-        let hi = pts.iter().fold(pts[0], |a, &b| a.max(b));
-        self.cells_of(lo, hi)
-    }
-
-    fn cells_of(&self, lo: DVec3, hi: DVec3) -> ([usize; 3], [usize; 3]) {
-        let f = |p: DVec3| {
-            let c = ((p - self.origin) / self.cell).floor();
-            [0, 1, 2].map(|k| (c[k].max(0.0) as usize).min(self.dims[k] - 1))
-        };
-        (f(lo), f(hi))
-    }
-
-    /// Indices of the triangles whose cells meet the box of B(r, p), sorted and distinct.
-    fn candidates(&self, p: DVec3, r: f64, out: &mut Vec<u32>) {
-        out.clear();
-        let (a, b) = self.cells_of(p - r, p + r);
-        for z in a[2]..=b[2] {
-            for y in a[1]..=b[1] {
-                let (c0, c1) = (self.flat([a[0], y, z]), self.flat([b[0], y, z]));
-                out.extend_from_slice(&self.items[self.start[c0] as usize..self.start[c1 + 1] as usize]);
-            }
-        }
-        out.sort_unstable();
-        out.dedup();
-    }
-
     /// Moments about p of the surface patch B(r, p) ∩ Φ and of the curve S(r, p) ∩ Φ (each only
-    /// when asked for), summed in triangle order; `scratch` is reused between calls.
-    pub fn moments(&self, p: DVec3, r: f64, patch: bool, curve: bool, scratch: &mut Vec<u32>) -> (Moments, Moments) {
+    /// when asked for).
+    pub fn moments(&self, p: DVec3, r: f64, patch: bool, curve: bool) -> (Moments, Moments) {
         let (mut mp, mut mc) = (Moments::default(), Moments::default());
-        self.candidates(p, r, scratch);
-        for &k in scratch.iter() {
-            let t = self.tris[k as usize].map(|v| self.pos[v as usize] - p);
-            let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
-            // Distance from p to the triangle's box: beyond r, the triangle cannot meet the ball.
-            if (lo.max(DVec3::ZERO) - hi.min(DVec3::ZERO)).length_squared() > r * r {
-                continue;
-            }
-            if patch {
-                add_patch(t, r, &mut mp);
-            }
-            if curve {
-                add_curve(t, r, &mut mc);
+        let reach = r + self.reach;
+        let range = |k: usize| {
+            let a = ((p[k] - reach) / self.cell).floor() as i64 - self.lo[k];
+            let b = ((p[k] + reach) / self.cell).floor() as i64 - self.lo[k];
+            (a.max(0) as usize, b.min(self.dims[k] as i64 - 1))
+        };
+        let ((x0, x1), (y0, y1), (z0, z1)) = (range(0), range(1), range(2));
+        if x1 < x0 as i64 || y1 < y0 as i64 || z1 < z0 as i64 {
+            return (mp, mc);
+        }
+        for z in z0..=z1 as usize {
+            for y in y0..=y1 as usize {
+                let (c0, c1) = (self.flat([x0, y, z]), self.flat([x1 as usize, y, z]));
+                for &k in &self.items[self.start[c0] as usize..self.start[c1 + 1] as usize] {
+                    let t = self.tris[k as usize].map(|v| self.pos[v as usize] - p);
+                    let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+                    // Distance from p to the triangle's box: beyond r, it cannot meet the ball.
+                    if (lo.max(DVec3::ZERO) - hi.min(DVec3::ZERO)).length_squared() > r * r {
+                        continue;
+                    }
+                    if patch {
+                        add_patch(t, r, &mut mp);
+                    }
+                    if curve {
+                        add_curve(t, r, &mut mc);
+                    }
+                }
             }
         }
         (mp, mc)

@@ -238,7 +238,7 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
     let surface: Vec<(Moments, Moments)> = if want_patch || want_curve {
         let index = SurfaceIndex::new(&p.grids[2], &p.tris, r);
         let pts: Vec<u32> = p.order.iter().flatten().map(|&(_, l)| l).collect();
-        pts.par_iter().with_min_len(64).map_init(Vec::new, |scratch, &l| index.moments(p.grids[2][l as usize], r, want_patch, want_curve, scratch)).collect()
+        pts.par_iter().with_min_len(64).map(|&l| index.moments(p.grids[2][l as usize], r, want_patch, want_curve)).collect()
     } else {
         Vec::new()
     };
