@@ -100,7 +100,8 @@ pub struct RunArgs {
     /// Moment integrator.
     #[arg(long, value_enum, default_value_t = Integrator::Columns)]
     pub integrator: Integrator,
-    /// Neighbourhoods, comma separated: ball (eq. 27), sphere (Thm 4, moments by eq. 22),
+    /// Neighbourhoods, comma separated: ball (eq. 27), ball-robust (eq. 27 with the vertex's
+    /// offset from the surface eliminated, for noisy scans), sphere (Thm 4, moments by eq. 22),
     /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation), patch (Thm 6, the
     /// mesh inside the ball) and curve (Thm 5, where the mesh meets the sphere); the sphere ones
     /// need the columns integrator.
@@ -250,7 +251,7 @@ fn with_threads(threads: Option<usize>, f: impl FnOnce() -> Result<()> + Send) -
 fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)], features: Option<f64>) -> Vec<String> {
     let mut c = vec![
         format!("iicurv {} integral-invariant curvature, estimators {}, integrator {:?}", env!("CARGO_PKG_VERSION"), cfg.estimators.iter().map(|e| e.name()).collect::<Vec<_>>().join(","), cfg.integrator),
-        "properties <ball|sphere|spheretri|patch|curve>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, Hsphere from the sphere area or Hbary from the patch or curve barycenter, nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
+        "properties <ball|ballrobust|sphere|spheretri|patch|curve>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, Hsphere from the sphere area, Hbary from the patch or curve barycenter, or offset (ballrobust: the vertex's distance outside the surface), nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
     ];
     if let Some(tau) = features {
         c[1] = format!("properties feature_r<scale>: +1 ridge, -1 ravine, 0 neither, NaN no value, from {} k1>=k2: ridge if r*(k1-max(k2,0)) >= tau and >= r*(min(k1,0)-k2), ravine likewise; strength_r<scale>: the larger of the two (ravine negative); ridge_persistence, ravine_persistence: number of scales; tau {tau}", cfg.estimators[0].name());
@@ -392,7 +393,7 @@ fn print_plan(a: &CurvatureArgs, memory: u64) -> Result<()> {
         mib(24.0 * v + 12.0 * t + 4.0 * (f + 3.0 * f)), mib(4.0 * (v + 1.5 * t)), mib(44.0 * ns * v));
     println!("  anonymous memory: ~{:.0} MiB ({} tiles in flight + {} MiB fixed), budget {} MiB",
         mib(in_flight * tile_bytes) + mib(budget::FIXED_BYTES as f64), in_flight, budget::FIXED_BYTES >> 20, memory >> 20);
-    println!("  estimated time: {:.0} s on {threads} threads", budget::est_seconds(sc.n, cfg.voxels_per_radius, cfg.integrator, cfg.radii_world.len(), threads));
+    println!("  estimated time: {:.0} s on {threads} threads", budget::est_seconds(sc.n, cfg.voxels_per_radius, cfg.integrator, &cfg.estimators, cfg.radii_world.len(), threads));
     Ok(())
 }
 

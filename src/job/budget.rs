@@ -13,6 +13,7 @@
 
 use super::JobConfig;
 use crate::integrate::Integrator;
+use crate::estimate::Estimator;
 use glam::DVec3;
 
 pub const BYTES_PER_TRIANGLE: f64 = 160.0;
@@ -87,18 +88,30 @@ pub fn plan_tiles(budget: u64, m: &MeshSize, h: f64, halo: i64, max_cols: i64, t
 /// every scale), with tiles at most [`JobConfig::DEFAULT_TILE_COLS`] wide.
 pub fn plan_job(budget: u64, m: &MeshSize, cfg: &JobConfig, threads: usize) -> Option<(i64, usize)> {
     let r = cfg.radii_world.iter().copied().fold(0.0, f64::max);
-    let halo = cfg.voxels_per_radius.ceil() as i64 + 1;
+    let halo = cfg.voxels_per_radius.ceil() as i64 + 2;
     plan_tiles(budget, m, r / cfg.voxels_per_radius, halo, JobConfig::DEFAULT_TILE_COLS, threads)
 }
 
 /// Throughput used for `--plan`'s time estimate: vertices per second per core at r/h = 16,
-/// from the README's benchmark, scaled by (16 / (r/h))² for columns.
-pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, scales: usize, threads: usize) -> f64 {
+/// from the README's benchmark, scaled by (16 / (r/h))² for columns, and each estimator's cost
+/// in ball evaluations beyond the shared ball (`cargo bench --bench estimators`; the surface
+/// ones at ~700 triangles per ball, their cost grows with that number).
+pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, estimators: &[Estimator], scales: usize, threads: usize) -> f64 {
     let per_core = match integ {
         Integrator::Columns => 120e3 * (16.0 / n).powi(2),
         Integrator::Fft => 70e3 * (16.0 / n).powi(3),
     };
-    vertices as f64 * scales as f64 / (per_core * threads.max(1) as f64)
+    let extra: f64 = estimators
+        .iter()
+        .map(|e| match e {
+            Estimator::Ball | Estimator::BallRobust => 0.0,
+            Estimator::Sphere => 1.7,
+            Estimator::SphereTri => 15.0,
+            Estimator::Patch => 14.0,
+            Estimator::Curve => 11.0,
+        })
+        .sum();
+    vertices as f64 * scales as f64 * (1.0 + extra) / (per_core * threads.max(1) as f64)
 }
 
 /// Budget from the machine: half of `MemAvailable` (Linux), else 4 GiB.
