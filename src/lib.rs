@@ -14,6 +14,7 @@
 
 pub mod brick;
 pub mod cli;
+pub mod curves;
 pub mod estimate;
 pub mod features;
 pub mod integrate;

@@ -190,6 +190,12 @@ pub fn torus(major: f64, minor: f64, nu: usize, nv: usize) -> Mesh {
 
 /// Cylinder of `radius`, |z| ≤ length/2, with flat caps of concentric rings.
 pub fn capped_cylinder(radius: f64, length: f64, nt: usize, nz: usize, nr: usize) -> Mesh {
+    capped_frustum(radius, radius, length, nt, nz, nr)
+}
+
+/// Truncated cone around z, radius `r0` at z = −length/2 and `r1` at +length/2, |z| ≤ length/2,
+/// with flat caps of concentric rings (`r0 = r1`: a cylinder). Its rulings are straight lines.
+pub fn capped_frustum(r0: f64, r1: f64, length: f64, nt: usize, nz: usize, nr: usize) -> Mesh {
     let nr = nr.max(1);
     let mut pos = Vec::new();
     let ring = |pos: &mut Vec<DVec3>, rad: f64, z: f64| -> u32 {
@@ -213,13 +219,14 @@ pub fn capped_cylinder(radius: f64, length: f64, nt: usize, nz: usize, nr: usize
     pos.push(DVec3::new(0.0, 0.0, -length / 2.0));
     let mut rings = Vec::new();
     for k in 1..=nr {
-        rings.push(ring(&mut pos, radius * k as f64 / nr as f64, -length / 2.0));
+        rings.push(ring(&mut pos, r0 * k as f64 / nr as f64, -length / 2.0));
     }
     for k in 1..=nz {
-        rings.push(ring(&mut pos, radius, -length / 2.0 + length * k as f64 / nz as f64));
+        let f = k as f64 / nz as f64;
+        rings.push(ring(&mut pos, r0 + (r1 - r0) * f, -length / 2.0 + length * f));
     }
     for k in (1..nr).rev() {
-        rings.push(ring(&mut pos, radius * k as f64 / nr as f64, length / 2.0));
+        rings.push(ring(&mut pos, r1 * k as f64 / nr as f64, length / 2.0));
     }
     let top_centre = pos.len() as u32;
     pos.push(DVec3::new(0.0, 0.0, length / 2.0));

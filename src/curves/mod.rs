@@ -1,0 +1,467 @@
+//! Principal curves at scale r (Section 3.2): integral curves of the principal direction fields
+//! d1 (family 1) and d2 = n × d1 (family 2) at scale r, traced on the mesh.
+//!
+//! - **Field.** Per-vertex directions from the curvature store. Inside a triangle the corners'
+//!   directions are sign-aligned with the current travel direction (a line field has no sign),
+//!   interpolated barycentrically and projected onto the triangle's plane.
+//! - **Integration.** RK2 (midpoint) steps of length r/8 that stay inside the current triangle:
+//!   a step that would leave it is cut exactly where it crosses an edge, and the curve continues
+//!   from that point in the neighbour across the edge (edge adjacency from [`Adjacency`]).
+//! - **Stops.** At an umbilic, where the interpolated anisotropy r·|k1 − k2| falls below
+//!   [`UMBILIC`] (the directions are then undefined: spheres, planes, noise), or where a
+//!   triangle's corner directions differ by more than 60° ([`SINGULAR`]), at a vertex without
+//!   a value, at a boundary or non-manifold edge, when the curve closes on itself (it comes back
+//!   within a step of its seed after at least two spacings), when it comes within half the
+//!   spacing of another curve of its family (Jobard–Lefer's d_test), or at the maximum length.
+//! - **Seeding** (Jobard–Lefer): each finished curve proposes seeds at one spacing on both sides,
+//!   found by tracing the other family's field for that distance from every half-spacing of
+//!   arc length; a seed is taken when no curve of its family is within the spacing. When no
+//!   proposal is left, the mesh vertices are tried in order, so every region is covered.
+//!
+//! Tracing is one sequential pass over the whole (memory-mapped) mesh and the per-vertex field,
+//! which the tiled job computes bit-identically whatever the tiling, so there are no seams: a
+//! curve crosses tile borders like any other edge, and the curves do not depend on the tiles.
+
+pub mod write;
+
+use crate::mesh::MeshView;
+use crate::store::ResultStore;
+use glam::DVec3;
+use std::collections::{HashMap, VecDeque};
+
+/// Anisotropy r·|k1 − k2| below which a point counts as umbilic and tracing stops.
+pub const UMBILIC: f64 = 0.02;
+/// Cosine of the largest angle between a triangle's corner directions that the field may turn
+/// by inside it (60°); beyond it tracing stops as at an umbilic.
+pub const SINGULAR: f64 = 0.5;
+/// Near-developable points: |k2| ≤ DEVELOPABLE·|k1|, among the non-umbilic ones.
+pub const DEVELOPABLE: f64 = 0.1;
+
+const NONE: u32 = u32::MAX;
+
+/// Whether curvatures k1 ≥ k2 at scale r flag a near-developable point (|k2| ≤ ε|k1| with
+/// ε = [`DEVELOPABLE`], and not umbilic, so that planes and spheres are not flagged).
+pub fn developable(k1: f64, k2: f64, r: f64) -> bool {
+    r * (k1 - k2).abs() >= UMBILIC && k2.abs() <= DEVELOPABLE * k1.abs()
+}
+
+/// Triangle edge adjacency: for triangle t and edge k (corners k → k+1), the triangle across
+/// it, or none at a boundary or a non-manifold edge (used by more than two triangles).
+pub struct Adjacency {
+    across: Vec<[u32; 3]>,
+    /// One triangle incident to each vertex (NONE for unreferenced vertices).
+    pub incident: Vec<u32>,
+}
+
+impl Adjacency {
+    pub fn new(mesh: MeshView) -> Adjacency {
+        let n = mesh.positions.len();
+        let mut keys: Vec<(u64, u32)> = Vec::with_capacity(3 * mesh.triangles.len());
+        let mut incident = vec![NONE; n];
+        for (t, tri) in mesh.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                keys.push(((a.min(b) as u64) << 32 | a.max(b) as u64, (3 * t + k) as u32));
+                if incident[a as usize] == NONE {
+                    incident[a as usize] = t as u32;
+                }
+            }
+        }
+        keys.sort_unstable();
+        let mut across = vec![[NONE; 3]; mesh.triangles.len()];
+        let mut i = 0;
+        while i < keys.len() {
+            let mut j = i + 1;
+            while j < keys.len() && keys[j].0 == keys[i].0 {
+                j += 1;
+            }
+            if j - i == 2 {
+                let (h0, h1) = (keys[i].1 as usize, keys[i + 1].1 as usize);
+                across[h0 / 3][h0 % 3] = (h1 / 3) as u32;
+                across[h1 / 3][h1 % 3] = (h0 / 3) as u32;
+            }
+            i = j;
+        }
+        Adjacency { across, incident }
+    }
+}
+
+/// Which principal direction a curve follows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Family {
+    /// d1, the direction of k1.
+    One,
+    /// d2 = n × d1.
+    Two,
+}
+
+impl Family {
+    pub fn index(self) -> u8 {
+        match self {
+            Family::One => 1,
+            Family::Two => 2,
+        }
+    }
+    fn other(self) -> Family {
+        match self {
+            Family::One => Family::Two,
+            Family::Two => Family::One,
+        }
+    }
+}
+
+/// Tracing parameters, world units.
+#[derive(Clone, Copy, Debug)]
+pub struct Params {
+    /// The scale r of the field.
+    pub radius: f64,
+    /// Separation distance between curves of a family.
+    pub spacing: f64,
+    /// Longest curve.
+    pub max_length: f64,
+    /// The records are `ballrobust`'s: place the curve points on the surface seen at scale r,
+    /// x − δ·n with the vertex offsets δ (the records' fifth field) interpolated, instead of on
+    /// the (noisy) mesh.
+    pub denoise: bool,
+}
+
+/// One traced curve.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Curve {
+    pub family: Family,
+    pub points: Vec<DVec3>,
+    /// k1, k2 interpolated at each point.
+    pub k: Vec<[f32; 2]>,
+    /// The last point joins the first.
+    pub closed: bool,
+}
+
+impl Curve {
+    pub fn length(&self) -> f64 {
+        self.points.windows(2).map(|w| (w[1] - w[0]).length()).sum::<f64>() + if self.closed { (self.points[0] - *self.points.last().unwrap()).length() } else { 0.0 }
+    }
+
+    /// Largest distance of a point from the chord (first to last point) over the length: 0 for
+    /// a straight curve; NaN for a closed one.
+    pub fn straightness(&self) -> f64 {
+        let (a, b) = (self.points[0], *self.points.last().unwrap());
+        let len = self.length();
+        if self.closed || len <= 0.0 {
+            return f64::NAN;
+        }
+        let u = (b - a).normalize_or_zero();
+        self.points.iter().map(|&p| { let d = p - a; (d - u * d.dot(u)).length() }).fold(0.0, f64::max) / len
+    }
+}
+
+/// Why a one-sided trace ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum End {
+    Umbilic,
+    Boundary,
+    Near,
+    Closed,
+    Length,
+}
+
+/// A point on the mesh: triangle and position.
+#[derive(Clone, Copy, Debug)]
+struct Loc {
+    t: u32,
+    x: DVec3,
+}
+
+/// Accepted curve points of one family, bucketed by cells of the spacing.
+struct Samples {
+    cell: f64,
+    map: HashMap<[i64; 3], Vec<DVec3>>,
+}
+
+impl Samples {
+    fn key(&self, p: DVec3) -> [i64; 3] {
+        (p / self.cell).floor().as_i64vec3().to_array()
+    }
+    fn add(&mut self, p: DVec3) {
+        let k = self.key(p);
+        self.map.entry(k).or_default().push(p);
+    }
+    /// Whether a sample lies within `d` (≤ the cell size) of `p`.
+    fn near(&self, p: DVec3, d: f64) -> bool {
+        let k = self.key(p);
+        for dz in -1..=1 {
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    if let Some(v) = self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
+                        if v.iter().any(|q| (*q - p).length_squared() < d * d) {
+                            return true;
+                        }
+                    }
+                }
+            }
+        }
+        false
+    }
+}
+
+/// The tracer over a mesh and the curvature records of one scale.
+pub struct Tracer<'a> {
+    mesh: MeshView<'a>,
+    adj: &'a Adjacency,
+    store: &'a ResultStore,
+    slot: usize,
+    p: Params,
+    step: f64,
+}
+
+impl<'a> Tracer<'a> {
+    /// A tracer reading records from `slot` of `store` (fields k1, k2, n, d1).
+    pub fn new(mesh: MeshView<'a>, adj: &'a Adjacency, store: &'a ResultStore, slot: usize, p: Params) -> Tracer<'a> {
+        Tracer { mesh, adj, store, slot, p, step: p.radius / 8.0 }
+    }
+
+    fn corners(&self, t: u32) -> [DVec3; 3] {
+        self.mesh.triangles[t as usize].map(|v| self.mesh.positions[v as usize])
+    }
+
+    /// Barycentric coordinates of `x` (in the triangle's plane) in triangle `t`.
+    fn bary(&self, t: u32, x: DVec3) -> [f64; 3] {
+        let [a, b, c] = self.corners(t);
+        let (v0, v1, v2) = (b - a, c - a, x - a);
+        let (d00, d01, d11, d20, d21) = (v0.dot(v0), v0.dot(v1), v1.dot(v1), v2.dot(v0), v2.dot(v1));
+        let den = d00 * d11 - d01 * d01;
+        let (u, v) = ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den);
+        [1.0 - u - v, u, v]
+    }
+
+    /// Direction of `family`, the anisotropy r|k1 − k2|, k1, k2 and the normal at scale r at
+    /// vertex `v`; `None` without a value.
+    fn vertex(&self, v: u32, family: Family) -> Option<(DVec3, f64, [f64; 2], DVec3)> {
+        let rec = self.store.get(v as usize, self.slot);
+        if rec.iter().any(|x| x.is_nan()) {
+            return None;
+        }
+        let n = DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
+        let d1 = DVec3::new(rec[8] as f64, rec[9] as f64, rec[10] as f64);
+        let d = if family == Family::One { d1 } else { n.cross(d1) };
+        let k = [rec[0] as f64, rec[1] as f64];
+        Some((d, self.p.radius * (k[0] - k[1]).abs(), k, n))
+    }
+
+    /// The field at `x` in triangle `t`, sign-aligned with `reference`, with k1, k2 there;
+    /// `None` at an umbilic or without values.
+    fn field(&self, t: u32, x: DVec3, reference: DVec3, family: Family) -> Option<(DVec3, [f64; 2])> {
+        let b = self.bary(t, x).map(|w| w.clamp(0.0, 1.0));
+        let sum: f64 = b.iter().sum();
+        let tri = self.mesh.triangles[t as usize];
+        let (mut d, mut aniso, mut k, mut nr) = (DVec3::ZERO, 0.0, [0.0; 2], DVec3::ZERO);
+        let mut corner = [DVec3::ZERO; 3];
+        for i in 0..3 {
+            let (di, ai, ki, ni) = self.vertex(tri[i], family)?;
+            let w = b[i] / sum;
+            corner[i] = if di.dot(reference) < 0.0 { -di } else { di };
+            d += w * corner[i];
+            aniso += w * ai;
+            k = [k[0] + w * ki[0], k[1] + w * ki[1]];
+            nr += w * ni;
+        }
+        // Corners more than 60° apart: the field turns within the triangle (a singularity, or
+        // where the two families swap at a crease's end), so there is no curve to follow.
+        if aniso < UMBILIC || (0..3).any(|i| corner[i].dot(corner[(i + 1) % 3]) < SINGULAR) {
+            return None;
+        }
+        // A unit tangent of the surface at scale r (normal nr), carried onto the triangle's plane
+        // along nr: the path's shadow on the smooth surface follows the field even where a noisy
+        // mesh's facets are steeply tilted (an orthogonal projection onto a tilted facet turns
+        // the direction within the surface). Nearly perpendicular facets fall back to it.
+        let nr = nr.normalize_or_zero();
+        let d = (d - nr * d.dot(nr)).normalize_or_zero();
+        let [a, bb, c] = self.corners(t);
+        let n = (bb - a).cross(c - a).normalize();
+        let along = nr.dot(n);
+        let v = if along.abs() > 0.3 { d - nr * (d.dot(n) / along) } else { (d - n * d.dot(n)).normalize_or_zero() };
+        (d != DVec3::ZERO && v != DVec3::ZERO).then_some((v, k))
+    }
+
+    /// Where a curve point on the mesh at `x` in triangle `t` is output: `x`, or with `denoise`
+    /// moved onto the surface at scale r.
+    fn place(&self, t: u32, x: DVec3) -> DVec3 {
+        if !self.p.denoise {
+            return x;
+        }
+        let b = self.bary(t, x).map(|w| w.clamp(0.0, 1.0));
+        let sum: f64 = b.iter().sum();
+        let mut shift = DVec3::ZERO;
+        for (i, &v) in self.mesh.triangles[t as usize].iter().enumerate() {
+            let rec = self.store.get(v as usize, self.slot);
+            shift += b[i] / sum * rec[4] as f64 * DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
+        }
+        x - shift
+    }
+
+    /// The field at `x` in triangle `t` with the sign of the triangle's first corner (for a
+    /// start, where there is no travel direction yet).
+    fn field_at_start(&self, t: u32, x: DVec3, family: Family) -> Option<(DVec3, [f64; 2])> {
+        let (d0, ..) = self.vertex(self.mesh.triangles[t as usize][0], family)?;
+        self.field(t, x, d0, family)
+    }
+
+    /// Traces from `start` along `family`, first direction `dir`, for at most `limit`, stopping
+    /// near `samples` (when given). Returns the points after the start, their k, their
+    /// triangles, and why it stopped.
+    fn trace(&self, start: Loc, dir: DVec3, family: Family, limit: f64, samples: Option<&Samples>) -> (Vec<DVec3>, Vec<[f64; 2]>, Vec<u32>, End) {
+        let (mut pts, mut ks, mut tris) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut t, mut x, mut reference) = (start.t, start.x, dir);
+        let mut len = 0.0;
+        let mut stalls = 0;
+        let mut came_from = NONE;
+        let h = self.step;
+        let mut iterations = 0usize;
+        let cap = 20 * (limit / h) as usize + 1000;
+        let end = loop {
+            iterations += 1;
+            if len >= limit || iterations > cap {
+                break End::Length;
+            }
+            let Some((v1, _)) = self.field(t, x, reference, family) else { break End::Umbilic };
+            let Some((v2, k)) = self.field(t, x + 0.5 * h * v1, v1, family) else { break End::Umbilic };
+            let step = h.min(limit - len);
+            let xn = x + step * v2;
+            let (b0, bn) = (self.bary(t, x), self.bary(t, xn));
+            // Leave through the edge whose barycentric coordinate reaches 0 first.
+            let exit = (0..3).filter(|&i| bn[i] < 0.0).map(|i| (b0[i].max(0.0) / (b0[i].max(0.0) - bn[i]), i)).min_by(|a, b| a.0.total_cmp(&b.0));
+            let moved = match exit {
+                None => {
+                    x = xn;
+                    step
+                }
+                // The field, in this triangle's plane, points straight back across the edge the
+                // point came in by (the two planes fold against the field): slide along it.
+                Some((s, i)) if s * step < 1e-9 * h && self.adj.across[t as usize][(i + 1) % 3] == came_from => {
+                    let c = self.corners(t);
+                    let (a, b) = (c[(i + 1) % 3], c[(i + 2) % 3]);
+                    let e = (b - a).normalize();
+                    let (dir, to) = if v2.dot(e) >= 0.0 { (e, b) } else { (-e, a) };
+                    let run = step.min((to - x).length());
+                    x += run * dir;
+                    run
+                }
+                Some((s, i)) => {
+                    x += s * (xn - x);
+                    let next = self.adj.across[t as usize][(i + 1) % 3];
+                    if next == NONE {
+                        pts.push(x);
+                        ks.push(k);
+                        tris.push(t);
+                        break End::Boundary;
+                    }
+                    came_from = t;
+                    t = next;
+                    s * step
+                }
+            };
+            if moved < 1e-9 * h {
+                // Stuck on a corner: nudge the point a little into the current triangle.
+                stalls += 1;
+                if stalls > 8 {
+                    break End::Boundary;
+                }
+                let c = self.corners(t);
+                x += 1e-4 * ((c[0] + c[1] + c[2]) / 3.0 - x);
+                continue;
+            }
+            stalls = 0;
+            len += moved;
+            reference = v2;
+            pts.push(x);
+            ks.push(k);
+            tris.push(t);
+            if len > 2.0 * self.p.spacing && (x - start.x).length() < h.max(0.1 * self.p.spacing) {
+                break End::Closed;
+            }
+            if samples.is_some_and(|s| s.near(x, 0.5 * self.p.spacing)) {
+                break End::Near;
+            }
+        };
+        (pts, ks, tris, end)
+    }
+
+    /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc).
+    pub fn curves(&self, family: Family) -> Vec<Curve> {
+        let mut samples = Samples { cell: self.p.spacing, map: HashMap::new() };
+        let mut out = Vec::new();
+        let mut queue: VecDeque<Loc> = VecDeque::new();
+        let mut next_vertex = 0usize;
+        loop {
+            let seed = match queue.pop_front() {
+                Some(s) => s,
+                None => {
+                    // The next vertex with a triangle, as a seed.
+                    let n = self.mesh.positions.len();
+                    while next_vertex < n && self.adj.incident[next_vertex] == NONE {
+                        next_vertex += 1;
+                    }
+                    if next_vertex == n {
+                        break;
+                    }
+                    let v = next_vertex;
+                    next_vertex += 1;
+                    Loc { t: self.adj.incident[v], x: self.mesh.positions[v] }
+                }
+            };
+            if samples.near(seed.x, self.p.spacing) {
+                continue;
+            }
+            let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { continue };
+            let (fwd, kf, tf, end) = self.trace(seed, d, family, self.p.max_length, Some(&samples));
+            let closed = end == End::Closed;
+            let fwd_len: f64 = std::iter::once(seed.x).chain(fwd.iter().copied()).collect::<Vec<_>>().windows(2).map(|w| (w[1] - w[0]).length()).sum();
+            let (back, kb, tb, _) = if closed { (Vec::new(), Vec::new(), Vec::new(), End::Closed) } else { self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples)) };
+            if fwd.is_empty() && back.is_empty() {
+                continue;
+            }
+            let mut points: Vec<DVec3> = back.iter().rev().copied().collect();
+            let mut k: Vec<[f64; 2]> = kb.iter().rev().copied().collect();
+            let mut tris: Vec<u32> = tb.iter().rev().copied().collect();
+            points.push(seed.x);
+            k.push(k0);
+            tris.push(seed.t);
+            points.extend(&fwd);
+            k.extend(&kf);
+            tris.extend(&tf);
+            if closed {
+                // The last point is within a step of the seed: the loop closes there.
+                points.pop();
+                k.pop();
+                tris.pop();
+            }
+            let on_mesh = points;
+            let points: Vec<DVec3> = on_mesh.iter().zip(&tris).map(|(&x, &t)| self.place(t, x)).collect();
+            let curve = Curve { family, points, k: k.iter().map(|k| [k[0] as f32, k[1] as f32]).collect(), closed };
+            // Propose seeds at one spacing on both sides, every half spacing along the curve.
+            let mut since = f64::INFINITY;
+            for i in 0..on_mesh.len() {
+                if i > 0 {
+                    since += (on_mesh[i] - on_mesh[i - 1]).length();
+                }
+                if since < 0.5 * self.p.spacing {
+                    continue;
+                }
+                since = 0.0;
+                let at = Loc { t: tris[i], x: on_mesh[i] };
+                if let Some((o, _)) = self.field_at_start(at.t, at.x, family.other()) {
+                    for side in [o, -o] {
+                        let (p, _, tt, end) = self.trace(at, side, family.other(), self.p.spacing, None);
+                        if end == End::Length {
+                            queue.push_back(Loc { t: *tt.last().unwrap(), x: *p.last().unwrap() });
+                        }
+                    }
+                }
+            }
+            for p in &on_mesh {
+                samples.add(*p);
+            }
+            out.push(curve);
+        }
+        out
+    }
+}

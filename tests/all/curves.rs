@@ -1,0 +1,129 @@
+//! Principal curves at scale r on generated shapes: straight rulings on a cylinder and a cone,
+//! tube circles on a torus, nothing on a sphere, the scale effect on a noisy cylinder, the same
+//! curves whatever the tiling, and `iicurv curves` end to end.
+use super::util::{bin, write_mesh};
+use glam::{DMat3, DVec2, DVec3};
+use iicurv::curves::{Adjacency, Curve, Family, Params, Tracer};
+use iicurv::integrate::Integrator;
+use iicurv::job::{self, JobConfig};
+use iicurv::mesh::shapes::{capped_frustum, Shape};
+use iicurv::mesh::Mesh;
+use std::process::Command;
+
+/// Curves of `family` at scale `r` (the offset-robust ball, as `iicurv curves` uses, r/h = 16,
+/// tiles of `tile` columns), placed on the surface at scale r.
+fn trace(mesh: &Mesh, r: f64, spacing: f64, family: Family, tile: i64) -> Vec<Curve> {
+    let mut cfg = JobConfig::ball(vec![r], 16.0, Integrator::Columns, tile);
+    cfg.estimators = vec![iicurv::estimate::Estimator::BallRobust];
+    let store = job::run(mesh, &cfg, &|_, _, _| {}).0;
+    let adj = Adjacency::new(mesh.view());
+    let tracer = Tracer::new(mesh.view(), &adj, &store, 0, Params { radius: r, spacing, max_length: 4.0 * mesh.bbox_diagonal(), denoise: true });
+    tracer.curves(family)
+}
+
+/// Family-2 curves of a solid of revolution around z that stay a margin away from its caps
+/// (|z| < half − margin) and are longer than `min_len`: (count, worst straightness).
+fn rulings(curves: &[Curve], half: f64, margin: f64, min_len: f64) -> (usize, f64) {
+    let side: Vec<&Curve> = curves.iter().filter(|c| c.points.iter().all(|p| p.z.abs() < half - margin) && c.length() > min_len).collect();
+    (side.len(), side.iter().map(|c| c.straightness()).fold(0.0, f64::max))
+}
+
+#[test]
+fn cylinder_and_cone_rulings_are_straight() {
+    let (r, spacing) = (0.1, 0.2);
+    for (name, mesh, rim_radius) in [
+        ("cylinder", Shape::Cylinder { radius: 0.5, length: 3.0 }.mesh(0.02), 0.5),
+        ("cone", capped_frustum(0.7, 0.3, 2.0, 160, 100, 30), 0.3),
+    ] {
+        let half = mesh.bbox().1.z;
+        let curves = trace(&mesh, r, spacing, Family::Two, 192);
+        let (n, worst) = rulings(&curves, half, 0.5 * r, 0.5);
+        eprintln!("{name}: {} family-2 curves, {n} rulings on the side, worst deviation from the chord {:.4}% of the length", curves.len(), 100.0 * worst);
+        // About one ruling per spacing around the narrowest rim.
+        assert!(n as f64 >= 0.7 * std::f64::consts::TAU * rim_radius / spacing, "{name}: only {n} rulings");
+        assert!(worst < 0.01, "{name}: a ruling deviates by {worst} of its length");
+    }
+}
+
+/// Radius of the least-squares circle through `pts` in their best plane.
+fn circle_radius(pts: &[DVec3]) -> f64 {
+    let c = pts.iter().copied().sum::<DVec3>() / pts.len() as f64;
+    let cov = pts.iter().fold(DMat3::ZERO, |m, p| { let d = *p - c; m + DMat3::from_cols(d * d.x, d * d.y, d * d.z) });
+    let (_, v) = iicurv::estimate::eigen::sym_eigen(cov);
+    let (u, w) = (v[2], v[1]);
+    // Kåsa fit: x² + y² + Dx + Ey + F = 0 in the plane (u, w).
+    let q: Vec<DVec2> = pts.iter().map(|p| DVec2::new((*p - c).dot(u), (*p - c).dot(w))).collect();
+    let (mut a, mut b) = (DMat3::ZERO, DVec3::ZERO);
+    for p in &q {
+        let row = DVec3::new(p.x, p.y, 1.0);
+        a += DMat3::from_cols(row * row.x, row * row.y, row * row.z);
+        b += row * -(p.x * p.x + p.y * p.y);
+    }
+    let s = a.inverse() * b;
+    (s.x * s.x / 4.0 + s.y * s.y / 4.0 - s.z).sqrt()
+}
+
+#[test]
+fn torus_tube_curves_are_circles() {
+    let minor = 0.4;
+    let mesh = Shape::Torus { major: 1.0, minor }.mesh(0.02);
+    let curves = trace(&mesh, 0.1, 0.2, Family::One, 192);
+    let closed: Vec<&Curve> = curves.iter().filter(|c| c.closed).collect();
+    let worst = curves.iter().filter(|c| c.length() > 0.5).map(|c| (circle_radius(&c.points) / minor - 1.0).abs()).fold(0.0, f64::max);
+    let worst_len = closed.iter().map(|c| (c.length() / (std::f64::consts::TAU * minor) - 1.0).abs()).fold(0.0, f64::max);
+    eprintln!("torus: {} family-1 curves, {} closed; worst circle radius error {:.3}%, worst closed length error {:.3}%", curves.len(), closed.len(), 100.0 * worst, 100.0 * worst_len);
+    // Tube circles converge towards the hole, so most stop where they come within half a
+    // spacing of a neighbour (Jobard–Lefer); the first closes.
+    assert!(!closed.is_empty() && curves.iter().filter(|c| c.length() > 0.5).count() >= 20, "{} closed tube circles", closed.len());
+    assert!(worst < 0.01 && worst_len < 0.01, "{worst} {worst_len}");
+}
+
+#[test]
+fn sphere_has_no_curves_and_no_developable_points() {
+    let mesh = Shape::Sphere { radius: 1.0 }.mesh(0.02);
+    for family in [Family::One, Family::Two] {
+        let curves = trace(&mesh, 0.2, 0.2, family, 192);
+        let len: f64 = curves.iter().map(Curve::length).sum();
+        eprintln!("sphere: {} curves of {family:?}, total length {len}", curves.len());
+        assert!(curves.is_empty(), "umbilic everywhere: tracing must stop at once");
+    }
+    let cfg = JobConfig::ball(vec![0.2], 16.0, Integrator::Columns, 192);
+    let store = job::run(&mesh, &cfg, &|_, _, _| {}).0;
+    let flagged = (0..mesh.positions.len()).filter(|&v| { let r = store.get(v, 0); iicurv::curves::developable(r[0] as f64, r[1] as f64, 0.2) }).count();
+    assert_eq!(flagged, 0);
+}
+
+/// The paper's point about scale: on a cylinder with normal noise of 0.5% of the diagonal, the
+/// rulings are straight at a coarse scale and not at a fine one.
+#[test]
+fn noisy_cylinder_rulings_depend_on_scale() {
+    let clean = Shape::Cylinder { radius: 0.5, length: 3.0 }.mesh(0.02);
+    let mesh = clean.with_normal_noise(0.005 * clean.bbox_diagonal(), 9);
+    let mut figures = Vec::new();
+    for (r, spacing) in [(0.4, 0.25), (0.05, 0.25)] {
+        let curves = trace(&mesh, r, spacing, Family::Two, 192);
+        let side: Vec<&Curve> = curves.iter().filter(|c| c.points.iter().all(|p| p.z.abs() < 1.5 - 0.5 * r) && c.length() > spacing).collect();
+        let worst = side.iter().map(|c| c.straightness()).fold(0.0, f64::max);
+        // Length of axial rulings traced, against the ~16 × 2.4 that straight rulings cover.
+        let axial: f64 = side.iter().map(|c| (c.points[0].z - c.points.last().unwrap().z).abs()).sum();
+        for c in &side {
+            eprintln!("   length {:.3}, straightness {:.4}, z {:.3} -> {:.3}", c.length(), c.straightness(), c.points[0].z, c.points.last().unwrap().z);
+        }
+        eprintln!("noisy cylinder r = {r}: {} curves on the side, worst straightness {:.2}%, axial extent {axial:.2}", side.len(), 100.0 * worst);
+        figures.push((worst, axial));
+    }
+    assert!(figures[0].0 < 0.02 && figures[0].1 > 25.0, "coarse scale: {:?}", figures[0]);
+    assert!(figures[1].0 > 0.02 || figures[1].1 < 0.5 * figures[0].1, "fine scale: {:?}", figures[1]);
+}
+
+#[test]
+fn one_tile_or_many_gives_the_same_curves() {
+    let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.03);
+    for family in [Family::One, Family::Two] {
+        let one = trace(&mesh, 0.1, 0.2, family, 1000);
+        let many = trace(&mesh, 0.1, 0.2, family, 40);
+        assert!(!one.is_empty());
+        assert!(one == many, "{family:?}: curves differ between 1 and 64 tiles");
+    }
+}
+
