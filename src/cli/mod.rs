@@ -1,4 +1,5 @@
-//! Command line: `iicurv curvature`, `iicurv features`, `iicurv merge` and `iicurv demo`.
+//! Command line: `iicurv curvature`, `iicurv features`, `iicurv curves`, `iicurv merge` and
+//! `iicurv demo`.
 //!
 //! [`Args`] is what the user typed (validated flag values, no I/O); [`resolve`] turns it into a
 //! [`JobConfig`] with radii in world units. Each command is one documented function. Errors are
@@ -43,6 +44,9 @@ pub enum Command {
     /// Ridges and ravines at several scales and their persistence (Section 3.1): the curvature
     /// job, then a per-vertex classification relative to 1/r.
     Features(FeaturesArgs),
+    /// Principal curves at scale r (Section 3.2): the curvature job with the offset-robust
+    /// ball, then curves of d1 and/or d2 traced on the mesh, as PLY polylines or OBJ lines.
+    Curves(CurvesArgs),
     /// Generates a closed test surface, runs the whole pipeline and reports the error against
     /// the exact curvature.
     Demo(DemoArgs),
@@ -166,6 +170,64 @@ pub struct FeaturesArgs {
     pub threshold: f64,
 }
 
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FamilyArg {
+    /// Curves along d1, the direction of k1.
+    #[value(name = "1")]
+    One,
+    /// Curves along d2 (the rulings of a developable surface).
+    #[value(name = "2")]
+    Two,
+    Both,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CurveFormat {
+    /// Binary PLY: vertex (x, y, z, family, scale, k1, k2, curve), edge and curve elements.
+    Ply,
+    /// Wavefront OBJ `l` lines.
+    Obj,
+}
+
+#[derive(clap::Args, Debug)]
+pub struct CurvesArgs {
+    /// Input mesh (PLY: ASCII or binary, any endianness).
+    pub input: PathBuf,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The scale r: world units, or a percentage of the bounding-box diagonal (2%).
+    #[arg(long, value_parser = parse_radius)]
+    pub radius: RadiusSpec,
+    /// Which principal direction field to trace.
+    #[arg(long, value_enum, default_value_t = FamilyArg::Both)]
+    pub family: FamilyArg,
+    /// Separation between neighbouring curves of a family (world units or %); default r.
+    #[arg(long, value_parser = parse_radius)]
+    pub spacing: Option<RadiusSpec>,
+    /// Longest curve (world units or %); default 4 × the bounding-box diagonal.
+    #[arg(long, value_parser = parse_radius)]
+    pub max_length: Option<RadiusSpec>,
+    #[arg(long, value_enum, default_value_t = CurveFormat::Ply)]
+    pub format: CurveFormat,
+    /// Grid steps per radius for the curvature job.
+    #[arg(long, default_value_t = DEFAULT_VOXELS_PER_RADIUS)]
+    pub voxels_per_radius: f64,
+    /// Worker threads for the curvature job (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Job directory, as for `curvature` (resumable); default: a temporary one.
+    #[arg(long)]
+    pub job: Option<PathBuf>,
+    #[arg(long)]
+    pub restart: bool,
+    /// Memory budget of the curvature job.
+    #[arg(long, value_parser = budget::parse_size)]
+    pub memory: Option<u64>,
+    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
+    pub progress: ProgressMode,
+}
+
 #[derive(clap::Args, Debug)]
 pub struct MergeArgs {
     /// The job directory shared by the shards.
@@ -231,6 +293,7 @@ pub fn main() -> i32 {
     let result = match args.command {
         Command::Curvature(a) => with_threads(a.run.threads, || curvature(&a, None)),
         Command::Features(a) => with_threads(a.job.run.threads, || features(&a)),
+        Command::Curves(a) => with_threads(a.threads, || curves(&a)),
         Command::Merge(a) => merge(&a),
         Command::Demo(a) => with_threads(a.run.threads, || demo(&a)),
     };
@@ -254,7 +317,7 @@ fn header_comments(cfg: &JobConfig, scales: &[(f64, f64, f64)], features: Option
         "properties <ball|ballrobust|sphere|spheretri|patch|curve>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, Hsphere from the sphere area, Hbary from the patch or curve barycenter, or offset (ballrobust: the vertex's distance outside the surface), nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value".to_owned(),
     ];
     if let Some(tau) = features {
-        c[1] = format!("properties feature_r<scale>: +1 ridge, -1 ravine, 0 neither, NaN no value, from {} k1>=k2: ridge if r*(k1-max(k2,0)) >= tau and >= r*(min(k1,0)-k2), ravine likewise; strength_r<scale>: the larger of the two (ravine negative); ridge_persistence, ravine_persistence: number of scales; tau {tau}", cfg.estimators[0].name());
+        c[1] = format!("properties feature_r<scale>: +1 ridge, -1 ravine, 0 neither, NaN no value, from {} k1>=k2: ridge if r*(k1-max(k2,0)) >= tau and >= r*(min(k1,0)-k2), ravine likewise; strength_r<scale>: the larger of the two (ravine negative); developable_r<scale>: 1 if |k2| <= {}*|k1| and r*|k1-k2| >= {}; ridge_persistence, ravine_persistence: number of scales; tau {tau}", cfg.estimators[0].name(), crate::curves::DEVELOPABLE, crate::curves::UMBILIC);
     }
     for (s, (r, h, used)) in scales.iter().enumerate() {
         c.push(format!("scale {s} radius {r} h {h} voxels_per_radius {} radius_used_vox {used}", cfg.voxels_per_radius));
@@ -330,7 +393,7 @@ fn write_job_output(job: &JobDir, path: &Path, format: OutFormat, ascii: bool, f
     let feats = features.map(|tau| crate::features::FeatureValues::new(&store, &cfg.radii_world, 0, cfg.estimators.len(), tau));
     let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match &feats {
         None => (&store, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
-        Some(f) => (f, (0..ns).map(|s| 2 * s).collect()),
+        Some(f) => (f, (0..ns).map(|s| 3 * s).collect()),
     };
     let vals = Reporting { inner, rep, n, first_field, nan: vec![Default::default(); ns] };
     write_output(path, format, ascii, src, &vals, &header_comments(cfg, &scales, features))?;
@@ -403,6 +466,85 @@ pub fn features(a: &FeaturesArgs) -> Result<()> {
         bail!("--threshold must be positive, got {}", a.threshold);
     }
     curvature(&a.job, Some(a.threshold))
+}
+
+/// `iicurv curves`: the curvature job at one scale with the offset-robust ball (its directions
+/// are the ball's, its offsets put the curves on the surface at scale r), then the tracing pass
+/// over the mapped mesh and store (see [`crate::curves`]), then the output.
+pub fn curves(a: &CurvesArgs) -> Result<()> {
+    use crate::curves::{write, Adjacency, Family, Params, Tracer};
+    let t0 = Instant::now();
+    let memory = a.memory.unwrap_or_else(budget::default_budget);
+    let temp_job = a.job.is_none().then(|| dir_of(&a.output).join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id())));
+    let job_path = a.job.clone().or(temp_job.clone()).unwrap();
+    let run = RunArgs { voxels_per_radius: a.voxels_per_radius, integrator: Integrator::Columns, estimator: vec![crate::estimate::Estimator::BallRobust], threads: a.threads, tile_columns: None };
+    let result = (|| -> Result<()> {
+        let job = JobDir::open(&job_path)?;
+        let rep = Reporter::new(a.progress);
+        let (out, peak_anon) = run_job(&job, &a.input, &[a.radius], &run, memory, a.restart, Shard::ALL, &rep)?;
+        let m = job.read_manifest()?.context("the job directory lost its manifest")?;
+        let (Some(info), Some(cfg)) = (m.mesh.as_ref(), m.config.as_ref()) else { bail!("job directory {} has not finished its set-up", job.dir.display()) };
+        let mesh = MappedMesh::open(&job.dir).with_context(|| format!("opening the mesh files in {}", job.dir.display()))?;
+        let store = job.store(info.vertices, cfg)?;
+        let (lo, hi) = mesh.view().bbox();
+        let diag = (hi - lo).length();
+        let world = |s: RadiusSpec| match s {
+            RadiusSpec::World(v) => v,
+            RadiusSpec::PercentOfDiagonal(p) => p / 100.0 * diag,
+        };
+        let r = cfg.radii_world[0];
+        let p = Params { radius: r, spacing: a.spacing.map_or(r, world), max_length: a.max_length.map_or(4.0 * diag, world), denoise: true };
+        if !(p.spacing > 0.0 && p.max_length > 0.0) {
+            bail!("--spacing and --max-length must be positive");
+        }
+        let adj = Adjacency::new(mesh.view());
+        let tracer = Tracer::new(mesh.view(), &adj, &store, 0, p);
+        let families = match a.family {
+            FamilyArg::One => vec![Family::One],
+            FamilyArg::Two => vec![Family::Two],
+            FamilyArg::Both => vec![Family::One, Family::Two],
+        };
+        let t_trace = Instant::now();
+        let mut all = Vec::new();
+        for f in families {
+            let stage = if f == Family::One { "curves-1" } else { "curves-2" };
+            all.extend(tracer.curves(f, &|d, t| rep.report(stage, d, t, "vertices")));
+            rep.report(stage, info.vertices as u64, info.vertices as u64, "vertices");
+        }
+        let trace_s = t_trace.elapsed().as_secs_f64();
+        let comments = vec![
+            format!("iicurv {} principal curves at scale r = {r} (ball-robust, voxels_per_radius {}), spacing {}, max length {}", env!("CARGO_PKG_VERSION"), cfg.voxels_per_radius, p.spacing, p.max_length),
+            format!("stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length; points on the surface at scale r", crate::curves::UMBILIC),
+            "curve element: straightness = largest distance from the chord / length (NaN for closed curves)".to_owned(),
+        ];
+        write_atomic(&a.output, |w| match a.format {
+            CurveFormat::Ply => write::write_ply(w, &all, r, &comments),
+            CurveFormat::Obj => write::write_obj(w, &all, &comments),
+        })
+        .with_context(|| format!("writing {}", a.output.display()))?;
+        let count = |f: Family| all.iter().filter(|c| c.family == f).count();
+        let length: f64 = all.iter().map(|c| c.length()).sum();
+        let (peak, _) = budget::memory_now();
+        eprintln!(
+            "iicurv: {} vertices, {} curves ({} of family 1, {} of family 2, {} closed), total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all ({} tiles), peak memory {} MiB resident, {} MiB anonymous -> {}",
+            info.vertices,
+            all.len(),
+            count(Family::One),
+            count(Family::Two),
+            all.iter().filter(|c| c.closed).count(),
+            all.len() as f64 / trace_s.max(1e-9),
+            t0.elapsed().as_secs_f64(),
+            out.tiles_total,
+            peak >> 20,
+            peak_anon.max(budget::memory_now().1) >> 20,
+            a.output.display()
+        );
+        Ok(())
+    })();
+    if let Some(t) = temp_job {
+        let _ = std::fs::remove_dir_all(t);
+    }
+    result
 }
 
 /// `iicurv curvature`: ingest, plan and bin, run this shard's tiles through the streaming

@@ -385,8 +385,9 @@ impl<'a> Tracer<'a> {
         (pts, ks, tris, end)
     }
 
-    /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc).
-    pub fn curves(&self, family: Family) -> Vec<Curve> {
+    /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc); `progress`
+    /// gets (vertices tried as seeds, vertices) now and then.
+    pub fn curves(&self, family: Family, progress: &dyn Fn(u64, u64)) -> Vec<Curve> {
         let mut samples = Samples { cell: self.p.spacing, map: HashMap::new() };
         let mut out = Vec::new();
         let mut queue: VecDeque<Loc> = VecDeque::new();
@@ -405,6 +406,9 @@ impl<'a> Tracer<'a> {
                     }
                     let v = next_vertex;
                     next_vertex += 1;
+                    if v.is_multiple_of(1 << 16) {
+                        progress(v as u64, n as u64);
+                    }
                     Loc { t: self.adj.incident[v], x: self.mesh.positions[v] }
                 }
             };

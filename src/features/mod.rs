@@ -49,8 +49,10 @@ pub fn classify(k1: f64, k2: f64, r: f64, tau: f64) -> Option<Feature> {
 }
 
 /// The feature output of a curvature store: per scale `feature_r<s>` (+1 ridge, −1 ravine,
-/// 0 neither, NaN no value) and `strength_r<s>` (s⁺ where the vertex leans to a ridge, −s⁻ where
-/// it leans to a ravine), then `ridge_persistence` and `ravine_persistence` (scale counts).
+/// 0 neither, NaN no value), `strength_r<s>` (s⁺ where the vertex leans to a ridge, −s⁻ where
+/// it leans to a ravine) and `developable_r<s>` (1 where near-developable, see
+/// [`crate::curves::developable`]), then `ridge_persistence` and `ravine_persistence` (scale
+/// counts).
 pub struct FeatureValues<'a> {
     store: &'a ResultStore,
     /// Radius (world units) and store slot of each scale.
@@ -63,7 +65,7 @@ impl<'a> FeatureValues<'a> {
     /// Features from the estimator at index `est` of `n_est` in `store`, at radii `radii`.
     pub fn new(store: &'a ResultStore, radii: &[f64], est: usize, n_est: usize, tau: f64) -> FeatureValues<'a> {
         let scales: Vec<(f64, usize)> = radii.iter().enumerate().map(|(s, &r)| (r, s * n_est + est)).collect();
-        let mut names: Vec<String> = (0..radii.len()).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}")]).collect();
+        let mut names: Vec<String> = (0..radii.len()).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}"), format!("developable_r{s}")]).collect();
         names.extend(["ridge_persistence".to_owned(), "ravine_persistence".to_owned()]);
         FeatureValues { store, scales, tau, names }
     }
@@ -87,17 +89,18 @@ impl VertexValues for FeatureValues<'_> {
         for (s, (&(r, slot), class)) in self.scales.iter().zip(self.classes(v)).enumerate() {
             let rec = self.store.get(v, slot);
             let (up, down) = strengths(rec[0] as f64, rec[1] as f64, r);
-            out[2 * s] = match class {
+            out[3 * s] = match class {
                 None => f32::NAN,
                 Some(Feature::Ridge) => 1.0,
                 Some(Feature::Ravine) => -1.0,
                 Some(Feature::Neither) => 0.0,
             };
-            out[2 * s + 1] = if up >= down { up as f32 } else { -down as f32 };
+            out[3 * s + 1] = if up >= down { up as f32 } else { -down as f32 };
+            out[3 * s + 2] = if class.is_none() { f32::NAN } else { crate::curves::developable(rec[0] as f64, rec[1] as f64, r) as u8 as f32 };
             ridge += (class == Some(Feature::Ridge)) as u32;
             ravine += (class == Some(Feature::Ravine)) as u32;
         }
-        let n = 2 * self.scales.len();
+        let n = 3 * self.scales.len();
         out[n] = ridge as f32;
         out[n + 1] = ravine as f32;
     }

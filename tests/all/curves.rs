@@ -18,7 +18,7 @@ fn trace(mesh: &Mesh, r: f64, spacing: f64, family: Family, tile: i64) -> Vec<Cu
     let store = job::run(mesh, &cfg, &|_, _, _| {}).0;
     let adj = Adjacency::new(mesh.view());
     let tracer = Tracer::new(mesh.view(), &adj, &store, 0, Params { radius: r, spacing, max_length: 4.0 * mesh.bbox_diagonal(), denoise: true });
-    tracer.curves(family)
+    tracer.curves(family, &|_, _| {})
 }
 
 /// Family-2 curves of a solid of revolution around z that stay a margin away from its caps
@@ -36,6 +36,14 @@ fn cylinder_and_cone_rulings_are_straight() {
         ("cone", capped_frustum(0.7, 0.3, 2.0, 160, 100, 30), 0.3),
     ] {
         let half = mesh.bbox().1.z;
+        // Every vertex of the side, away from the rims, is flagged near-developable.
+        let mut cfg = JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
+        cfg.estimators = vec![iicurv::estimate::Estimator::BallRobust];
+        let store = job::run(&mesh, &cfg, &|_, _, _| {}).0;
+        let side: Vec<usize> = (0..mesh.positions.len()).filter(|&v| { let p = mesh.positions[v]; p.z.abs() < half - r && (p.x * p.x + p.y * p.y).sqrt() > rim_radius * 0.5 }).collect();
+        let flagged = side.iter().filter(|&&v| { let x = store.get(v, 0); iicurv::curves::developable(x[0] as f64, x[1] as f64, r) }).count();
+        eprintln!("{name}: {flagged} of {} side vertices near-developable", side.len());
+        assert!(flagged == side.len(), "{name}: {flagged} of {} side vertices flagged", side.len());
         let curves = trace(&mesh, r, spacing, Family::Two, 192);
         let (n, worst) = rulings(&curves, half, 0.5 * r, 0.5);
         eprintln!("{name}: {} family-2 curves, {n} rulings on the side, worst deviation from the chord {:.4}% of the length", curves.len(), 100.0 * worst);
@@ -127,3 +135,37 @@ fn one_tile_or_many_gives_the_same_curves() {
     }
 }
 
+
+/// `iicurv curves` end to end: PLY polylines whose size matches the header, and OBJ lines whose
+/// indices are in range; bad arguments fail with a message.
+#[test]
+fn curves_command_writes_ply_and_obj() {
+    let d = tempfile::tempdir().unwrap();
+    let input = d.path().join("cyl.ply");
+    write_mesh(&Shape::Cylinder { radius: 0.5, length: 3.0 }.mesh(0.03), &input, false);
+    let ply = d.path().join("c.ply");
+    let out = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&ply).args(["--radius", "0.1", "--spacing", "0.2", "--progress", "none"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&ply).unwrap();
+    let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    let header = String::from_utf8_lossy(&bytes[..end]).into_owned();
+    let count = |el: &str| header.lines().find_map(|l| l.strip_prefix(&format!("element {el} "))).unwrap().parse::<usize>().unwrap();
+    let (nv, ne, nc) = (count("vertex"), count("edge"), count("curve"));
+    assert!(nc >= 10 && nv > nc && ne >= nv - nc, "{nv} {ne} {nc}");
+    assert_eq!(bytes.len() - end, nv * 29 + ne * 8 + nc * 10, "body size");
+    // Both families were traced: family bytes at offset 12 of each vertex record.
+    let fams: std::collections::BTreeSet<u8> = (0..nv).map(|i| bytes[end + 29 * i + 12]).collect();
+    assert_eq!(fams, [1u8, 2].into_iter().collect());
+    let obj = d.path().join("c.obj");
+    let out = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--spacing", "0.2", "--family", "2", "--format", "obj", "--progress", "none"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&obj).unwrap();
+    let nv = text.lines().filter(|l| l.starts_with("v ")).count();
+    let lines: Vec<&str> = text.lines().filter(|l| l.starts_with("l ")).collect();
+    assert!(lines.len() >= 10);
+    assert!(lines.iter().all(|l| l.split_whitespace().skip(1).all(|i| (1..=nv).contains(&i.parse::<usize>().unwrap()))));
+    let bad = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--family", "3"]).output().unwrap();
+    assert!(!bad.status.success());
+    let missing = Command::new(bin()).arg("curves").arg(d.path().join("none.ply")).arg("-o").arg(&obj).args(["--radius", "0.1"]).output().unwrap();
+    assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("none.ply"));
+}

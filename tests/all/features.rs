@@ -221,17 +221,17 @@ fn features_command_writes_persistence() {
     let text = std::fs::read_to_string(&out).unwrap();
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(&head[4..], ["feature_r0", "strength_r0", "feature_r1", "strength_r1", "feature_r2", "strength_r2", "ridge_persistence", "ravine_persistence"]);
+    assert_eq!(&head[4..], ["feature_r0", "strength_r0", "developable_r0", "feature_r1", "strength_r1", "developable_r1", "feature_r2", "strength_r2", "developable_r2", "ridge_persistence", "ravine_persistence"]);
     let (mut edge, mut middle) = (0, 0);
     for (v, line) in lines.enumerate() {
         let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
         let (dist, corner) = shape.crease_distance(mesh.positions[v], 0.3).unwrap();
-        assert_eq!(f[11], 0.0, "no ravines on a convex cube");
+        assert_eq!(f[14], 0.0, "no ravines on a convex cube");
         if dist <= CREASE + 1e-9 && !corner {
-            assert_eq!(f[10], 3.0, "edge vertex {v}: {line}");
+            assert_eq!(f[13], 3.0, "edge vertex {v}: {line}");
             edge += 1;
         } else if dist > 0.5 {
-            assert_eq!(f[10], 0.0, "face vertex {v}: {line}");
+            assert_eq!(f[13], 0.0, "face vertex {v}: {line}");
             middle += 1;
         }
     }
