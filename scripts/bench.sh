@@ -13,4 +13,5 @@ out="bench/runs/$(date -u +%Y-%m-%d)-throughput.md"
   cargo bench --bench ply_read
   cargo bench --bench throughput
   cargo bench --bench estimators
+  cargo bench --bench curves
 } | tee -a "$out"

@@ -1,13 +1,15 @@
-//! iicurv: principal curvatures, directions and (later) principal curves of large triangle
-//! meshes from integral invariants (Pottmann et al., "Principal curvatures from the integral
+//! iicurv: principal curvatures, directions and principal curves of large triangle meshes
+//! from integral invariants (Pottmann et al., "Principal curvatures from the integral
 //! invariant viewpoint").
 //!
 //! The modules follow the pipeline:
 //! [`mesh`] (PLY in and out, generated test shapes) → [`brick`] (tile plan and binning) →
-//! [`occupancy`] (exact per-column z-crossings of the solid) → [`integrate`] (ball moments:
-//! exact-in-z columns, FFT, brute-force reference) → [`estimate`] (covariance, eigenvectors,
-//! eq. 27/28 curvatures) → [`store`] (per-vertex result records) → [`job`] (the tiled run) →
-//! [`cli`] (commands).
+//! [`occupancy`] (exact per-column z-crossings of the solid) → [`integrate`] (ball and sphere
+//! moments: exact-in-z columns, FFT, sphere triangulation, exact triangle clipping for the
+//! surface patch and curve, brute-force reference) → [`estimate`] (covariance, eigenvectors,
+//! curvature from the ball, sphere, patch and curve, Thms 3–6, eqs. 27/28) → [`store`]
+//! (per-vertex result records) → [`features`] (ridges and ravines at scales) → [`curves`]
+//! (principal curves at a scale) → [`job`] (the tiled run) → [`cli`] (commands).
 //!
 //! Units: world units are those of the mesh; *grid* (voxel) units are world / h. Every public
 //! function names which one it takes. Sign convention: convex is positive, normals point out.

@@ -191,10 +191,8 @@ impl Samples {
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    if let Some(v) = self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        if v.iter().any(|q| (*q - p).length_squared() < d * d) {
-                            return true;
-                        }
+                    if self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).is_some_and(|v| v.iter().any(|q| (*q - p).length_squared() < d * d)) {
+                        return true;
                     }
                 }
             }
