@@ -226,6 +226,10 @@ pub struct CurvesArgs {
     pub memory: Option<u64>,
     #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
     pub progress: ProgressMode,
+    /// The input is a result PLY of `iicurv curvature`: trace its records at the scale whose
+    /// radius is --radius instead of running the curvature job.
+    #[arg(long)]
+    pub from_result: bool,
 }
 
 #[derive(clap::Args, Debug)]
@@ -469,82 +473,115 @@ pub fn features(a: &FeaturesArgs) -> Result<()> {
 }
 
 /// `iicurv curves`: the curvature job at one scale with the offset-robust ball (its directions
-/// are the ball's, its offsets put the curves on the surface at scale r), then the tracing pass
-/// over the mapped mesh and store (see [`crate::curves`]), then the output.
+/// are the ball's, its offsets put the curves on the surface at scale r), or with
+/// `--from-result` the records of a result PLY; then the tracing pass over the mesh and the
+/// field (see [`crate::curves`]), then the output.
 pub fn curves(a: &CurvesArgs) -> Result<()> {
-    use crate::curves::{write, Adjacency, Family, Params, Tracer};
     let t0 = Instant::now();
+    let rep = Reporter::new(a.progress);
+    if a.from_result {
+        let (mesh, _) = crate::mesh::ply_read::read_ply(&a.input)?;
+        let (store, r, denoise) = result_field(a, &mesh)?;
+        return trace_and_write(a, mesh.view(), &store, r, denoise, &rep, t0);
+    }
     let memory = a.memory.unwrap_or_else(budget::default_budget);
     let temp_job = a.job.is_none().then(|| dir_of(&a.output).join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id())));
     let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let run = RunArgs { voxels_per_radius: a.voxels_per_radius, integrator: Integrator::Columns, estimator: vec![crate::estimate::Estimator::BallRobust], threads: a.threads, tile_columns: None };
     let result = (|| -> Result<()> {
         let job = JobDir::open(&job_path)?;
-        let rep = Reporter::new(a.progress);
-        let (out, peak_anon) = run_job(&job, &a.input, &[a.radius], &run, memory, a.restart, Shard::ALL, &rep)?;
+        run_job(&job, &a.input, &[a.radius], &run, memory, a.restart, Shard::ALL, &rep)?;
         let m = job.read_manifest()?.context("the job directory lost its manifest")?;
         let (Some(info), Some(cfg)) = (m.mesh.as_ref(), m.config.as_ref()) else { bail!("job directory {} has not finished its set-up", job.dir.display()) };
         let mesh = MappedMesh::open(&job.dir).with_context(|| format!("opening the mesh files in {}", job.dir.display()))?;
         let store = job.store(info.vertices, cfg)?;
-        let (lo, hi) = mesh.view().bbox();
-        let diag = (hi - lo).length();
-        let world = |s: RadiusSpec| match s {
-            RadiusSpec::World(v) => v,
-            RadiusSpec::PercentOfDiagonal(p) => p / 100.0 * diag,
-        };
-        let r = cfg.radii_world[0];
-        let p = Params { radius: r, spacing: a.spacing.map_or(r, world), max_length: a.max_length.map_or(4.0 * diag, world), denoise: true };
-        if !(p.spacing > 0.0 && p.max_length > 0.0) {
-            bail!("--spacing and --max-length must be positive");
-        }
-        let adj = Adjacency::new(mesh.view());
-        let tracer = Tracer::new(mesh.view(), &adj, &store, 0, p);
-        let families = match a.family {
-            FamilyArg::One => vec![Family::One],
-            FamilyArg::Two => vec![Family::Two],
-            FamilyArg::Both => vec![Family::One, Family::Two],
-        };
-        let t_trace = Instant::now();
-        let mut all = Vec::new();
-        for f in families {
-            let stage = if f == Family::One { "curves-1" } else { "curves-2" };
-            all.extend(tracer.curves(f, &|d, t| rep.report(stage, d, t, "vertices")));
-            rep.report(stage, info.vertices as u64, info.vertices as u64, "vertices");
-        }
-        let trace_s = t_trace.elapsed().as_secs_f64();
-        let comments = vec![
-            format!("iicurv {} principal curves at scale r = {r} (ball-robust, voxels_per_radius {}), spacing {}, max length {}", env!("CARGO_PKG_VERSION"), cfg.voxels_per_radius, p.spacing, p.max_length),
-            format!("stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length; points on the surface at scale r", crate::curves::UMBILIC),
-            "curve element: straightness = largest distance from the chord / length (NaN for closed curves)".to_owned(),
-        ];
-        write_atomic(&a.output, |w| match a.format {
-            CurveFormat::Ply => write::write_ply(w, &all, r, &comments),
-            CurveFormat::Obj => write::write_obj(w, &all, &comments),
-        })
-        .with_context(|| format!("writing {}", a.output.display()))?;
-        let count = |f: Family| all.iter().filter(|c| c.family == f).count();
-        let length: f64 = all.iter().map(|c| c.length()).sum();
-        let (peak, _) = budget::memory_now();
-        eprintln!(
-            "iicurv: {} vertices, {} curves ({} of family 1, {} of family 2, {} closed), total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all ({} tiles), peak memory {} MiB resident, {} MiB anonymous -> {}",
-            info.vertices,
-            all.len(),
-            count(Family::One),
-            count(Family::Two),
-            all.iter().filter(|c| c.closed).count(),
-            all.len() as f64 / trace_s.max(1e-9),
-            t0.elapsed().as_secs_f64(),
-            out.tiles_total,
-            peak >> 20,
-            peak_anon.max(budget::memory_now().1) >> 20,
-            a.output.display()
-        );
-        Ok(())
+        trace_and_write(a, mesh.view(), &store, cfg.radii_world[0], true, &rep, t0)
     })();
     if let Some(t) = temp_job {
         let _ = std::fs::remove_dir_all(t);
     }
     result
+}
+
+/// The field of a result PLY written by `iicurv curvature`: the scale whose header radius is
+/// `--radius`, and the first estimator with directions among ballrobust (then the curves are
+/// placed on the surface at scale r), ball, sphere, spheretri, patch, curve.
+fn result_field(a: &CurvesArgs, mesh: &Mesh) -> Result<(ResultStore, f64, bool)> {
+    use crate::estimate::Estimator;
+    let (comments, _) = crate::mesh::ply_read::read_vertex_columns(&a.input, &[])?;
+    let want = match a.radius {
+        RadiusSpec::World(v) => v,
+        RadiusSpec::PercentOfDiagonal(p) => p / 100.0 * mesh.bbox_diagonal(),
+    };
+    let scales: Vec<(usize, f64)> = comments.iter().filter_map(|c| { let w: Vec<&str> = c.split_whitespace().collect(); (w.len() >= 4 && w[0] == "scale" && w[2] == "radius").then(|| Some((w[1].parse().ok()?, w[3].parse().ok()?))).flatten() }).collect();
+    let Some(&(s, r)) = scales.iter().find(|(_, r)| (r - want).abs() <= 1e-6 * want) else {
+        bail!("{}: no scale of radius {want} in the header (it has {:?}); pass one of those to --radius", a.input.display(), scales.iter().map(|x| x.1).collect::<Vec<_>>());
+    };
+    for est in [Estimator::BallRobust, Estimator::Ball, Estimator::Sphere, Estimator::SphereTri, Estimator::Patch, Estimator::Curve] {
+        let names: Vec<String> = crate::store::FIELDS.iter().map(|f| format!("{}_{}_r{s}", est.name(), if *f == "H*" { est.h_field() } else { f })).collect();
+        let Ok((_, cols)) = crate::mesh::ply_read::read_vertex_columns(&a.input, &names) else { continue };
+        let mut store = ResultStore::new(mesh.positions.len(), 1, &[est]);
+        for v in 0..mesh.positions.len() {
+            store.put(v as u32, 0, &std::array::from_fn(|k| cols[k][v]));
+        }
+        return Ok((store, r, est == Estimator::BallRobust));
+    }
+    bail!("{}: no curvature records (k1, k2, normal, d1) at scale {s}: write it with `iicurv curvature`", a.input.display())
+}
+
+/// Traces the families asked for on `mesh` with the records of `store` at scale `r` and writes
+/// them; prints the summary line.
+fn trace_and_write(a: &CurvesArgs, mesh: crate::mesh::MeshView, store: &ResultStore, r: f64, denoise: bool, rep: &Reporter, t0: Instant) -> Result<()> {
+    use crate::curves::{write, Adjacency, Family, Params, Tracer};
+    let (lo, hi) = mesh.bbox();
+    let diag = (hi - lo).length();
+    let world = |s: RadiusSpec| match s {
+        RadiusSpec::World(v) => v,
+        RadiusSpec::PercentOfDiagonal(p) => p / 100.0 * diag,
+    };
+    let p = Params { radius: r, spacing: a.spacing.map_or(r, world), max_length: a.max_length.map_or(4.0 * diag, world), denoise };
+    let adj = Adjacency::new(mesh);
+    let tracer = Tracer::new(mesh, &adj, store, 0, p);
+    let families = match a.family {
+        FamilyArg::One => vec![Family::One],
+        FamilyArg::Two => vec![Family::Two],
+        FamilyArg::Both => vec![Family::One, Family::Two],
+    };
+    let n = mesh.positions.len() as u64;
+    let t_trace = Instant::now();
+    let mut all = Vec::new();
+    for f in families {
+        let stage = if f == Family::One { "curves-1" } else { "curves-2" };
+        all.extend(tracer.curves(f, &|d, t| rep.report(stage, d, t, "vertices")));
+        rep.report(stage, n, n, "vertices");
+    }
+    let trace_s = t_trace.elapsed().as_secs_f64();
+    let comments = vec![
+        format!("iicurv {} principal curves at scale r = {r}, spacing {}, max length {}, points {}", env!("CARGO_PKG_VERSION"), p.spacing, p.max_length, if denoise { "on the surface at scale r" } else { "on the mesh" }),
+        format!("stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length", crate::curves::UMBILIC),
+        "curve element: straightness = largest distance from the chord / length (NaN for closed curves)".to_owned(),
+    ];
+    write_atomic(&a.output, |w| match a.format {
+        CurveFormat::Ply => write::write_ply(w, &all, r, &comments),
+        CurveFormat::Obj => write::write_obj(w, &all, &comments),
+    })
+    .with_context(|| format!("writing {}", a.output.display()))?;
+    let count = |f: Family| all.iter().filter(|c| c.family == f).count();
+    let length: f64 = all.iter().map(|c| c.length()).sum();
+    let (peak, anon) = budget::memory_now();
+    eprintln!(
+        "iicurv: {n} vertices, {} curves ({} of family 1, {} of family 2, {} closed), total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all, peak memory {} MiB resident, {} MiB anonymous now -> {}",
+        all.len(),
+        count(Family::One),
+        count(Family::Two),
+        all.iter().filter(|c| c.closed).count(),
+        all.len() as f64 / trace_s.max(1e-9),
+        t0.elapsed().as_secs_f64(),
+        peak >> 20,
+        anon >> 20,
+        a.output.display()
+    );
+    Ok(())
 }
 
 /// `iicurv curvature`: ingest, plan and bin, run this shard's tiles through the streaming

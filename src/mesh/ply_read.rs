@@ -144,6 +144,8 @@ enum Format {
 
 struct Header {
     format: Format,
+    /// `comment` lines, without the keyword.
+    comments: Vec<String>,
     elements: Vec<ElemDef>,
     /// Byte offset of the first data byte.
     data_start: usize,
@@ -157,6 +159,7 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
     let mut line_no = 0usize;
     let mut format = None;
     let mut elements: Vec<ElemDef> = Vec::new();
+    let mut comments = Vec::new();
     loop {
         let Some(nl) = bytes[pos..].iter().position(|&b| b == b'\n') else {
             return Err(err(line_no + 1, "no 'end_header' line: not a PLY file, or truncated header".into()));
@@ -183,7 +186,8 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
                     other => return Err(err(line_no, format!("unknown format {:?}", other.unwrap_or("")))),
                 })
             }
-            "comment" | "obj_info" | "" => {}
+            "comment" => comments.push(line.trim_start()["comment".len()..].trim().to_owned()),
+            "obj_info" | "" => {}
             "element" => {
                 let name = words.next().ok_or_else(|| err(line_no, "element without a name".into()))?;
                 let count = words
@@ -215,7 +219,63 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
         }
     }
     let format = format.ok_or_else(|| err(line_no, "no 'format' line".into()))?;
-    Ok(Header { format, elements, data_start: pos, lines: line_no })
+    Ok(Header { format, comments, elements, data_start: pos, lines: line_no })
+}
+
+/// The header comments and the named scalar vertex properties of a PLY file (such as a result
+/// written by `iicurv curvature`), one column per name, in vertex order. Errors name the file,
+/// the missing property (with the ones there are), or the vertex record and its byte or line.
+pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
+    let io = |source| MeshError::Io { path: path.to_owned(), source };
+    let file = std::fs::File::open(path).map_err(io)?;
+    // SAFETY: read-only private map, as in `stream_ply`.
+    let b = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    let h = parse_header(path, &b)?;
+    let missing = |msg: String| MeshError::Missing { path: path.to_owned(), msg };
+    let ve = h.elements.iter().position(|e| e.name == "vertex").ok_or_else(|| missing("no vertex element".into()))?;
+    let e = &h.elements[ve];
+    let want: Vec<usize> = names
+        .iter()
+        .map(|n| e.props.iter().position(|p| &p.name == n && p.list.is_none()).ok_or_else(|| missing(format!("no vertex property '{n}' (it has: {})", e.props.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(" ")))))
+        .collect::<Result<_, _>>()?;
+    let mut cols = vec![Vec::with_capacity(e.count); names.len()];
+    let mut vals = vec![0f64; e.props.len()];
+    if h.format == Format::Ascii {
+        let text = std::str::from_utf8(&b[h.data_start..]).map_err(|_| MeshError::Parse { path: path.to_owned(), element: "vertex".into(), msg: "data is not text".into() })?;
+        let skip: usize = h.elements[..ve].iter().map(|e| e.count).sum();
+        let mut lines = text.lines().skip(skip);
+        for i in 0..e.count {
+            let line_no = h.lines + skip + i + 1;
+            let bad = || MeshError::Parse { path: path.to_owned(), element: "vertex".into(), msg: format!("record {i} (line {line_no}) is missing or not numbers") };
+            let mut words = lines.next().ok_or_else(bad)?.split_whitespace();
+            for v in vals.iter_mut() {
+                *v = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
+            }
+            for (c, &k) in cols.iter_mut().zip(&want) {
+                c.push(vals[k] as f32);
+            }
+        }
+        return Ok((h.comments, cols));
+    }
+    let be = h.format == Format::BinaryBe;
+    let mut pos = h.data_start;
+    for (k, el) in h.elements.iter().enumerate().take(ve + 1) {
+        for i in 0..el.count {
+            let start = pos;
+            for (pi, p) in el.props.iter().enumerate() {
+                let v = step_property(&b, &mut pos, p, be).ok_or(MeshError::Truncated { path: path.to_owned(), element: el.name.clone(), index: i, offset: start })?;
+                if k == ve {
+                    vals[pi] = v;
+                }
+            }
+            if k == ve {
+                for (c, &w) in cols.iter_mut().zip(&want) {
+                    c.push(vals[w] as f32);
+                }
+            }
+        }
+    }
+    Ok((h.comments, cols))
 }
 
 /// Reads a PLY file into a [`Mesh`], with statistics about the read.

@@ -164,6 +164,18 @@ fn curves_command_writes_ply_and_obj() {
     let lines: Vec<&str> = text.lines().filter(|l| l.starts_with("l ")).collect();
     assert!(lines.len() >= 10);
     assert!(lines.iter().all(|l| l.split_whitespace().skip(1).all(|i| (1..=nv).contains(&i.parse::<usize>().unwrap()))));
+    // From a result PLY of `iicurv curvature` (the same records): the same curves.
+    let result = d.path().join("r.ply");
+    let st = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&result).args(["--radius", "0.1", "--estimator", "ball,ball-robust", "--progress", "none"]).status().unwrap();
+    assert!(st.success());
+    let again = d.path().join("c2.ply");
+    let out = Command::new(bin()).arg("curves").arg(&result).arg("-o").arg(&again).args(["--from-result", "--radius", "0.1", "--spacing", "0.2", "--progress", "none"]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let b2 = std::fs::read(&again).unwrap();
+    let end2 = b2.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
+    assert!(b2[end2..] == bytes[end..], "curves from the result PLY differ");
+    let wrong = Command::new(bin()).arg("curves").arg(&result).arg("-o").arg(&again).args(["--from-result", "--radius", "0.2"]).output().unwrap();
+    assert!(!wrong.status.success() && String::from_utf8_lossy(&wrong.stderr).contains("no scale of radius"));
     let bad = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--family", "3"]).output().unwrap();
     assert!(!bad.status.success());
     let missing = Command::new(bin()).arg("curves").arg(d.path().join("none.ply")).arg("-o").arg(&obj).args(["--radius", "0.1"]).output().unwrap();
