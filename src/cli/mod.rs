@@ -183,7 +183,7 @@ pub enum FamilyArg {
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum CurveFormat {
-    /// Binary PLY: vertex (x, y, z, family, scale, k1, k2, curve), edge and curve elements.
+    /// Binary PLY: vertex (x, y, z, family, scale, k1, k2, curve, straightness) and edge elements.
     Ply,
     /// Wavefront OBJ `l` lines.
     Obj,
@@ -559,7 +559,7 @@ fn trace_and_write(a: &CurvesArgs, mesh: crate::mesh::MeshView, store: &ResultSt
     let comments = vec![
         format!("iicurv {} principal curves at scale r = {r}, spacing {}, max length {}, points {}", env!("CARGO_PKG_VERSION"), p.spacing, p.max_length, if denoise { "on the surface at scale r" } else { "on the mesh" }),
         format!("stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length", crate::curves::UMBILIC),
-        "curve element: straightness = largest distance from the chord / length (NaN for closed curves)".to_owned(),
+        "vertex property straightness: the curve's largest distance from its chord / its length (NaN for closed curves)".to_owned(),
     ];
     write_atomic(&a.output, |w| match a.format {
         CurveFormat::Ply => write::write_ply(w, &all, r, &comments),

@@ -1,7 +1,6 @@
 //! Writing principal curves: PLY polylines (a `vertex` element with x, y, z, family, scale, k1,
-//! k2 and the curve's index; an `edge` element of vertex pairs; a `curve` element with each
-//! curve's family, length, straightness and closedness) or OBJ `l` lines. MeshLab and Blender
-//! load both as line sets.
+//! k2, the curve's index and its straightness, and an `edge` element of vertex pairs: only the
+//! two elements that MeshLab and Blender read as line sets) or OBJ `l` lines.
 
 use super::Curve;
 use std::io::{self, Write};
@@ -14,10 +13,10 @@ pub fn write_ply<W: Write>(w: &mut W, curves: &[Curve], radius: f64, comments: &
     for c in comments {
         writeln!(w, "comment {c}")?;
     }
-    writeln!(w, "element vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar family\nproperty float scale\nproperty float k1\nproperty float k2\nproperty int curve")?;
-    writeln!(w, "element edge {ne}\nproperty int vertex1\nproperty int vertex2")?;
-    writeln!(w, "element curve {}\nproperty uchar family\nproperty float length\nproperty float straightness\nproperty uchar closed\nend_header", curves.len())?;
+    writeln!(w, "element vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar family\nproperty float scale\nproperty float k1\nproperty float k2\nproperty int curve\nproperty float straightness")?;
+    writeln!(w, "element edge {ne}\nproperty int vertex1\nproperty int vertex2\nend_header")?;
     for (i, c) in curves.iter().enumerate() {
+        let straightness = c.straightness() as f32;
         for (p, k) in c.points.iter().zip(&c.k) {
             for x in [p.x as f32, p.y as f32, p.z as f32] {
                 w.write_all(&x.to_le_bytes())?;
@@ -27,6 +26,7 @@ pub fn write_ply<W: Write>(w: &mut W, curves: &[Curve], radius: f64, comments: &
                 w.write_all(&x.to_le_bytes())?;
             }
             w.write_all(&(i as i32).to_le_bytes())?;
+            w.write_all(&straightness.to_le_bytes())?;
         }
     }
     let mut base = 0i32;
@@ -37,12 +37,6 @@ pub fn write_ply<W: Write>(w: &mut W, curves: &[Curve], radius: f64, comments: &
             w.write_all(&(base + (j + 1) % n).to_le_bytes())?;
         }
         base += n;
-    }
-    for c in curves {
-        w.write_all(&[c.family.index()])?;
-        w.write_all(&(c.length() as f32).to_le_bytes())?;
-        w.write_all(&(c.straightness() as f32).to_le_bytes())?;
-        w.write_all(&[c.closed as u8])?;
     }
     Ok(())
 }

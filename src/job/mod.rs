@@ -69,8 +69,11 @@ impl ScalePlan {
         let h = r / cfg.voxels_per_radius;
         match cfg.integrator {
             // The columns kernel reads one column beyond its radius, and the sphere estimator
-            // integrates balls up to r + SPHERE_DR (eq. 22): a halo of ⌈r⌉ + 2.
-            Integrator::Columns => ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 2), kernels: None },
+            // integrates balls up to r + SPHERE_DR (eq. 22): a halo of ⌈r⌉ + 2 for it.
+            Integrator::Columns => {
+                let extra = 1 + cfg.estimators.contains(&Estimator::Sphere) as i64;
+                ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, extra), kernels: None }
+            }
             Integrator::Fft => {
                 let k = fft::FftKernels::new(r / h);
                 let tile = (k.fft.n - 2 * k.halo()) as i64;

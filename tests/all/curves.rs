@@ -150,12 +150,14 @@ fn curves_command_writes_ply_and_obj() {
     let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
     let header = String::from_utf8_lossy(&bytes[..end]).into_owned();
     let count = |el: &str| header.lines().find_map(|l| l.strip_prefix(&format!("element {el} "))).unwrap().parse::<usize>().unwrap();
-    let (nv, ne, nc) = (count("vertex"), count("edge"), count("curve"));
-    assert!(nc >= 10 && nv > nc && ne >= nv - nc, "{nv} {ne} {nc}");
-    assert_eq!(bytes.len() - end, nv * 29 + ne * 8 + nc * 10, "body size");
-    // Both families were traced: family bytes at offset 12 of each vertex record.
-    let fams: std::collections::BTreeSet<u8> = (0..nv).map(|i| bytes[end + 29 * i + 12]).collect();
+    let (nv, ne) = (count("vertex"), count("edge"));
+    assert_eq!(bytes.len() - end, nv * 33 + ne * 8, "body size");
+    // Both families were traced: family bytes at offset 12 of each vertex record; the curve
+    // index at 25; an open curve has one edge fewer than points.
+    let fams: std::collections::BTreeSet<u8> = (0..nv).map(|i| bytes[end + 33 * i + 12]).collect();
     assert_eq!(fams, [1u8, 2].into_iter().collect());
+    let nc = i32::from_le_bytes(bytes[end + 33 * (nv - 1) + 25..][..4].try_into().unwrap()) as usize + 1;
+    assert!(nc >= 10 && ne >= nv - nc && ne <= nv, "{nv} {ne} {nc}");
     let obj = d.path().join("c.obj");
     let out = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--spacing", "0.2", "--family", "2", "--format", "obj", "--progress", "none"]).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
