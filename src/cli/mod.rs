@@ -472,6 +472,11 @@ pub fn features(a: &FeaturesArgs) -> Result<()> {
     curvature(&a.job, Some(a.threshold))
 }
 
+/// A private job directory next to `output`, for a run without `--job`.
+fn temp_job_dir(output: &Path) -> PathBuf {
+    dir_of(output).join(format!(".{}.iicurv-job-{}", output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id()))
+}
+
 /// `iicurv curves`: the curvature job at one scale with the offset-robust ball (its directions
 /// are the ball's, its offsets put the curves on the surface at scale r), or with
 /// `--from-result` the records of a result PLY; then the tracing pass over the mesh and the
@@ -485,7 +490,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         return trace_and_write(a, mesh.view(), &store, r, denoise, &rep, t0);
     }
     let memory = a.memory.unwrap_or_else(budget::default_budget);
-    let temp_job = a.job.is_none().then(|| dir_of(&a.output).join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id())));
+    let temp_job = a.job.is_none().then(|| temp_job_dir(&a.output));
     let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let run = RunArgs { voxels_per_radius: a.voxels_per_radius, integrator: Integrator::Columns, estimator: vec![crate::estimate::Estimator::BallRobust], threads: a.threads, tile_columns: None };
     let result = (|| -> Result<()> {
@@ -597,9 +602,7 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
         bail!("--shard needs a shared --job directory");
     }
     // Without --job: a private job directory next to the output, removed afterwards.
-    let temp_job = a.job.is_none().then(|| {
-        dir_of(&a.output).join(format!(".{}.iicurv-job-{}", a.output.file_name().map_or("out".into(), |n| n.to_string_lossy()), std::process::id()))
-    });
+    let temp_job = a.job.is_none().then(|| temp_job_dir(&a.output));
     let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let result = (|| -> Result<()> {
         let job = JobDir::open(&job_path)?;

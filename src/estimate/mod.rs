@@ -207,16 +207,21 @@ fn curvature(k1: f64, k2: f64, h_star: f64, p: &Pca, d1: DVec3, other: DVec3, h_
     BallCurvature { k1: k1 / h_world, k2: k2 / h_world, h_ball: h_star / h_world, normal: p.normal, d1: p.oriented(d1, other) }
 }
 
+/// PCA of a ball neighbourhood of radius `r`; `None` when it is (nearly) empty or full.
+fn ball_pca(m: &Moments, r: f64) -> Option<Pca> {
+    let full = 4.0 / 3.0 * PI * r * r * r;
+    if !(m.v > 1e-9 * full && m.v < full * (1.0 - 1e-9)) {
+        return None;
+    }
+    Pca::new(m, m.v, |s| -s)
+}
+
 /// Estimates curvature from moments `m` (grid units, about p) of a ball of radius `radius_vox`
 /// (grid units) on a grid of step `h_world`. `None` for a degenerate ball: empty, full, or with
 /// the barycenter at p.
 pub fn ball_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<BallCurvature> {
     let r = radius_vox;
-    let full = 4.0 / 3.0 * PI * r * r * r;
-    if !(m.v > 1e-9 * full && m.v < full * (1.0 - 1e-9)) {
-        return None;
-    }
-    let p = Pca::new(m, m.v, |s| -s)?;
+    let p = ball_pca(m, r)?;
     let c = 6.0 / (PI * r.powi(6));
     let k1 = c * (p.m2 - 3.0 * p.m1) + 8.0 / (5.0 * r); // eq. (27)
     let k2 = c * (p.m1 - 3.0 * p.m2) + 8.0 / (5.0 * r); // eq. (27)
@@ -229,11 +234,7 @@ pub fn ball_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<Ball
 /// (world units, positive outside). `None` as for [`ball_curvature`].
 pub fn ball_robust_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<BallCurvature> {
     let r = radius_vox;
-    let full = 4.0 / 3.0 * PI * r * r * r;
-    if !(m.v > 1e-9 * full && m.v < full * (1.0 - 1e-9)) {
-        return None;
-    }
-    let p = Pca::new(m, m.v, |s| -s)?;
+    let p = ball_pca(m, r)?;
     let r6 = r.powi(6);
     // δ-free combination, with its exact flat-cap remainder G(δ) = π(r²δ³/6 − δ⁵/10).
     let comb = p.m1 + p.m2 - 0.5 * r * r * m.v + PI * r.powi(5) / 15.0;
