@@ -410,7 +410,8 @@ impl<'a> Tracer<'a> {
                     Loc { t: self.adj.incident[v], x: self.mesh.positions[v] }
                 }
             };
-            if samples.near(seed.x, self.p.spacing) {
+            // 0.9: a proposal one spacing away along the surface is a little closer in space.
+            if samples.near(seed.x, 0.9 * self.p.spacing) {
                 continue;
             }
             let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { continue };

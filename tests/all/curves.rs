@@ -21,10 +21,12 @@ fn trace(mesh: &Mesh, r: f64, spacing: f64, family: Family, tile: i64) -> Vec<Cu
     tracer.curves(family, &|_, _| {})
 }
 
-/// Family-2 curves of a solid of revolution around z that stay a margin away from its caps
-/// (|z| < half − margin) and are longer than `min_len`: (count, worst straightness).
-fn rulings(curves: &[Curve], half: f64, margin: f64, min_len: f64) -> (usize, f64) {
-    let side: Vec<&Curve> = curves.iter().filter(|c| c.points.iter().all(|p| p.z.abs() < half - margin) && c.length() > min_len).collect();
+/// The rulings among the family-2 curves of a solid of revolution around z: the open curves
+/// longer than `min_len` that run along the axis (their chord rises by more than half their
+/// length; near the rims, at scale r, family 2 runs around them instead): (count, worst
+/// straightness).
+fn rulings(curves: &[Curve], min_len: f64) -> (usize, f64) {
+    let side: Vec<&Curve> = curves.iter().filter(|c| !c.closed && c.length() > min_len && (c.points[0].z - c.points.last().unwrap().z).abs() > 0.5 * c.length()).collect();
     (side.len(), side.iter().map(|c| c.straightness()).fold(0.0, f64::max))
 }
 
@@ -45,10 +47,19 @@ fn cylinder_and_cone_rulings_are_straight() {
         eprintln!("{name}: {flagged} of {} side vertices near-developable", side.len());
         assert!(flagged == side.len(), "{name}: {flagged} of {} side vertices flagged", side.len());
         let curves = trace(&mesh, r, spacing, Family::Two, 192);
-        let (n, worst) = rulings(&curves, half, 0.5 * r, 0.5);
+        let (n, worst) = rulings(&curves, 0.5);
         eprintln!("{name}: {} family-2 curves, {n} rulings on the side, worst deviation from the chord {:.4}% of the length", curves.len(), 100.0 * worst);
         // About one ruling per spacing around the narrowest rim.
         assert!(n as f64 >= 0.7 * std::f64::consts::TAU * rim_radius / spacing, "{name}: only {n} rulings");
+        // Even seeding: around the circle z = 0, neighbouring rulings are between half a
+        // spacing (Jobard–Lefer's d_test) and two spacings apart.
+        let mut at: Vec<f64> = curves.iter().filter_map(|c| c.points.windows(2).find(|w| w[0].z * w[1].z <= 0.0).map(|w| w[0].y.atan2(w[0].x))).collect();
+        at.sort_by(f64::total_cmp);
+        let gaps: Vec<f64> = (0..at.len()).map(|i| if i + 1 < at.len() { at[i + 1] - at[i] } else { at[0] + std::f64::consts::TAU - at[i] }).collect();
+        let radius_at_0 = mesh.positions.iter().filter(|p| p.z.abs() < 0.02).map(|p| (p.x * p.x + p.y * p.y).sqrt()).fold(0.0, f64::max);
+        let (lo, hi) = gaps.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &g| (a.min(g * radius_at_0), b.max(g * radius_at_0)));
+        eprintln!("{name}: {} curves cross z = 0, neighbours {lo:.3} to {hi:.3} apart (spacing {spacing})", at.len());
+        assert!(lo >= 0.5 * spacing && hi <= 2.0 * spacing, "{name}: gaps {lo} .. {hi}");
         assert!(worst < 0.01, "{name}: a ruling deviates by {worst} of its length");
     }
 }
