@@ -29,7 +29,7 @@ use std::time::Instant;
 pub const DEFAULT_VOXELS_PER_RADIUS: f64 = 16.0;
 
 #[derive(Parser, Debug)]
-#[command(name = "iicurv", version, about = "Principal curvatures of large triangle meshes from integral invariants")]
+#[command(name = "iicurv", version, about = "Principal curvatures, features and principal curves of large triangle meshes from integral invariants")]
 pub struct Args {
     #[command(subcommand)]
     pub command: Command,
@@ -37,7 +37,8 @@ pub struct Args {
 
 #[derive(Subcommand, Debug)]
 pub enum Command {
-    /// Ball-neighbourhood curvature of a PLY mesh at one or more scales (streaming, resumable).
+    /// Principal curvatures of a PLY mesh at one or more scales from the ball, sphere, patch or
+    /// curve neighbourhoods (streaming, resumable, shardable).
     Curvature(CurvatureArgs),
     /// Writes the output of a job directory whose tiles are all done (after `--shard` runs).
     Merge(MergeArgs),
