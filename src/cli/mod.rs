@@ -139,6 +139,20 @@ pub struct CurvatureArgs {
     pub ascii: bool,
     #[command(flatten)]
     pub run: RunArgs,
+    #[command(flatten)]
+    pub opts: JobOpts,
+    /// Print the plan (grid, tiles, bytes per stage, time estimate) and exit without running.
+    #[arg(long)]
+    pub plan: bool,
+    /// Run only shard K of N (tiles K-1 mod N) in the shared --job directory; the last shard to
+    /// finish writes the output (or run `iicurv merge`).
+    #[arg(long, value_parser = parse_shard)]
+    pub shard: Option<Shard>,
+}
+
+/// How a command runs its curvature job: directory, restart, memory, progress.
+#[derive(clap::Args, Debug)]
+pub struct JobOpts {
     /// Job directory: makes the run resumable (rerun the same command after a kill) and
     /// shardable. Without it a temporary job directory next to the output is used and removed.
     #[arg(long)]
@@ -149,16 +163,27 @@ pub struct CurvatureArgs {
     /// Memory budget (e.g. 1GiB, 800MiB); sets the tile size. Default: half the available RAM.
     #[arg(long, value_parser = budget::parse_size)]
     pub memory: Option<u64>,
-    /// Print the plan (grid, tiles, bytes per stage, time estimate) and exit without running.
-    #[arg(long)]
-    pub plan: bool,
-    /// Run only shard K of N (tiles K-1 mod N) in the shared --job directory; the last shard to
-    /// finish writes the output (or run `iicurv merge`).
-    #[arg(long, value_parser = parse_shard)]
-    pub shard: Option<Shard>,
     /// Progress: bars on a terminal (auto), JSON lines on stderr (json), or none.
     #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
     pub progress: ProgressMode,
+}
+
+impl JobOpts {
+    fn memory(&self) -> u64 {
+        self.memory.unwrap_or_else(budget::default_budget)
+    }
+
+    /// Runs `f` in the `--job` directory, or in a private one next to `output` that is removed
+    /// afterwards.
+    fn in_job_dir<T>(&self, output: &Path, f: impl FnOnce(&JobDir) -> Result<T>) -> Result<T> {
+        let temp = self.job.is_none().then(|| temp_job_dir(output));
+        let path = self.job.clone().or(temp.clone()).unwrap();
+        let result = JobDir::open(&path).map_err(Into::into).and_then(|job| f(&job));
+        if let Some(t) = temp {
+            let _ = std::fs::remove_dir_all(t);
+        }
+        result
+    }
 }
 
 #[derive(clap::Args, Debug)]
@@ -217,16 +242,8 @@ pub struct CurvesArgs {
     /// Worker threads for the curvature job (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Job directory, as for `curvature` (resumable); default: a temporary one.
-    #[arg(long)]
-    pub job: Option<PathBuf>,
-    #[arg(long)]
-    pub restart: bool,
-    /// Memory budget of the curvature job.
-    #[arg(long, value_parser = budget::parse_size)]
-    pub memory: Option<u64>,
-    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
-    pub progress: ProgressMode,
+    #[command(flatten)]
+    pub opts: JobOpts,
     /// The input is a result PLY of `iicurv curvature`: trace its records at the scale whose
     /// radius is --radius instead of running the curvature job.
     #[arg(long)]
@@ -484,29 +501,21 @@ fn temp_job_dir(output: &Path) -> PathBuf {
 /// field (see [`crate::curves`]), then the output.
 pub fn curves(a: &CurvesArgs) -> Result<()> {
     let t0 = Instant::now();
-    let rep = Reporter::new(a.progress);
+    let rep = Reporter::new(a.opts.progress);
     if a.from_result {
         let (mesh, _) = crate::mesh::ply_read::read_ply(&a.input)?;
         let (store, r, denoise) = result_field(a, &mesh)?;
         return trace_and_write(a, mesh.view(), &store, r, denoise, &rep, t0);
     }
-    let memory = a.memory.unwrap_or_else(budget::default_budget);
-    let temp_job = a.job.is_none().then(|| temp_job_dir(&a.output));
-    let job_path = a.job.clone().or(temp_job.clone()).unwrap();
     let run = RunArgs { voxels_per_radius: a.voxels_per_radius, integrator: Integrator::Columns, estimator: vec![crate::estimate::Estimator::BallRobust], threads: a.threads, tile_columns: None };
-    let result = (|| -> Result<()> {
-        let job = JobDir::open(&job_path)?;
-        run_job(&job, &a.input, &[a.radius], &run, memory, a.restart, Shard::ALL, &rep)?;
+    a.opts.in_job_dir(&a.output, |job| {
+        run_job(job, &a.input, &[a.radius], &run, a.opts.memory(), a.opts.restart, Shard::ALL, &rep)?;
         let m = job.read_manifest()?.context("the job directory lost its manifest")?;
         let (Some(info), Some(cfg)) = (m.mesh.as_ref(), m.config.as_ref()) else { bail!("job directory {} has not finished its set-up", job.dir.display()) };
         let mesh = MappedMesh::open(&job.dir).with_context(|| format!("opening the mesh files in {}", job.dir.display()))?;
         let store = job.store(info.vertices, cfg)?;
         trace_and_write(a, mesh.view(), &store, cfg.radii_world[0], true, &rep, t0)
-    })();
-    if let Some(t) = temp_job {
-        let _ = std::fs::remove_dir_all(t);
-    }
-    result
+    })
 }
 
 /// The field of a result PLY written by `iicurv curvature`: the scale whose header radius is
@@ -595,33 +604,25 @@ fn trace_and_write(a: &CurvesArgs, mesh: crate::mesh::MeshView, store: &ResultSt
 /// curvature records, or with `features` = Some(τ) the feature classification.
 pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
     let t0 = Instant::now();
-    let memory = a.memory.unwrap_or_else(budget::default_budget);
+    let memory = a.opts.memory();
     if a.plan {
         return print_plan(a, memory);
     }
-    if a.shard.is_some() && a.job.is_none() {
+    if a.shard.is_some() && a.opts.job.is_none() {
         bail!("--shard needs a shared --job directory");
     }
-    // Without --job: a private job directory next to the output, removed afterwards.
-    let temp_job = a.job.is_none().then(|| temp_job_dir(&a.output));
-    let job_path = a.job.clone().or(temp_job.clone()).unwrap();
-    let result = (|| -> Result<()> {
-        let job = JobDir::open(&job_path)?;
+    a.opts.in_job_dir(&a.output, |job| {
         let shard = a.shard.unwrap_or(Shard::ALL);
-        let rep = Reporter::new(a.progress);
-        let (out, peak_anon) = run_job(&job, &a.input, &a.radius, &a.run, memory, a.restart, shard, &rep)?;
+        let rep = Reporter::new(a.opts.progress);
+        let (out, peak_anon) = run_job(job, &a.input, &a.radius, &a.run, memory, a.opts.restart, shard, &rep)?;
         if !out.complete {
-            eprintln!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, out.tiles_run, out.tiles_total - job.journal()?.len(), out.tiles_total, job_path.display());
+            eprintln!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, out.tiles_run, out.tiles_total - job.journal()?.len(), out.tiles_total, job.dir.display());
             return Ok(());
         }
-        let nan = write_job_output(&job, &a.output, a.format, a.ascii, features, &rep)?;
+        let nan = write_job_output(job, &a.output, a.format, a.ascii, features, &rep)?;
         summary(out.vertices, &nan, t0, &a.output, peak_anon.max(budget::memory_now().1));
         Ok(())
-    })();
-    if let Some(t) = temp_job {
-        let _ = std::fs::remove_dir_all(t);
-    }
-    result
+    })
 }
 
 /// Runs (or resumes) the curvature job in `job` on `input`, reporting progress to `rep`;

@@ -417,7 +417,7 @@ impl<'a> Tracer<'a> {
             let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { continue };
             let (fwd, kf, tf, end) = self.trace(seed, d, family, self.p.max_length, Some(&samples));
             let closed = end == End::Closed;
-            let fwd_len: f64 = std::iter::once(seed.x).chain(fwd.iter().copied()).collect::<Vec<_>>().windows(2).map(|w| (w[1] - w[0]).length()).sum();
+            let fwd_len: f64 = std::iter::once(&seed.x).chain(&fwd).zip(&fwd).map(|(a, b)| (*b - *a).length()).sum();
             let (back, kb, tb, _) = if closed { (Vec::new(), Vec::new(), Vec::new(), End::Closed) } else { self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples)) };
             if fwd.is_empty() && back.is_empty() {
                 continue;

@@ -86,9 +86,11 @@ impl VertexValues for FeatureValues<'_> {
 
     fn values(&self, v: usize, out: &mut [f32]) {
         let (mut ridge, mut ravine) = (0, 0);
-        for (s, (&(r, slot), class)) in self.scales.iter().zip(self.classes(v)).enumerate() {
+        for (s, &(r, slot)) in self.scales.iter().enumerate() {
             let rec = self.store.get(v, slot);
-            let (up, down) = strengths(rec[0] as f64, rec[1] as f64, r);
+            let (k1, k2) = (rec[0] as f64, rec[1] as f64);
+            let class = classify(k1, k2, r, self.tau);
+            let (up, down) = strengths(k1, k2, r);
             out[3 * s] = match class {
                 None => f32::NAN,
                 Some(Feature::Ridge) => 1.0,
@@ -96,7 +98,7 @@ impl VertexValues for FeatureValues<'_> {
                 Some(Feature::Neither) => 0.0,
             };
             out[3 * s + 1] = if up >= down { up as f32 } else { -down as f32 };
-            out[3 * s + 2] = if class.is_none() { f32::NAN } else { crate::curves::developable(rec[0] as f64, rec[1] as f64, r) as u8 as f32 };
+            out[3 * s + 2] = if class.is_none() { f32::NAN } else { crate::curves::developable(k1, k2, r) as u8 as f32 };
             ridge += (class == Some(Feature::Ridge)) as u32;
             ravine += (class == Some(Feature::Ravine)) as u32;
         }

@@ -136,15 +136,7 @@ fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) ->
                 w[l] = (rem - dx[l] * dx[l]).max(0.0).sqrt();
             }
             for s in 0..most {
-                let mut a = [0.0; LANES];
-                let mut b = [0.0; LANES];
-                for l in 0..LANES {
-                    if s < n[l] {
-                        let [x, y] = iv[st[l] + s];
-                        a[l] = x - pz;
-                        b[l] = y - pz;
-                    }
-                }
+                let (a, b) = gather_lanes(iv, &st, &n, s, pz);
                 for l in 0..LANES {
                     // Branch-free clip: an interval outside the chord adds a zero-length segment.
                     let lo = a[l].max(0.0 - w[l]);
@@ -196,6 +188,21 @@ fn lane_offsets(start: &[u32], k: usize, count: usize) -> ([usize; LANES], [usiz
     (st, n, n.iter().copied().max().unwrap_or(0))
 }
 
+/// The s-th interval of each lane's column, relative to `pz` (zero-length past a column's
+/// last interval).
+#[inline(always)]
+fn gather_lanes(iv: &[[f64; 2]], st: &[usize; LANES], n: &[usize; LANES], s: usize, pz: f64) -> ([f64; LANES], [f64; LANES]) {
+    let (mut a, mut b) = ([0.0; LANES], [0.0; LANES]);
+    for l in 0..LANES {
+        if s < n[l] {
+            let [x, y] = iv[st[l] + s];
+            a[l] = x - pz;
+            b[l] = y - pz;
+        }
+    }
+    (a, b)
+}
+
 /// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -228,15 +235,7 @@ unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: 
                     let (lo, hi) = (_mm256_unpacklo_pd(v0, v1), _mm256_unpackhi_pd(v0, v1));
                     (_mm256_sub_pd(_mm256_permute4x64_pd::<0b11_01_10_00>(lo), pzv), _mm256_sub_pd(_mm256_permute4x64_pd::<0b11_01_10_00>(hi), pzv))
                 } else {
-                    let mut a = [0.0; LANES];
-                    let mut b = [0.0; LANES];
-                    for l in 0..LANES {
-                        if s < n[l] {
-                            let [x, y] = iv[st[l] + s];
-                            a[l] = x - pz;
-                            b[l] = y - pz;
-                        }
-                    }
+                    let (a, b) = gather_lanes(iv, &st, &n, s, pz);
                     // SAFETY: the arrays hold four lanes each.
                     unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr())) }
                 };

@@ -223,7 +223,8 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
 }
 
 /// The header comments and the named scalar vertex properties of a PLY file (such as a result
-/// written by `iicurv curvature`), one column per name, in vertex order. Errors name the file,
+/// written by `iicurv curvature`), one column per name, in vertex order (no names: the header
+/// only, without reading the data). Errors name the file,
 /// the missing property (with the ones there are), or the vertex record and its byte or line.
 pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
     let io = |source| MeshError::Io { path: path.to_owned(), source };
@@ -238,6 +239,9 @@ pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>
         .iter()
         .map(|n| e.props.iter().position(|p| &p.name == n && p.list.is_none()).ok_or_else(|| missing(format!("no vertex property '{n}' (it has: {})", e.props.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(" ")))))
         .collect::<Result<_, _>>()?;
+    if names.is_empty() {
+        return Ok((h.comments, Vec::new()));
+    }
     let mut cols = vec![Vec::with_capacity(e.count); names.len()];
     let mut vals = vec![0f64; e.props.len()];
     if h.format == Format::Ascii {
