@@ -16,456 +16,380 @@
 //! deviation of D from C. A half-space control (κ = 0) leaves the rim jump κr²/2 of the lens
 //! between plane and surface, which is why C is curved.
 //!
-//! **Kernels.** Both passes run on rows of columns: the raw pass in `f64` on 4 lanes, the control
-//! pass in `f32` on 8 lanes with `f64` row sums (`ControlRow` gives the precision argument);
-//! AVX2 versions are chosen at run time, and the portable versions run the same operations in
-//! the same order, so results do not depend on the processor (tested bit for bit).
-
-use super::{half_ball_exact, Moments};
-use crate::occupancy::ColumnSet;
-use glam::DVec3;
-
-/// Row sums of one column row, weighted by 1, dx, dx² (for l, ∫z, ∫z²) before the dy factors.
-#[derive(Default)]
-struct Row {
-    l: f64,
-    lx: f64,
-    lxx: f64,
-    z: f64,
-    zx: f64,
-    zz: f64,
-}
-
-#[inline]
-fn add_row(m: &mut Moments, r: &Row, dy: f64) {
-    m.v += r.l;
-    m.m1[0] += r.lx;
-    m.m1[1] += dy * r.l;
-    m.m1[2] += r.z;
-    m.m2[0] += r.lxx;
-    m.m2[1] += dy * dy * r.l;
-    m.m2[2] += r.zz;
-    m.m2[3] += dy * r.lx;
-    m.m2[4] += r.zx;
-    m.m2[5] += dy * r.z;
-}
-
-/// Visits the disc's columns: `f(j, dy, rem, i_lo, i_hi)` for each row, rem = r² − dy².
-#[inline]
-fn for_each_row(p: DVec3, r: f64, mut f: impl FnMut(i64, f64, f64, i64, i64)) {
-    let r2 = r * r;
-    for j in ceil_i(p.y - r)..=floor_i(p.y + r) {
-        let dy = j as f64 - p.y;
-        let rem = r2 - dy * dy;
-        if rem < 0.0 {
-            continue;
-        }
-        let hw = rem.sqrt();
-        f(j, dy, rem, ceil_i(p.x - hw), floor_i(p.x + hw));
-    }
-}
-
-/// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction).
-#[inline(always)]
-fn floor_i(x: f64) -> i64 {
-    let t = x as i64;
-    t - ((t as f64) > x) as i64
-}
-
-/// ⌈x⌉ as an integer, see [`floor_i`].
-#[inline(always)]
-fn ceil_i(x: f64) -> i64 {
-    let t = x as i64;
-    t + ((t as f64) < x) as i64
-}
-
-/// Raw discrete moments of B(r, p) ∩ D (grid units, centred on p, no bias correction).
-/// `p` and `r` are in grid units; `cols` must cover the disc (the tile halo guarantees it).
-pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the feature was detected at run time.
-        return unsafe { ball_disc_avx2(cols, p, r) };
-    }
-    ball_disc::<false>(cols, p, r)
-}
-
-/// The raw pass over the rows of the disc, with the AVX2 row kernel when `AVX` (only called so
-/// from [`ball_disc_avx2`], where the kernel inlines).
-#[inline(always)]
-fn ball_disc<const AVX: bool>(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
-    let mut m = Moments::default();
-    for_each_row(p, r, |j, dy, rem, ilo, ihi| {
-        let Some((start, iv, i0)) = cols.row(j) else { return };
-        let lo = (ilo - i0).max(0);
-        let hi = (ihi - i0).min(start.len() as i64 - 2);
-        if hi >= lo {
-            let (st, dx0) = (&start[lo as usize..hi as usize + 2], (lo + i0) as f64 - p.x);
-            #[cfg(target_arch = "x86_64")]
-            // SAFETY: `AVX` is set only by `ball_disc_avx2`, which runs with AVX2 enabled.
-            let row = if AVX { unsafe { ball_row_avx2(st, iv, dx0, rem, p.z) } } else { ball_row_body(st, iv, dx0, rem, p.z) };
-            #[cfg(not(target_arch = "x86_64"))]
-            let row = ball_row_body(st, iv, dx0, rem, p.z);
-            add_row(&mut m, &row, dy);
-        }
-    });
-    m
-}
+//! **Kernels.** Eight balls at a time, one per lane ([`super::lanes`]): every lane walks the same
+//! list of column offsets from its cell, the [`DiscPattern`], so there are no rows, no ragged row
+//! ends and no sums across lanes. A lane's result therefore does not depend on which balls share
+//! its batch, nor on the lane width. Both passes run in `f32` with `f64` sums (the precision
+//! argument is at [`DiscPattern`]); the AVX2 version is chosen at run time, and the portable one
+//! runs the same operations in the same order (tested bit for bit).
 
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn ball_disc_avx2(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
-    ball_disc::<true>(cols, p, r)
+use super::lanes::avx2::A8;
+use super::lanes::{F8, P8, W4};
+use super::{half_ball_exact, Moments};
+use crate::occupancy::{floor_i, ColumnSet};
+use glam::DVec3;
+
+/// Balls evaluated together, one per lane.
+pub const LANES: usize = 8;
+
+/// Most pattern columns summed per lane in `f32` before the sums are widened to `f64`.
+const WIDEN: usize = 16;
+
+/// One column offset di of a [`DiscPattern`] row, with the `f32` values the kernels use.
+#[derive(Clone, Copy)]
+struct Offset {
+    di: i32,
+    x: f32,
+    two_x: f32,
+    /// r² − di² − dj², exact in `f64`, then rounded.
+    r0: f32,
 }
 
-/// One row of the raw pass: the columns whose CSR offsets are `start` (one more than columns),
-/// the first at offset `dx0`. Lanes of four columns; within a lane group, the k-th interval of
-/// each column is clipped to its chord in turn, so the arithmetic runs on vectors.
-#[inline(always)]
-fn ball_row_body(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
-    let count = start.len() - 1;
-    let mut acc = [[0.0f64; LANES]; 6];
-    let mut k = 0;
-    while k < count {
-        let (st, n, most) = lane_offsets(start, k, count);
-        if most > 0 {
-            let mut dx = [0.0; LANES];
-            let mut w = [0.0; LANES];
-            for l in 0..LANES {
-                dx[l] = (dx0 + k as f64) + l as f64;
-                w[l] = (rem - dx[l] * dx[l]).max(0.0).sqrt();
+/// A run of at most [`WIDEN`] offsets of one pattern row dj.
+struct Run {
+    dj: i32,
+    y: f32,
+    two_y: f32,
+    offs: std::ops::Range<usize>,
+}
+
+/// The column offsets (di, dj) from the cell ⌊p⌋ that the disc of radius r around p can meet
+/// for some p in that cell, in runs along rows. Columns of the pattern outside a given disc
+/// have an empty chord and add exact zeros.
+///
+/// Precision: both passes run in `f32`. With f = p − ⌊p⌋ (exact to 6e-8), the chord's
+/// r² − dx² − dy² is formed as r0 + 2di·f_x + (2dj·f_y − |f|²), whose terms near the rim are
+/// O(r), so its error is about 8r·2⁻²⁴ (1e-4 voxel² at r = 256) rather than r²·2⁻²⁴; chord ends
+/// relative to p have errors below 2e-5 voxel, and both passes compute the same chords with the
+/// same operations. A lane sums one run, at most [`WIDEN`] = 16 terms, in `f32`; the runs are
+/// widened to `f64` and weighted by dy there, so the sums lose less than 1e-6 relative. The
+/// lattice errors the control cancels are of order one voxel³ in V, five orders above that.
+/// (Measured: `f32_sums_match_f64` below.)
+pub struct DiscPattern {
+    r: f64,
+    offs: Vec<Offset>,
+    runs: Vec<Run>,
+    /// Smallest and largest (di, dj).
+    lo: (i64, i64),
+    hi: (i64, i64),
+}
+
+impl DiscPattern {
+    pub fn new(r: f64) -> DiscPattern {
+        // Distance from the cell to the nearest point of column offset d.
+        let near = |d: i32| if d >= 1 { (d - 1) as f64 } else { -d as f64 };
+        let e = r.ceil() as i32 + 1;
+        let (mut offs, mut runs) = (Vec::new(), Vec::new());
+        let (mut lo, mut hi) = ((i64::MAX, i64::MAX), (i64::MIN, i64::MIN));
+        for dj in -e..=e {
+            let row: Vec<i32> = (-e..=e).filter(|&di| near(di).powi(2) + near(dj).powi(2) < r * r).collect();
+            if row.is_empty() {
+                continue;
             }
-            for s in 0..most {
-                let (a, b) = gather_lanes(iv, &st, &n, s, pz);
-                for l in 0..LANES {
-                    // Branch-free clip: an interval outside the chord adds a zero-length segment.
-                    let lo = a[l].max(0.0 - w[l]);
-                    let hi = b[l].min(w[l]).max(lo);
-                    let len = hi - lo;
-                    let (h2, l2) = (hi * hi, lo * lo);
-                    let iz = 0.5 * (h2 - l2);
-                    let izz = (h2 * hi - l2 * lo) * (1.0 / 3.0);
-                    acc[0][l] += len;
-                    acc[1][l] += dx[l] * len;
-                    acc[2][l] += (dx[l] * dx[l]) * len;
-                    acc[3][l] += iz;
-                    acc[4][l] += dx[l] * iz;
-                    acc[5][l] += izz;
+            (lo, hi) = ((lo.0.min(row[0] as i64), lo.1.min(dj as i64)), (hi.0.max(*row.last().unwrap() as i64), hi.1.max(dj as i64)));
+            // Runs of balanced lengths.
+            let n = row.len().div_ceil(WIDEN);
+            for k in 0..n {
+                let first = offs.len();
+                for &di in &row[k * row.len() / n..(k + 1) * row.len() / n] {
+                    let x = di as f32;
+                    let r0 = (r * r - (di as f64).powi(2) - (dj as f64).powi(2)) as f32;
+                    offs.push(Offset { di, x, two_x: 2.0 * x, r0 });
+                }
+                runs.push(Run { dj, y: dj as f32, two_y: 2.0 * dj as f32, offs: first..offs.len() });
+            }
+        }
+        DiscPattern { r, offs, runs, lo, hi }
+    }
+}
+
+/// Per-lane cell data of a batch: ⌊p⌋, f = p − ⌊p⌋ in `f32` and |f|², and f_y in `f64`.
+struct Cell<S: F8> {
+    cx: [i64; LANES],
+    cy: [i64; LANES],
+    fx: S,
+    fy: S,
+    q: S,
+    fy64: [S::W; 2],
+}
+
+#[inline(always)]
+fn cell<S: F8>(pts: &[DVec3; LANES]) -> Cell<S> {
+    let cx = pts.map(|p| floor_i(p.x));
+    let cy = pts.map(|p| floor_i(p.y));
+    let fx = S::from_array(std::array::from_fn(|l| (pts[l].x - cx[l] as f64) as f32));
+    let fy = S::from_array(std::array::from_fn(|l| (pts[l].y - cy[l] as f64) as f32));
+    Cell { cx, cy, fx, fy, q: fx.mul(fx).add(fy.mul(fy)), fy64: fy.widen().into() }
+}
+
+/// One run's per-lane values: dy, and the chord's row term 2dj·f_y − |f|².
+#[inline(always)]
+fn run_row<S: F8>(c: &Cell<S>, run: &Run) -> (S, S) {
+    (S::splat(run.y).sub(c.fy), S::splat(run.two_y).mul(c.fy).sub(c.q))
+}
+
+/// A pattern column's offset dx from each lane's p, dx², and the ball's half-chord w there
+/// (zero outside the disc).
+#[inline(always)]
+fn chord<S: F8>(c: &Cell<S>, row: S, o: &Offset) -> [S; 3] {
+    let dx = S::splat(o.x).sub(c.fx);
+    let rem = S::splat(o.r0).add(S::splat(o.two_x).mul(c.fx)).add(row);
+    [dx, dx.mul(dx), rem.max(S::splat(0.0)).sqrt()]
+}
+
+/// Length, 2∫z and 3∫z² of the segment [lo, hi] (hi ≥ lo); the factors ½ and ⅓ are applied
+/// to the final sums, [`Sums::moments`].
+#[inline(always)]
+fn segment<S: F8>(lo: S, hi: S) -> (S, S, S) {
+    let (h2, l2) = (hi.mul(hi), lo.mul(lo));
+    (hi.sub(lo), h2.sub(l2), h2.mul(hi).sub(l2.mul(lo)))
+}
+
+/// Adds one segment per lane to a run's six sums: ∫1, dx∫1, dx²∫1, ∫z, dx∫z, ∫z² (up to the
+/// factors of [`segment`]).
+#[inline(always)]
+fn add_segment<S: F8>(acc: &mut [S; 6], [dx, dx2, _]: &[S; 3], (len, iz, izz): (S, S, S)) {
+    let t = [len, dx.mul(len), dx2.mul(len), iz, dx.mul(iz), izz];
+    for k in 0..6 {
+        acc[k] = acc[k].add(t[k]);
+    }
+}
+
+/// Adds the intervals [a, b] clipped to the chords [−w, w] (empty when outside: lo = hi).
+#[inline(always)]
+fn clip_add<S: F8>(acc: &mut [S; 6], ch: &[S; 3], a: S, b: S) {
+    let w = ch[2];
+    let lo = a.max(S::splat(0.0).sub(w));
+    add_segment(acc, ch, segment(lo, b.min(w).max(lo)));
+}
+
+/// Each lane's ten sums in `f64` (the order of [`Moments`]: V, ∫x, ∫y, ∫z, ∫x², ∫y², ∫z², ∫xy,
+/// ∫xz, ∫yz, up to the factors of [`segment`]), in two halves of four lanes.
+struct Sums<W>([[W; 10]; 2]);
+
+impl<W: W4> Sums<W> {
+    #[inline(always)]
+    fn new() -> Self {
+        Sums([[W::splat(0.0); 10]; 2])
+    }
+
+    /// Adds a run's six sums, at row offsets dy = dj − f_y (in `f64`).
+    #[inline(always)]
+    fn add<S: F8<W = W>>(&mut self, acc: &[S; 6], dj: i32, fy: &[W; 2]) {
+        let wide = [acc[0].widen(), acc[1].widen(), acc[2].widen(), acc[3].widen(), acc[4].widen(), acc[5].widen()];
+        for h in 0..2 {
+            let [l, lx, lxx, z, zx, zz] = std::array::from_fn(|k| if h == 0 { wide[k].0 } else { wide[k].1 });
+            let dy = W::splat(dj as f64).sub(fy[h]);
+            let t = [l, lx, dy.mul(l), z, lxx, dy.mul(dy).mul(l), zz, dy.mul(lx), zx, dy.mul(z)];
+            for k in 0..10 {
+                self.0[h][k] = self.0[h][k].add(t[k]);
+            }
+        }
+    }
+
+    #[inline(always)]
+    fn moments(&self) -> [Moments; LANES] {
+        let scale = [1.0, 1.0, 1.0, 0.5, 1.0, 1.0, 1.0 / 3.0, 1.0, 0.5, 0.5];
+        let mut out = [Moments::default(); LANES];
+        for k in 0..10 {
+            let (lo, hi) = (self.0[0][k].to_array(), self.0[1][k].to_array());
+            for (l, m) in out.iter_mut().enumerate() {
+                let x = scale[k] * if l < 4 { lo[l] } else { hi[l - 4] };
+                match k {
+                    0 => m.v = x,
+                    1..=3 => m.m1[k - 1] = x,
+                    _ => m.m2[k - 4] = x,
                 }
             }
         }
-        k += LANES;
-    }
-    let sum = |x: [f64; LANES]| (x[0] + x[1]) + (x[2] + x[3]);
-    Row { l: sum(acc[0]), lx: sum(acc[1]), lxx: sum(acc[2]), z: sum(acc[3]), zx: sum(acc[4]), zz: sum(acc[5]) }
-}
-
-/// Whether the four columns from `k` all exist and hold exactly one interval each (the common
-/// case away from thin parts): their intervals are then consecutive in memory, which the AVX2
-/// kernel loads with two vector loads (the values, and so the results, are those of the
-/// portable kernel's lane-by-lane loads).
-#[cfg(target_arch = "x86_64")]
-#[inline(always)]
-fn single_intervals(start: &[u32], k: usize, count: usize) -> bool {
-    k + LANES <= count && {
-        let s0 = start[k];
-        start[k + 1] == s0 + 1 && start[k + 2] == s0 + 2 && start[k + 3] == s0 + 3 && start[k + 4] == s0 + 4
+        out
     }
 }
 
-/// CSR offsets and interval counts of the four columns from `k` (zero past the row's end), and
-/// the largest count.
-#[inline(always)]
-fn lane_offsets(start: &[u32], k: usize, count: usize) -> ([usize; LANES], [usize; LANES], usize) {
-    let mut st = [0usize; LANES];
-    let mut n = [0usize; LANES];
-    for l in 0..LANES {
-        if k + l < count {
-            st[l] = start[k + l] as usize;
-            n[l] = start[k + l + 1] as usize - st[l];
-        }
-    }
-    (st, n, n.iter().copied().max().unwrap_or(0))
+/// The columns integrator at one radius: the disc pattern, and the passes over it.
+pub struct BallKernel {
+    pat: DiscPattern,
 }
 
-/// The s-th interval of each lane's column, relative to `pz` (zero-length past a column's
-/// last interval).
-#[inline(always)]
-fn gather_lanes(iv: &[[f64; 2]], st: &[usize; LANES], n: &[usize; LANES], s: usize, pz: f64) -> ([f64; LANES], [f64; LANES]) {
-    let (mut a, mut b) = ([0.0; LANES], [0.0; LANES]);
-    for l in 0..LANES {
-        if s < n[l] {
-            let [x, y] = iv[st[l] + s];
-            a[l] = x - pz;
-            b[l] = y - pz;
-        }
+impl BallKernel {
+    /// For balls of radius `r` (grid units).
+    pub fn new(r: f64) -> BallKernel {
+        BallKernel { pat: DiscPattern::new(r) }
     }
-    (a, b)
-}
 
-/// AVX2 version of [`ball_row_body`]: the same operations in the same order on 4-lane vectors.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn ball_row_avx2(start: &[u32], iv: &[[f64; 2]], dx0: f64, rem: f64, pz: f64) -> Row {
-    use std::arch::x86_64::*;
-    let count = start.len() - 1;
-    let zero = _mm256_setzero_pd();
-    let half = _mm256_set1_pd(0.5);
-    let third = _mm256_set1_pd(1.0 / 3.0);
-    let remv = _mm256_set1_pd(rem);
-    let lane = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
-    let mut acc = [zero; 6];
-    let mut k = 0;
-    let pzv = _mm256_set1_pd(pz);
-    while k < count {
-        let single = single_intervals(start, k, count);
-        let (st, n, most) = if single { ([0; LANES], [1; LANES], 1) } else { lane_offsets(start, k, count) };
-        if most > 0 {
-            let dx = _mm256_add_pd(_mm256_set1_pd(dx0 + k as f64), lane);
-            let dx2 = _mm256_mul_pd(dx, dx);
-            let w = _mm256_sqrt_pd(_mm256_max_pd(_mm256_sub_pd(remv, dx2), zero));
-            let neg_w = _mm256_sub_pd(zero, w);
-            for s in 0..most {
-                let (av, bv) = if single {
-                    // Four consecutive [a, b] pairs: two loads, then de-interleave.
-                    let p = iv[start[k] as usize..start[k] as usize + LANES].as_ptr() as *const f64;
-                    // SAFETY: the slice above holds the eight values.
-                    let (v0, v1) = unsafe { (_mm256_loadu_pd(p), _mm256_loadu_pd(p.add(4))) };
-                    let (lo, hi) = (_mm256_unpacklo_pd(v0, v1), _mm256_unpackhi_pd(v0, v1));
-                    (_mm256_sub_pd(_mm256_permute4x64_pd::<0b11_01_10_00>(lo), pzv), _mm256_sub_pd(_mm256_permute4x64_pd::<0b11_01_10_00>(hi), pzv))
-                } else {
-                    let (a, b) = gather_lanes(iv, &st, &n, s, pz);
-                    // SAFETY: the arrays hold four lanes each.
-                    unsafe { (_mm256_loadu_pd(a.as_ptr()), _mm256_loadu_pd(b.as_ptr())) }
-                };
-                let lo = _mm256_max_pd(av, neg_w);
-                let hi = _mm256_max_pd(_mm256_min_pd(bv, w), lo);
-                let len = _mm256_sub_pd(hi, lo);
-                let h2 = _mm256_mul_pd(hi, hi);
-                let l2 = _mm256_mul_pd(lo, lo);
-                let iz = _mm256_mul_pd(half, _mm256_sub_pd(h2, l2));
-                let izz = _mm256_mul_pd(_mm256_sub_pd(_mm256_mul_pd(h2, hi), _mm256_mul_pd(l2, lo)), third);
-                acc[0] = _mm256_add_pd(acc[0], len);
-                acc[1] = _mm256_add_pd(acc[1], _mm256_mul_pd(dx, len));
-                acc[2] = _mm256_add_pd(acc[2], _mm256_mul_pd(dx2, len));
-                acc[3] = _mm256_add_pd(acc[3], iz);
-                acc[4] = _mm256_add_pd(acc[4], _mm256_mul_pd(dx, iz));
-                acc[5] = _mm256_add_pd(acc[5], izz);
+    /// Bias-corrected moments `M_disc(D) − M_disc(C) + M_exact(C)` at each of `pts` (grid
+    /// units; see the module doc), with the control C tangent at p with the raw normal and the
+    /// raw volume's mean curvature (eq. 28). `cols` must cover the balls (the tile halo
+    /// guarantees it).
+    ///
+    /// (A secant step on the fixed point κ = H_ball(V_corr(κ)), with C evaluated at two
+    /// curvatures, was measured as well: with the per-vertex column axis it changed the RMS
+    /// errors of the accuracy tests by less than 0.02 percentage points at r/h ≥ 16, at twice
+    /// the cost.)
+    pub fn corrected(&self, cols: &ColumnSet, pts: &[DVec3]) -> Vec<Moments> {
+        let r = self.pat.r;
+        let mut out = Vec::with_capacity(pts.len());
+        for chunk in pts.chunks(LANES) {
+            let batch: [DVec3; LANES] = std::array::from_fn(|l| chunk[l.min(chunk.len() - 1)]);
+            let raw = self.raw(cols, &batch);
+            let ctl: [Option<(DVec3, f64)>; LANES] = raw.map(|m| normal_from(&m).map(|n| (n, h_ball(m.v, r))));
+            let disc = self.control(&batch, &ctl.map(|c| c.unwrap_or((DVec3::Z, 0.0))));
+            for l in 0..chunk.len() {
+                out.push(match ctl[l] {
+                    Some((n, kappa)) => raw[l].add_scaled(&disc[l], -1.0).add_scaled(&control_exact(r, n, kappa), 1.0),
+                    None => raw[l],
+                });
             }
         }
-        k += LANES;
+        out
     }
-    let sum = |v: __m256d| {
-        let mut x = [0.0f64; 4];
-        // SAFETY: `x` has room for the four lanes.
-        unsafe { _mm256_storeu_pd(x.as_mut_ptr(), v) };
-        (x[0] + x[1]) + (x[2] + x[3])
-    };
-    Row { l: sum(acc[0]), lx: sum(acc[1]), lxx: sum(acc[2]), z: sum(acc[3]), zx: sum(acc[4]), zz: sum(acc[5]) }
-}
 
-
-/// Segment of C_κ's column chord between the roots of κz² + 2n_z z + c = 0, clipped to [−w, w],
-/// as (a, b) with b ≥ a (empty: b = a). Branch-free, in the operation order of the AVX2 path.
-#[inline(always)]
-fn root_segment(kappa: f32, inv_kappa: f32, nz: f32, nz2: f32, c: f32, w: f32) -> (f32, f32) {
-    let disc = nz2 - kappa * c;
-    let sd = disc.max(0.0).sqrt();
-    // Roots without cancellation: t = −(n_z + sign(n_z)√D), z = t/κ and c/t.
-    let t = 0.0 - (nz + sd.copysign(nz));
-    let (z1, z2) = (t * inv_kappa, c / t);
-    let a = z1.min(z2).max(0.0 - w);
-    let b = z1.max(z2).min(w).max(a);
-    let b = if disc >= 0.0 { b } else { a };
-    (a, b)
-}
-
-/// Lane width of the f64 raw-pass kernel and of the f32 control kernel.
-const LANES: usize = 4;
-const LANES32: usize = 8;
-
-/// Per-row parameters of the control kernel, in `f32`.
-///
-/// Precision: the control pass runs in `f32` with per-row sums widened to `f64`. Chord ends are
-/// relative to p (|z| ≤ r ≤ 256 voxels), so their error is below 1e-5 voxel; a row has at most
-/// ⌈(2r+1)/8⌉ lane groups, so the row sums lose less than 1e-6 relative. The lattice errors the
-/// control cancels are of order 1 voxel in V, five orders above that.
-#[derive(Clone, Copy)]
-struct ControlRow {
-    dx0: f32,
-    count: usize,
-    rem: f32,
-    base: f32,
-    kap: f32,
-    inv: f32,
-    two_nx: f32,
-    nz: f32,
-    nz2: f32,
-}
-
-/// Widens eight `f32` lane sums to one `f64`, in a fixed order.
-#[inline(always)]
-fn widen_sum(x: [f32; LANES32]) -> f64 {
-    let x = x.map(f64::from);
-    ((x[0] + x[1]) + (x[2] + x[3])) + ((x[4] + x[5]) + (x[6] + x[7]))
-}
-
-/// One row of the control pass for the two chords (full ball, C): the six sums of [`Row`] for
-/// each. Portable version of [`control_row_avx2`], same operations.
-#[inline(always)]
-fn control_row_body<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
-    let mut acc = [[[0.0f32; LANES32]; 6]; 2];
-    let mut k = 0;
-    while k < q.count {
-        for l in 0..LANES32 {
-            let dx = (q.dx0 + k as f32) + l as f32;
-            let dx2 = dx * dx;
-            let w2 = if ((k as f32) + l as f32) < q.count as f32 { q.rem - dx2 } else { 0.0 };
-            let w = w2.max(0.0).sqrt();
-            let c = (q.base + q.kap * dx2) + q.two_nx * dx;
-            let seg = [(0.0 - w, w), root_segment(q.kap, q.inv, q.nz, q.nz2, c, w)];
-            for (t, &(lo, hi)) in seg.iter().enumerate().skip(if FULL { 0 } else { 1 }) {
-                let len = hi - lo;
-                let (h2, l2) = (hi * hi, lo * lo);
-                let iz = 0.5 * (h2 - l2);
-                let izz = (h2 * hi - l2 * lo) * (1.0 / 3.0);
-                let a = &mut acc[t];
-                a[0][l] += len;
-                a[1][l] += dx * len;
-                a[2][l] += dx2 * len;
-                a[3][l] += iz;
-                a[4][l] += dx * iz;
-                a[5][l] += izz;
-            }
-        }
-        k += LANES32;
-    }
-    let row = |a: &[[f32; LANES32]; 6]| Row { l: widen_sum(a[0]), lx: widen_sum(a[1]), lxx: widen_sum(a[2]), z: widen_sum(a[3]), zx: widen_sum(a[4]), zz: widen_sum(a[5]) };
-    [if FULL { row(&acc[0]) } else { Row::default() }, row(&acc[1])]
-}
-
-/// AVX2 version of [`control_row_body`]: the same `f32` operations in the same order on
-/// 8-lane vectors (no fused multiply-add), so its results equal the portable version's.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn control_row_avx2<const FULL: bool>(q: &ControlRow) -> [Row; 2] {
-    use std::arch::x86_64::*;
-    let zero = _mm256_setzero_ps();
-    let half = _mm256_set1_ps(0.5);
-    let third = _mm256_set1_ps(1.0 / 3.0);
-    let two_nx = _mm256_set1_ps(q.two_nx);
-    let nz = _mm256_set1_ps(q.nz);
-    let nz2 = _mm256_set1_ps(q.nz2);
-    let nz_sign = _mm256_and_ps(nz, _mm256_set1_ps(-0.0));
-    let remv = _mm256_set1_ps(q.rem);
-    let countv = _mm256_set1_ps(q.count as f32);
-    let lane = _mm256_set_ps(7.0, 6.0, 5.0, 4.0, 3.0, 2.0, 1.0, 0.0);
-    let kv = _mm256_set1_ps(q.kap);
-    let basev = _mm256_set1_ps(q.base);
-    let invv = _mm256_set1_ps(q.inv);
-    let mut acc = [[zero; 6]; 2];
-    let mut k = 0;
-    while k < q.count {
-        let kf = _mm256_set1_ps(k as f32);
-        let dx = _mm256_add_ps(_mm256_set1_ps(q.dx0 + k as f32), lane);
-        let dx2 = _mm256_mul_ps(dx, dx);
-        let w2 = _mm256_blendv_ps(zero, _mm256_sub_ps(remv, dx2), _mm256_cmp_ps::<_CMP_LT_OQ>(_mm256_add_ps(kf, lane), countv));
-        let w = _mm256_sqrt_ps(_mm256_max_ps(w2, zero));
-        let neg_w = _mm256_sub_ps(zero, w);
-        let c = _mm256_add_ps(_mm256_add_ps(basev, _mm256_mul_ps(kv, dx2)), _mm256_mul_ps(two_nx, dx));
-        let disc = _mm256_sub_ps(nz2, _mm256_mul_ps(kv, c));
-        let sd = _mm256_sqrt_ps(_mm256_max_ps(disc, zero));
-        // copysign(sd, n_z): sd is non-negative, so OR in n_z's sign bit.
-        let t = _mm256_sub_ps(zero, _mm256_add_ps(nz, _mm256_or_ps(sd, nz_sign)));
-        let z1 = _mm256_mul_ps(t, invv);
-        let z2 = _mm256_div_ps(c, t);
-        let lo = _mm256_max_ps(_mm256_min_ps(z1, z2), neg_w);
-        let hi = _mm256_max_ps(_mm256_min_ps(_mm256_max_ps(z1, z2), w), lo);
-        let hi = _mm256_blendv_ps(lo, hi, _mm256_cmp_ps::<_CMP_GE_OQ>(disc, zero));
-        let segs = [(neg_w, w), (lo, hi)];
-        for (t, &(lo, hi)) in segs.iter().enumerate().skip(if FULL { 0 } else { 1 }) {
-            let len = _mm256_sub_ps(hi, lo);
-            let h2 = _mm256_mul_ps(hi, hi);
-            let l2 = _mm256_mul_ps(lo, lo);
-            let iz = _mm256_mul_ps(half, _mm256_sub_ps(h2, l2));
-            let izz = _mm256_mul_ps(_mm256_sub_ps(_mm256_mul_ps(h2, hi), _mm256_mul_ps(l2, lo)), third);
-            let a = &mut acc[t];
-            a[0] = _mm256_add_ps(a[0], len);
-            a[1] = _mm256_add_ps(a[1], _mm256_mul_ps(dx, len));
-            a[2] = _mm256_add_ps(a[2], _mm256_mul_ps(dx2, len));
-            a[3] = _mm256_add_ps(a[3], iz);
-            a[4] = _mm256_add_ps(a[4], _mm256_mul_ps(dx, iz));
-            a[5] = _mm256_add_ps(a[5], izz);
-        }
-        k += LANES32;
-    }
-    let sum = |v: __m256| {
-        let mut x = [0.0f32; LANES32];
-        // SAFETY: `x` has room for the eight lanes.
-        unsafe { _mm256_storeu_ps(x.as_mut_ptr(), v) };
-        widen_sum(x)
-    };
-    let row = |a: &[__m256; 6]| Row { l: sum(a[0]), lx: sum(a[1]), lxx: sum(a[2]), z: sum(a[3]), zx: sum(a[4]), zz: sum(a[5]) };
-    [if FULL { row(&acc[0]) } else { Row::default() }, row(&acc[1])]
-}
-
-/// Discrete moments, with the same columns (integer i, j) as [`ball_moments`], of the control
-/// solid C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0} inside B(r, p): a ball of radius 1/κ tangent to
-/// the plane n·(x − p) = 0 at p (κ > 0, convex), its complement (κ < 0) or the half-space (κ = 0).
-/// Only the fractional part of p matters. `kappa` is in grid units.
-pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
-    // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
-    let kap = if kappa == 0.0 { 1e-30 } else { kappa };
-    // The full-ball chord is needed only for κ < 0.
-    #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
-        // SAFETY: the feature was detected at run time.
-        return unsafe { if kap < 0.0 { control_disc_avx2::<true>(p, r, n, kap) } else { control_disc_avx2::<false>(p, r, n, kap) } };
-    }
-    if kap < 0.0 { control_disc::<false, true>(p, r, n, kap) } else { control_disc::<false, false>(p, r, n, kap) }
-}
-
-/// The control pass over the rows of the disc (see [`control_moments`]), with the AVX2 row
-/// kernel when `AVX` (only called so from [`control_disc_avx2`], where the kernel inlines).
-#[inline(always)]
-fn control_disc<const AVX: bool, const FULL: bool>(p: DVec3, r: f64, n: DVec3, kap: f64) -> Moments {
-    let mut out = Moments::default();
-    let mut full = Moments::default();
-    for_each_row(p, r, |_j, dy, rem, ilo, ihi| {
-        if ihi < ilo {
-            return;
-        }
-        let q = ControlRow {
-            dx0: (ilo as f64 - p.x) as f32,
-            count: (ihi - ilo + 1) as usize,
-            rem: rem as f32,
-            base: (kap * dy * dy + 2.0 * n.y * dy) as f32,
-            kap: kap as f32,
-            inv: (1.0 / kap) as f32,
-            two_nx: (2.0 * n.x) as f32,
-            nz: n.z as f32,
-            nz2: (n.z * n.z) as f32,
-        };
+    /// Raw discrete moments of B(r, p) ∩ D at eight points (grid units, centred on each p).
+    pub fn raw(&self, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
         #[cfg(target_arch = "x86_64")]
-        // SAFETY: `AVX` is set only by `control_disc_avx2`, which runs with AVX2 enabled.
-        let rows = if AVX { unsafe { control_row_avx2::<FULL>(&q) } } else { control_row_body::<FULL>(&q) };
-        #[cfg(not(target_arch = "x86_64"))]
-        let rows = control_row_body::<FULL>(&q);
-        if FULL {
-            add_row(&mut full, &rows[0], dy);
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
+                raw_batch::<A8>(pat, cols, pts)
+            }
+            // SAFETY: the feature was detected at run time.
+            return unsafe { avx2(&self.pat, cols, pts) };
         }
-        add_row(&mut out, &rows[1], dy);
-    });
-    // Inside C: between the roots for κ > 0, outside them for κ < 0.
-    if kap < 0.0 { full.add_scaled(&out, -1.0) } else { out }
+        raw_batch::<P8>(&self.pat, cols, pts)
+    }
+
+    /// Discrete moments, with the same columns and chords as [`BallKernel::raw`], of the
+    /// control solids C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0} inside B(r, p), for one (n, κ) per
+    /// point: a ball of radius 1/κ tangent to the plane n·(x − p) = 0 at p (κ > 0, convex), its
+    /// complement (κ < 0) or the half-space (κ = 0). `κ` is in grid units.
+    pub fn control(&self, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [Moments; LANES] {
+        // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
+        let ctl = ctl.map(|(n, k)| (n, if k == 0.0 { 1e-30 } else { k }));
+        let outside = ctl.iter().any(|c| c.1 < 0.0);
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx2")]
+            fn avx2(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES], outside: bool) -> [Moments; LANES] {
+                if outside { control_batch::<A8, true>(pat, pts, ctl) } else { control_batch::<A8, false>(pat, pts, ctl) }
+            }
+            // SAFETY: the feature was detected at run time.
+            return unsafe { avx2(&self.pat, pts, &ctl, outside) };
+        }
+        if outside { control_batch::<P8, true>(&self.pat, pts, &ctl) } else { control_batch::<P8, false>(&self.pat, pts, &ctl) }
+    }
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn control_disc_avx2<const FULL: bool>(p: DVec3, r: f64, n: DVec3, kap: f64) -> Moments {
-    control_disc::<true, FULL>(p, r, n, kap)
+/// The raw pass: for each pattern column, the k-th interval of each lane's column clipped to
+/// its chord. When every lane's column has exactly one interval (the common case) the eight
+/// are gathered at once; otherwise they are read one by one, a missing interval (or a column
+/// outside the rectangle) adding a zero-length segment, with the same values and so the same
+/// results.
+#[inline(always)]
+fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
+    let c = cell::<S>(pts);
+    let (start, iv, single) = cols.parts();
+    let rect = cols.rect;
+    let nx = rect.nx() as i64;
+    let inside = single.len() < i32::MAX as usize && (0..LANES).all(|l| c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1);
+    let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
+    let pz = pts.map(|p| p.z);
+    let mut sums = Sums::<S::W>::new();
+    for run in &pat.runs {
+        let mut acc = [S::splat(0.0); 6];
+        let (_, row) = run_row(&c, run);
+        for o in &pat.offs[run.offs.clone()] {
+            let ch = chord(&c, row, o);
+            if inside {
+                // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
+                let (a, b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
+                if !a.any_nan() {
+                    clip_add(&mut acc, &ch, a, b);
+                    continue;
+                }
+            }
+            let (mut st, mut n) = ([0usize; LANES], [0usize; LANES]);
+            for l in 0..LANES {
+                let (i, j) = (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64);
+                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 {
+                    let k = ((j - rect.j0) * nx + i - rect.i0) as usize;
+                    (st[l], n[l]) = (start[k] as usize, (start[k + 1] - start[k]) as usize);
+                }
+            }
+            for s in 0..n.iter().copied().max().unwrap_or(0) {
+                let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
+                for l in 0..LANES {
+                    if s < n[l] {
+                        let [x, y] = iv[st[l] + s];
+                        (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
+                    }
+                }
+                clip_add(&mut acc, &ch, S::from_array(a), S::from_array(b));
+            }
+        }
+        sums.add(&acc, run.dj, &c.fy64);
+    }
+    sums.moments()
+}
+
+/// The control pass: each lane's C between the roots of κz² + 2n_z z + c = 0, clipped to the
+/// chord [−w, w] (κ > 0), or the rest of the chord (κ < 0; only looked at when `OUTSIDE`, some
+/// lane has κ < 0).
+#[inline(always)]
+fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [Moments; LANES] {
+    let c = cell::<S>(pts);
+    let lanes = |f: fn(DVec3, f64) -> f64| S::from_array(ctl.map(|(n, k)| f(n, k) as f32));
+    let (kap, inv) = (lanes(|_, k| k), lanes(|_, k| 1.0 / k));
+    let (two_nx, two_ny, nz, nz2) = (lanes(|n, _| 2.0 * n.x), lanes(|n, _| 2.0 * n.y), lanes(|n, _| n.z), lanes(|n, _| n.z * n.z));
+    let zero = S::splat(0.0);
+    let mut sums = Sums::<S::W>::new();
+    for run in &pat.runs {
+        let mut acc = [zero; 6];
+        let (dy, row) = run_row(&c, run);
+        // C's c = κ(dx² + dy²) + 2n·(dx, dy): the row's part.
+        let c_row = kap.mul(dy.mul(dy)).add(two_ny.mul(dy));
+        for o in &pat.offs[run.offs.clone()] {
+            let ch = chord(&c, row, o);
+            let [dx, dx2, w] = ch;
+            let neg_w = zero.sub(w);
+            let cc = kap.mul(dx2).add(two_nx.mul(dx)).add(c_row);
+            let disc = nz2.sub(kap.mul(cc));
+            let sd = disc.max(zero).sqrt();
+            // Roots without cancellation: t = −(n_z + sign(n_z)√D), z = t/κ and c/t.
+            let t = zero.sub(nz.add(sd.with_sign_of(nz)));
+            let (z1, z2) = (t.mul(inv), cc.div(t));
+            let lo = z1.min(z2).max(neg_w);
+            let hi = S::select_ge(disc, zero, z1.max(z2).min(w).max(lo), lo);
+            let seg = segment(lo, hi);
+            let seg = if OUTSIDE {
+                // The rest of the chord: [−w, w] minus the segment, [−w, w] being (2w, 0, 2w³).
+                let w2 = w.add(w);
+                let pick = |f: S, s: S| S::select_lt(kap, zero, f.sub(s), s);
+                (pick(w2, seg.0), pick(zero, seg.1), pick(w2.mul(w).mul(w), seg.2))
+            } else {
+                seg
+            };
+            add_segment(&mut acc, &ch, seg);
+        }
+        sums.add(&acc, run.dj, &c.fy64);
+    }
+    sums.moments()
+}
+
+/// Raw discrete moments of B(r, p) ∩ D at one point (grid units, centred on p); see
+/// [`BallKernel::raw`] (which evaluates eight at a time: prefer it in loops).
+pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
+    BallKernel::new(r).raw(cols, &[p; LANES])[0]
+}
+
+/// The control solid's discrete moments at one point; see [`BallKernel::control`].
+pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
+    BallKernel::new(r).control(&[p; LANES], &[(n, kappa); LANES])[0]
+}
+
+/// Bias-corrected moments at one point; see [`BallKernel::corrected`].
+pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
+    BallKernel::new(r).corrected(cols, &[p])[0]
 }
 
 /// ∫_a^b z^m Σ c_k z^k dz.
@@ -529,83 +453,117 @@ fn h_ball(v: f64, r: f64) -> f64 {
     (4.0 / (pi * r.powi(4)) * (2.0 * pi / 3.0 * r.powi(3) - v)).clamp(-1.0 / r, 1.0 / r)
 }
 
-/// Bias-corrected moments: `M_disc(D) − M_disc(C) + M_exact(C)` (see module doc), with the
-/// control C tangent at p with the raw normal and the raw volume's mean curvature (eq. 28).
-///
-/// (A secant step on the fixed point κ = H_ball(V_corr(κ)), with C evaluated at two
-/// curvatures, was measured as well: with the per-vertex column axis it changed the RMS errors
-/// of the accuracy tests by less than 0.02 percentage points at r/h ≥ 16, at twice the cost.)
-pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
-    let raw = ball_moments(cols, p, r);
-    let Some(n) = normal_from(&raw) else { return raw };
-    let kappa = h_ball(raw.v, r);
-    raw.add_scaled(&control_moments(p, r, n, kappa), -1.0).add_scaled(&control_exact(r, n, kappa), 1.0)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::mesh::shapes::SplitMix;
+    use crate::brick::ColumnRect;
+    use crate::mesh::shapes::{torus, SplitMix};
 
-    /// The AVX2 and portable raw-pass kernels give the same bits on random rows.
+    /// A torus lying in the xz plane (so z-columns through it have one, two or no intervals), in
+    /// grid units with r = 12 voxels, its columns, and points on it and off it.
+    fn setup() -> (ColumnSet, Vec<DVec3>) {
+        let mesh = torus(1.0, 0.4, 96, 48);
+        let grid: Vec<DVec3> = mesh.positions.iter().map(|p| (DVec3::new(p.x, p.z, p.y) + DVec3::splat(1.6)) / 0.025).collect();
+        let tris: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
+        let cols = ColumnSet::build(&grid, &mesh.triangles, &tris, ColumnRect { i0: 0, j0: 0, i1: 128, j1: 128 });
+        let mut rng = SplitMix(4);
+        let pts = (0..400).map(|k| if k % 4 == 0 { DVec3::new(20.0 + 88.0 * rng.uniform(), 20.0 + 88.0 * rng.uniform(), 128.0 * rng.uniform()) } else { grid[(rng.uniform() * grid.len() as f64) as usize] }).collect();
+        (cols, pts)
+    }
+
+    /// AVX2 and portable passes give the same bits, on one-, two- and no-interval columns, near
+    /// the rectangle's edge, and for controls of both signs of κ.
     #[test]
-    fn ball_kernels_agree_bit_for_bit() {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            let mut rng = SplitMix(9);
-            for _ in 0..2000 {
-                let ncol = 1 + (rng.uniform() * 21.0) as usize;
-                let mut start = vec![0u32];
-                let mut iv = Vec::new();
-                for _ in 0..ncol {
-                    let mut z = rng.normal() * 10.0;
-                    for _ in 0..(rng.uniform() * 3.5) as usize {
-                        let z1 = z + rng.uniform() * 8.0;
-                        iv.push([z, z1]);
-                        z = z1 + rng.uniform() * 4.0;
-                    }
-                    start.push(iv.len() as u32);
-                }
-                let (dx0, rem, pz) = (-10.0 * rng.uniform(), 100.0 * rng.uniform(), rng.normal());
-                let a = ball_row_body(&start, &iv, dx0, rem, pz);
-                // SAFETY: AVX2 was detected above.
-                let b = unsafe { ball_row_avx2(&start, &iv, dx0, rem, pz) };
-                for (u, v) in [(a.l, b.l), (a.lx, b.lx), (a.lxx, b.lxx), (a.z, b.z), (a.zx, b.zx), (a.zz, b.zz)] {
-                    assert_eq!(u.to_bits(), v.to_bits(), "{u} vs {v}");
-                }
+    #[cfg(target_arch = "x86_64")]
+    fn kernels_agree_bit_for_bit() {
+        if !std::is_x86_feature_detected!("avx2") {
+            eprintln!("SKIPPED: no AVX2 here");
+            return;
+        }
+        #[target_feature(enable = "avx2")]
+        fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [[Moments; LANES]; 3] {
+            [raw_batch::<A8>(pat, cols, pts), control_batch::<A8, false>(pat, pts, ctl), control_batch::<A8, true>(pat, pts, ctl)]
+        }
+        let (cols, pts) = setup();
+        let mut rng = SplitMix(7);
+        for (k, b) in pts.chunks_exact(LANES).enumerate() {
+            let mut b: [DVec3; LANES] = b.try_into().unwrap();
+            if k % 5 == 0 {
+                b[3].x = 125.0 + rng.uniform() * 10.0; // the pattern crosses the rectangle's edge
             }
+            let pat = DiscPattern::new(4.0 + 14.0 * rng.uniform());
+            let ctl = std::array::from_fn(|_| (DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize(), rng.normal() * 0.05));
+            let portable = [raw_batch::<P8>(&pat, &cols, &b), control_batch::<P8, false>(&pat, &b, &ctl), control_batch::<P8, true>(&pat, &b, &ctl)];
+            // SAFETY: AVX2 was detected above.
+            let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
+            assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
         }
     }
 
-    /// The AVX2 and portable control kernels give the same bits on random rows.
+    /// A ball's value does not depend on the other balls of its batch.
     #[test]
-    fn control_kernels_agree_bit_for_bit() {
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            let mut rng = SplitMix(5);
-            for _ in 0..2000 {
-                let n = DVec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
-                let kap = rng.normal() as f32 * 0.05;
-                let q = ControlRow {
-                    dx0: -10.0 * rng.uniform() as f32,
-                    count: (rng.uniform() * 23.0) as usize,
-                    rem: 100.0 * rng.uniform() as f32,
-                    base: rng.normal() as f32,
-                    kap,
-                    inv: 1.0 / kap,
-                    two_nx: 2.0 * n.x as f32,
-                    nz: n.z as f32,
-                    nz2: (n.z * n.z) as f32,
-                };
-                let a = control_row_body::<true>(&q);
-                // SAFETY: AVX2 was detected above.
-                let b = unsafe { control_row_avx2::<true>(&q) };
-                for (x, y) in a.iter().zip(&b) {
-                    for (u, v) in [(x.l, y.l), (x.lx, y.lx), (x.lxx, y.lxx), (x.z, y.z), (x.zx, y.zx), (x.zz, y.zz)] {
-                        assert_eq!(u.to_bits(), v.to_bits(), "{u} vs {v}");
+    fn lanes_are_independent() {
+        let (cols, pts) = setup();
+        let k = BallKernel::new(9.5);
+        let together = k.corrected(&cols, &pts[..37]);
+        let mut shuffled: Vec<DVec3> = pts[..37].to_vec();
+        shuffled.reverse();
+        let apart = k.corrected(&cols, &shuffled);
+        for (i, m) in together.iter().enumerate() {
+            assert_eq!(format!("{m:?}"), format!("{:?}", apart[36 - i]));
+            assert_eq!(format!("{m:?}"), format!("{:?}", k.corrected(&cols, &pts[i..=i])[0]));
+        }
+    }
+
+    /// The `f32` passes against the same sums in `f64`, column by column (the precision claim
+    /// of [`DiscPattern`]), relative to the ball's scale r³, r⁴, r⁵.
+    #[test]
+    fn f32_sums_match_f64() {
+        let (cols, pts) = setup();
+        let mut worst = [0.0f64; 2];
+        for &r in &[8.0, 24.0] {
+            let k = BallKernel::new(r);
+            for b in pts.chunks_exact(LANES).take(12) {
+                let b: [DVec3; LANES] = b.try_into().unwrap();
+                let (n, kap) = (DVec3::new(0.3, -0.2, 0.9).normalize(), 0.02);
+                let (raw, ctl) = (k.raw(&cols, &b), k.control(&b, &[(n, kap); LANES]));
+                for (l, p) in b.iter().enumerate() {
+                    let (mut want_raw, mut want_ctl) = (Moments::default(), Moments::default());
+                    for j in (p.y - r).floor() as i64..=(p.y + r).ceil() as i64 {
+                        for i in (p.x - r).floor() as i64..=(p.x + r).ceil() as i64 {
+                            let (dx, dy) = (i as f64 - p.x, j as f64 - p.y);
+                            let w2 = r * r - dx * dx - dy * dy;
+                            if w2 <= 0.0 {
+                                continue;
+                            }
+                            let w = w2.sqrt();
+                            let add = |m: &mut Moments, lo: f64, hi: f64| {
+                                let (lo, hi) = (lo.max(-w), hi.min(w));
+                                if hi > lo {
+                                    let seg = Moments { v: hi - lo, m1: [0.0; 3], m2: [0.0; 6] };
+                                    let (z1, z2) = ((hi * hi - lo * lo) / 2.0, (hi.powi(3) - lo.powi(3)) / 3.0);
+                                    let t = Moments { v: seg.v, m1: [dx * seg.v, dy * seg.v, z1], m2: [dx * dx * seg.v, dy * dy * seg.v, z2, dx * dy * seg.v, dx * z1, dy * z1] };
+                                    *m = m.add_scaled(&t, 1.0);
+                                }
+                            };
+                            for &[a, bb] in cols.intervals(i, j) {
+                                add(&mut want_raw, a - p.z, bb - p.z);
+                            }
+                            // C: κz² + 2n_z z + c ≤ 0 between the roots.
+                            let c = kap * (dx * dx + dy * dy) + 2.0 * (n.x * dx + n.y * dy);
+                            let disc = n.z * n.z - kap * c;
+                            if disc >= 0.0 {
+                                let (z1, z2) = ((-n.z - disc.sqrt()) / kap, (-n.z + disc.sqrt()) / kap);
+                                add(&mut want_ctl, z1.min(z2), z1.max(z2));
+                            }
+                        }
                     }
+                    worst[0] = worst[0].max(raw[l].rel_diff(&want_raw, r));
+                    worst[1] = worst[1].max(ctl[l].rel_diff(&want_ctl, r));
                 }
             }
         }
+        println!("f32 against f64, relative to the ball's scale: raw {:.1e}, control {:.1e}", worst[0], worst[1]);
+        assert!(worst[0] < 1e-6 && worst[1] < 1e-6, "{worst:?}");
     }
 }

@@ -14,6 +14,7 @@
 pub mod brute;
 pub mod columns;
 pub mod fft;
+mod lanes;
 pub mod sphere_tri;
 pub mod surface;
 

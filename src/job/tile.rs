@@ -206,21 +206,22 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
         }
         _ => {
             let mut all = Vec::with_capacity(p.order.iter().map(Vec::len).sum());
+            // Each ball's value is independent of the others in its batch, so the result is
+            // that of `order` whatever the thread count.
+            let kernel = columns::BallKernel::new(r);
+            let d = SPHERE_DR;
+            let sphere_kernels = est.contains(&Estimator::Sphere).then(|| (columns::BallKernel::new(r + d), columns::BallKernel::new(r - d)));
             for axis in 0..3 {
                 let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
-                // The order (and so the result) is that of `order` whatever the thread count.
-                let part: Vec<Moments> = p.order[axis].par_iter().with_min_len(256).map(|&(_, l)| unpermute(&columns::corrected_ball_moments(cols, g[l as usize], r), axis)).collect();
+                let chunks = || p.order[axis].par_chunks(256).map(|c| c.iter().map(|&(_, l)| g[l as usize]).collect::<Vec<DVec3>>());
+                let part: Vec<Moments> = chunks().flat_map_iter(|pts| kernel.corrected(cols, &pts).into_iter().map(|m| unpermute(&m, axis))).collect();
                 all.extend(part);
-                if est.contains(&Estimator::Sphere) {
+                if let Some((hi, lo)) = &sphere_kernels {
                     // eq. (22): the sphere's moments are the r-derivative of the ball's.
-                    let d = SPHERE_DR;
-                    let sph: Vec<Moments> = p.order[axis]
-                        .par_iter()
-                        .with_min_len(256)
-                        .map(|&(_, l)| {
-                            let hi = columns::corrected_ball_moments(cols, g[l as usize], r + d);
-                            let lo = columns::corrected_ball_moments(cols, g[l as usize], r - d);
-                            unpermute(&Moments::default().add_scaled(&hi.add_scaled(&lo, -1.0), 0.5 / d), axis)
+                    let sph: Vec<Moments> = chunks()
+                        .flat_map_iter(|pts| {
+                            let (h, l) = (hi.corrected(cols, &pts), lo.corrected(cols, &pts));
+                            h.into_iter().zip(l).map(|(h, l)| unpermute(&Moments::default().add_scaled(&h.add_scaled(&l, -1.0), 0.5 / d), axis)).collect::<Vec<_>>()
                         })
                         .collect();
                     sphere.extend(sph);

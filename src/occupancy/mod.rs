@@ -28,6 +28,9 @@ pub struct ColumnSet {
     pub rect: ColumnRect,
     start: Vec<u32>,
     iv: Vec<[f64; 2]>,
+    /// Row-major copy of each column's interval when it has exactly one, NaN ends otherwise:
+    /// hot loops gather these without reading the offsets.
+    single: Vec<[f64; 2]>,
     /// Columns whose crossings did not balance (open surface there).
     pub unbalanced: usize,
 }
@@ -35,6 +38,21 @@ pub struct ColumnSet {
 #[inline]
 fn c(p: DVec3) -> Coord<f64> {
     Coord { x: p.x, y: p.y }
+}
+
+/// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction); x is
+/// a grid coordinate, well inside the i64 range.
+#[inline(always)]
+pub fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
+
+/// ⌈x⌉ as an integer, see [`floor_i`].
+#[inline(always)]
+pub fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
 }
 
 /// Sign of orient2d(a, b, q + (ε, ε²)) for infinitesimal ε: never zero unless a == b.
@@ -60,8 +78,8 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
         return;
     }
     let s = area.signum();
-    let (i0, i1) = (a.x.min(b.x).min(cc.x).ceil() as i64, a.x.max(b.x).max(cc.x).floor() as i64);
-    let (j0, j1) = (a.y.min(b.y).min(cc.y).ceil() as i64, a.y.max(b.y).max(cc.y).floor() as i64);
+    let (i0, i1) = (ceil_i(a.x.min(b.x).min(cc.x)), floor_i(a.x.max(b.x).max(cc.x)));
+    let (j0, j1) = (ceil_i(a.y.min(b.y).min(cc.y)), floor_i(a.y.max(b.y).max(cc.y)));
     // Counter-clockwise from above means an upward normal: leaving the solid going up.
     let delta: i8 = if s > 0.0 { -1 } else { 1 };
     for j in j0..=j1 {
@@ -80,7 +98,7 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
         if xl > xr {
             continue;
         }
-        for i in (xl.ceil() as i64 - 1).max(i0)..=(xr.floor() as i64 + 1).min(i1) {
+        for i in (ceil_i(xl) - 1).max(i0)..=(floor_i(xr) + 1).min(i1) {
             let q = Coord { x: i as f64, y: j as f64 };
             let (sa, wa) = orient_perturbed(b, cc, q);
             if sa != s {
@@ -198,7 +216,8 @@ impl ColumnSet {
             close(col, &mut sorted[cstart[k] as usize..cstart[k + 1] as usize], &mut iv);
             start.push(iv.len() as u32);
         }
-        ColumnSet { rect, start, iv, unbalanced: 0 }
+        let single = (0..nx * ny).map(|k| if start[k + 1] == start[k] + 1 { iv[start[k] as usize] } else { [f64::NAN; 2] }).collect();
+        ColumnSet { rect, start, iv, single, unbalanced: 0 }
     }
 
     /// Whether the point (i, j, z) lies inside D, from the intervals of column (i, j).
@@ -230,16 +249,11 @@ impl ColumnSet {
         &self.iv[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
-    /// Row `j` in CSR form for hot loops: `(offsets, intervals, i0)`, where column `i0 + m` has
-    /// the intervals `intervals[offsets[m]..offsets[m + 1]]`; `None` outside the rectangle.
-    #[inline]
-    pub fn row(&self, j: i64) -> Option<(&[u32], &[[f64; 2]], i64)> {
-        let r = &self.rect;
-        if j < r.j0 || j >= r.j1 {
-            return None;
-        }
-        let k = (j - r.j0) as usize * r.nx();
-        Some((&self.start[k..k + r.nx() + 1], &self.iv, r.i0))
+    /// The raw layout for hot loops, columns row-major over the rectangle: column k has the
+    /// intervals `intervals[offsets[k]..offsets[k + 1]]`, and `single[k]` is its interval when
+    /// it has exactly one, NaN otherwise.
+    pub fn parts(&self) -> (&[u32], &[[f64; 2]], &[[f64; 2]]) {
+        (&self.start, &self.iv, &self.single)
     }
 }
 

@@ -1,0 +1,346 @@
+//! Eight-lane `f32` and four-lane `f64` arithmetic for the column kernels, written once against
+//! the [`F8`] trait and instantiated twice: on plain arrays (any processor) and on AVX2 vectors
+//! (chosen at run time). Every operation is lane-wise and IEEE-exact or defined the way the AVX2
+//! instruction defines it (`min`/`max` return the second operand unless the first is strictly
+//! smaller/larger), so both instantiations give the same bits, lane by lane.
+
+/// Eight `f32` lanes.
+pub trait F8: Copy {
+    /// Four `f64` lanes, for sums widened from these lanes.
+    type W: W4;
+    /// Eight `i32` lanes (column indices).
+    type I: Copy;
+    fn splat(x: f32) -> Self;
+    fn from_array(a: [f32; 8]) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn div(self, o: Self) -> Self;
+    fn sqrt(self) -> Self;
+    /// `if self < o { self } else { o }`, lane by lane.
+    fn min(self, o: Self) -> Self;
+    /// `if self > o { self } else { o }`, lane by lane.
+    fn max(self, o: Self) -> Self;
+    /// |self| with the sign of `s` (self must be non-negative: its sign bit is OR-ed).
+    fn with_sign_of(self, s: Self) -> Self;
+    /// `if a < b { t } else { f }`, lane by lane.
+    fn select_lt(a: Self, b: Self, t: Self, f: Self) -> Self;
+    /// `if a >= b { t } else { f }`, lane by lane.
+    fn select_ge(a: Self, b: Self, t: Self, f: Self) -> Self;
+    /// Whether any lane is NaN.
+    fn any_nan(self) -> bool;
+    /// Lanes 0–3 and 4–7 in `f64`.
+    fn widen(self) -> (Self::W, Self::W);
+    fn index(a: [i32; 8]) -> Self::I;
+    /// Adds `k` to every lane.
+    fn index_add(i: Self::I, k: i32) -> Self::I;
+    /// `(x[l][0] − pz[l], x[l][1] − pz[l])` rounded to `f32` (to nearest, as `as f32` does), for
+    /// x[l] = `cols[idx[l]]`.
+    ///
+    /// # Safety
+    /// Every index must be in bounds of `cols`.
+    unsafe fn gather_ends(cols: &[[f64; 2]], idx: Self::I, pz: &[f64; 8]) -> (Self, Self);
+}
+
+/// Four `f64` lanes.
+pub trait W4: Copy {
+    fn splat(x: f64) -> Self;
+    fn add(self, o: Self) -> Self;
+    fn sub(self, o: Self) -> Self;
+    fn mul(self, o: Self) -> Self;
+    fn to_array(self) -> [f64; 4];
+}
+
+/// The portable instantiation.
+#[derive(Clone, Copy)]
+pub struct P8([f32; 8]);
+#[derive(Clone, Copy)]
+pub struct P4([f64; 4]);
+
+#[inline(always)]
+fn zip8(a: P8, b: P8, f: impl Fn(f32, f32) -> f32) -> P8 {
+    P8(std::array::from_fn(|l| f(a.0[l], b.0[l])))
+}
+
+impl F8 for P8 {
+    type W = P4;
+    type I = [i32; 8];
+    #[inline(always)]
+    fn splat(x: f32) -> Self {
+        P8([x; 8])
+    }
+    #[inline(always)]
+    fn from_array(a: [f32; 8]) -> Self {
+        P8(a)
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        zip8(self, o, |a, b| a + b)
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        zip8(self, o, |a, b| a - b)
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        zip8(self, o, |a, b| a * b)
+    }
+    #[inline(always)]
+    fn div(self, o: Self) -> Self {
+        zip8(self, o, |a, b| a / b)
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        P8(self.0.map(f32::sqrt))
+    }
+    #[inline(always)]
+    fn min(self, o: Self) -> Self {
+        zip8(self, o, |a, b| if a < b { a } else { b })
+    }
+    #[inline(always)]
+    fn max(self, o: Self) -> Self {
+        zip8(self, o, |a, b| if a > b { a } else { b })
+    }
+    #[inline(always)]
+    fn with_sign_of(self, s: Self) -> Self {
+        zip8(self, s, |a, s| f32::from_bits(a.to_bits() | (s.to_bits() & 0x8000_0000)))
+    }
+    #[inline(always)]
+    fn select_lt(a: Self, b: Self, t: Self, f: Self) -> Self {
+        P8(std::array::from_fn(|l| if a.0[l] < b.0[l] { t.0[l] } else { f.0[l] }))
+    }
+    #[inline(always)]
+    fn select_ge(a: Self, b: Self, t: Self, f: Self) -> Self {
+        P8(std::array::from_fn(|l| if a.0[l] >= b.0[l] { t.0[l] } else { f.0[l] }))
+    }
+    #[inline(always)]
+    fn any_nan(self) -> bool {
+        self.0.iter().any(|x| x.is_nan())
+    }
+    #[inline(always)]
+    fn widen(self) -> (P4, P4) {
+        (P4(std::array::from_fn(|l| self.0[l] as f64)), P4(std::array::from_fn(|l| self.0[l + 4] as f64)))
+    }
+    #[inline(always)]
+    fn index(a: [i32; 8]) -> [i32; 8] {
+        a
+    }
+    #[inline(always)]
+    fn index_add(i: [i32; 8], k: i32) -> [i32; 8] {
+        i.map(|x| x + k)
+    }
+    #[inline(always)]
+    unsafe fn gather_ends(cols: &[[f64; 2]], idx: [i32; 8], pz: &[f64; 8]) -> (Self, Self) {
+        let (mut a, mut b) = ([0.0; 8], [0.0; 8]);
+        for l in 0..8 {
+            // SAFETY: the caller guarantees the bounds.
+            let [x, y] = unsafe { *cols.get_unchecked(idx[l] as usize) };
+            a[l] = (x - pz[l]) as f32;
+            b[l] = (y - pz[l]) as f32;
+        }
+        (P8(a), P8(b))
+    }
+}
+
+impl W4 for P4 {
+    #[inline(always)]
+    fn splat(x: f64) -> Self {
+        P4([x; 4])
+    }
+    #[inline(always)]
+    fn add(self, o: Self) -> Self {
+        P4(std::array::from_fn(|l| self.0[l] + o.0[l]))
+    }
+    #[inline(always)]
+    fn sub(self, o: Self) -> Self {
+        P4(std::array::from_fn(|l| self.0[l] - o.0[l]))
+    }
+    #[inline(always)]
+    fn mul(self, o: Self) -> Self {
+        P4(std::array::from_fn(|l| self.0[l] * o.0[l]))
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f64; 4] {
+        self.0
+    }
+}
+
+/// The AVX2 instantiation. Values of these types are only made inside functions compiled with
+/// AVX2 enabled and called after run-time detection, which is what makes the intrinsics sound.
+#[cfg(target_arch = "x86_64")]
+pub mod avx2 {
+    use super::{F8, W4};
+    use std::arch::x86_64::*;
+
+    #[derive(Clone, Copy)]
+    pub struct A8(__m256);
+    #[derive(Clone, Copy)]
+    pub struct A4(__m256d);
+
+    /// Wraps an intrinsic call. SAFETY (for every use): see the module doc; AVX2 is enabled.
+    macro_rules! avx {
+        ($e:expr) => {
+            unsafe { $e }
+        };
+    }
+
+    impl F8 for A8 {
+        type W = A4;
+        type I = __m256i;
+        #[inline(always)]
+        fn splat(x: f32) -> Self {
+            A8(avx!(_mm256_set1_ps(x)))
+        }
+        #[inline(always)]
+        fn from_array(a: [f32; 8]) -> Self {
+            A8(avx!(_mm256_loadu_ps(a.as_ptr())))
+        }
+        #[inline(always)]
+        fn add(self, o: Self) -> Self {
+            A8(avx!(_mm256_add_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn sub(self, o: Self) -> Self {
+            A8(avx!(_mm256_sub_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn mul(self, o: Self) -> Self {
+            A8(avx!(_mm256_mul_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn div(self, o: Self) -> Self {
+            A8(avx!(_mm256_div_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn sqrt(self) -> Self {
+            A8(avx!(_mm256_sqrt_ps(self.0)))
+        }
+        #[inline(always)]
+        fn min(self, o: Self) -> Self {
+            A8(avx!(_mm256_min_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn max(self, o: Self) -> Self {
+            A8(avx!(_mm256_max_ps(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn with_sign_of(self, s: Self) -> Self {
+            A8(avx!(_mm256_or_ps(self.0, _mm256_and_ps(s.0, _mm256_set1_ps(-0.0)))))
+        }
+        #[inline(always)]
+        fn select_lt(a: Self, b: Self, t: Self, f: Self) -> Self {
+            A8(avx!(_mm256_blendv_ps(f.0, t.0, _mm256_cmp_ps::<_CMP_LT_OQ>(a.0, b.0))))
+        }
+        #[inline(always)]
+        fn select_ge(a: Self, b: Self, t: Self, f: Self) -> Self {
+            A8(avx!(_mm256_blendv_ps(f.0, t.0, _mm256_cmp_ps::<_CMP_GE_OQ>(a.0, b.0))))
+        }
+        #[inline(always)]
+        fn any_nan(self) -> bool {
+            avx!(_mm256_movemask_ps(_mm256_cmp_ps::<_CMP_UNORD_Q>(self.0, self.0)) != 0)
+        }
+        #[inline(always)]
+        fn widen(self) -> (A4, A4) {
+            avx!((A4(_mm256_cvtps_pd(_mm256_castps256_ps128(self.0))), A4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(self.0)))))
+        }
+        #[inline(always)]
+        fn index(a: [i32; 8]) -> __m256i {
+            avx!(_mm256_loadu_si256(a.as_ptr() as *const __m256i))
+        }
+        #[inline(always)]
+        fn index_add(i: __m256i, k: i32) -> __m256i {
+            avx!(_mm256_add_epi32(i, _mm256_set1_epi32(k)))
+        }
+        /// Four gathers of four `f64` (the a and b ends of lanes 0–3 and 4–7), the subtraction
+        /// in `f64`, rounding to `f32`.
+        #[inline(always)]
+        unsafe fn gather_ends(cols: &[[f64; 2]], idx: __m256i, pz: &[f64; 8]) -> (Self, Self) {
+            let p = cols.as_ptr() as *const f64;
+            // SAFETY: the caller guarantees the bounds; lane indices are doubled to address f64s.
+            unsafe {
+                let i2 = _mm256_add_epi32(idx, idx);
+                let (lo, hi) = (_mm256_castsi256_si128(i2), _mm256_extracti128_si256::<1>(i2));
+                let (z0, z1) = (_mm256_loadu_pd(pz.as_ptr()), _mm256_loadu_pd(pz.as_ptr().add(4)));
+                let a0 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p, lo), z0));
+                let a1 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p, hi), z1));
+                let b0 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p.add(1), lo), z0));
+                let b1 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p.add(1), hi), z1));
+                (A8(_mm256_set_m128(a1, a0)), A8(_mm256_set_m128(b1, b0)))
+            }
+        }
+    }
+
+    impl W4 for A4 {
+        #[inline(always)]
+        fn splat(x: f64) -> Self {
+            A4(avx!(_mm256_set1_pd(x)))
+        }
+        #[inline(always)]
+        fn add(self, o: Self) -> Self {
+            A4(avx!(_mm256_add_pd(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn sub(self, o: Self) -> Self {
+            A4(avx!(_mm256_sub_pd(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn mul(self, o: Self) -> Self {
+            A4(avx!(_mm256_mul_pd(self.0, o.0)))
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f64; 4] {
+            let mut x = [0.0; 4];
+            avx!(_mm256_storeu_pd(x.as_mut_ptr(), self.0));
+            x
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::shapes::SplitMix;
+
+    /// Every operation, including the special cases (±0, equal operands), agrees bit for bit.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn portable_and_avx2_agree() {
+        if !std::is_x86_feature_detected!("avx2") {
+            eprintln!("SKIPPED: no AVX2 here");
+            return;
+        }
+        #[target_feature(enable = "avx2")]
+        fn run<S: F8>(a: [f32; 8], b: [f32; 8], iv: &[[f64; 2]], idx: [i32; 8], pz: &[f64; 8], nan_at: usize) -> Vec<u64> {
+            let (x, y) = (S::from_array(a), S::from_array(b));
+            let ops = [x.add(y), x.sub(y), x.mul(y), x.div(y), x.max(S::splat(0.0)).sqrt(), x.min(y), x.max(y), y.max(S::splat(0.0)).with_sign_of(x), S::select_lt(x, y, x, y), S::select_ge(x, y, x, y)];
+            // SAFETY: the indices are in bounds (the caller draws them so).
+            let (la, lb) = unsafe { S::gather_ends(iv, S::index_add(S::index(idx), 1), pz) };
+            let mut out: Vec<u64> = Vec::new();
+            for v in ops.iter().chain([la, lb].iter()) {
+                let (lo, hi) = v.widen();
+                out.extend(lo.to_array().iter().chain(&hi.to_array()).map(|x| x.to_bits()));
+            }
+            let mut c = a;
+            if nan_at < 8 {
+                c[nan_at] = f32::NAN;
+            }
+            out.push(S::from_array(c).any_nan() as u64);
+            out.extend(x.widen().0.add(S::W::splat(1.5)).mul(y.widen().1).sub(S::W::splat(0.25)).to_array().map(f64::to_bits));
+            out
+        }
+        let mut rng = SplitMix(11);
+        let special = [0.0f32, -0.0, 1.0, -1.0, 3.0];
+        for _ in 0..500 {
+            let mut v = || if rng.uniform() < 0.3 { special[(rng.uniform() * 5.0) as usize] } else { (rng.normal() * 10.0) as f32 };
+            let a: [f32; 8] = std::array::from_fn(|_| v());
+            let b: [f32; 8] = std::array::from_fn(|_| v());
+            let iv: Vec<[f64; 2]> = (0..20).map(|_| [rng.normal() * 1e3, rng.normal() * 1e3]).collect();
+            let idx: [i32; 8] = std::array::from_fn(|_| (rng.uniform() * 19.0) as i32);
+            let pz: [f64; 8] = std::array::from_fn(|_| rng.normal() * 1e3);
+            let nan_at = (rng.uniform() * 16.0) as usize;
+            // SAFETY: AVX2 was detected above.
+            let (p, q) = unsafe { (run::<P8>(a, b, &iv, idx, &pz, nan_at), run::<avx2::A8>(a, b, &iv, idx, &pz, nan_at)) };
+            assert_eq!(p, q);
+        }
+    }
+}
