@@ -251,21 +251,30 @@ pub mod avx2 {
         fn index_add(i: __m256i, k: i32) -> __m256i {
             avx!(_mm256_add_epi32(i, _mm256_set1_epi32(k)))
         }
-        /// Four gathers of four `f64` (the a and b ends of lanes 0–3 and 4–7), the subtraction
-        /// in `f64`, rounding to `f32`.
+        /// One 16-byte load of each lane's [a, b] pair, pairs of lanes joined, the subtraction in
+        /// `f64`, rounding to `f32`, then a de-interleave (plain loads are faster here than four
+        /// `vgatherdpd`: `cargo bench --bench columns`).
         #[inline(always)]
         unsafe fn gather_ends(cols: &[[f64; 2]], idx: __m256i, pz: &[f64; 8]) -> (Self, Self) {
             let p = cols.as_ptr() as *const f64;
-            // SAFETY: the caller guarantees the bounds; lane indices are doubled to address f64s.
+            // SAFETY: the caller guarantees the bounds.
             unsafe {
-                let i2 = _mm256_add_epi32(idx, idx);
-                let (lo, hi) = (_mm256_castsi256_si128(i2), _mm256_extracti128_si256::<1>(i2));
-                let (z0, z1) = (_mm256_loadu_pd(pz.as_ptr()), _mm256_loadu_pd(pz.as_ptr().add(4)));
-                let a0 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p, lo), z0));
-                let a1 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p, hi), z1));
-                let b0 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p.add(1), lo), z0));
-                let b1 = _mm256_cvtpd_ps(_mm256_sub_pd(_mm256_i32gather_pd::<8>(p.add(1), hi), z1));
-                (A8(_mm256_set_m128(a1, a0)), A8(_mm256_set_m128(b1, b0)))
+                let mut at = [0i32; 8];
+                _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, idx);
+                let pair = |l: usize| {
+                    let lo = _mm_loadu_pd(p.add(2 * at[l] as usize));
+                    let both = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), _mm_loadu_pd(p.add(2 * at[l + 1] as usize)));
+                    // [pz_l pz_l pz_l+1 pz_l+1]
+                    let z = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_set1_pd(pz[l])), _mm_set1_pd(pz[l + 1]));
+                    _mm256_cvtpd_ps(_mm256_sub_pd(both, z))
+                };
+                let lo = _mm256_set_m128(pair(2), pair(0)); // a0 b0 a1 b1 | a2 b2 a3 b3
+                let hi = _mm256_set_m128(pair(6), pair(4)); // a4 b4 a5 b5 | a6 b6 a7 b7
+                // Per 128-bit half: [a0 a1 a4 a5] | [a2 a3 a6 a7]; then restore the order.
+                let order = _mm256_set_epi32(7, 6, 3, 2, 5, 4, 1, 0);
+                let a = _mm256_permutevar8x32_ps(_mm256_shuffle_ps::<0b10_00_10_00>(lo, hi), order);
+                let b = _mm256_permutevar8x32_ps(_mm256_shuffle_ps::<0b11_01_11_01>(lo, hi), order);
+                (A8(a), A8(b))
             }
         }
     }
