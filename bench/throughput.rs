@@ -31,6 +31,7 @@ fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Inte
         format!("{:.2}% / {:.2}%", 100.0 * e1, 100.0 * e2)
     });
     let per_core = rep[0].evaluated as f64 / secs / threads as f64;
+    eprintln!("{name} {integ:?} r/h {n}: serial set-up (plan, binning) {:.3} s of {:.3} s", rep[0].setup_seconds, rep[0].seconds);
     println!("| {name} | {integ:?} | {n} | {} | {secs:.2} | {:.0} | {acc} |", rep[0].evaluated, per_core);
 }
 

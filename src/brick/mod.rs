@@ -12,6 +12,7 @@
 //! Tiles span the whole z range of the mesh, so the inside/outside state of every column comes
 //! from the complete column (see `occupancy`); bricks in z are cut later, by the FFT integrator.
 
+use crate::occupancy::{ceil_i, floor_i};
 use crate::mesh::MeshView;
 use glam::DVec3;
 
@@ -89,8 +90,8 @@ impl TilePlan {
     /// The tile that owns a vertex at grid position `g`.
     #[inline]
     pub fn owner(&self, g: DVec3) -> TileId {
-        let tx = ((g.x.floor() as i64) / self.tile_cols).clamp(0, self.ntx - 1);
-        let ty = ((g.y.floor() as i64) / self.tile_cols).clamp(0, self.nty - 1);
+        let tx = (floor_i(g.x) / self.tile_cols).clamp(0, self.ntx - 1);
+        let ty = (floor_i(g.y) / self.tile_cols).clamp(0, self.nty - 1);
         TileId((ty * self.ntx + tx) as u32)
     }
 
@@ -204,8 +205,8 @@ impl Binning {
         let tiles_of = |t: &[u32; 3], f: &mut dyn FnMut(usize)| {
             let [a, b, c] = t.map(grid);
             // Whole-cell bounds: columns along x and y also cross triangles between z-columns.
-            let (c0, c1) = (a.x.min(b.x).min(c.x).floor() as i64, a.x.max(b.x).max(c.x).ceil() as i64);
-            let (r0, r1) = (a.y.min(b.y).min(c.y).floor() as i64, a.y.max(b.y).max(c.y).ceil() as i64);
+            let (c0, c1) = (floor_i(a.x.min(b.x).min(c.x)), ceil_i(a.x.max(b.x).max(c.x)));
+            let (r0, r1) = (floor_i(a.y.min(b.y).min(c.y)), ceil_i(a.y.max(b.y).max(c.y)));
             let (h, w) = (plan.halo_cols, plan.tile_cols);
             let tx0 = (c0 - h).div_euclid(w).max(0);
             let tx1 = (c1 + h).div_euclid(w).min(plan.ntx - 1);
@@ -221,7 +222,10 @@ impl Binning {
             }
         };
         let nd = dense.len();
-        let chunks: Vec<&[[u32; 3]]> = mesh.triangles.chunks(CHUNK).collect();
+        // Four chunks per thread at least (balance), at most CHUNK triangles each (the per-chunk
+        // counts are nd words); the tiles' lists come out in global triangle order either way.
+        let chunk = (mesh.triangles.len() / (4 * rayon::current_num_threads())).clamp(1 << 14, CHUNK);
+        let chunks: Vec<&[[u32; 3]]> = mesh.triangles.chunks(chunk).collect();
         // Per chunk and tile counts, then each chunk's start inside each tile's list.
         let mut at: Vec<Vec<u32>> = chunks
             .par_iter()
@@ -250,7 +254,7 @@ impl Binning {
             for (i, t) in ch.iter().enumerate() {
                 tiles_of(t, &mut |k| {
                     // SAFETY: the counting sort gives every (chunk, tile, triangle) its own slot.
-                    unsafe { *out.get().add(fill[k] as usize) = (ci * CHUNK + i) as u32 };
+                    unsafe { *out.get().add(fill[k] as usize) = (ci * chunk + i) as u32 };
                     fill[k] += 1;
                 });
             }
