@@ -7,8 +7,8 @@
 //!   vertices by trilinear interpolation, with exact sub-voxel kernel taps.
 //! - [`brute`]: slow fine-voxel sums straight from the triangles, used only by tests.
 //!
-//! Precision: coordinates are centred on p and sums are `f64` (the columns control pass computes
-//! per-row terms in `f32`, see its doc). Eq. 27 cancels terms that differ by a factor of about
+//! Precision: coordinates are centred on p and sums are `f64` (the columns passes compute
+//! per-column terms and short runs of sums in `f32`, see `columns::DiscPattern`). Eq. 27 cancels terms that differ by a factor of about
 //! 1/(κr), so moment errors are amplified by that much.
 
 pub mod brute;

@@ -4,7 +4,7 @@
 //! Model of one tile's anonymous memory (columns integrator), fitted to measured peaks in
 //! `scripts/scale.sh` (see README): [`BYTES_PER_TRIANGLE`] per triangle binned to it (local
 //! mesh, crossings and intervals along three axes), [`BYTES_PER_COLUMN`] per column of its
-//! extended rectangle, [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
+//! extended rectangle (including the 16-byte single-interval copy of each axis' columns), [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
 //! Triangle counts per tile are taken as uniform over the xy footprint times
 //! [`DENSITY_SAFETY`]. At most [`tiles_in_flight`] tiles are alive at once (a batch of one
 //! tile per thread evaluating, the next batch being prepared, one batch in the loader's channel,
@@ -17,7 +17,7 @@ use crate::estimate::Estimator;
 use glam::DVec3;
 
 pub const BYTES_PER_TRIANGLE: f64 = 160.0;
-pub const BYTES_PER_COLUMN: f64 = 120.0;
+pub const BYTES_PER_COLUMN: f64 = 152.0;
 pub const BYTES_PER_VERTEX: f64 = 200.0;
 pub const DENSITY_SAFETY: f64 = 2.0;
 /// Tiles alive at once with `threads` worker threads.
@@ -98,7 +98,7 @@ pub fn plan_job(budget: u64, m: &MeshSize, cfg: &JobConfig, threads: usize) -> O
 /// ones at ~700 triangles per ball, their cost grows with that number).
 pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, estimators: &[Estimator], scales: usize, threads: usize) -> f64 {
     let per_core = match integ {
-        Integrator::Columns => 120e3 * (16.0 / n).powi(2),
+        Integrator::Columns => 140e3 * (16.0 / n).powi(2),
         Integrator::Fft => 70e3 * (16.0 / n).powi(3),
     };
     let extra: f64 = estimators
