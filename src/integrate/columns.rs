@@ -17,9 +17,9 @@
 //! between plane and surface, which is why C is curved.
 //!
 //! **Kernels.** Eight balls at a time, one per lane ([`super::lanes`]): every lane walks the same
-//! list of column offsets from its cell, the [`DiscPattern`], so there are no rows, no ragged row
-//! ends and no sums across lanes. A lane's result therefore does not depend on which balls share
-//! its batch, nor on the lane width. Both passes run in `f32` with `f64` sums (the precision
+//! list of column offsets from its cell, the [`DiscPattern`], so there is no per-ball row loop,
+//! no ragged row end and no sum across lanes. A lane's result therefore does not depend on which
+//! balls share its batch (nor would it on the lane width). Both passes run in `f32` with `f64` sums (the precision
 //! argument is at [`DiscPattern`]); the AVX2 version is chosen at run time, and the portable one
 //! runs the same operations in the same order (tested bit for bit).
 

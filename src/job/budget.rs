@@ -4,7 +4,8 @@
 //! Model of one tile's anonymous memory (columns integrator), fitted to measured peaks in
 //! `scripts/scale.sh` (see README): [`BYTES_PER_TRIANGLE`] per triangle binned to it (local
 //! mesh, crossings and intervals along three axes), [`BYTES_PER_COLUMN`] per column of its
-//! extended rectangle (including the 16-byte single-interval copy of each axis' columns), [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
+//! extended rectangle (including the 16-byte single-interval copy of each axis' columns),
+//! [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
 //! Triangle counts per tile are taken as uniform over the xy footprint times
 //! [`DENSITY_SAFETY`]. At most [`tiles_in_flight`] tiles are alive at once (a batch of one
 //! tile per thread evaluating, the next batch being prepared, one batch in the loader's channel,
