@@ -288,7 +288,7 @@ impl BallKernel {
 #[inline(always)]
 fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
     let c = cell::<S>(pts);
-    let (start, iv, single) = cols.parts();
+    let single = cols.single();
     let rect = cols.rect;
     let nx = rect.nx() as i64;
     let inside = single.len() < i32::MAX as usize && (0..LANES).all(|l| c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1);
@@ -308,19 +308,12 @@ fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -
                     continue;
                 }
             }
-            let (mut st, mut n) = ([0usize; LANES], [0usize; LANES]);
-            for l in 0..LANES {
-                let (i, j) = (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64);
-                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 {
-                    let k = ((j - rect.j0) * nx + i - rect.i0) as usize;
-                    (st[l], n[l]) = (start[k] as usize, (start[k + 1] - start[k]) as usize);
-                }
-            }
-            for s in 0..n.iter().copied().max().unwrap_or(0) {
+            // Each lane's intervals (none outside the rectangle).
+            let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| cols.intervals(c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64));
+            for s in 0..ivs.iter().map(|v| v.len()).max().unwrap_or(0) {
                 let (mut a, mut b) = ([0.0f32; LANES], [0.0f32; LANES]);
                 for l in 0..LANES {
-                    if s < n[l] {
-                        let [x, y] = iv[st[l] + s];
+                    if let Some(&[x, y]) = ivs[l].get(s) {
                         (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
                     }
                 }
@@ -476,8 +469,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn kernels_agree_bit_for_bit() {
-        if !std::is_x86_feature_detected!("avx2") {
-            eprintln!("SKIPPED: no AVX2 here");
+        if !super::super::lanes::avx2_here() {
             return;
         }
         #[target_feature(enable = "avx2")]

@@ -184,6 +184,18 @@ pub mod avx2 {
         };
     }
 
+    /// Two-operand methods that are one intrinsic each.
+    macro_rules! lanewise {
+        ($t:ident: $($name:ident $op:ident),*) => {
+            $(
+                #[inline(always)]
+                fn $name(self, o: Self) -> Self {
+                    $t(avx!($op(self.0, o.0)))
+                }
+            )*
+        };
+    }
+
     impl F8 for A8 {
         type W = A4;
         type I = __m256i;
@@ -195,33 +207,10 @@ pub mod avx2 {
         fn from_array(a: [f32; 8]) -> Self {
             A8(avx!(_mm256_loadu_ps(a.as_ptr())))
         }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            A8(avx!(_mm256_add_ps(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            A8(avx!(_mm256_sub_ps(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            A8(avx!(_mm256_mul_ps(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn div(self, o: Self) -> Self {
-            A8(avx!(_mm256_div_ps(self.0, o.0)))
-        }
+        lanewise!(A8: add _mm256_add_ps, sub _mm256_sub_ps, mul _mm256_mul_ps, div _mm256_div_ps, min _mm256_min_ps, max _mm256_max_ps);
         #[inline(always)]
         fn sqrt(self) -> Self {
             A8(avx!(_mm256_sqrt_ps(self.0)))
-        }
-        #[inline(always)]
-        fn min(self, o: Self) -> Self {
-            A8(avx!(_mm256_min_ps(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn max(self, o: Self) -> Self {
-            A8(avx!(_mm256_max_ps(self.0, o.0)))
         }
         #[inline(always)]
         fn with_sign_of(self, s: Self) -> Self {
@@ -284,18 +273,7 @@ pub mod avx2 {
         fn splat(x: f64) -> Self {
             A4(avx!(_mm256_set1_pd(x)))
         }
-        #[inline(always)]
-        fn add(self, o: Self) -> Self {
-            A4(avx!(_mm256_add_pd(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn sub(self, o: Self) -> Self {
-            A4(avx!(_mm256_sub_pd(self.0, o.0)))
-        }
-        #[inline(always)]
-        fn mul(self, o: Self) -> Self {
-            A4(avx!(_mm256_mul_pd(self.0, o.0)))
-        }
+        lanewise!(A4: add _mm256_add_pd, sub _mm256_sub_pd, mul _mm256_mul_pd);
         #[inline(always)]
         fn to_array(self) -> [f64; 4] {
             let mut x = [0.0; 4];
@@ -303,6 +281,17 @@ pub mod avx2 {
             x
         }
     }
+}
+
+/// Whether the AVX2 side of a bit-for-bit test can run here; says so loudly when it cannot.
+#[cfg(test)]
+pub fn avx2_here() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        return true;
+    }
+    eprintln!("SKIPPED: no AVX2 here");
+    false
 }
 
 #[cfg(test)]
@@ -314,8 +303,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn portable_and_avx2_agree() {
-        if !std::is_x86_feature_detected!("avx2") {
-            eprintln!("SKIPPED: no AVX2 here");
+        if !avx2_here() {
             return;
         }
         #[target_feature(enable = "avx2")]

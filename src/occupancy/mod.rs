@@ -249,11 +249,10 @@ impl ColumnSet {
         &self.iv[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
-    /// The raw layout for hot loops, columns row-major over the rectangle: column k has the
-    /// intervals `intervals[offsets[k]..offsets[k + 1]]`, and `single[k]` is its interval when
-    /// it has exactly one, NaN otherwise.
-    pub fn parts(&self) -> (&[u32], &[[f64; 2]], &[[f64; 2]]) {
-        (&self.start, &self.iv, &self.single)
+    /// Each column's interval when it has exactly one, NaN otherwise, row-major over the
+    /// rectangle: hot loops gather these and fall back to [`ColumnSet::intervals`].
+    pub fn single(&self) -> &[[f64; 2]] {
+        &self.single
     }
 }
 
