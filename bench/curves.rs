@@ -4,23 +4,16 @@
 //! and curves/s on its summary line. Run by `scripts/bench.sh`, or
 //! `cargo bench --bench curves`.
 use clap::Parser;
-use iicurv::cli::{Args, Command};
+use iicurv::cli::args::{Args, Command};
 use iicurv::mesh::shapes::Shape;
-use iicurv::mesh::ply_write::{write_ply, VertexValues};
-
-struct NoValues;
-impl VertexValues for NoValues {
-    fn names(&self) -> &[String] {
-        &[]
-    }
-    fn values(&self, _: usize, _: &mut [f32]) {}
-}
+use iicurv::output::ply::write_ply;
+use iicurv::store::NoValues;
 
 fn run(input: &std::path::Path, out: &std::path::Path) {
     let args = Args::parse_from(["iicurv", "curves", input.to_str().unwrap(), "-o", out.to_str().unwrap(), "--radius", "2%", "--memory", "1GiB", "--progress", "none"]);
     let Command::Curves(a) = args.command else { unreachable!() };
     let t = std::time::Instant::now();
-    iicurv::cli::curves(&a).unwrap();
+    iicurv::cli::commands::curves(&a).unwrap();
     println!("{}: {:.2} s in all", input.display(), t.elapsed().as_secs_f64());
 }
 
@@ -30,7 +23,7 @@ fn main() {
     let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.003);
     println!("torus: {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len());
     let mut w = std::io::BufWriter::new(std::fs::File::create(&torus).unwrap());
-    write_ply(&mut w, mesh.ply_source(), &NoValues, &[], false).unwrap();
+    write_ply(&mut w, mesh.polygon_mesh(), &NoValues, &[], false).unwrap();
     drop(w);
     drop(mesh);
     run(&torus, &dir.path().join("torus-curves.ply"));

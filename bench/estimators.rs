@@ -3,7 +3,6 @@
 //! ellipsoid with normal noise of 0.5% of the bounding-box diagonal. The moments of the solid
 //! are shared: `ball` and `ballrobust` cost one ball integration, `sphere` two more, the
 //! surface estimators clip the mesh's triangles. Run by `scripts/bench.sh`; prints Markdown.
-use iicurv::cli::rms_error;
 use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
 use iicurv::job::{run, JobConfig};
@@ -23,7 +22,7 @@ fn main() {
         let t = Instant::now();
         let (store, rep) = run(&clean, &cfg, &|_, _, _| {});
         let secs = t.elapsed().as_secs_f64();
-        let (c1, c2, _) = rms_error(&clean, &store, 0, &shape, 0.0);
+        let (c1, c2, _) = shape.rms_error(&clean.positions, |v| Some(store.get(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
         let (noisy_store, _) = run(&noisy, &cfg, &|_, _, _| {});
         // Errors at the noisy vertices against the clean surface's curvature there.
         let (mut s1, mut s2, mut kmax, mut n) = (0.0, 0.0, 0.0f64, 0);

@@ -1,25 +1,18 @@
 //! PLY read throughput of both reader paths on a generated 2.6M-triangle sphere written as
 //! binary little-endian (mapped path), binary big-endian and ASCII (ply-rs-bw path), and on
 //! the shared meshes when present. Run by `scripts/bench.sh`.
-use iicurv::mesh::ply_write::{write_ply, VertexValues};
+use iicurv::output::ply::write_ply;
+use iicurv::store::NoValues;
 use iicurv::mesh::read_ply;
 use iicurv::mesh::shapes::icosphere;
 use std::io::Write;
-
-struct NoValues;
-impl VertexValues for NoValues {
-    fn names(&self) -> &[String] {
-        &[]
-    }
-    fn values(&self, _: usize, _: &mut [f32]) {}
-}
 
 fn main() {
     let mesh = icosphere(1.0, 9);
     let dir = tempfile::tempdir().unwrap();
     let le = dir.path().join("le.ply");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&le).unwrap());
-    write_ply(&mut f, mesh.ply_source(), &NoValues, &[], false).unwrap();
+    write_ply(&mut f, mesh.polygon_mesh(), &NoValues, &[], false).unwrap();
     f.flush().unwrap();
     drop(f);
     // Big-endian copy of the same data, converted field by field.
@@ -40,7 +33,7 @@ fn main() {
     std::fs::write(&bep, &be).unwrap();
     let asc = dir.path().join("ascii.ply");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&asc).unwrap());
-    write_ply(&mut f, mesh.ply_source(), &NoValues, &[], true).unwrap();
+    write_ply(&mut f, mesh.polygon_mesh(), &NoValues, &[], true).unwrap();
     f.flush().unwrap();
     drop(f);
     println!("| file | MB | path | MB/s |");

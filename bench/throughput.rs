@@ -4,7 +4,6 @@
 //! Per-core figures divide by the worker threads used (all cores unless IICURV_BENCH_THREADS);
 //! times are the best of three runs where a run takes under 5 s. IICURV_BENCH_N (r/h list),
 //! IICURV_BENCH_INTEGRATORS (columns|fft) and IICURV_BENCH_TILE (tile width) narrow a run.
-use iicurv::cli::rms_error;
 use iicurv::integrate::{fft, Integrator};
 use iicurv::job::{run, JobConfig};
 use iicurv::mesh::shapes::Shape;
@@ -27,7 +26,7 @@ fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Inte
     }
     let (store, rep) = out.unwrap();
     let acc = shape.map_or("n/a".to_owned(), |s| {
-        let (e1, e2, _) = rms_error(mesh, &store, 0, s, 0.0);
+        let (e1, e2, _) = s.rms_error(&mesh.positions, |v| Some(store.get(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
         format!("{:.2}% / {:.2}%", 100.0 * e1, 100.0 * e2)
     });
     let per_core = rep[0].evaluated as f64 / secs / threads as f64;

@@ -12,9 +12,23 @@
 //! Tiles span the whole z range of the mesh, so the inside/outside state of every column comes
 //! from the complete column (see `occupancy`); bricks in z are cut later, by the FFT integrator.
 
-use crate::occupancy::{ceil_i, floor_i};
 use crate::mesh::MeshView;
 use glam::DVec3;
+
+/// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction); x is
+/// a grid coordinate, well inside the i64 range.
+#[inline(always)]
+pub fn floor_i(x: f64) -> i64 {
+    let t = x as i64;
+    t - ((t as f64) > x) as i64
+}
+
+/// ⌈x⌉ as an integer, see [`floor_i`].
+#[inline(always)]
+pub fn ceil_i(x: f64) -> i64 {
+    let t = x as i64;
+    t + ((t as f64) < x) as i64
+}
 
 /// World ↔ grid coordinates: `g = (p − origin) / h`.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -108,6 +122,14 @@ impl TilePlan {
         ColumnRect { i0: c.i0 - h, j0: c.j0 - h, i1: c.i1 + h, j1: c.j1 + h }
     }
 
+    /// Most tiles a plan may have (the binning keeps a word per tile).
+    pub const MAX_TILES: usize = 1 << 24;
+
+    /// Number of tiles, or `None` beyond [`TilePlan::MAX_TILES`].
+    pub fn tile_count(&self) -> Option<usize> {
+        (self.ntx as u128 * self.nty as u128).try_into().ok().filter(|&n: &usize| n <= Self::MAX_TILES)
+    }
+
     /// Checks the plan's invariants; tests call it after each change.
     pub fn assert_well_formed(&self) {
         assert!(self.halo_cols as f64 >= self.radius_vox + 1.0, "halo {} below radius {} + 1", self.halo_cols, self.radius_vox);
@@ -116,67 +138,98 @@ impl TilePlan {
     }
 }
 
-/// A `u32` array in anonymous memory or in a memory-mapped file of the job directory.
-pub enum U32Buf {
-    Mem(Vec<u32>),
+/// A buffer of plain values (`u32`, `u64`) in anonymous memory or in a memory-mapped file of the
+/// job directory.
+pub enum Buf {
+    /// Anonymous memory: `u64` words (so that any element type is aligned) and the length in bytes.
+    Mem(Vec<u64>, usize),
+    /// A writable file mapping (page aligned).
     Map(memmap2::MmapMut),
 }
 
-impl std::ops::Deref for U32Buf {
-    type Target = [u32];
-    fn deref(&self) -> &[u32] {
+impl Buf {
+    /// A zeroed anonymous buffer of `bytes` bytes.
+    pub fn zeroed(bytes: usize) -> Buf {
+        Buf::Mem(vec![0; bytes.div_ceil(8)], bytes)
+    }
+
+    /// The bytes.
+    pub fn bytes(&self) -> &[u8] {
         match self {
-            U32Buf::Mem(v) => v,
-            U32Buf::Map(m) => bytemuck::cast_slice(&m[..]),
+            Buf::Mem(v, n) => &bytemuck::cast_slice(v)[..*n],
+            Buf::Map(m) => m,
+        }
+    }
+
+    fn bytes_mut(&mut self) -> &mut [u8] {
+        match self {
+            Buf::Mem(v, n) => &mut bytemuck::cast_slice_mut(v)[..*n],
+            Buf::Map(m) => m,
+        }
+    }
+
+    /// The values, or `None` when the length is not a whole number of them.
+    pub fn typed<T: bytemuck::Pod>(&self) -> Option<&[T]> {
+        // Both backings are aligned for any element type: u64 words, or page-aligned maps.
+        bytemuck::try_cast_slice(self.bytes()).ok()
+    }
+
+    fn typed_mut<T: bytemuck::Pod>(&mut self) -> &mut [T] {
+        bytemuck::try_cast_slice_mut(self.bytes_mut()).expect("buffers are made a whole number of values long")
+    }
+
+    /// Writes a mapped buffer through to its file (`msync`); a no-op in memory.
+    pub fn flush(&self) -> std::io::Result<()> {
+        match self {
+            Buf::Map(m) => m.flush(),
+            Buf::Mem(..) => Ok(()),
         }
     }
 }
 
-impl std::ops::DerefMut for U32Buf {
-    fn deref_mut(&mut self) -> &mut [u32] {
-        match self {
-            U32Buf::Mem(v) => v,
-            U32Buf::Map(m) => bytemuck::cast_slice_mut(&mut m[..]),
-        }
-    }
-}
-
-/// Makes a zeroed buffer of `len` entries named `name` (a file name in a job directory).
-pub type Alloc<'a> = &'a dyn Fn(&str, usize) -> std::io::Result<U32Buf>;
+/// Makes a zeroed buffer of the given bytes, named by a file name in a job directory.
+pub type Alloc<'a> = &'a dyn Fn(&str, usize) -> std::io::Result<Buf>;
 
 /// Anonymous-memory buffers, for in-memory runs.
-pub fn mem_alloc(_: &str, len: usize) -> std::io::Result<U32Buf> {
-    Ok(U32Buf::Mem(vec![0; len]))
+pub fn mem_alloc(_: &str, bytes: usize) -> std::io::Result<Buf> {
+    Ok(Buf::zeroed(bytes))
 }
 
-/// The buffer names of a binning, in the order [`Binning::from_parts`] takes them.
-pub const BIN_PARTS: [&str; 5] = ["tiles", "vert_start", "verts", "tri_start", "tris"];
+/// The buffers of a binning and their element sizes, in the order [`Binning::from_parts`]
+/// takes them; a job directory stores each as `<name>.bin`.
+pub const BIN_PARTS: [(&str, usize); 6] = [("tiles", 4), ("vert_start", 4), ("verts", 4), ("vert_slot", 4), ("tri_start", 8), ("tris", 4)];
 
 /// Triangles per chunk of the parallel counting sort; the chunking does not change the result.
 const CHUNK: usize = 1 << 20;
 
 /// Which vertices each tile owns and which triangles it needs, in CSR form, built by counting
-/// sorts that keep vertex and triangle order within each tile.
+/// sorts that keep vertex and triangle order within each tile. Counts of triangle entries are
+/// `u64` (a triangle is binned to every tile it may touch, so their sum can pass 2³²).
 pub struct Binning {
-    /// Tiles that own at least one vertex, ascending.
-    pub tiles: U32Buf,
-    vert_start: U32Buf,
-    verts: U32Buf,
-    tri_start: U32Buf,
-    tris: U32Buf,
+    parts: [Buf; 6],
 }
+
+/// Why saved binning buffers were refused.
+#[derive(Debug, thiserror::Error)]
+#[error("the binning is inconsistent: {0}")]
+pub struct BinningError(String);
 
 impl Binning {
     /// Bins the vertices (those marked in `eval`, or all) and all triangles, into buffers from
     /// `alloc`. Two parallel passes over the triangles (count, fill) per chunk of [`CHUNK`].
     pub fn new(plan: &TilePlan, mesh: MeshView, eval: Option<&[bool]>, alloc: Alloc) -> std::io::Result<Binning> {
         use rayon::prelude::*;
-        let nt = (plan.ntx * plan.nty) as usize;
+        let nv = mesh.positions.len();
+        let too_many = |what: &str| std::io::Error::other(format!("{what} do not fit 32-bit indices"));
+        if nv >= u32::MAX as usize || mesh.triangles.len() >= u32::MAX as usize {
+            return Err(too_many("the mesh's vertices or triangles"));
+        }
+        let nt = plan.tile_count().ok_or_else(|| too_many("the plan's tiles"))?;
         let grid = |v: u32| plan.frame.to_grid(mesh.positions[v as usize]);
         let wanted = |v: usize| eval.is_none_or(|e| e[v]);
         // Vertices: counting sort by owner tile (serial: one cheap pass).
         let mut count = vec![0u32; nt];
-        for v in 0..mesh.positions.len() {
+        for v in 0..nv {
             if wanted(v) {
                 count[plan.owner(grid(v as u32)).0 as usize] += 1;
             }
@@ -186,18 +239,25 @@ impl Binning {
         for (k, &t) in dense.iter().enumerate() {
             slot[t as usize] = k as u32;
         }
-        let mut tiles = alloc(BIN_PARTS[0], dense.len())?;
-        tiles.copy_from_slice(&dense);
-        let mut vert_start = alloc(BIN_PARTS[1], dense.len() + 1)?;
+        let nd = dense.len();
+        let mut tiles = alloc(BIN_PARTS[0].0, 4 * nd)?;
+        tiles.typed_mut::<u32>().copy_from_slice(&dense);
+        let mut vert_start = alloc(BIN_PARTS[1].0, 4 * (nd + 1))?;
+        let vs = vert_start.typed_mut::<u32>();
         for (k, &t) in dense.iter().enumerate() {
-            vert_start[k + 1] = vert_start[k] + count[t as usize];
+            vs[k + 1] = vs[k] + count[t as usize];
         }
-        let mut fill: Vec<u32> = vert_start[..dense.len()].to_vec();
-        let mut verts = alloc(BIN_PARTS[2], vert_start[dense.len()] as usize)?;
-        for v in 0..mesh.positions.len() {
+        drop(count);
+        let mut fill: Vec<u32> = vs[..nd].to_vec();
+        let mut verts = alloc(BIN_PARTS[2].0, 4 * vs[nd] as usize)?;
+        let mut vert_slot = alloc(BIN_PARTS[3].0, 4 * nv)?;
+        let (out, slots) = (verts.typed_mut::<u32>(), vert_slot.typed_mut::<u32>());
+        for v in 0..nv {
+            slots[v] = u32::MAX;
             if wanted(v) {
                 let k = slot[plan.owner(grid(v as u32)).0 as usize] as usize;
-                verts[fill[k] as usize] = v as u32;
+                out[fill[k] as usize] = v as u32;
+                slots[v] = fill[k];
                 fill[k] += 1;
             }
         }
@@ -221,86 +281,158 @@ impl Binning {
                 }
             }
         };
-        let nd = dense.len();
         // Four chunks per thread at least (balance), at most CHUNK triangles each (the per-chunk
         // counts are nd words); the tiles' lists come out in global triangle order either way.
         let chunk = (mesh.triangles.len() / (4 * rayon::current_num_threads())).clamp(1 << 14, CHUNK);
         let chunks: Vec<&[[u32; 3]]> = mesh.triangles.chunks(chunk).collect();
         // Per chunk and tile counts, then each chunk's start inside each tile's list.
-        let mut at: Vec<Vec<u32>> = chunks
+        let mut at: Vec<Vec<u64>> = chunks
             .par_iter()
             .map(|ch| {
-                let mut c = vec![0u32; nd];
+                let mut c = vec![0u64; nd];
                 for t in *ch {
                     tiles_of(t, &mut |k| c[k] += 1);
                 }
                 c
             })
             .collect();
-        let mut tri_start = alloc(BIN_PARTS[3], nd + 1)?;
-        let mut total = 0u32;
-        for k in 0..nd {
-            tri_start[k] = total;
-            for c in at.iter_mut() {
-                let n = c[k];
-                c[k] = total;
-                total += n;
+        let mut tri_start = alloc(BIN_PARTS[4].0, 8 * (nd + 1))?;
+        let mut total = 0u64;
+        {
+            let ts = tri_start.typed_mut::<u64>();
+            for k in 0..nd {
+                ts[k] = total;
+                for c in at.iter_mut() {
+                    let n = c[k];
+                    c[k] = total;
+                    total += n;
+                }
             }
+            ts[nd] = total;
         }
-        tri_start[nd] = total;
-        let mut tris = alloc(BIN_PARTS[4], total as usize)?;
-        let out = SharedU32(tris.as_mut_ptr());
-        chunks.par_iter().zip(at.par_iter_mut()).enumerate().for_each(|(ci, (ch, fill))| {
+        let total = usize::try_from(total).ok().filter(|t| t.checked_mul(4).is_some()).ok_or_else(|| too_many("the binned triangle entries"))?;
+        // Each chunk's range in tile k ends where the next chunk's begins (or the tile's list).
+        let ends: Vec<Vec<u64>> = (0..chunks.len()).map(|ci| (0..nd).map(|k| if ci + 1 < chunks.len() { at[ci + 1][k] } else { tri_start.typed_mut::<u64>()[k + 1] }).collect()).collect();
+        let mut tris = alloc(BIN_PARTS[5].0, 4 * total)?;
+        let out = tris.typed_mut::<u32>();
+        let out_len = out.len() as u64;
+        let out = SharedU32(out.as_mut_ptr());
+        chunks.par_iter().zip(at.par_iter_mut()).zip(&ends).enumerate().for_each(|(ci, ((ch, fill), end))| {
             for (i, t) in ch.iter().enumerate() {
                 tiles_of(t, &mut |k| {
-                    // SAFETY: the counting sort gives every (chunk, tile, triangle) its own slot.
-                    unsafe { *out.get().add(fill[k] as usize) = (ci * chunk + i) as u32 };
+                    let at = fill[k];
+                    // The write stays inside this chunk's own range of tile k, so threads never
+                    // write the same slot, and inside the buffer: checked here, not assumed.
+                    assert!(at < end[k] && end[k] <= out_len, "binning count and fill disagree");
+                    // SAFETY: `at` is below the buffer's length (checked above) and inside the
+                    // range [at[ci][k], end[k]) that only chunk `ci` writes.
+                    unsafe { *out.get().add(at as usize) = (ci * chunk + i) as u32 };
                     fill[k] += 1;
                 });
             }
         });
-        Ok(Binning { tiles, vert_start, verts, tri_start, tris })
+        Ok(Binning { parts: [tiles, vert_start, verts, vert_slot, tri_start, tris] })
     }
 
-    /// A binning from buffers saved earlier, in [`BIN_PARTS`] order.
-    pub fn from_parts([tiles, vert_start, verts, tri_start, tris]: [U32Buf; 5]) -> Binning {
-        Binning { tiles, vert_start, verts, tri_start, tris }
+    /// A binning from buffers saved earlier, in [`BIN_PARTS`] order, checked for consistency
+    /// against a mesh of `n_vertices` vertices and `n_triangles` triangles (so that damaged
+    /// files are refused, not read out of bounds).
+    pub fn from_parts(parts: [Buf; 6], n_vertices: usize, n_triangles: usize) -> Result<Binning, BinningError> {
+        let bad = |what: String| Err(BinningError(what));
+        for ((name, size), p) in BIN_PARTS.iter().zip(&parts) {
+            if p.bytes().len() % size != 0 {
+                return bad(format!("{name} has {} bytes, not a whole number of {size}-byte values", p.bytes().len()));
+            }
+        }
+        let b = Binning { parts };
+        let (nd, vs, ts) = (b.tiles_all().len(), b.vert_starts(), b.tri_starts());
+        if vs.len() != nd + 1 || ts.len() != nd + 1 || vs[0] != 0 || ts[0] != 0 {
+            return bad(format!("{nd} tiles but {} vertex and {} triangle offsets", vs.len(), ts.len()));
+        }
+        if !vs.is_sorted() || !ts.is_sorted() || !b.tiles_all().windows(2).all(|w| w[0] < w[1]) {
+            return bad("offsets or tiles out of order".into());
+        }
+        if vs[nd] as usize != b.verts_all().len() || ts[nd] != b.tris_all().len() as u64 || b.slots().len() != n_vertices {
+            return bad("list lengths do not match their offsets".into());
+        }
+        if b.verts_all().iter().any(|&v| v as usize >= n_vertices) || b.tris_all().iter().any(|&t| t as usize >= n_triangles) {
+            return bad("an entry refers past the mesh".into());
+        }
+        if b.slots().iter().any(|&s| s != u32::MAX && (s as usize >= b.verts_all().len())) {
+            return bad("a vertex slot refers past the vertex lists".into());
+        }
+        Ok(b)
     }
 
-    /// The buffers, to flush them when they are mapped.
-    pub fn parts(&self) -> [&U32Buf; 5] {
-        [&self.tiles, &self.vert_start, &self.verts, &self.tri_start, &self.tris]
+    /// The buffers, in [`BIN_PARTS`] order (to flush and checksum them when mapped).
+    pub fn parts(&self) -> &[Buf; 6] {
+        &self.parts
+    }
+
+    fn tiles_all(&self) -> &[u32] {
+        self.parts[0].typed().unwrap_or(&[])
+    }
+    fn vert_starts(&self) -> &[u32] {
+        self.parts[1].typed().unwrap_or(&[])
+    }
+    fn verts_all(&self) -> &[u32] {
+        self.parts[2].typed().unwrap_or(&[])
+    }
+    fn slots(&self) -> &[u32] {
+        self.parts[3].typed().unwrap_or(&[])
+    }
+    fn tri_starts(&self) -> &[u64] {
+        self.parts[4].typed().unwrap_or(&[])
+    }
+    fn tris_all(&self) -> &[u32] {
+        self.parts[5].typed().unwrap_or(&[])
     }
 
     /// Number of live tiles.
     pub fn len(&self) -> usize {
-        self.tiles.len()
+        self.tiles_all().len()
     }
 
+    /// Whether no tile is live.
     pub fn is_empty(&self) -> bool {
-        self.tiles.is_empty()
+        self.len() == 0
     }
 
     /// The plan's id of the `k`-th live tile.
     pub fn tile(&self, k: usize) -> TileId {
-        TileId(self.tiles[k])
+        TileId(self.tiles_all()[k])
     }
 
     /// Vertices owned by the `k`-th live tile, ascending.
     pub fn vertices(&self, k: usize) -> &[u32] {
-        &self.verts[self.vert_start[k] as usize..self.vert_start[k + 1] as usize]
+        let s = self.vert_starts();
+        &self.verts_all()[s[k] as usize..s[k + 1] as usize]
     }
 
     /// Triangles needed by the `k`-th live tile, ascending.
     pub fn triangles(&self, k: usize) -> &[u32] {
-        &self.tris[self.tri_start[k] as usize..self.tri_start[k + 1] as usize]
+        let s = self.tri_starts();
+        &self.tris_all()[s[k] as usize..s[k + 1] as usize]
+    }
+
+    /// The live tile that owns vertex `v` and the vertex's rank among its vertices; `None` for a
+    /// vertex that was not binned.
+    pub fn locate(&self, v: usize) -> Option<(usize, usize)> {
+        let slot = *self.slots().get(v)?;
+        if slot == u32::MAX {
+            return None;
+        }
+        let k = self.vert_starts().partition_point(|&s| s <= slot) - 1;
+        Some((k, (slot - self.vert_starts()[k]) as usize))
     }
 }
 
 /// A raw pointer that the parallel fill shares between threads writing disjoint slots.
 #[derive(Clone, Copy)]
 struct SharedU32(*mut u32);
+// SAFETY: the fill gives every thread its own slots, checked at each write (`Binning::new`).
 unsafe impl Send for SharedU32 {}
+// SAFETY: as above; the pointer itself is only copied.
 unsafe impl Sync for SharedU32 {}
 impl SharedU32 {
     fn get(self) -> *mut u32 {

@@ -22,10 +22,8 @@
 //! which the tiled job computes bit-identically whatever the tiling, so there are no seams: a
 //! curve crosses tile borders like any other edge, and the curves do not depend on the tiles.
 
-pub mod write;
-
 use crate::mesh::MeshView;
-use crate::store::ResultStore;
+use crate::store::Records;
 use glam::DVec3;
 use std::collections::{HashMap, VecDeque};
 
@@ -54,6 +52,7 @@ pub struct Adjacency {
 }
 
 impl Adjacency {
+    /// The adjacency of `mesh`'s triangles.
     pub fn new(mesh: MeshView) -> Adjacency {
         let n = mesh.positions.len();
         let mut keys: Vec<(u64, u32)> = Vec::with_capacity(3 * mesh.triangles.len());
@@ -96,6 +95,7 @@ pub enum Family {
 }
 
 impl Family {
+    /// 1 or 2.
     pub fn index(self) -> u8 {
         match self {
             Family::One => 1,
@@ -128,7 +128,9 @@ pub struct Params {
 /// One traced curve.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Curve {
+    /// Which field it follows.
     pub family: Family,
+    /// Its points, world units.
     pub points: Vec<DVec3>,
     /// k1, k2 interpolated at each point.
     pub k: Vec<[f32; 2]>,
@@ -137,6 +139,7 @@ pub struct Curve {
 }
 
 impl Curve {
+    /// Its length, world units (closed curves include the closing segment).
     pub fn length(&self) -> f64 {
         self.points.windows(2).map(|w| (w[1] - w[0]).length()).sum::<f64>() + if self.closed { (self.points[0] - *self.points.last().unwrap()).length() } else { 0.0 }
     }
@@ -162,6 +165,19 @@ enum End {
     Near,
     Closed,
     Length,
+    /// The point budget ran out.
+    Budget,
+}
+
+/// Anonymous bytes per curve point: the point, its k and triangle, and its sample.
+pub const BYTES_PER_POINT: f64 = 96.0;
+
+/// Why curves could not be traced.
+#[derive(Debug, thiserror::Error)]
+pub enum CurvesError {
+    /// The curves would not fit the memory budget.
+    #[error("{0}")]
+    Memory(String),
 }
 
 /// A point on the mesh: triangle and position.
@@ -205,16 +221,24 @@ impl Samples {
 pub struct Tracer<'a> {
     mesh: MeshView<'a>,
     adj: &'a Adjacency,
-    store: &'a ResultStore,
+    store: &'a dyn Records,
     slot: usize,
     p: Params,
     step: f64,
+    /// Curve points that may still be made (the memory budget).
+    points_left: std::cell::Cell<usize>,
 }
 
 impl<'a> Tracer<'a> {
     /// A tracer reading records from `slot` of `store` (fields k1, k2, n, d1).
-    pub fn new(mesh: MeshView<'a>, adj: &'a Adjacency, store: &'a ResultStore, slot: usize, p: Params) -> Tracer<'a> {
-        Tracer { mesh, adj, store, slot, p, step: p.radius / 8.0 }
+    pub fn new(mesh: MeshView<'a>, adj: &'a Adjacency, store: &'a dyn Records, slot: usize, p: Params) -> Tracer<'a> {
+        Tracer { mesh, adj, store, slot, p, step: p.radius / 8.0, points_left: std::cell::Cell::new(usize::MAX) }
+    }
+
+    /// Limits the points of all curves traced from now on to `points` (see [`trace_all`]).
+    pub fn with_point_budget(self, points: usize) -> Tracer<'a> {
+        self.points_left.set(points);
+        self
     }
 
     fn corners(&self, t: u32) -> [DVec3; 3] {
@@ -234,7 +258,7 @@ impl<'a> Tracer<'a> {
     /// Direction of `family`, the anisotropy r|k1 − k2|, k1, k2 and the normal at scale r at
     /// vertex `v`; `None` without a value.
     fn vertex(&self, v: u32, family: Family) -> Option<(DVec3, f64, [f64; 2], DVec3)> {
-        let rec = self.store.get(v as usize, self.slot);
+        let rec = self.store.record(v as usize, self.slot);
         if rec.iter().any(|x| x.is_nan()) {
             return None;
         }
@@ -290,7 +314,7 @@ impl<'a> Tracer<'a> {
         let sum: f64 = b.iter().sum();
         let mut shift = DVec3::ZERO;
         for (i, &v) in self.mesh.triangles[t as usize].iter().enumerate() {
-            let rec = self.store.get(v as usize, self.slot);
+            let rec = self.store.record(v as usize, self.slot);
             shift += b[i] / sum * rec[4] as f64 * DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
         }
         x - shift
@@ -379,13 +403,23 @@ impl<'a> Tracer<'a> {
             if samples.is_some_and(|s| s.near(x, 0.5 * self.p.spacing)) {
                 break End::Near;
             }
+            if pts.len() >= self.points_left.get() {
+                break End::Budget;
+            }
         };
         (pts, ks, tris, end)
     }
 
     /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc); `progress`
-    /// gets (vertices tried as seeds, vertices) now and then.
+    /// gets (vertices tried as seeds, vertices) now and then. Stops early, with what it has,
+    /// when the point budget runs out.
     pub fn curves(&self, family: Family, progress: &dyn Fn(u64, u64)) -> Vec<Curve> {
+        self.try_curves(family, progress).unwrap_or_else(|(c, _)| c)
+    }
+
+    /// [`Tracer::curves`], or the curves so far and the error when the point budget ran out.
+    #[allow(clippy::type_complexity)]
+    pub fn try_curves(&self, family: Family, progress: &dyn Fn(u64, u64)) -> Result<Vec<Curve>, (Vec<Curve>, CurvesError)> {
         let mut samples = Samples { cell: self.p.spacing, map: HashMap::new() };
         let mut out = Vec::new();
         let mut queue: VecDeque<Loc> = VecDeque::new();
@@ -416,9 +450,15 @@ impl<'a> Tracer<'a> {
             }
             let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { continue };
             let (fwd, kf, tf, end) = self.trace(seed, d, family, self.p.max_length, Some(&samples));
+            if end == End::Budget {
+                return Err((out, self.budget_error()));
+            }
             let closed = end == End::Closed;
             let fwd_len: f64 = std::iter::once(&seed.x).chain(&fwd).zip(&fwd).map(|(a, b)| (*b - *a).length()).sum();
-            let (back, kb, tb, _) = if closed { (Vec::new(), Vec::new(), Vec::new(), End::Closed) } else { self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples)) };
+            let (back, kb, tb, bend) = if closed { (Vec::new(), Vec::new(), Vec::new(), End::Closed) } else { self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples)) };
+            if bend == End::Budget {
+                return Err((out, self.budget_error()));
+            }
             if fwd.is_empty() && back.is_empty() {
                 continue;
             }
@@ -463,8 +503,41 @@ impl<'a> Tracer<'a> {
             for p in &on_mesh {
                 samples.add(*p);
             }
+            self.points_left.set(self.points_left.get().saturating_sub(on_mesh.len()));
             out.push(curve);
         }
-        out
+        Ok(out)
     }
+
+    fn budget_error(&self) -> CurvesError {
+        CurvesError::Memory(format!("the curves reached the memory budget's limit on curve points; give a larger --spacing (now {}), a smaller --max-length (now {}) or a larger --memory", self.p.spacing, self.p.max_length))
+    }
+}
+
+/// Traces the `families` over `mesh` with the records of `slot` of `store`, within `memory`
+/// bytes: refused up front when the surface area at this spacing would need more points than
+/// fit ([`BYTES_PER_POINT`] each, one curve per spacing across the surface, a point per step of
+/// r/8), and stopped with an error should the curves grow past it anyway.
+pub fn trace_all(mesh: MeshView, adj: &Adjacency, store: &dyn Records, slot: usize, p: Params, families: &[Family], memory: u64, progress: &dyn crate::progress::Progress) -> Result<Vec<Curve>, CurvesError> {
+    let area: f64 = mesh.triangles.iter().map(|t| {
+        let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+        0.5 * (b - a).cross(c - a).length()
+    }).sum();
+    let budget = (memory as f64 / BYTES_PER_POINT).max(1e4);
+    let want = families.len() as f64 * area / p.spacing.max(f64::MIN_POSITIVE) / (p.radius / 8.0);
+    if want > budget {
+        return Err(CurvesError::Memory(format!(
+            "at spacing {} the curves would have about {:.3e} points ({:.0} MiB), beyond the memory budget of {} MiB; give a larger --spacing or --memory",
+            p.spacing, want, want * BYTES_PER_POINT / 1048576.0, memory >> 20
+        )));
+    }
+    let tracer = Tracer::new(mesh, adj, store, slot, p).with_point_budget(budget as usize);
+    let n = mesh.positions.len() as u64;
+    let mut all = Vec::new();
+    for &f in families {
+        let stage = if f == Family::One { crate::progress::Stage::Curves1 } else { crate::progress::Stage::Curves2 };
+        all.extend(tracer.try_curves(f, &|d, t| progress.report(stage, d, t)).map_err(|(_, e)| e)?);
+        progress.report(stage, n, n);
+    }
+    Ok(all)
 }

@@ -14,8 +14,7 @@
 //! estimator gives s⁺ ≈ 1.9 on the edge, falling to 0 where the ball no longer reaches it;
 //! τ = [`DEFAULT_THRESHOLD`] keeps the band of found vertices within about r/2 of the edge.
 
-use crate::mesh::ply_write::VertexValues;
-use crate::store::ResultStore;
+use crate::store::{Records, VertexValues};
 
 /// Default τ (measured on rounded cubes, see the module doc and the tests).
 pub const DEFAULT_THRESHOLD: f64 = 0.5;
@@ -23,8 +22,11 @@ pub const DEFAULT_THRESHOLD: f64 = 0.5;
 /// What a vertex is at one scale.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Feature {
+    /// Neither a ridge nor a ravine.
     Neither,
+    /// A ridge: the larger curvature stands out.
     Ridge,
+    /// A ravine: the smaller curvature stands out (downwards).
     Ravine,
 }
 
@@ -54,7 +56,7 @@ pub fn classify(k1: f64, k2: f64, r: f64, tau: f64) -> Option<Feature> {
 /// [`crate::curves::developable`]), then `ridge_persistence` and `ravine_persistence` (scale
 /// counts).
 pub struct FeatureValues<'a> {
-    store: &'a ResultStore,
+    store: &'a dyn Records,
     /// Radius (world units) and store slot of each scale.
     scales: Vec<(f64, usize)>,
     tau: f64,
@@ -63,7 +65,7 @@ pub struct FeatureValues<'a> {
 
 impl<'a> FeatureValues<'a> {
     /// Features from the estimator at index `est` of `n_est` in `store`, at radii `radii`.
-    pub fn new(store: &'a ResultStore, radii: &[f64], est: usize, n_est: usize, tau: f64) -> FeatureValues<'a> {
+    pub fn new(store: &'a dyn Records, radii: &[f64], est: usize, n_est: usize, tau: f64) -> FeatureValues<'a> {
         let scales: Vec<(f64, usize)> = radii.iter().enumerate().map(|(s, &r)| (r, s * n_est + est)).collect();
         let mut names: Vec<String> = (0..radii.len()).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}"), format!("developable_r{s}")]).collect();
         names.extend(["ridge_persistence".to_owned(), "ravine_persistence".to_owned()]);
@@ -73,7 +75,7 @@ impl<'a> FeatureValues<'a> {
     /// The classification of vertex `v` at every scale.
     pub fn classes(&self, v: usize) -> impl Iterator<Item = Option<Feature>> + '_ {
         self.scales.iter().map(move |&(r, slot)| {
-            let rec = self.store.get(v, slot);
+            let rec = self.store.record(v, slot);
             classify(rec[0] as f64, rec[1] as f64, r, self.tau)
         })
     }
@@ -87,7 +89,7 @@ impl VertexValues for FeatureValues<'_> {
     fn values(&self, v: usize, out: &mut [f32]) {
         let (mut ridge, mut ravine) = (0, 0);
         for (s, &(r, slot)) in self.scales.iter().enumerate() {
-            let rec = self.store.get(v, slot);
+            let rec = self.store.record(v, slot);
             let (k1, k2) = (rec[0] as f64, rec[1] as f64);
             let class = classify(k1, k2, r, self.tau);
             let (up, down) = strengths(k1, k2, r);

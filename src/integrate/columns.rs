@@ -27,7 +27,8 @@
 use super::lanes::avx2::A8;
 use super::lanes::{F8, P8, W4};
 use super::{half_ball_exact, Moments};
-use crate::occupancy::{floor_i, ColumnSet};
+use crate::brick::floor_i;
+use crate::occupancy::ColumnSet;
 use glam::DVec3;
 
 /// Balls evaluated together, one per lane.

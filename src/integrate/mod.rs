@@ -18,6 +18,7 @@ mod lanes;
 pub mod sphere_tri;
 pub mod surface;
 
+use crate::occupancy::axes::SIGMA;
 use glam::{DMat3, DVec3};
 use std::f64::consts::PI;
 
@@ -66,6 +67,28 @@ impl Moments {
         r
     }
 
+    /// Moments computed in the permuted frame of [`SIGMA`]`[axis]` (where the column axis plays
+    /// z), expressed back in grid axes: a permutation of the components, no arithmetic.
+    pub fn unpermute(&self, axis: usize) -> Moments {
+        let s = SIGMA[axis];
+        let pair = |a: usize, b: usize| match (a.min(b), a.max(b)) {
+            (0, 0) => 0,
+            (1, 1) => 1,
+            (2, 2) => 2,
+            (0, 1) => 3,
+            (0, 2) => 4,
+            _ => 5,
+        };
+        let mut out = Moments { v: self.v, ..Default::default() };
+        for a in 0..3 {
+            out.m1[s[a]] = self.m1[a];
+            for b in a..3 {
+                out.m2[pair(s[a], s[b])] = self.m2[pair(a, b)];
+            }
+        }
+        out
+    }
+
     /// Largest component-wise difference, each family relative to the ball's own scale
     /// (V to r³, m1 to r⁴, m2 to r⁵), for comparisons in tests.
     pub fn rel_diff(&self, o: &Moments, radius: f64) -> f64 {
@@ -89,12 +112,39 @@ pub fn half_ball_exact(radius: f64, n: DVec3) -> Moments {
 }
 
 /// Which moment integrator to run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Default, serde::Serialize, serde::Deserialize)]
 pub enum Integrator {
     /// Exact-in-z column sums with the control variate (default).
+    #[default]
     Columns,
     /// The paper's FFT convolution of the voxelized occupancy.
     Fft,
+}
+
+impl Integrator {
+    /// Every integrator.
+    pub const ALL: [Integrator; 2] = [Integrator::Columns, Integrator::Fft];
+
+    /// The name users type (`columns`, `fft`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::Columns => "columns",
+            Integrator::Fft => "fft",
+        }
+    }
+}
+
+impl std::fmt::Display for Integrator {
+    fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for Integrator {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Integrator, String> {
+        Integrator::ALL.into_iter().find(|i| i.name() == s).ok_or_else(|| format!("'{s}' is not an integrator (columns or fft)"))
+    }
 }
 
 #[cfg(test)]
@@ -122,5 +172,23 @@ mod tests {
         // κ → 0 is continuous with the half ball.
         assert!(columns::control_exact(1.0, n, 1e-9).rel_diff(&half_ball_exact(1.0, n), 1.0) < 1e-8);
         assert!(columns::control_exact(1.0, n, -1e-9).rel_diff(&half_ball_exact(1.0, n), 1.0) < 1e-8);
+    }
+
+    #[test]
+    fn unpermute_inverts_the_axis_permutations() {
+        let m = Moments { v: 1.0, m1: [1.0, 2.0, 3.0], m2: [11.0, 22.0, 33.0, 12.0, 13.0, 23.0] };
+        for axis in 0..3 {
+            let s = SIGMA[axis];
+            // Moments of the same region expressed in the permuted frame.
+            let pair = |a: usize, b: usize| [[0, 3, 4], [3, 1, 5], [4, 5, 2]][a][b];
+            let mut p = Moments { v: 1.0, ..Default::default() };
+            for a in 0..3 {
+                p.m1[a] = m.m1[s[a]];
+                for b in a..3 {
+                    p.m2[pair(a, b)] = m.m2[pair(s[a], s[b])];
+                }
+            }
+            assert_eq!(p.unpermute(axis), m, "axis {axis}");
+        }
     }
 }

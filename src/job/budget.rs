@@ -13,13 +13,17 @@
 //! directory.
 
 use super::JobConfig;
-use crate::integrate::Integrator;
 use crate::estimate::Estimator;
+use crate::integrate::{fft, Integrator};
 use glam::DVec3;
 
+/// Anonymous bytes per triangle binned to a tile.
 pub const BYTES_PER_TRIANGLE: f64 = 160.0;
+/// Anonymous bytes per column of a tile's extended rectangle.
 pub const BYTES_PER_COLUMN: f64 = 152.0;
+/// Anonymous bytes per vertex a tile owns.
 pub const BYTES_PER_VERTEX: f64 = 200.0;
+/// Factor over a uniform spread of triangles and vertices across the footprint.
 pub const DENSITY_SAFETY: f64 = 2.0;
 /// Tiles alive at once with `threads` worker threads.
 pub fn tiles_in_flight(threads: usize) -> f64 {
@@ -31,8 +35,11 @@ pub const FIXED_BYTES: u64 = 96 << 20;
 /// What the budget needs to know about a mesh.
 #[derive(Clone, Copy, Debug)]
 pub struct MeshSize {
+    /// Vertices.
     pub vertices: usize,
+    /// Triangles.
     pub triangles: usize,
+    /// Bounding box, world units.
     pub bbox: (DVec3, DVec3),
 }
 
@@ -102,17 +109,19 @@ pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, estimators: &[Est
         Integrator::Columns => 140e3 * (16.0 / n).powi(2),
         Integrator::Fft => 70e3 * (16.0 / n).powi(3),
     };
-    let extra: f64 = estimators
-        .iter()
-        .map(|e| match e {
-            Estimator::Ball | Estimator::BallRobust => 0.0,
-            Estimator::Sphere => 1.7,
-            Estimator::SphereTri => 15.0,
-            Estimator::Patch => 14.0,
-            Estimator::Curve => 11.0,
-        })
-        .sum();
+    let extra: f64 = estimators.iter().map(|e| e.imp().extra_cost()).sum();
     vertices as f64 * scales as f64 * (1.0 + extra) / (per_core * threads.max(1) as f64)
+}
+
+/// Anonymous bytes of the FFT integrator at radius `radius_vox` (grid units) with `threads`
+/// workers: the 10 kernel spectra, the kernel taps (104 bytes each, about 4π(r + 1)³/3 of
+/// them) and the real buffer they are transformed from, and per worker a brick's real buffer
+/// and two spectra.
+pub fn fft_bytes(radius_vox: f64, threads: usize) -> f64 {
+    let n = fft::fft_size(radius_vox) as f64;
+    let spectrum = n * n * (n / 2.0 + 1.0) * 16.0;
+    let taps = 4.0 / 3.0 * std::f64::consts::PI * (radius_vox + 2.0).powi(3) * 104.0;
+    10.0 * spectrum + taps + 8.0 * n * n * n + threads.max(1) as f64 * (8.0 * n * n * n + 2.0 * spectrum)
 }
 
 /// Budget from the machine: half of `MemAvailable` (Linux), else 4 GiB.

@@ -5,31 +5,57 @@
 //! - `triangles.u32`: the fan triangles, 3 × `u32` each (what occupancy and binning read);
 //! - `polygons.u32`: the original polygons as `n i0 … i(n−1)` (what the output writes back).
 //!
-//! Writes go through buffered writers, so memory stays flat whatever the input size.
+//! Writes go through buffered writers, so memory stays flat whatever the input size; each
+//! file's checksum is computed from the bytes as they are written.
 
-use crate::mesh::ply_read::{fan, stream_ply, MeshSink};
-use crate::mesh::{MeshError, MeshView, ReadStats};
+use super::manifest::FileSum;
+use crate::mesh::ply_read::fan;
+use crate::mesh::{stream_mesh, MeshError, MeshSink, MeshView, ReadStats};
 use glam::DVec3;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
 use std::path::{Path, PathBuf};
 
+/// The ingested positions.
 pub const POSITIONS: &str = "positions.f64";
+/// The ingested fan triangles.
 pub const TRIANGLES: &str = "triangles.u32";
+/// The ingested polygons.
 pub const POLYGONS: &str = "polygons.u32";
+/// The three, in the order of [`ingest`]'s checksums.
+pub const FILES: [&str; 3] = [POSITIONS, TRIANGLES, POLYGONS];
 
 /// Counts recorded by the ingest, kept in the job manifest.
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MeshInfo {
+    /// Vertices.
     pub vertices: usize,
+    /// Fan triangles.
     pub triangles: usize,
     /// Polygons with at least 3 corners (those written back to the output).
     pub polygons: usize,
+    /// Faces of fewer than three corners, skipped.
     pub skipped_faces: usize,
     /// Vertices that no polygon of 3 or more corners uses.
     #[serde(default)]
     pub unreferenced: usize,
+    /// Whether the input stored coordinates as `double`.
     pub double_precision: bool,
+}
+
+/// A buffered file writer that hashes what it writes.
+struct Hashed {
+    w: BufWriter<File>,
+    h: xxhash_rust::xxh3::Xxh3,
+    n: u64,
+}
+
+impl Hashed {
+    fn write_all(&mut self, b: &[u8]) -> io::Result<()> {
+        self.h.update(b);
+        self.n += b.len() as u64;
+        self.w.write_all(b)
+    }
 }
 
 /// Records between two progress reports of the ingest.
@@ -39,9 +65,9 @@ struct Writers<'a> {
     report: &'a dyn Fn(u64, u64),
     records: u64,
     total: u64,
-    pos: BufWriter<File>,
-    tri: BufWriter<File>,
-    poly: BufWriter<File>,
+    pos: Hashed,
+    tri: Hashed,
+    poly: Hashed,
     info: MeshInfo,
     /// One bit per vertex: used by a polygon (1 bit, so 6 MB at 50M vertices).
     used: Vec<u64>,
@@ -93,6 +119,9 @@ impl MeshSink for Writers<'_> {
                 r = tri.write_all(bytemuck::cast_slice(&t));
             }
         });
+        if self.info.triangles + n >= u32::MAX as usize {
+            r = r.and(Err(io::Error::other("the mesh has more than 2³² − 1 triangles, which iicurv does not support")));
+        }
         self.info.triangles += n;
         self.keep(r);
     }
@@ -101,37 +130,54 @@ impl MeshSink for Writers<'_> {
 /// Why the ingest failed: the input (with its own located error) or the job directory.
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
+    /// The input could not be read.
     #[error(transparent)]
     Mesh(#[from] MeshError),
-    #[error("writing {path}: {source}")]
-    Write { path: PathBuf, source: io::Error },
+    /// A job file could not be written (a full disk, permissions).
+    #[error("writing {path}: {cause}")]
+    Write {
+        /// The job file.
+        path: PathBuf,
+        /// The cause.
+        cause: io::Error,
+    },
 }
 
-/// Streams `input` into the three flat files under `dir` (written under temporary names and
-/// renamed when complete); `report(records done, records total)` is called every 2²⁰ records.
-pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(MeshInfo, ReadStats), IngestError> {
+/// The temporary name of a job file during its stage.
+pub fn tmp_name(name: &str) -> String {
+    format!("{name}.tmp")
+}
+
+/// Streams `input` into the three flat files under `dir` (written under [`tmp_name`]s and
+/// renamed when complete), returning the counts, the files' checksums and the read's
+/// statistics; `report(records done, records total)` is called every 2²⁰ records.
+pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(MeshInfo, Vec<FileSum>, ReadStats), IngestError> {
     let werr = |path: &Path| {
         let path = path.to_owned();
-        move |source| IngestError::Write { path, source }
+        move |cause| IngestError::Write { path, cause }
     };
-    let tmp = |n: &str| dir.join(format!("{n}.tmp"));
-    let open = |n: &str| File::create(tmp(n)).map(|f| BufWriter::with_capacity(1 << 20, f)).map_err(werr(&tmp(n)));
+    let tmp = |n: &str| dir.join(tmp_name(n));
+    let open = |n: &str| File::create(tmp(n)).map(|f| Hashed { w: BufWriter::with_capacity(1 << 20, f), h: xxhash_rust::xxh3::Xxh3::new(), n: 0 }).map_err(werr(&tmp(n)));
     let mut w = Writers { report, records: 0, total: 0, pos: open(POSITIONS)?, tri: open(TRIANGLES)?, poly: open(POLYGONS)?, info: MeshInfo::default(), used: Vec::new(), err: None };
-    let stats = stream_ply(input, &mut w)?;
+    let stats = stream_mesh(input, &mut w)?;
     w.info.skipped_faces = stats.skipped_faces;
     w.info.unreferenced = w.info.vertices - w.used.iter().map(|b| b.count_ones() as usize).sum::<usize>();
     if let Some(e) = w.err.take() {
-        return Err(IngestError::Write { path: dir.to_owned(), source: e });
+        return Err(IngestError::Write { path: dir.to_owned(), cause: e });
     }
-    for (n, bw) in [(POSITIONS, w.pos), (TRIANGLES, w.tri), (POLYGONS, w.poly)] {
-        bw.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).map_err(werr(&tmp(n)))?;
+    let mut sums = Vec::new();
+    for (n, hw) in [(POSITIONS, w.pos), (TRIANGLES, w.tri), (POLYGONS, w.poly)] {
+        sums.push(FileSum { name: n.to_owned(), bytes: hw.n, xxh3: format!("{:016x}", hw.h.digest()) });
+        hw.w.into_inner().map_err(|e| e.into_error()).and_then(|f| f.sync_all()).map_err(werr(&tmp(n)))?;
         std::fs::rename(tmp(n), dir.join(n)).map_err(werr(&dir.join(n)))?;
     }
     report(w.records, w.records);
-    Ok((w.info, stats))
+    Ok((w.info, sums, stats))
 }
 
-/// The ingested mesh, memory-mapped read-only.
+/// The ingested mesh, memory-mapped read-only. [`MappedMesh::open`] checks that the files have
+/// whole records and that every index is in range, so that what the pipeline reads is a valid
+/// mesh even if a file was damaged after its checksum was verified.
 pub struct MappedMesh {
     positions: Option<memmap2::Mmap>,
     triangles: Option<memmap2::Mmap>,
@@ -148,21 +194,46 @@ fn map(path: &Path) -> io::Result<Option<memmap2::Mmap>> {
     Ok(Some(unsafe { memmap2::Mmap::map(&f)? }))
 }
 
+fn bytes(m: &Option<memmap2::Mmap>) -> &[u8] {
+    m.as_deref().unwrap_or(&[])
+}
+
+/// `b` as values of `T`: empty for no bytes (an empty slice need not be aligned), `None` when the
+/// length is not a whole number of values.
+fn cast<T: bytemuck::Pod>(b: &[u8]) -> Option<&[T]> {
+    if b.is_empty() { Some(&[]) } else { bytemuck::try_cast_slice(b).ok() }
+}
+
 impl MappedMesh {
+    /// Maps the three files of `dir` and checks their structure.
     pub fn open(dir: &Path) -> io::Result<MappedMesh> {
-        Ok(MappedMesh { positions: map(&dir.join(POSITIONS))?, triangles: map(&dir.join(TRIANGLES))?, polygons: map(&dir.join(POLYGONS))? })
+        let m = MappedMesh { positions: map(&dir.join(POSITIONS))?, triangles: map(&dir.join(TRIANGLES))?, polygons: map(&dir.join(POLYGONS))? };
+        let bad = |what: &str| io::Error::other(format!("{}: {what}; the job directory is damaged (rerun with --restart)", dir.display()));
+        let (Some(p), Some(t), Some(q)) = (cast::<[f64; 3]>(bytes(&m.positions)), cast::<[u32; 3]>(bytes(&m.triangles)), cast::<u32>(bytes(&m.polygons))) else {
+            return Err(bad("a mesh file is not a whole number of records"));
+        };
+        let nv = p.len();
+        if t.iter().flatten().any(|&v| v as usize >= nv) {
+            return Err(bad("a triangle refers past the vertices"));
+        }
+        let mut rest = q;
+        while let Some((&n, tail)) = rest.split_first() {
+            if n as usize > tail.len() || tail[..n as usize].iter().any(|&v| v as usize >= nv) {
+                return Err(bad("a polygon is cut short or refers past the vertices"));
+            }
+            rest = &tail[n as usize..];
+        }
+        Ok(m)
     }
 
+    /// The positions and triangles.
     pub fn view(&self) -> MeshView<'_> {
-        fn bytes(m: &Option<memmap2::Mmap>) -> &[u8] {
-            m.as_deref().unwrap_or(&[])
-        }
-        MeshView { positions: bytemuck::cast_slice(bytes(&self.positions)), triangles: bytemuck::cast_slice(bytes(&self.triangles)) }
+        MeshView { positions: cast::<DVec3>(bytes(&self.positions)).unwrap_or(&[]), triangles: cast(bytes(&self.triangles)).unwrap_or(&[]) }
     }
 
     /// The original polygons, in file order.
     pub fn polygons(&self) -> impl Iterator<Item = &[u32]> {
-        let mut rest: &[u32] = bytemuck::cast_slice(self.polygons.as_deref().unwrap_or(&[]));
+        let mut rest: &[u32] = cast(bytes(&self.polygons)).unwrap_or(&[]);
         std::iter::from_fn(move || {
             let (&n, tail) = rest.split_first()?;
             let (p, tail) = tail.split_at(n as usize);

@@ -1,7 +1,12 @@
-//! The tiled run of one scale, as a bounded pipeline: a loader thread gathers each tile's local
+//! Running curvature jobs: the parameters ([`params`]), the memory budget and plan ([`budget`],
+//! [`plan`]), the tiled evaluation shared by every run ([`run_tiles`]), the in-memory run
+//! ([`run`]), and the out-of-core job directory ([`dir::Job`]: [`ingest`], [`manifest`],
+//! [`journal`], [`store`]).
+//!
+//! The tiled run of one scale is a bounded pipeline: a loader thread gathers each tile's local
 //! mesh ([`tile::gather`]), the rayon pool builds the next tiles' occupancy ([`tile::prepare`])
 //! while it evaluates the current ones ([`tile::evaluate`]), and a writer thread hands finished
-//! tiles to a sink (the in-memory store here, the memory-mapped store and journal in [`dir`]).
+//! tiles to a sink (the in-memory store for [`run`], the shard store and journal for a job).
 //! The stages are joined by bounded crossbeam channels, so at most a few tiles are in memory
 //! whatever the mesh size.
 //!
@@ -11,7 +16,11 @@
 pub mod budget;
 pub mod dir;
 pub mod ingest;
-mod axes;
+pub mod journal;
+pub mod manifest;
+pub mod params;
+pub mod plan;
+pub mod store;
 mod tile;
 
 pub use tile::TileResult;
@@ -20,7 +29,7 @@ use crate::brick::{mem_alloc, Binning, TilePlan};
 use crate::estimate::Estimator;
 use crate::integrate::{fft, Integrator};
 use crate::mesh::{Mesh, MeshView};
-use crate::store::ResultStore;
+use crate::store::{ResultStore, Units, RECORD};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -32,6 +41,7 @@ pub struct JobConfig {
     pub radii_world: Vec<f64>,
     /// Grid steps per radius: h = r / voxels_per_radius.
     pub voxels_per_radius: f64,
+    /// The moment integrator.
     pub integrator: Integrator,
     /// Tile core width in columns for the columns integrator (the FFT size fixes it for fft).
     pub tile_cols: i64,
@@ -55,11 +65,18 @@ impl JobConfig {
 
     /// Default tile width for the columns integrator: wide enough that the halo costs little.
     pub const DEFAULT_TILE_COLS: i64 = 192;
+
+    /// Grid columns beyond ⌈r⌉ and the stencil that the estimators' requests need.
+    pub fn request_halo(&self) -> i64 {
+        self.estimators.iter().flat_map(|e| e.imp().requests()).map(|q| q.halo_vox()).max().unwrap_or(0)
+    }
 }
 
 /// The tiling of one scale and, for the FFT integrator, its kernels.
 pub struct ScalePlan {
+    /// The tiles.
     pub plan: TilePlan,
+    /// The FFT kernels (fft integrator only).
     pub kernels: Option<fft::FftKernels>,
 }
 
@@ -68,12 +85,9 @@ impl ScalePlan {
     pub fn new(bbox: (DVec3, DVec3), r: f64, cfg: &JobConfig) -> ScalePlan {
         let h = r / cfg.voxels_per_radius;
         match cfg.integrator {
-            // The columns kernel reads one column beyond its radius, and the sphere estimator
-            // integrates balls up to r + SPHERE_DR (eq. 22): a halo of ⌈r⌉ + 2 for it.
-            Integrator::Columns => {
-                let extra = 1 + cfg.estimators.contains(&Estimator::Sphere) as i64;
-                ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, extra), kernels: None }
-            }
+            // The columns kernel reads one column beyond its radius, and estimators may request
+            // balls of larger radii (the sphere's r + ½ for eq. 22).
+            Integrator::Columns => ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 1 + cfg.request_halo()), kernels: None },
             Integrator::Fft => {
                 let k = fft::FftKernels::new(r / h);
                 let tile = (k.fft.n - 2 * k.halo()) as i64;
@@ -91,11 +105,15 @@ impl ScalePlan {
 /// What a run measured, per scale.
 #[derive(Clone, Debug, Default)]
 pub struct ScaleReport {
+    /// Kernel radius, world units.
     pub radius_world: f64,
+    /// Grid step, world units.
     pub h_world: f64,
     /// Radius actually used by the estimator (grid units): r/h, or r_eff for fft.
     pub radius_used_vox: f64,
+    /// Live tiles.
     pub tiles: usize,
+    /// Vertices that got a value from the first estimator.
     pub evaluated: usize,
     /// Vertices that got no value at this scale (unreferenced or degenerate ball).
     pub nan: usize,
@@ -117,7 +135,7 @@ pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 /// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
 /// so that the cores never wait for a serial stage. Tiles alive at once: a batch (one tile per
 /// thread) evaluating, one being prepared, one in the channel, and the loader's: see `budget`.
-pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], cfg: &JobConfig, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
+pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], cfg: &JobConfig, units: Units, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
     let integ = cfg.integrator;
     let est = &cfg.estimators;
     // As many tiles at a time as threads. Each thread then works mostly on its own tile's
@@ -156,7 +174,7 @@ pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &
             let incoming = next_batch();
             let (next, done) = rayon::join(
                 || prepare(incoming),
-                || cur.par_iter().map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut(), est)).collect::<Vec<_>>(),
+                || cur.par_iter().map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut(), est, units)).collect::<Vec<_>>(),
             );
             if done.into_iter().any(|r| rtx.send(r).is_err()) {
                 break;
@@ -181,7 +199,8 @@ pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -
 }
 
 fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
-    let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len(), &cfg.estimators);
+    let units = Units::of_diagonal(mesh.bbox_diagonal());
+    let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len(), &cfg.estimators, units);
     let ne = cfg.estimators.len();
     let mut reports = Vec::new();
     let bbox = mesh.bbox();
@@ -192,9 +211,12 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Prog
         let mut rep = ScaleReport { radius_world: r, h_world: sp.plan.frame.h, radius_used_vox: sp.radius_used_vox(), tiles: bin.len(), setup_seconds: t0.elapsed().as_secs_f64(), ..Default::default() };
         let todo: Vec<usize> = (0..bin.len()).collect();
         let mut done = 0;
-        let _ = run_tiles(&sp, mesh.view(), &bin, &todo, cfg, |t: TileResult| -> Result<(), ()> {
-            for (v, e, rec) in &t.recs {
-                store.put(*v, s * ne + *e as usize, rec);
+        let _ = run_tiles(&sp, mesh.view(), &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
+            for (rank, &v) in bin.vertices(t.k).iter().enumerate() {
+                for e in 0..ne {
+                    let o = (rank * ne + e) * RECORD;
+                    store.put(v, s * ne + e, &t.block[o..o + RECORD]);
+                }
             }
             rep.evaluated += t.evaluated;
             rep.unbalanced_columns += t.unbalanced;
@@ -207,28 +229,4 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Prog
         reports.push(rep);
     }
     (store, reports)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::axes::{unpermute, SIGMA};
-    use crate::integrate::Moments;
-
-    #[test]
-    fn unpermute_inverts_the_axis_permutations() {
-        let m = Moments { v: 1.0, m1: [1.0, 2.0, 3.0], m2: [11.0, 22.0, 33.0, 12.0, 13.0, 23.0] };
-        for axis in 0..3 {
-            let s = SIGMA[axis];
-            // Moments of the same region expressed in the permuted frame.
-            let pair = |a: usize, b: usize| [[0, 3, 4], [3, 1, 5], [4, 5, 2]][a][b];
-            let mut p = Moments { v: 1.0, ..Default::default() };
-            for a in 0..3 {
-                p.m1[a] = m.m1[s[a]];
-                for b in a..3 {
-                    p.m2[pair(a, b)] = m.m2[pair(s[a], s[b])];
-                }
-            }
-            assert_eq!(unpermute(&p, axis), m, "axis {axis}");
-        }
-    }
 }

@@ -1,31 +1,32 @@
 //! One tile's work, in three steps: [`gather`] reads the tile's local mesh from the binning (the
 //! pipeline's loader thread), [`prepare`] builds its column occupancy, and [`evaluate`]
-//! integrates the moments at the tile's own vertices (parallel over vertices, or one FFT brick
-//! set per tile), clips the tile's triangles for the patch and curve neighbourhoods, and turns
-//! them into records (eqs. 3, 22, 27, 28 and Thms 4–6 in `estimate`).
+//! integrates the ball moments at the tile's own vertices (parallel over vertices, or one FFT
+//! brick set per tile), computes once each further moment set the chosen estimators request
+//! ([`Request`]: balls at neighbouring radii, the sphere triangulation, the mesh's patch and
+//! curve), and hands each estimator its inputs (the inversions are in `estimate`).
 //!
 //! Everything a vertex's value depends on (its grid coordinates, its column axis, the columns
 //! that its ball meets) is computed in the global grid frame from the triangles in global order,
 //! so the value does not depend on the tile size, the thread count or where the mesh came from.
 
-use super::axes::{self, unpermute, SIGMA};
 use crate::brick::{Binning, ColumnRect, TilePlan};
-use crate::estimate::{ball_curvature, ball_robust_curvature, sphere_curvature, surface_curvature, Estimator, SurfaceKind};
+use crate::estimate::{Estimator, Inputs, Request};
 use crate::integrate::{columns, fft, surface::SurfaceIndex, Integrator, Moments};
 use crate::mesh::MeshView;
+use crate::occupancy::axes::{self, SIGMA};
 use crate::occupancy::ColumnSet;
-use crate::store::{record, RECORD};
+use crate::store::{Units, RECORD};
 use glam::DVec3;
 use rayon::prelude::*;
 
 /// A tile's local mesh and its owned vertices in evaluation order, read from the binning.
 pub struct Gathered {
     k: usize,
+    owned: usize,
     ext: ColumnRect,
     grid: Vec<DVec3>,
     tris: Vec<[u32; 3]>,
     order: [Vec<(u32, u32)>; 3],
-    unused: Vec<u32>,
 }
 
 /// A tile ready to evaluate: its owned vertices in evaluation order and the occupancy their
@@ -33,11 +34,12 @@ pub struct Gathered {
 pub struct Prepared {
     /// Index of the tile among the binning's live tiles.
     pub k: usize,
-    /// Owned vertices to evaluate: (global id, local id), grouped by column axis, each group in
-    /// Morton order so that consecutive balls share columns in cache.
+    /// Number of vertices the tile owns.
+    owned: usize,
+    /// Owned vertices to evaluate: (rank among the owned vertices, local id), grouped by column
+    /// axis, each group in Morton order so that consecutive balls share columns in cache. Owned
+    /// vertices that no triangle uses are in no group: their records stay NaN.
     order: [Vec<(u32, u32)>; 3],
-    /// Owned vertices that no triangle uses: they get NaN records.
-    unused: Vec<u32>,
     /// Local grid coordinates in each axis' permuted frame (only the axes in use are filled).
     grids: [Vec<DVec3>; 3],
     /// Columns along each axis in use.
@@ -49,10 +51,11 @@ pub struct Prepared {
 
 /// What a finished tile hands to the store.
 pub struct TileResult {
+    /// Index of the tile among the binning's live tiles.
     pub k: usize,
-    /// One record per owned vertex and estimator (NaN where there is no value): global id,
-    /// index into the job's estimators, record.
-    pub recs: Vec<(u32, u8, [f32; RECORD])>,
+    /// The stored records of the tile's owned vertices (in the binning's order), each with one
+    /// record per estimator: `(rank · estimators + e) · RECORD`; NaN where there is no value.
+    pub block: Vec<f32>,
     /// Records that hold a value.
     pub evaluated: usize,
     /// Columns whose crossings did not balance (holes in the surface).
@@ -140,10 +143,8 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
         }
     }
     let mut order: [Vec<(u32, u32)>; 3] = Default::default();
-    let mut unused = Vec::new();
-    for (&v, &l) in owned.iter().zip(owned_local) {
+    for (rank, &l) in owned_local.iter().enumerate() {
         if !used[l as usize] {
-            unused.push(v);
             continue;
         }
         let a = normal[l as usize].abs();
@@ -153,7 +154,7 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
             Integrator::Columns if a.x >= a.y => 0,
             Integrator::Columns => 1,
         };
-        order[axis].push((v, l));
+        order[axis].push((rank as u32, l));
     }
     for o in &mut order {
         o.sort_by_cached_key(|&(_, l)| {
@@ -161,13 +162,13 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
             morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2)
         });
     }
-    Gathered { k, ext: plan.extended(bin.tile(k)), grid, tris, order, unused }
+    Gathered { k, owned: owned.len(), ext: plan.extended(bin.tile(k)), grid, tris, order }
 }
 
 /// Builds the occupancy a gathered tile needs: z-columns over its extended rectangle, and
 /// columns along x and y for the vertices that integrate along them.
 pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
-    let Gathered { k, ext, grid, tris, order, unused } = g;
+    let Gathered { k, owned, ext, grid, tris, order } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
     let zcols = ColumnSet::build(&grid, &tris, &all, ext);
     let unbalanced = zcols.unbalanced;
@@ -187,84 +188,87 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     let mut cols = [c0, c1, None];
     grids[2] = grid;
     cols[2] = Some(zcols);
-    Prepared { k, order, unused, grids, cols, tris, unbalanced }
+    Prepared { k, owned, order, grids, cols, tris, unbalanced }
 }
 
-/// Half-width, in grid steps, of the central difference in r that gives the sphere
-/// neighbourhood's moments from the ball's (eq. 22). Its O(δ²) error is below the grid's.
-pub const SPHERE_DR: f64 = 0.5;
-
-/// Evaluates a prepared tile: moments, then curvature records for each estimator.
-pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>, est: &[Estimator]) -> TileResult {
+/// Evaluates a prepared tile: the ball moments, the moment sets the estimators `est` request,
+/// then each estimator's record, stored in `units`.
+pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>, est: &[Estimator], units: Units) -> TileResult {
     let r = plan.radius_vox;
-    let mut sphere = Vec::new();
-    let mut sphere_tri = Vec::new();
-    let (moments, r_used): (Vec<Moments>, f64) = match (kernels, work) {
+    // Every point in evaluation order: (axis, rank, local id).
+    let points: Vec<(usize, u32, u32)> = (0..3).flat_map(|a| p.order[a].iter().map(move |&(rank, l)| (a, rank, l))).collect();
+    // The bias-corrected ball moments of each point, unpermuted, with `kernel` (columns) or
+    // the FFT bricks. A ball's value does not depend on the others in its batch, so the result
+    // is that of `order` whatever the thread count.
+    let columns_moments = |kernel: &columns::BallKernel| -> Vec<Moments> {
+        let mut all = Vec::with_capacity(points.len());
+        for axis in 0..3 {
+            let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
+            let part: Vec<Moments> = p.order[axis].par_chunks(256).flat_map_iter(|c| {
+                let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
+                kernel.corrected(cols, &pts).into_iter().map(|m| m.unpermute(axis))
+            }).collect();
+            all.extend(part);
+        }
+        all
+    };
+    let (ball, r_used): (Vec<Moments>, f64) = match (kernels, work) {
         (Some(kern), Some(w)) => {
             let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
             (fft::tile_moments(kern, p.cols[2].as_ref().unwrap(), &pts, w), kern.radius_eff())
         }
-        _ => {
-            let mut all = Vec::with_capacity(p.order.iter().map(Vec::len).sum());
-            // Each ball's value is independent of the others in its batch, so the result is
-            // that of `order` whatever the thread count.
-            let kernel = columns::BallKernel::new(r);
-            let d = SPHERE_DR;
-            let sphere_kernels = est.contains(&Estimator::Sphere).then(|| (columns::BallKernel::new(r + d), columns::BallKernel::new(r - d)));
-            for axis in 0..3 {
-                let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
-                let chunks = || p.order[axis].par_chunks(256).map(|c| c.iter().map(|&(_, l)| g[l as usize]).collect::<Vec<DVec3>>());
-                let part: Vec<Moments> = chunks().flat_map_iter(|pts| kernel.corrected(cols, &pts).into_iter().map(|m| unpermute(&m, axis))).collect();
-                all.extend(part);
-                if let Some((hi, lo)) = &sphere_kernels {
-                    // eq. (22): the sphere's moments are the r-derivative of the ball's.
-                    let sph: Vec<Moments> = chunks()
-                        .flat_map_iter(|pts| {
-                            let (h, l) = (hi.corrected(cols, &pts), lo.corrected(cols, &pts));
-                            h.into_iter().zip(l).map(|(h, l)| unpermute(&Moments::default().add_scaled(&h.add_scaled(&l, -1.0), 0.5 / d), axis)).collect::<Vec<_>>()
-                        })
-                        .collect();
-                    sphere.extend(sph);
-                }
-                if est.contains(&Estimator::SphereTri) {
-                    let sph: Vec<Moments> = p.order[axis].par_iter().with_min_len(64).map(|&(_, l)| unpermute(&crate::integrate::sphere_tri::sphere_moments(cols, g[l as usize], r), axis)).collect();
-                    sphere_tri.extend(sph);
-                }
-            }
-            (all, r)
-        }
+        _ => (columns_moments(&columns::BallKernel::new(r)), r),
     };
-    // Thms 5–6: the mesh's own patch and curve in the ball, exactly, at the true radius.
-    let (want_patch, want_curve) = (est.contains(&Estimator::Patch), est.contains(&Estimator::Curve));
+    // The distinct requests of the chosen estimators, each computed once.
+    let mut requests: Vec<Request> = Vec::new();
+    for e in est {
+        for q in e.imp().requests() {
+            if !requests.contains(q) {
+                requests.push(*q);
+            }
+        }
+    }
+    // Thms 5–6: the mesh's own patch and curve in the ball, exactly, at the true radius, in one
+    // pass for both.
+    let (want_patch, want_curve) = (requests.contains(&Request::Patch), requests.contains(&Request::Curve));
     let surface: Vec<(Moments, Moments)> = if want_patch || want_curve {
         let index = SurfaceIndex::new(&p.grids[2], &p.tris, r);
-        let pts: Vec<u32> = p.order.iter().flatten().map(|&(_, l)| l).collect();
-        pts.par_iter().with_min_len(64).map(|&l| index.moments(p.grids[2][l as usize], r, want_patch, want_curve)).collect()
+        points.par_iter().with_min_len(64).map(|&(_, _, l)| index.moments(p.grids[2][l as usize], r, want_patch, want_curve)).collect()
     } else {
         Vec::new()
     };
-    let mut recs = Vec::with_capacity((moments.len() + p.unused.len()) * est.len());
+    let extra: Vec<Vec<Moments>> = requests
+        .iter()
+        .map(|q| match *q {
+            Request::BallAt { dr_vox } => columns_moments(&columns::BallKernel::new(r + dr_vox)),
+            Request::SphereTriangulation => points
+                .par_iter()
+                .with_min_len(64)
+                .map(|&(axis, _, l)| crate::integrate::sphere_tri::sphere_moments(p.cols[axis].as_ref().expect("columns of the point's axis"), p.grids[axis][l as usize], r).unpermute(axis))
+                .collect(),
+            Request::Patch => surface.iter().map(|m| m.0).collect(),
+            Request::Curve => surface.iter().map(|m| m.1).collect(),
+        })
+        .collect();
+    // Which requests each estimator reads, in its order.
+    let reads: Vec<Vec<usize>> = est.iter().map(|e| e.imp().requests().iter().map(|q| requests.iter().position(|x| x == q).unwrap()).collect()).collect();
+    let ne = est.len();
+    let mut block = vec![f32::NAN; p.owned * ne * RECORD];
     let mut evaluated = 0;
-    let rec = |c: Option<crate::estimate::BallCurvature>| c.map_or([f32::NAN; RECORD], |c| record(&c));
-    for (i, (&(v, _), m)) in p.order.iter().flatten().zip(&moments).enumerate() {
+    let mut ex: Vec<&Moments> = Vec::with_capacity(4);
+    for (i, (&(_, rank, _), m)) in points.iter().zip(&ball).enumerate() {
         for (e, &kind) in est.iter().enumerate() {
-            let c = match kind {
-                Estimator::Ball => ball_curvature(m, r_used, plan.frame.h),
-                Estimator::BallRobust => ball_robust_curvature(m, r_used, plan.frame.h),
-                Estimator::Sphere => sphere.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
-                Estimator::SphereTri => sphere_tri.get(i).and_then(|ms| sphere_curvature(ms, r_used, plan.frame.h)),
-                // The ball's barycenter lies inside D: p − s points out whatever the curvature.
-                Estimator::Patch => surface_curvature(SurfaceKind::Patch, &surface[i].0, -m.first(), r, plan.frame.h),
-                Estimator::Curve => surface_curvature(SurfaceKind::Curve, &surface[i].1, -m.first(), r, plan.frame.h),
-            };
-            evaluated += (e == 0 && c.is_some()) as usize;
-            recs.push((v, e as u8, rec(c)));
+            ex.clear();
+            ex.extend(reads[e].iter().map(|&q| &extra[q][i]));
+            let inputs = Inputs { ball: m, ball_radius_vox: r_used, radius_vox: r, extra: &ex };
+            if let Some(c) = kind.imp().estimate(&inputs, plan.frame.h) {
+                evaluated += (e == 0) as usize;
+                let o = (rank as usize * ne + e) * RECORD;
+                block[o..o + RECORD].copy_from_slice(&units.store(kind, &c));
+            }
         }
     }
-    for &v in &p.unused {
-        recs.extend((0..est.len()).map(|e| (v, e as u8, [f32::NAN; RECORD])));
-    }
-    TileResult { k: p.k, recs, evaluated, unbalanced: p.unbalanced }
+    TileResult { k: p.k, block, evaluated, unbalanced: p.unbalanced }
 }
 
 #[cfg(test)]

@@ -1,16 +1,46 @@
-//! Triangle meshes: the in-memory mesh, PLY reading and writing, generated analytic shapes.
+//! Triangle meshes: the in-memory mesh, the borrowed views the pipeline reads, reading mesh
+//! files through one dispatch ([`read_mesh`], [`stream_mesh`]), and generated analytic shapes.
 //!
 //! A [`Mesh`] keeps the original polygons (for output) and their fan triangulation (for the
 //! solid). Positions are `f64` world units whatever the file stored; `double_precision` says
 //! whether the file used doubles so that output keeps them.
+//!
+//! **Input formats** plug in at [`MeshSink`]: a reader pushes the counts, the vertices and the
+//! polygons into a sink, which builds a [`Mesh`] ([`read_mesh`]) or streams them into a job
+//! directory (`job::ingest`). [`stream_mesh`] is the one place that picks the reader for a file.
 
 pub mod ply_read;
-pub mod ply_write;
 pub mod shapes;
 
 use glam::DVec3;
+use std::path::Path;
 
-pub use ply_read::{read_ply, MeshError, ReadStats};
+pub use ply_read::{read_ply, MeshError, MeshSink, ReadStats};
+
+/// Reads a mesh file into memory, with statistics about the read. The format is recognised from
+/// the file's content (today: PLY, ASCII or binary of either endianness).
+pub fn read_mesh(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
+    read_ply(path)
+}
+
+/// Streams a mesh file into `sink` without building a mesh (see [`MeshSink`]): the one reader
+/// dispatch every command goes through.
+pub fn stream_mesh(path: &Path, sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
+    ply_read::stream_ply(path, sink)
+}
+
+/// A polygon mesh as output writers stream it: positions and the original polygons, held in
+/// memory ([`Mesh::polygon_mesh`]) or mapped from a job directory.
+pub struct PolygonMesh<'a, P: Iterator<Item = &'a [u32]>> {
+    /// Vertex positions, world units.
+    pub positions: &'a [DVec3],
+    /// Whether coordinates are written as `double`.
+    pub double_precision: bool,
+    /// Number of polygons `polygons` yields.
+    pub polygon_count: usize,
+    /// The polygons, in file order.
+    pub polygons: P,
+}
 
 /// Positions and triangles borrowed from memory or from memory-mapped job files: what the
 /// pipeline needs of a mesh.
@@ -75,6 +105,12 @@ impl Mesh {
     pub fn bbox_diagonal(&self) -> f64 {
         let (lo, hi) = self.bbox();
         if lo.x > hi.x { 0.0 } else { (hi - lo).length() }
+    }
+
+    /// The mesh as output writers stream it.
+    pub fn polygon_mesh(&self) -> PolygonMesh<'_, impl Iterator<Item = &[u32]>> {
+        let polys = self.poly_start.windows(2).map(|w| &self.poly_indices[w[0] as usize..w[1] as usize]);
+        PolygonMesh { positions: &self.positions, double_precision: self.double_precision, polygon_count: self.polygon_count(), polygons: polys }
     }
 
     /// Marks the vertices that some triangle uses.

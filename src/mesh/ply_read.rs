@@ -773,15 +773,8 @@ mod tests {
     #[test]
     fn fast_path_errors_name_face_and_byte() {
         let m = crate::mesh::shapes::icosphere(1.0, 1);
-        struct No;
-        impl crate::mesh::ply_write::VertexValues for No {
-            fn names(&self) -> &[String] {
-                &[]
-            }
-            fn values(&self, _: usize, _: &mut [f32]) {}
-        }
         let mut b = Vec::new();
-        crate::mesh::ply_write::write_ply(&mut b, m.ply_source(), &No, &[], false).unwrap();
+        crate::output::ply::write_ply(&mut b, m.polygon_mesh(), &crate::store::NoValues, &[], false).unwrap();
         let (back, _) = read_ply(write_tmp(&b).path()).unwrap();
         assert_eq!(back.triangles, m.triangles);
         let hdr = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;

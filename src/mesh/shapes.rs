@@ -95,6 +95,24 @@ impl Shape {
         }
     }
 
+    /// RMS errors of k1 and k2 against the exact curvature at `positions`, relative to the
+    /// largest |k| over the compared points, and the number compared. `k(v)` gives the
+    /// estimate at point v (`None`: no value, not compared); points within `margin` of a place
+    /// where the curvature is undefined are left out.
+    pub fn rms_error(&self, positions: &[DVec3], k: impl Fn(usize) -> Option<(f64, f64)>, margin: f64) -> (f64, f64, usize) {
+        let (mut e1, mut e2, mut kmax, mut n) = (0.0, 0.0, 0.0f64, 0usize);
+        for (v, p) in positions.iter().enumerate() {
+            let Some((k1, k2, _)) = self.exact(*p, margin) else { continue };
+            let Some((a, b)) = k(v) else { continue };
+            e1 += (a - k1).powi(2);
+            e2 += (b - k2).powi(2);
+            kmax = kmax.max(k1.abs()).max(k2.abs());
+            n += 1;
+        }
+        let n1 = n.max(1) as f64;
+        ((e1 / n1).sqrt() / kmax, (e2 / n1).sqrt() / kmax, n)
+    }
+
     /// For a rounded cube: the distance from `p` to the nearest edge of the inner cube (the axis
     /// of a rounded edge), and whether `p` is within `corner` of an inner corner. `None` for
     /// other shapes.

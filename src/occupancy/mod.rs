@@ -17,10 +17,12 @@
 //! counts as inside only if both the crossings below and those above it are odd in number; such
 //! columns are counted in [`ColumnSet::unbalanced`] so that callers can warn.
 
+pub mod axes;
+
 use glam::DVec3;
 use robust::{orient2d, Coord};
 
-use crate::brick::ColumnRect;
+use crate::brick::{ceil_i, floor_i, ColumnRect};
 
 /// Inside intervals of D for a rectangle of columns, in grid units.
 #[derive(Clone, Debug)]
@@ -38,21 +40,6 @@ pub struct ColumnSet {
 #[inline]
 fn c(p: DVec3) -> Coord<f64> {
     Coord { x: p.x, y: p.y }
-}
-
-/// ⌊x⌋ as an integer without a libm call (baseline x86-64 has no rounding instruction); x is
-/// a grid coordinate, well inside the i64 range.
-#[inline(always)]
-pub fn floor_i(x: f64) -> i64 {
-    let t = x as i64;
-    t - ((t as f64) > x) as i64
-}
-
-/// ⌈x⌉ as an integer, see [`floor_i`].
-#[inline(always)]
-pub fn ceil_i(x: f64) -> i64 {
-    let t = x as i64;
-    t + ((t as f64) < x) as i64
 }
 
 /// Sign of orient2d(a, b, q + (ε, ε²)) for infinitesimal ε: never zero unless a == b.

@@ -1,148 +1,176 @@
-//! Per-vertex result store: fixed-size `f32` records indexed by vertex id and scale.
+//! Per-vertex result records: the in-memory store of a run, the [`Records`] view every consumer
+//! reads (features, curves, output), and the [`VertexValues`] columns that output writers take.
 //!
-//! Tile workers push records into the store as they finish; the output writers read from it.
-//! A vertex without a value (unreferenced, or a degenerate ball) holds NaN. Records have a
-//! fixed size; the store lives in memory or in a memory-mapped file of the job directory.
+//! A record is [`RECORD`] `f32` values per vertex and slot (one slot per scale and estimator,
+//! scale major), laid out by [`schema`]; a vertex without a value (unreferenced, or a degenerate
+//! neighbourhood) holds NaN. Out-of-core jobs keep their records in the job directory
+//! (`job::store`), behind the same [`Records`] trait.
 
-pub mod output;
+pub mod schema;
 
-use crate::estimate::{BallCurvature, Estimator};
-use crate::mesh::ply_write::VertexValues;
+pub use schema::{Units, FIELDS, RECORD};
 
-/// Fields of one record, in order; output names are `<estimator>_<field>_r<scale>`, where the
-/// fifth field is `Hball`, `Hsphere` or `Hbary` (the mean curvature from the volume, the area,
-/// or the patch's or curve's barycenter).
-pub const FIELDS: [&str; 11] = ["k1", "k2", "H", "K", "H*", "nx", "ny", "nz", "d1x", "d1y", "d1z"];
-/// Number of `f32` values per vertex and scale.
-pub const RECORD: usize = FIELDS.len();
+use crate::estimate::Estimator;
 
-/// One record from a curvature estimate.
-pub fn record(c: &BallCurvature) -> [f32; RECORD] {
-    [c.k1, c.k2, c.mean(), c.gauss(), c.h_ball, c.normal.x, c.normal.y, c.normal.z, c.d1.x, c.d1.y, c.d1.z].map(|x| x as f32)
+/// Read access to result records: what features, curves and output read, whether the records
+/// live in memory ([`ResultStore`]) or in a job directory.
+pub trait Records: Sync {
+    /// Number of vertices.
+    fn vertex_count(&self) -> usize;
+    /// Estimators, in slot order within a scale.
+    fn estimators(&self) -> &[Estimator];
+    /// Number of slots (scales × estimators).
+    fn slot_count(&self) -> usize;
+    /// The units records are stored in.
+    fn units(&self) -> Units;
+    /// The stored record of vertex `v` in slot `s` (relative to [`Records::units`]).
+    fn stored(&self, v: usize, s: usize) -> &[f32];
+
+    /// The record of vertex `v` in slot `s`, world units, as `f32` (see [`Units::world_f32`]).
+    fn record(&self, v: usize, s: usize) -> [f32; RECORD] {
+        self.units().world_f32(self.estimator_of(s), self.stored(v, s))
+    }
+    /// The record of vertex `v` in slot `s`, world units, exactly.
+    fn record_f64(&self, v: usize, s: usize) -> [f64; RECORD] {
+        self.units().world(self.estimator_of(s), self.stored(v, s))
+    }
+    /// The estimator of slot `s`.
+    fn estimator_of(&self, s: usize) -> Estimator {
+        let e = self.estimators();
+        e[s % e.len()]
+    }
 }
 
-/// Where the records live: anonymous memory, or a memory-mapped file shared by every process
-/// working on a job (each writes only the vertices its tiles own).
-#[derive(Debug)]
-enum Backing {
-    Mem(Vec<f32>),
-    Map(memmap2::MmapMut),
+/// Named per-vertex `f32` columns: the records of a store, or values derived from them
+/// (features). Output writers take them.
+pub trait VertexValues {
+    /// Property names, in column order.
+    fn names(&self) -> &[String];
+    /// Fills `out` (length `names().len()`) with the values of vertex `v`.
+    fn values(&self, v: usize, out: &mut [f32]);
+    /// Fills `out` with the values of vertex `v` in `f64`, exactly where [`VertexValues::values`]
+    /// would leave the `f32` range; the default widens those.
+    fn values_f64(&self, v: usize, out: &mut [f64]) {
+        let mut tmp = vec![0f32; out.len()];
+        self.values(v, &mut tmp);
+        for (o, t) in out.iter_mut().zip(tmp) {
+            *o = t as f64;
+        }
+    }
+    /// Whether the values need `double` properties ([`Units::needs_double`]).
+    fn needs_double(&self) -> bool {
+        false
+    }
 }
 
-/// Results for `n_vertices` vertices in `n_slots` slots (one per scale and estimator, scale
-/// major: slot = scale × estimators + estimator).
-#[derive(Debug)]
-pub struct ResultStore {
-    n_slots: usize,
-    data: Backing,
+/// No columns: for writing a plain mesh.
+pub struct NoValues;
+
+impl VertexValues for NoValues {
+    fn names(&self) -> &[String] {
+        &[]
+    }
+    fn values(&self, _: usize, _: &mut [f32]) {}
+}
+
+/// Every record of a [`Records`] as output columns, scale major.
+pub struct RecordColumns<'a> {
+    records: &'a dyn Records,
     names: Vec<String>,
 }
 
-/// Bytes of a store file.
-pub fn file_bytes(n_vertices: usize, n_slots: usize) -> u64 {
-    (n_vertices * n_slots * RECORD * 4) as u64
-}
-
-impl ResultStore {
-    /// An in-memory store, every record NaN, with one slot per scale and estimator.
-    pub fn new(n_vertices: usize, n_slots: usize, estimators: &[Estimator]) -> ResultStore {
-        let names = names(n_slots, estimators);
-        let n = names.len() / RECORD;
-        ResultStore { n_slots: n, data: Backing::Mem(vec![f32::NAN; n_vertices * n * RECORD]), names }
-    }
-
-    /// Maps the store file `path` (created zeroed, under a temporary name then renamed, when
-    /// absent). Every record is written by the tile that owns its vertex before it is read.
-    pub fn open_mapped(path: &std::path::Path, n_vertices: usize, n_slots: usize, estimators: &[Estimator]) -> std::io::Result<ResultStore> {
-        let names = names(n_slots, estimators);
-        let n_slots = names.len() / RECORD;
-        let want = file_bytes(n_vertices, n_slots);
-        if !path.exists() {
-            let tmp = path.with_extension("tmp");
-            std::fs::File::create(&tmp)?.set_len(want)?;
-            std::fs::rename(&tmp, path)?;
-        }
-        let f = std::fs::OpenOptions::new().read(true).write(true).open(path)?;
-        let len = f.metadata()?.len();
-        if len != want {
-            return Err(std::io::Error::other(format!("{} has {len} bytes, expected {want}: the job directory is damaged (use --restart)", path.display())));
-        }
-        let data = if want == 0 {
-            Backing::Mem(Vec::new())
-        } else {
-            // SAFETY: the file has the expected size; processes sharing it write disjoint
-            // records (the tiles own disjoint vertices), and nothing truncates it while mapped.
-            Backing::Map(unsafe { memmap2::MmapMut::map_mut(&f)? })
-        };
-        Ok(ResultStore { n_slots, data, names })
-    }
-
-    fn slice(&self) -> &[f32] {
-        match &self.data {
-            Backing::Mem(v) => v,
-            Backing::Map(m) => bytemuck::cast_slice(&m[..]),
-        }
-    }
-
-    /// Writes the mapped records through to the file (`msync`); a no-op in memory.
-    pub fn flush(&self) -> std::io::Result<()> {
-        match &self.data {
-            Backing::Map(m) => m.flush(),
-            Backing::Mem(_) => Ok(()),
-        }
-    }
-
-    /// Number of vertices.
-    pub fn len(&self) -> usize {
-        self.slice().len() / (self.n_slots * RECORD).max(1)
-    }
-
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Stores the record of vertex `v` in slot `s`.
-    pub fn put(&mut self, v: u32, s: usize, rec: &[f32; RECORD]) {
-        let o = (v as usize * self.n_slots + s) * RECORD;
-        let data: &mut [f32] = match &mut self.data {
-            Backing::Mem(v) => v,
-            Backing::Map(m) => bytemuck::cast_slice_mut(&mut m[..]),
-        };
-        data[o..o + RECORD].copy_from_slice(rec);
-    }
-
-    /// The record of vertex `v` in slot `s`.
-    pub fn get(&self, v: usize, s: usize) -> &[f32] {
-        let o = (v * self.n_slots + s) * RECORD;
-        &self.slice()[o..o + RECORD]
-    }
-
-    /// Vertices whose record in slot `s` has no value.
-    pub fn nan_count(&self, s: usize) -> usize {
-        (0..self.len()).filter(|&v| self.get(v, s)[0].is_nan()).count()
+impl<'a> RecordColumns<'a> {
+    /// The columns of `records`.
+    pub fn new(records: &'a dyn Records) -> RecordColumns<'a> {
+        let ne = records.estimators().len();
+        RecordColumns { records, names: schema::property_names(records.slot_count() / ne.max(1), records.estimators()) }
     }
 }
 
-/// Property names of every slot, scale major.
-fn names(n_slots: usize, estimators: &[Estimator]) -> Vec<String> {
-    let mut out = Vec::new();
-    for s in 0..n_slots {
-        for e in estimators {
-            for f in FIELDS {
-                let f = if f == "H*" { e.h_field() } else { f };
-                out.push(format!("{}_{f}_r{s}", e.name()));
-            }
-        }
-    }
-    out
-}
-
-impl VertexValues for ResultStore {
+impl VertexValues for RecordColumns<'_> {
     fn names(&self) -> &[String] {
         &self.names
     }
     fn values(&self, v: usize, out: &mut [f32]) {
-        let o = v * self.n_slots * RECORD;
-        out.copy_from_slice(&self.slice()[o..o + self.n_slots * RECORD]);
+        for (s, o) in out.chunks_exact_mut(RECORD).enumerate() {
+            o.copy_from_slice(&self.records.record(v, s));
+        }
+    }
+    fn values_f64(&self, v: usize, out: &mut [f64]) {
+        for (s, o) in out.chunks_exact_mut(RECORD).enumerate() {
+            o.copy_from_slice(&self.records.record_f64(v, s));
+        }
+    }
+    fn needs_double(&self) -> bool {
+        self.records.units().needs_double()
+    }
+}
+
+/// Results for `n_vertices` vertices in memory: one slot per scale and estimator (scale major:
+/// slot = scale × estimators + estimator), every record NaN until put.
+#[derive(Debug, Clone)]
+pub struct ResultStore {
+    n_slots: usize,
+    estimators: Vec<Estimator>,
+    units: Units,
+    data: Vec<f32>,
+}
+
+impl ResultStore {
+    /// A store of `n_scales` × `estimators` slots in `units`, every record NaN.
+    pub fn new(n_vertices: usize, n_scales: usize, estimators: &[Estimator], units: Units) -> ResultStore {
+        let n_slots = n_scales * estimators.len();
+        ResultStore { n_slots, estimators: estimators.to_vec(), units, data: vec![f32::NAN; n_vertices * n_slots * RECORD] }
+    }
+
+    /// Number of vertices.
+    pub fn len(&self) -> usize {
+        self.data.len() / (self.n_slots * RECORD).max(1)
+    }
+
+    /// Whether the store has no vertices.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Stores the stored-units record `rec` of vertex `v` in slot `s`.
+    pub fn put(&mut self, v: u32, s: usize, rec: &[f32]) {
+        let o = (v as usize * self.n_slots + s) * RECORD;
+        self.data[o..o + RECORD].copy_from_slice(rec);
+    }
+
+    /// Stores a world-unit record of vertex `v` in slot `s`.
+    pub fn put_world(&mut self, v: u32, s: usize, world: &[f64; RECORD]) {
+        let rec = self.units.store_world(self.estimator_of(s), world);
+        self.put(v, s, &rec);
+    }
+
+    /// The record of vertex `v` in slot `s`, world units (see [`Records::record`]).
+    pub fn get(&self, v: usize, s: usize) -> [f32; RECORD] {
+        self.record(v, s)
+    }
+
+    /// Vertices whose record in slot `s` has no value.
+    pub fn nan_count(&self, s: usize) -> usize {
+        (0..self.len()).filter(|&v| self.stored(v, s)[0].is_nan()).count()
+    }
+}
+
+impl Records for ResultStore {
+    fn vertex_count(&self) -> usize {
+        self.len()
+    }
+    fn estimators(&self) -> &[Estimator] {
+        &self.estimators
+    }
+    fn slot_count(&self) -> usize {
+        self.n_slots
+    }
+    fn units(&self) -> Units {
+        self.units
+    }
+    fn stored(&self, v: usize, s: usize) -> &[f32] {
+        let o = (v * self.n_slots + s) * RECORD;
+        &self.data[o..o + RECORD]
     }
 }

@@ -4,8 +4,7 @@
 //! (RMS of k1 and k2 ≤ 3% of max|k| at r/h = 16, ≤ 1% at r/h = 32), and for r/h = 8 the
 //! measured error with a margin (measured: sphere 0.35%, ellipsoid 1.1%, torus 2.7%). Meshes have edges of 0.01 (sagitta 1.3e-5, far
 //! below h/32 = 3e-3) so that the discretization of the kernel, not the facets, is measured.
-use super::util::{run, subset};
-use iicurv::cli::rms_error;
+use super::util::{rms_error, run, subset};
 use iicurv::integrate::Integrator;
 use iicurv::mesh::shapes::Shape;
 

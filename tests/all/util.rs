@@ -45,16 +45,15 @@ pub fn shared_mesh(name: &str) -> Option<std::path::PathBuf> {
     }
 }
 
-struct NoValues;
-impl iicurv::mesh::ply_write::VertexValues for NoValues {
-    fn names(&self) -> &[String] {
-        &[]
-    }
-    fn values(&self, _: usize, _: &mut [f32]) {}
-}
-
 /// Writes `mesh` as a plain PLY file.
 pub fn write_mesh(mesh: &Mesh, path: &std::path::Path, ascii: bool) {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    iicurv::mesh::ply_write::write_ply(&mut f, mesh.ply_source(), &NoValues, &[], ascii).unwrap();
+    iicurv::output::ply::write_ply(&mut f, mesh.polygon_mesh(), &iicurv::store::NoValues, &[], ascii).unwrap();
+}
+
+/// RMS errors of k1 and k2 in slot `slot` of `store` against a shape's exact curvature,
+/// relative to max |k| over the compared vertices, and the number compared (the test oracle:
+/// [`Shape::rms_error`] over the store's values).
+pub fn rms_error(mesh: &Mesh, store: &ResultStore, slot: usize, shape: &iicurv::mesh::shapes::Shape, margin: f64) -> (f64, f64, usize) {
+    shape.rms_error(&mesh.positions, |v| Some(store.get(v, slot)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), margin)
 }

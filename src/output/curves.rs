@@ -2,7 +2,7 @@
 //! k2, the curve's index and its straightness, and an `edge` element of vertex pairs: only the
 //! two elements that MeshLab and Blender read as line sets) or OBJ `l` lines.
 
-use super::Curve;
+use crate::curves::Curve;
 use std::io::{self, Write};
 
 /// Binary little-endian PLY of `curves` traced at scale `radius`.

@@ -1,41 +1,16 @@
-//! PLY output: the original vertices and polygons plus per-vertex float properties.
+//! PLY output: the original vertices and polygons plus per-vertex properties.
 //!
 //! Binary little-endian by default, ASCII on request. Coordinates are written as `float`, or
 //! as `double` when the input used doubles. Each extra property is a `float` scalar on the
-//! `vertex` element, which MeshLab (custom per-vertex attributes) and CloudCompare (scalar
-//! fields) both show; `comment` lines record what the properties mean.
+//! `vertex` element (`double` when the values need it, [`VertexValues::needs_double`]);
+//! `comment` lines record what the properties mean.
 
-use super::Mesh;
-use glam::DVec3;
+use crate::mesh::PolygonMesh;
+use crate::store::VertexValues;
 use std::io::{self, Write};
 
-/// Per-vertex values to append to each vertex record.
-pub trait VertexValues {
-    /// Property names, in record order.
-    fn names(&self) -> &[String];
-    /// Fills `out` (length `names().len()`) with the values of vertex `v`.
-    fn values(&self, v: usize, out: &mut [f32]);
-}
-
-/// What an output file is written from: vertex positions and the original polygons, held in
-/// memory ([`Mesh`]) or mapped from a job directory.
-pub struct PlySource<'a, P: Iterator<Item = &'a [u32]>> {
-    pub positions: &'a [DVec3],
-    pub double_precision: bool,
-    pub polygon_count: usize,
-    pub polygons: P,
-}
-
-impl Mesh {
-    /// The mesh as an output source.
-    pub fn ply_source(&self) -> PlySource<'_, impl Iterator<Item = &[u32]>> {
-        let polys = self.poly_start.windows(2).map(|w| &self.poly_indices[w[0] as usize..w[1] as usize]);
-        PlySource { positions: &self.positions, double_precision: self.double_precision, polygon_count: self.polygon_count(), polygons: polys }
-    }
-}
-
 /// Writes `mesh` with the extra per-vertex properties of `vals` and the given header comments.
-pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PlySource<'a, impl Iterator<Item = &'a [u32]>>, vals: &dyn VertexValues, comments: &[String], ascii: bool) -> io::Result<()> {
+pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PolygonMesh<'a, impl Iterator<Item = &'a [u32]>>, vals: &dyn VertexValues, comments: &[String], ascii: bool) -> io::Result<()> {
     let ct = if mesh.double_precision { "double" } else { "float" };
     writeln!(w, "ply")?;
     writeln!(w, "format {} 1.0", if ascii { "ascii" } else { "binary_little_endian" })?;
@@ -48,16 +23,22 @@ pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PlySource<'a, impl Iterator<Item
     for a in ["x", "y", "z"] {
         writeln!(w, "property {ct} {a}")?;
     }
+    let double = vals.needs_double();
     for n in vals.names() {
-        writeln!(w, "property float {n}")?;
+        writeln!(w, "property {} {n}", if double { "double" } else { "float" })?;
     }
     writeln!(w, "element face {}", mesh.polygon_count)?;
     writeln!(w, "property list uchar int vertex_indices")?;
     writeln!(w, "end_header")?;
     let mut rec = vec![0f32; vals.names().len()];
+    let mut rec64 = vec![0f64; if double { vals.names().len() } else { 0 }];
     let mut buf = Vec::with_capacity(64);
     for (v, p) in mesh.positions.iter().enumerate() {
-        vals.values(v, &mut rec);
+        if double {
+            vals.values_f64(v, &mut rec64);
+        } else {
+            vals.values(v, &mut rec);
+        }
         buf.clear();
         if ascii {
             if mesh.double_precision {
@@ -65,13 +46,12 @@ pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PlySource<'a, impl Iterator<Item
             } else {
                 write!(buf, "{} {} {}", p.x as f32, p.y as f32, p.z as f32)?;
             }
-            for x in &rec {
-                // C's strtod (MeshLab, CloudCompare) reads "nan"; Rust would print "NaN".
-                if x.is_nan() {
-                    buf.extend_from_slice(b" nan");
-                } else {
-                    write!(buf, " {x}")?;
-                }
+            // C's strtod (MeshLab, CloudCompare) reads "nan"; Rust would print "NaN".
+            for x in &rec64 {
+                if x.is_nan() { buf.extend_from_slice(b" nan") } else { write!(buf, " {x}")? }
+            }
+            for x in rec.iter().filter(|_| !double) {
+                if x.is_nan() { buf.extend_from_slice(b" nan") } else { write!(buf, " {x}")? }
             }
             buf.push(b'\n');
         } else {
@@ -82,7 +62,10 @@ pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PlySource<'a, impl Iterator<Item
                     buf.extend((c as f32).to_le_bytes());
                 }
             }
-            for x in &rec {
+            for x in &rec64 {
+                buf.extend(x.to_le_bytes());
+            }
+            for x in rec.iter().filter(|_| !double) {
                 buf.extend(x.to_le_bytes());
             }
         }
@@ -116,7 +99,7 @@ mod tests {
     use super::*;
     use crate::mesh::read_ply;
 
-    struct Two(Vec<String>);
+    struct Two(Vec<String>, bool);
     impl VertexValues for Two {
         fn names(&self) -> &[String] {
             &self.0
@@ -125,15 +108,22 @@ mod tests {
             out[0] = v as f32;
             out[1] = if v == 3 { f32::NAN } else { -0.5 };
         }
+        fn values_f64(&self, v: usize, out: &mut [f64]) {
+            out[0] = v as f64 * 1e-300;
+            out[1] = if v == 3 { f64::NAN } else { -0.5 };
+        }
+        fn needs_double(&self) -> bool {
+            self.1
+        }
     }
 
     #[test]
     fn header_is_stable_and_round_trips() {
         let m = crate::mesh::shapes::icosphere(1.0, 0);
-        let vals = Two(vec!["ball_k1_r0".into(), "ball_k2_r0".into()]);
+        let vals = Two(vec!["ball_k1_r0".into(), "ball_k2_r0".into()], false);
         for ascii in [false, true] {
             let mut out = Vec::new();
-            write_ply(&mut out, m.ply_source(), &vals, &["iicurv test".into()], ascii).unwrap();
+            write_ply(&mut out, m.polygon_mesh(), &vals, &["iicurv test".into()], ascii).unwrap();
             let text = String::from_utf8_lossy(&out);
             let header: String = text.split("end_header").next().unwrap().into();
             let golden = format!("ply\nformat {} 1.0\ncomment iicurv test\nelement vertex 12\nproperty float x\nproperty float y\nproperty float z\nproperty float ball_k1_r0\nproperty float ball_k2_r0\nelement face 20\nproperty list uchar int vertex_indices\n", if ascii { "ascii" } else { "binary_little_endian" });

@@ -1,44 +1,23 @@
-//! The column axis of each vertex and the permuted frames: a vertex integrates along the
-//! coordinate axis closest to its mesh normal, so that its columns are never nearly tangent to
-//! the surface (where the column integrand has a square-root singularity inside the disc).
-//! Columns along x and y are built per tile over the box of the vertices that use them, with
-//! their state at the box's start taken from the complete z-columns.
+//! Columns along the other two axes: a vertex integrates along the coordinate axis closest to
+//! its mesh normal, so that its columns are never nearly tangent to the surface (where the
+//! column integrand has a square-root singularity inside the disc). [`SIGMA`] gives the
+//! permuted frame in which that axis plays z; columns along x and y are built per tile over the
+//! box of the vertices that use them, with their state at the box's start taken from the
+//! complete z-columns ([`side_columns`]).
 
 use crate::brick::ColumnRect;
-use crate::integrate::Moments;
-use crate::occupancy::ColumnSet;
+use super::ColumnSet;
 use glam::DVec3;
 
 /// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
 /// coordinate `SIGMA[axis][a]` of the grid (rotations, so triangle orientation is kept).
-pub(super) const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
-
-/// Moments computed in the frame of `SIGMA[axis]`, back in grid axes.
-pub(super) fn unpermute(m: &Moments, axis: usize) -> Moments {
-    let s = SIGMA[axis];
-    let pair = |a: usize, b: usize| match (a.min(b), a.max(b)) {
-        (0, 0) => 0,
-        (1, 1) => 1,
-        (2, 2) => 2,
-        (0, 1) => 3,
-        (0, 2) => 4,
-        _ => 5,
-    };
-    let mut out = Moments { v: m.v, ..Default::default() };
-    for a in 0..3 {
-        out.m1[s[a]] = m.m1[a];
-        for b in a..3 {
-            out.m2[pair(s[a], s[b])] = m.m2[pair(a, b)];
-        }
-    }
-    out
-}
+pub const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
 
 /// Columns along x (`axis` 0) or y (1) for the vertices `vs` (in the permuted frame `pg`),
 /// over their box plus the radius `r`, clamped to the tile's extended rectangle `ext` along
 /// grid x and y; the state at each column's start comes from `zcols`.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &ColumnSet, ext: ColumnRect, r: f64, triangles: &[[u32; 3]], tris: &[u32]) -> ColumnSet {
+pub fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &ColumnSet, ext: ColumnRect, r: f64, triangles: &[[u32; 3]], tris: &[u32]) -> ColumnSet {
     let (lo, hi) = vs.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize]), hi.max(pg[v as usize])));
     // The permuted frame's (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
     let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));

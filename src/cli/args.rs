@@ -1,0 +1,272 @@
+//! What the user typed: the clap definitions of every command and flag, with their help and
+//! defaults, and their conversion into the library's parameter types. No I/O happens here.
+
+use crate::estimate::Estimator;
+use crate::integrate::Integrator;
+use crate::job::budget;
+use crate::job::dir::{JobOptions, Shard};
+use crate::job::params::{Params, Radius, DEFAULT_VOXELS_PER_RADIUS};
+use crate::output::Format;
+use clap::builder::{PossibleValuesParser, TypedValueParser};
+use clap::{Parser, Subcommand, ValueEnum};
+use std::path::PathBuf;
+
+/// The command line.
+#[derive(Parser, Debug)]
+#[command(name = "iicurv", version, about = "Principal curvatures, features and principal curves of large triangle meshes from integral invariants")]
+pub struct Args {
+    /// The command.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Principal curvatures of a PLY mesh at one or more scales from the ball, sphere, patch or
+    /// curve neighbourhoods (streaming, resumable, shardable).
+    Curvature(CurvatureArgs),
+    /// Writes the output of a job directory whose tiles are all done (after `--shard` runs).
+    Merge(MergeArgs),
+    /// Ridges and ravines at several scales and their persistence (Section 3.1): the curvature
+    /// job, then a per-vertex classification relative to 1/r.
+    Features(FeaturesArgs),
+    /// Principal curves at scale r (Section 3.2): the curvature job with the offset-robust
+    /// ball, then curves of d1 and/or d2 traced on the mesh, as PLY polylines or OBJ lines.
+    Curves(CurvesArgs),
+    /// Generates a closed test surface, runs the whole pipeline and reports the error against
+    /// the exact curvature.
+    Demo(DemoArgs),
+}
+
+/// Output formats of per-vertex results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum OutFormat {
+    /// PLY with the mesh and the values as vertex properties.
+    Ply,
+    /// A CSV table `vertex,x,y,z,<values>`.
+    Csv,
+}
+
+impl From<OutFormat> for Format {
+    fn from(f: OutFormat) -> Format {
+        match f {
+            OutFormat::Ply => Format::Ply,
+            OutFormat::Csv => Format::Csv,
+        }
+    }
+}
+
+fn estimator_parser() -> impl clap::builder::TypedValueParser<Value = Estimator> {
+    PossibleValuesParser::new(Estimator::ALL.map(|e| e.cli_name())).map(|s| s.parse::<Estimator>().expect("a possible value"))
+}
+
+fn integrator_parser() -> impl clap::builder::TypedValueParser<Value = Integrator> {
+    PossibleValuesParser::new(Integrator::ALL.map(|i| i.name())).map(|s| s.parse::<Integrator>().expect("a possible value"))
+}
+
+/// How the curvature is computed: the parameters that change results, threads and tiles.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Grid steps per radius: h = r / N. Larger is more accurate and slower (cost ∝ N² for columns).
+    #[arg(long, default_value_t = DEFAULT_VOXELS_PER_RADIUS)]
+    pub voxels_per_radius: f64,
+    /// Moment integrator.
+    #[arg(long, default_value = "columns", value_parser = integrator_parser())]
+    pub integrator: Integrator,
+    /// Neighbourhoods, comma separated: ball (eq. 27), ball-robust (eq. 27 with the vertex's
+    /// offset from the surface eliminated, for noisy scans), sphere (Thm 4, moments by eq. 22),
+    /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation), patch (Thm 6, the
+    /// mesh inside the ball) and curve (Thm 5, where the mesh meets the sphere); the sphere ones
+    /// need the columns integrator.
+    #[arg(long, value_delimiter = ',', default_value = "ball", value_parser = estimator_parser())]
+    pub estimator: Vec<Estimator>,
+    /// Worker threads (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
+    /// Tile width in grid columns (columns integrator; default: the widest up to 192 that fits
+    /// --memory). Results do not depend on it.
+    #[arg(long, value_parser = clap::value_parser!(i64).range(1..=1 << 20))]
+    pub tile_columns: Option<i64>,
+}
+
+impl RunArgs {
+    /// The library parameters at `radii`.
+    pub fn params(&self, radii: &[Radius]) -> Params {
+        Params { radii: radii.to_vec(), estimators: self.estimator.clone(), voxels_per_radius: self.voxels_per_radius, integrator: self.integrator }
+    }
+}
+
+/// `iicurv curvature`.
+#[derive(clap::Args, Debug)]
+pub struct CurvatureArgs {
+    /// Input mesh (PLY: ASCII or binary, any endianness).
+    pub input: PathBuf,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Kernel radii, comma separated: world units, or a percentage of the bounding-box diagonal (2%).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub radius: Vec<Radius>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = OutFormat::Ply)]
+    pub format: OutFormat,
+    /// Write ASCII PLY instead of binary little-endian.
+    #[arg(long)]
+    pub ascii: bool,
+    /// How the curvature is computed.
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// The job directory and its options.
+    #[command(flatten)]
+    pub opts: JobOpts,
+    /// Print the plan (grid, tiles, bytes per stage, time estimate) and exit without running.
+    #[arg(long)]
+    pub plan: bool,
+    /// Run only shard K of N (tiles K-1 mod N) in the shared --job directory; the last shard to
+    /// finish writes the output (or run `iicurv merge`).
+    #[arg(long)]
+    pub shard: Option<Shard>,
+}
+
+/// Progress output.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ProgressMode {
+    /// Bars when stderr is a terminal, else nothing.
+    Auto,
+    /// Bars.
+    Bar,
+    /// One JSON object per line on stderr.
+    Json,
+    /// Nothing.
+    None,
+}
+
+/// How a command runs its curvature job: directory, restart, memory, progress.
+#[derive(clap::Args, Debug)]
+pub struct JobOpts {
+    /// Job directory: makes the run resumable (rerun the same command after a kill) and
+    /// shardable. It must be new, empty, or a job directory. Without it a temporary job
+    /// directory next to the output is used and removed.
+    #[arg(long)]
+    pub job: Option<PathBuf>,
+    /// Discard an existing job directory made for another input or other parameters.
+    #[arg(long)]
+    pub restart: bool,
+    /// Memory budget (e.g. 1GiB, 800MiB); sets the tile size. Default: half the available RAM.
+    #[arg(long, value_parser = budget::parse_size)]
+    pub memory: Option<u64>,
+    /// Progress: bars on a terminal (auto), JSON lines on stderr (json), or none.
+    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
+    pub progress: ProgressMode,
+}
+
+impl JobOpts {
+    /// The library's job options, with the tile width `tile_columns`.
+    pub fn job_options(&self, tile_columns: Option<i64>) -> JobOptions {
+        JobOptions { tile_columns, memory: self.memory.unwrap_or_else(budget::default_budget), restart: self.restart }
+    }
+}
+
+/// `iicurv features`.
+#[derive(clap::Args, Debug)]
+pub struct FeaturesArgs {
+    /// The curvature job.
+    #[command(flatten)]
+    pub job: CurvatureArgs,
+    /// Threshold τ on the dimensionless strengths r·(k1 − max(k2, 0)) (ridge) and
+    /// r·(min(k1, 0) − k2) (ravine); the first --estimator gives k1, k2.
+    #[arg(long, default_value_t = crate::features::DEFAULT_THRESHOLD)]
+    pub threshold: f64,
+}
+
+/// Which principal direction field to trace.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum FamilyArg {
+    /// Curves along d1, the direction of k1.
+    #[value(name = "1")]
+    One,
+    /// Curves along d2 (the rulings of a developable surface).
+    #[value(name = "2")]
+    Two,
+    /// Both families.
+    Both,
+}
+
+/// Output formats of curves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CurveFormat {
+    /// Binary PLY: vertex (x, y, z, family, scale, k1, k2, curve, straightness) and edge elements.
+    Ply,
+    /// Wavefront OBJ `l` lines.
+    Obj,
+}
+
+/// `iicurv curves`.
+#[derive(clap::Args, Debug)]
+pub struct CurvesArgs {
+    /// Input mesh (PLY: ASCII or binary, any endianness).
+    pub input: PathBuf,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The scale r: world units, or a percentage of the bounding-box diagonal (2%).
+    #[arg(long)]
+    pub radius: Radius,
+    /// Which principal direction field to trace.
+    #[arg(long, value_enum, default_value_t = FamilyArg::Both)]
+    pub family: FamilyArg,
+    /// Separation between neighbouring curves of a family (world units or %); default r.
+    #[arg(long)]
+    pub spacing: Option<Radius>,
+    /// Longest curve (world units or %); default 4 × the bounding-box diagonal.
+    #[arg(long)]
+    pub max_length: Option<Radius>,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = CurveFormat::Ply)]
+    pub format: CurveFormat,
+    /// Grid steps per radius for the curvature job.
+    #[arg(long, default_value_t = DEFAULT_VOXELS_PER_RADIUS)]
+    pub voxels_per_radius: f64,
+    /// Worker threads for the curvature job (default: all cores).
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    pub threads: Option<u16>,
+    /// The job directory and its options.
+    #[command(flatten)]
+    pub opts: JobOpts,
+    /// The input is a result PLY of `iicurv curvature`: trace its records at the scale whose
+    /// radius is --radius instead of running the curvature job.
+    #[arg(long)]
+    pub from_result: bool,
+}
+
+/// `iicurv merge`.
+#[derive(clap::Args, Debug)]
+pub struct MergeArgs {
+    /// The job directory shared by the shards.
+    #[arg(long)]
+    pub job: PathBuf,
+    /// Output file.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = OutFormat::Ply)]
+    pub format: OutFormat,
+    /// Write ASCII PLY instead of binary little-endian.
+    #[arg(long)]
+    pub ascii: bool,
+    /// Memory budget for tiles that must be recomputed (e.g. 1GiB).
+    #[arg(long, value_parser = budget::parse_size)]
+    pub memory: Option<u64>,
+}
+
+/// `iicurv demo`.
+#[derive(clap::Args, Debug)]
+pub struct DemoArgs {
+    /// Where to write the result PLY.
+    #[arg(short, long, default_value = "iicurv-demo.ply")]
+    pub output: PathBuf,
+    /// How the curvature is computed.
+    #[command(flatten)]
+    pub run: RunArgs,
+}

@@ -1,0 +1,165 @@
+//! One function per command: turn the arguments into library parameters, call the library, and
+//! print its summary and warnings.
+
+use super::args::{CurveFormat, CurvatureArgs, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, ProgressMode};
+use super::progress::Reporter;
+use crate::curves::{self, Adjacency, Family};
+use crate::error::with_threads;
+use crate::estimate::Estimator;
+use crate::job::budget;
+use crate::job::dir::{Job, JobOptions, OutputKind, OutputOptions, OutputSummary, Shard};
+use crate::job::params::Params;
+use crate::job::plan::Plan;
+use crate::output::OutputFile;
+use crate::say;
+use crate::temp::TempPath;
+use anyhow::{bail, Context, Result};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// The `--job` directory, or a temporary one next to `output` (removed when the guard drops).
+fn job_dir(job: &Option<PathBuf>, output: &Path) -> Result<(PathBuf, Option<TempPath>)> {
+    Ok(match job {
+        Some(d) => (d.clone(), None),
+        None => {
+            let t = TempPath::dir_for(output).with_context(|| format!("creating a temporary job directory next to {}", output.display()))?;
+            (t.path().to_owned(), Some(t))
+        }
+    })
+}
+
+/// The warnings and the final one-line summary on stderr.
+fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter) {
+    for w in s.warnings() {
+        say!("iicurv: warning: {w}");
+    }
+    let (peak, _) = budget::memory_now();
+    say!("iicurv: {} vertices, {} scales, NaN {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}", s.vertices, s.nan.len(), s.nan, t0.elapsed().as_secs_f64(), peak >> 20, rep.peak_anonymous() >> 20, out.display());
+}
+
+/// `iicurv curvature` (and, with `features` = Some(τ), `iicurv features`): create or resume the
+/// job, run this shard's tiles, and when every tile is done write the output.
+pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
+    let t0 = Instant::now();
+    let params = a.run.params(&a.radius);
+    params.validate()?;
+    let opts = a.opts.job_options(a.run.tile_columns);
+    with_threads(a.run.threads.map(usize::from), || -> Result<()> {
+        if a.plan {
+            let plan = Plan::for_input(&a.input, &params, &opts, rayon::current_num_threads())?;
+            let _ = write!(std::io::stdout(), "{plan}");
+            return Ok(());
+        }
+        if a.shard.is_some() && a.opts.job.is_none() {
+            bail!("--shard needs a shared --job directory");
+        }
+        let out = OutputFile::create(&a.output, &[&a.input])?;
+        let rep = Reporter::new(a.opts.progress);
+        let (dir, _temp) = job_dir(&a.opts.job, &a.output)?;
+        let job = Job::create(&dir, &a.input, &params, &opts)?;
+        let shard = a.shard.unwrap_or(Shard::ALL);
+        let run = job.run(shard, &rep)?;
+        if !run.complete {
+            say!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, run.tiles_run, run.tiles_total - run.tiles_done, run.tiles_total, dir.display());
+            return Ok(());
+        }
+        let kind = features.map_or(OutputKind::Records, |tau| OutputKind::Features { tau });
+        let s = job.write_output(out, kind, OutputOptions { format: a.format.into(), ascii: a.ascii }, &rep)?;
+        summary(&s, t0, &a.output, &rep);
+        Ok(())
+    })?
+}
+
+/// `iicurv features`: the curvature job, then the feature output (see [`crate::features`]).
+pub fn features(a: &FeaturesArgs) -> Result<()> {
+    if !(a.threshold.is_finite() && a.threshold > 0.0) {
+        bail!("--threshold must be positive, got {}", a.threshold);
+    }
+    curvature(&a.job, Some(a.threshold))
+}
+
+/// `iicurv merge`: writes the output of a job whose shards have all finished.
+pub fn merge(a: &MergeArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let job = Job::open(&a.job, a.memory.unwrap_or_else(budget::default_budget))?;
+    let input = job.input()?;
+    let out = OutputFile::create(&a.output, &[&input])?;
+    let rep = Reporter::new(ProgressMode::Auto);
+    let s = job.write_output(out, OutputKind::Records, OutputOptions { format: a.format.into(), ascii: a.ascii }, &rep)?;
+    summary(&s, t0, &a.output, &rep);
+    Ok(())
+}
+
+/// `iicurv curves`: the curvature job at one scale with the offset-robust ball (its directions
+/// are the ball's, its offsets put the curves on the surface at scale r), or with
+/// `--from-result` the records of a result PLY; then the tracing pass, then the output.
+pub fn curves(a: &CurvesArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let rep = Reporter::new(a.opts.progress);
+    let memory = a.opts.memory.unwrap_or_else(budget::default_budget);
+    let params = Params { radii: vec![a.radius], estimators: vec![Estimator::BallRobust], voxels_per_radius: a.voxels_per_radius, ..Params::new(&[]) };
+    params.validate()?;
+    let out = OutputFile::create(&a.output, &[&a.input])?;
+    let families = match a.family {
+        FamilyArg::One => vec![Family::One],
+        FamilyArg::Two => vec![Family::Two],
+        FamilyArg::Both => vec![Family::One, Family::Two],
+    };
+    with_threads(a.threads.map(usize::from), || -> Result<()> {
+        let trace = |out: OutputFile, mesh: crate::mesh::MeshView, records: &dyn crate::store::Records, r: f64, denoise: bool| -> Result<()> {
+            let (lo, hi) = mesh.bbox();
+            let diag = (hi - lo).length();
+            let p = curves::Params { radius: r, spacing: a.spacing.map_or(r, |s| s.world(diag)), max_length: a.max_length.map_or(4.0 * diag, |s| s.world(diag)), denoise };
+            let adj = Adjacency::new(mesh);
+            let t_trace = Instant::now();
+            let all = curves::trace_all(mesh, &adj, records, 0, p, &families, memory, &rep)?;
+            let trace_s = t_trace.elapsed().as_secs_f64();
+            let comments = vec![
+                format!("iicurv {} principal curves at scale r = {r}, spacing {}, max length {}, points {}", env!("CARGO_PKG_VERSION"), p.spacing, p.max_length, if denoise { "on the surface at scale r" } else { "on the mesh" }),
+                format!("stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length", curves::UMBILIC),
+                "vertex property straightness: the curve's largest distance from its chord / its length (NaN for closed curves)".to_owned(),
+            ];
+            out.write(|w| match a.format {
+                CurveFormat::Ply => crate::output::curves::write_ply(w, &all, r, &comments),
+                CurveFormat::Obj => crate::output::curves::write_obj(w, &all, &comments),
+            })?;
+            let count = |f: Family| all.iter().filter(|c| c.family == f).count();
+            let length: f64 = all.iter().map(|c| c.length()).sum();
+            let (peak, anon) = budget::memory_now();
+            say!(
+                "iicurv: {} vertices, {} curves ({} of family 1, {} of family 2, {} closed), total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all, peak memory {} MiB resident, {} MiB anonymous now -> {}",
+                mesh.positions.len(),
+                all.len(),
+                count(Family::One),
+                count(Family::Two),
+                all.iter().filter(|c| c.closed).count(),
+                all.len() as f64 / trace_s.max(1e-9),
+                t0.elapsed().as_secs_f64(),
+                peak >> 20,
+                anon >> 20,
+                a.output.display()
+            );
+            Ok(())
+        };
+        if a.from_result {
+            let f = crate::store::schema::read_result(&a.input, |d| a.radius.world(d))?;
+            return trace(out, f.mesh.view(), &f.store, f.radius_world, f.estimator == Estimator::BallRobust);
+        }
+        let (dir, _temp) = job_dir(&a.opts.job, &a.output)?;
+        let job = Job::create(&dir, &a.input, &params, &JobOptions { tile_columns: None, memory, restart: a.opts.restart })?;
+        job.run(Shard::ALL, &rep)?;
+        let (records, mesh, _) = job.records(&rep)?;
+        let r = job.config()?.radii_world[0];
+        trace(out, mesh.view(), &records, r, true)
+    })?
+}
+
+/// `iicurv demo`.
+pub fn demo(a: &DemoArgs) -> Result<()> {
+    let params = a.run.params(&[]);
+    let opts = JobOptions { tile_columns: a.run.tile_columns, ..JobOptions::default() };
+    let report = with_threads(a.run.threads.map(usize::from), || crate::demo::run(&a.output, &params, &opts, &Reporter::new(ProgressMode::Auto)))??;
+    let _ = write!(std::io::stdout(), "{report}");
+    Ok(())
+}

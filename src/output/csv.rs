@@ -1,0 +1,34 @@
+//! The per-vertex CSV table: `vertex,x,y,z,<names…>`, one line per vertex; NaN is written as
+//! `nan`.
+
+use crate::store::VertexValues;
+use glam::DVec3;
+use std::io::{self, Write};
+
+/// Writes the table of `vals` at `positions`.
+pub fn write_csv<W: Write>(w: &mut W, positions: &[DVec3], vals: &dyn VertexValues) -> io::Result<()> {
+    write!(w, "vertex,x,y,z")?;
+    for n in vals.names() {
+        write!(w, ",{n}")?;
+    }
+    writeln!(w)?;
+    let double = vals.needs_double();
+    let mut rec = vec![0f32; vals.names().len()];
+    let mut rec64 = vec![0f64; vals.names().len()];
+    for (v, p) in positions.iter().enumerate() {
+        write!(w, "{v},{},{},{}", p.x, p.y, p.z)?;
+        if double {
+            vals.values_f64(v, &mut rec64);
+            for x in &rec64 {
+                if x.is_nan() { write!(w, ",nan")? } else { write!(w, ",{x}")? }
+            }
+        } else {
+            vals.values(v, &mut rec);
+            for x in &rec {
+                if x.is_nan() { write!(w, ",nan")? } else { write!(w, ",{x}")? }
+            }
+        }
+        writeln!(w)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,171 @@
+//! The last stage: writing results. [`OutputFile`] checks the path before any work and writes
+//! through a temporary sibling that is renamed over the target only when complete; [`ply`],
+//! [`csv`] and [`curves`] are the writers.
+//!
+//! An output path is refused when its directory does not exist (it is never created), when it
+//! is a directory, or when it is the input itself. A symbolic link is written through: the
+//! file it points to is replaced and the link is kept.
+
+pub mod csv;
+pub mod curves;
+pub mod ply;
+
+use crate::temp::TempPath;
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+/// Output formats of per-vertex results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Format {
+    /// PLY with the mesh and the values as vertex properties.
+    #[default]
+    Ply,
+    /// A CSV table `vertex,x,y,z,<values>`.
+    Csv,
+}
+
+/// Why an output could not be written. Each names the path.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// The directory the output would go in does not exist.
+    #[error("{path}: the output directory {dir} does not exist")]
+    NoDirectory {
+        /// The output path.
+        path: PathBuf,
+        /// Its directory.
+        dir: PathBuf,
+    },
+    /// The output path is a directory.
+    #[error("{path}: the output path is a directory; give a file name")]
+    IsDirectory {
+        /// The output path.
+        path: PathBuf,
+    },
+    /// The output would replace the input.
+    #[error("{path}: the output would replace the input {input}; choose another output name")]
+    IsInput {
+        /// The output path.
+        path: PathBuf,
+        /// The input it is the same file as.
+        input: PathBuf,
+    },
+    /// Creating or writing the file failed.
+    #[error("writing {path}: {cause}")]
+    Io {
+        /// The output path.
+        path: PathBuf,
+        /// The cause.
+        cause: io::Error,
+    },
+}
+
+/// The directory a file path is in (`.` for a bare file name).
+pub fn dir_of(path: &Path) -> &Path {
+    path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."))
+}
+
+/// The file a path names, following symbolic links (also dangling ones) up to 40 levels.
+fn resolve_links(path: &Path) -> PathBuf {
+    let mut p = path.to_owned();
+    for _ in 0..40 {
+        match std::fs::read_link(&p) {
+            Ok(t) => p = if t.is_absolute() { t } else { dir_of(&p).join(t) },
+            Err(_) => break,
+        }
+    }
+    p
+}
+
+/// Whether `a` and `b` are the same existing file.
+fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}
+
+/// An output being written: the target (symbolic links resolved) and its temporary.
+#[derive(Debug)]
+pub struct OutputFile {
+    path: PathBuf,
+    target: PathBuf,
+    temp: TempPath,
+    file: File,
+}
+
+impl OutputFile {
+    /// Checks `path` and creates its temporary, so that an unusable output is found before any
+    /// work; `inputs` are files it must not replace. Removes stale temporaries of killed runs
+    /// from the directory.
+    pub fn create(path: &Path, inputs: &[&Path]) -> Result<OutputFile, OutputError> {
+        let target = resolve_links(path);
+        let dir = dir_of(&target);
+        if !dir.is_dir() {
+            return Err(OutputError::NoDirectory { path: path.to_owned(), dir: dir.to_owned() });
+        }
+        if target.is_dir() {
+            return Err(OutputError::IsDirectory { path: path.to_owned() });
+        }
+        if let Some(input) = inputs.iter().find(|i| same_file(i, &target)) {
+            return Err(OutputError::IsInput { path: path.to_owned(), input: input.to_path_buf() });
+        }
+        crate::temp::remove_stale(dir);
+        let (temp, file) = TempPath::file_for(&target).map_err(|cause| OutputError::Io { path: path.to_owned(), cause })?;
+        Ok(OutputFile { path: path.to_owned(), target, temp, file })
+    }
+
+    /// The path as given.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes the content through `f`, syncs it and renames it over the target.
+    pub fn write(self, f: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), OutputError> {
+        let OutputFile { path, target, temp, file } = self;
+        let io = |cause| OutputError::Io { path: path.clone(), cause };
+        let mut w = BufWriter::with_capacity(1 << 20, file);
+        f(&mut w).map_err(io)?;
+        w.flush().map_err(io)?;
+        w.into_inner().map_err(|e| io(e.into_error()))?.sync_all().map_err(io)?;
+        temp.persist(&target).map_err(io)
+    }
+}
+
+/// Writes `path` through `f` into a temporary sibling, then renames it into place.
+pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), OutputError> {
+    OutputFile::create(path, &[])?.write(f)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refuses_missing_dirs_directories_and_the_input_and_writes_through_links() {
+        let d = tempfile::tempdir().unwrap();
+        let input = d.path().join("in.ply");
+        std::fs::write(&input, b"mesh").unwrap();
+        assert!(matches!(OutputFile::create(&d.path().join("no/such/out.ply"), &[]), Err(OutputError::NoDirectory { .. })));
+        assert!(!d.path().join("no").exists(), "the output directory is never created");
+        assert!(matches!(OutputFile::create(d.path(), &[]), Err(OutputError::IsDirectory { .. })));
+        assert!(matches!(OutputFile::create(&input, &[&input]), Err(OutputError::IsInput { .. })));
+        let link = d.path().join("link.ply");
+        std::os::unix::fs::symlink(&input, &link).unwrap();
+        assert!(matches!(OutputFile::create(&link, &[&input]), Err(OutputError::IsInput { .. })), "a link to the input is the input");
+        let real = d.path().join("real.ply");
+        std::fs::write(&real, b"old").unwrap();
+        let link2 = d.path().join("link2.ply");
+        std::os::unix::fs::symlink("real.ply", &link2).unwrap();
+        write_atomic(&link2, |w| w.write_all(b"new")).unwrap();
+        assert!(std::fs::symlink_metadata(&link2).unwrap().file_type().is_symlink(), "the link is kept");
+        assert_eq!(std::fs::read(&real).unwrap(), b"new");
+        // A failed write leaves nothing behind.
+        let r = write_atomic(&d.path().join("x.ply"), |_| Err(io::Error::other("boom")));
+        assert!(r.is_err());
+        let mut names: Vec<_> = std::fs::read_dir(d.path()).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        names.sort();
+        assert_eq!(names, ["in.ply", "link.ply", "link2.ply", "real.ply"]);
+    }
+}
