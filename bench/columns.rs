@@ -35,11 +35,17 @@ fn main() {
         // A tile on the upper side of the ellipsoid, where z is the column axis.
         let (cx, cy) = ((1.2 + 0.3) / h, (1.2 + 0.1) / h);
         let half = 32.0;
-        let rect = ColumnRect { i0: (cx - half - n - 2.0) as i64, j0: (cy - half - n - 2.0) as i64, i1: (cx + half + n + 2.0) as i64, j1: (cy + half + n + 2.0) as i64 };
+        let rect = ColumnRect {
+            i0: (cx - half - n - 2.0) as i64,
+            j0: (cy - half - n - 2.0) as i64,
+            i1: (cx + half + n + 2.0) as i64,
+            j1: (cy + half + n + 2.0) as i64,
+        };
         let tris: Vec<[u32; 3]> = mesh.triangles.clone();
         let all: Vec<u32> = (0..tris.len() as u32).collect();
         let cols = ColumnSet::build(&grid, &tris, &all, rect);
-        let mut pts: Vec<DVec3> = grid.iter().copied().filter(|g| (g.x - cx).abs() < half && (g.y - cy).abs() < half && g.z > 1.2 / h).collect();
+        let mut pts: Vec<DVec3> =
+            grid.iter().copied().filter(|g| (g.x - cx).abs() < half && (g.y - cy).abs() < half && g.z > 1.2 / h).collect();
         pts.sort_by_key(|g| ((g.y as i64 / 4) << 20) + g.x as i64 / 4);
         let k = BallKernel::new(n);
         let raw = time(&pts, |b| k.raw(&cols, b)[0].v);

@@ -10,7 +10,19 @@ use iicurv::output::ply::write_ply;
 use iicurv::store::NoValues;
 
 fn run(input: &std::path::Path, out: &std::path::Path) {
-    let args = Args::parse_from(["iicurv", "curves", input.to_str().unwrap(), "-o", out.to_str().unwrap(), "--radius", "2%", "--memory", "1GiB", "--progress", "none"]);
+    let args = Args::parse_from([
+        "iicurv",
+        "curves",
+        input.to_str().unwrap(),
+        "-o",
+        out.to_str().unwrap(),
+        "--radius",
+        "2%",
+        "--memory",
+        "1GiB",
+        "--progress",
+        "none",
+    ]);
     let Command::Curves(a) = args.command else { unreachable!() };
     let t = std::time::Instant::now();
     iicurv::cli::commands::curves(&a).unwrap();

@@ -5,7 +5,7 @@
 //! surface estimators clip the mesh's triangles. Run by `scripts/bench.sh`; prints Markdown.
 use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
-use iicurv::job::{run, JobConfig};
+use iicurv::job::{JobConfig, run};
 use iicurv::mesh::shapes::Shape;
 use std::time::Instant;
 
@@ -22,7 +22,11 @@ fn main() {
         let t = Instant::now();
         let (store, rep) = run(&clean, &cfg, &|_, _, _| {});
         let secs = t.elapsed().as_secs_f64();
-        let (c1, c2, _) = shape.rms_error(&clean.positions, |v| Some(store.get(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
+        let (c1, c2, _) = shape.rms_error(
+            &clean.positions,
+            |v| Some(store.get(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)),
+            0.0,
+        );
         let (noisy_store, _) = run(&noisy, &cfg, &|_, _, _| {});
         // Errors at the noisy vertices against the clean surface's curvature there.
         let (mut s1, mut s2, mut kmax, mut n) = (0.0, 0.0, 0.0f64, 0);
@@ -37,6 +41,15 @@ fn main() {
             }
         }
         let (n1, n2) = ((s1 / n as f64).sqrt() / kmax, (s2 / n as f64).sqrt() / kmax);
-        println!("| {} | {} | {secs:.2} | {:.0} | {:.2}% / {:.2}% | {:.1}% / {:.1}% |", e.name(), rep[0].evaluated, rep[0].evaluated as f64 / secs / threads as f64, 100.0 * c1, 100.0 * c2, 100.0 * n1, 100.0 * n2);
+        println!(
+            "| {} | {} | {secs:.2} | {:.0} | {:.2}% / {:.2}% | {:.1}% / {:.1}% |",
+            e.name(),
+            rep[0].evaluated,
+            rep[0].evaluated as f64 / secs / threads as f64,
+            100.0 * c1,
+            100.0 * c2,
+            100.0 * n1,
+            100.0 * n2
+        );
     }
 }

@@ -1,10 +1,10 @@
 //! PLY read throughput of both reader paths on a generated 2.6M-triangle sphere written as
 //! binary little-endian (mapped path), binary big-endian and ASCII (ply-rs-bw path), and on
 //! the shared meshes when present. Run by `scripts/bench.sh`.
-use iicurv::output::ply::write_ply;
-use iicurv::store::NoValues;
 use iicurv::mesh::read_ply;
 use iicurv::mesh::shapes::icosphere;
+use iicurv::output::ply::write_ply;
+use iicurv::store::NoValues;
 use std::io::Write;
 
 fn main() {
@@ -38,7 +38,8 @@ fn main() {
     drop(f);
     println!("| file | MB | path | MB/s |");
     println!("|---|---|---|---|");
-    let mut files: Vec<(String, std::path::PathBuf)> = vec![("generated, binary LE".into(), le), ("generated, binary BE".into(), bep), ("generated, ASCII".into(), asc)];
+    let mut files: Vec<(String, std::path::PathBuf)> =
+        vec![("generated, binary LE".into(), le), ("generated, binary BE".into(), bep), ("generated, ASCII".into(), asc)];
     let shared = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes");
     for name in ["armadillo.ply", "rangescan-face000.ply", "raw/bunny-8k-ascii.ply", "raw/airplane-double-colour.ply"] {
         if shared.join(name).exists() {

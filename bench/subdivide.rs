@@ -8,7 +8,7 @@
 //! midpoint otherwise; an old vertex of valence n moves to (1 − nβ) v + β Σ neighbours with
 //! β = 3/16 (n = 3) or 3/(8n), and stays put when it touches an edge with other than two faces.
 use glam::DVec3;
-use iicurv::mesh::{read_ply, Mesh};
+use iicurv::mesh::{Mesh, read_ply};
 use std::io::Write;
 
 fn loop_subdivide(m: &Mesh) -> Mesh {
@@ -35,7 +35,9 @@ fn loop_subdivide(m: &Mesh) -> Mesh {
         }
         let (a, b) = (e[i].0 as usize, e[i].1 as usize);
         let (pa, pb) = (m.positions[a], m.positions[b]);
-        let p = if j - i == 2 { 0.375 * (pa + pb) + 0.125 * (m.positions[e[i].2 as usize] + m.positions[e[i + 1].2 as usize]) } else {
+        let p = if j - i == 2 {
+            0.375 * (pa + pb) + 0.125 * (m.positions[e[i].2 as usize] + m.positions[e[i + 1].2 as usize])
+        } else {
             fixed[a] = true;
             fixed[b] = true;
             0.5 * (pa + pb)
@@ -75,7 +77,8 @@ fn main() {
     for _ in 0..a[3].parse::<usize>().unwrap() {
         m = loop_subdivide(&m);
     }
-    let mean_edge = m.triangles.iter().map(|t| (m.positions[t[0] as usize] - m.positions[t[1] as usize]).length()).sum::<f64>() / m.triangles.len() as f64;
+    let mean_edge = m.triangles.iter().map(|t| (m.positions[t[0] as usize] - m.positions[t[1] as usize]).length()).sum::<f64>()
+        / m.triangles.len() as f64;
     let sigma = a[4].parse::<f64>().unwrap() * mean_edge;
     m = m.with_normal_noise(sigma, a[5].parse().unwrap());
     let mut w = std::io::BufWriter::with_capacity(1 << 22, std::fs::File::create(&a[2]).unwrap());

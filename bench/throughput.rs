@@ -4,10 +4,10 @@
 //! Per-core figures divide by the worker threads used (all cores unless IICURV_BENCH_THREADS);
 //! times are the best of three runs where a run takes under 5 s. IICURV_BENCH_N (r/h list),
 //! IICURV_BENCH_INTEGRATORS (columns|fft) and IICURV_BENCH_TILE (tile width) narrow a run.
-use iicurv::integrate::{fft, Integrator};
-use iicurv::job::{run, JobConfig};
+use iicurv::integrate::{Integrator, fft};
+use iicurv::job::{JobConfig, run};
 use iicurv::mesh::shapes::Shape;
-use iicurv::mesh::{read_ply, Mesh};
+use iicurv::mesh::{Mesh, read_ply};
 use std::time::Instant;
 
 #[allow(clippy::too_many_arguments)]
@@ -26,7 +26,8 @@ fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Inte
     }
     let (store, rep) = out.unwrap();
     let acc = shape.map_or("n/a".to_owned(), |s| {
-        let (e1, e2, _) = s.rms_error(&mesh.positions, |v| Some(store.get(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
+        let (e1, e2, _) =
+            s.rms_error(&mesh.positions, |v| Some(store.get(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
         format!("{:.2}% / {:.2}%", 100.0 * e1, 100.0 * e2)
     });
     let per_core = rep[0].evaluated as f64 / secs / threads as f64;
@@ -35,9 +36,13 @@ fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Inte
 }
 
 fn main() {
-    let threads: usize = std::env::var("IICURV_BENCH_THREADS").ok().and_then(|s| s.parse().ok()).unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads: usize = std::env::var("IICURV_BENCH_THREADS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     rayon::ThreadPoolBuilder::new().num_threads(threads).build_global().unwrap();
-    let ns: Vec<f64> = std::env::var("IICURV_BENCH_N").map(|s| s.split(',').map(|x| x.parse().unwrap()).collect()).unwrap_or(vec![8.0, 16.0, 32.0]);
+    let ns: Vec<f64> =
+        std::env::var("IICURV_BENCH_N").map(|s| s.split(',').map(|x| x.parse().unwrap()).collect()).unwrap_or(vec![8.0, 16.0, 32.0]);
     println!("plain 3-D real FFT (forward + inverse), n = 128: {:.1} Mvoxel/s on one core", fft::plain_fft_voxels_per_s(128, 3) / 1e6);
     println!();
     println!("| mesh | integrator | r/h | vertices | wall s | vertices/s/core | RMS k1 / k2 (% of max k) |");
@@ -45,7 +50,12 @@ fn main() {
     let shape = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 };
     let mesh = shape.mesh(0.005);
     let arm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/armadillo.ply");
-    let arm = if arm.exists() { Some(read_ply(&arm).unwrap().0) } else { eprintln!("SKIPPED: {} is absent", arm.display()); None };
+    let arm = if arm.exists() {
+        Some(read_ply(&arm).unwrap().0)
+    } else {
+        eprintln!("SKIPPED: {} is absent", arm.display());
+        None
+    };
     let integs: Vec<Integrator> = match std::env::var("IICURV_BENCH_INTEGRATORS").as_deref() {
         Ok("columns") => vec![Integrator::Columns],
         Ok("fft") => vec![Integrator::Fft],

@@ -3,7 +3,7 @@
 //! ([`VertexCurvature`]). For meshes too big for memory, use [`crate::Job`] instead: the same
 //! computation, streamed through a job directory.
 
-use crate::error::{with_threads, Error};
+use crate::error::{Error, with_threads};
 use crate::estimate::Estimator;
 use crate::integrate::Integrator;
 use crate::job::params::{Params, Radius};
@@ -91,7 +91,9 @@ impl<'m> Curvature<'m> {
     /// Runs the computation, reporting finished tiles to `progress` ([`Stage::Tiles`]).
     pub fn run_with(&self, progress: &dyn Progress) -> Result<CurvatureField, Error> {
         let cfg = self.params.resolve(self.mesh.bbox_diagonal(), JobConfig::DEFAULT_TILE_COLS)?;
-        let (store, scales) = with_threads(self.threads, || job::run(self.mesh, &cfg, &|_, done, total| progress.report(Stage::Tiles, done as u64, total as u64)))?;
+        let (store, scales) = with_threads(self.threads, || {
+            job::run(self.mesh, &cfg, &|_, done, total| progress.report(Stage::Tiles, done as u64, total as u64))
+        })?;
         Ok(CurvatureField { store, scales })
     }
 }
@@ -155,7 +157,15 @@ impl CurvatureField {
             return None;
         }
         let r = self.store.record_f64(vertex, scale * self.estimators().len() + e);
-        (!r[0].is_nan()).then(|| VertexCurvature { k1: r[0], k2: r[1], mean: r[2], gauss: r[3], fifth: r[4], normal: DVec3::new(r[5], r[6], r[7]), d1: DVec3::new(r[8], r[9], r[10]) })
+        (!r[0].is_nan()).then(|| VertexCurvature {
+            k1: r[0],
+            k2: r[1],
+            mean: r[2],
+            gauss: r[3],
+            fifth: r[4],
+            normal: DVec3::new(r[5], r[6], r[7]),
+            d1: DVec3::new(r[8], r[9], r[10]),
+        })
     }
 
     /// The records as a store (for writers, features and curves).

@@ -7,7 +7,7 @@ use crate::error::Error;
 use crate::job::dir::{Job, JobOptions, OutputKind, OutputOptions, Shard};
 use crate::job::params::{Params, Radius};
 use crate::mesh::shapes::Shape;
-use crate::output::{ply, OutputFile};
+use crate::output::{OutputFile, ply};
 use crate::progress::Progress;
 use crate::store::{NoValues, Records};
 use crate::temp::TempPath;
@@ -37,9 +37,18 @@ impl std::fmt::Display for DemoReport {
     fn fmt(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
         let (e1, e2, n) = self.error;
         writeln!(f, "iicurv demo: ellipsoid 1 x 0.7 x 0.5, {} vertices, {} triangles", self.mesh.0, self.mesh.1)?;
-        writeln!(f, "  radius 0.1, r/h = {}, integrator {}, {} tiles, {} threads", self.params.voxels_per_radius, self.params.integrator, self.tiles, self.threads)?;
+        writeln!(
+            f,
+            "  radius 0.1, r/h = {}, integrator {}, {} tiles, {} threads",
+            self.params.voxels_per_radius, self.params.integrator, self.tiles, self.threads
+        )?;
         writeln!(f, "  RMS error vs exact curvature (relative to max|k|): k1 {:.3}%, k2 {:.3}% over {n} vertices", 100.0 * e1, 100.0 * e2)?;
-        writeln!(f, "  {:.2} s for the whole job (ingest, binning, tiles, output), {:.0} vertices/s", self.seconds, n as f64 / self.seconds)?;
+        writeln!(
+            f,
+            "  {:.2} s for the whole job (ingest, binning, tiles, output), {:.0} vertices/s",
+            self.seconds,
+            n as f64 / self.seconds
+        )?;
         writeln!(f, "  wrote {}", self.output.display())
     }
 }
@@ -64,6 +73,18 @@ pub fn run(output: &Path, params: &Params, opts: &JobOptions, progress: &dyn Pro
     job.write_output(out, OutputKind::Records, OutputOptions::default(), progress)?;
     let seconds = t.elapsed().as_secs_f64();
     let (records, ..) = job.records(progress)?;
-    let error = shape.rms_error(&mesh.positions, |v| Some(records.record(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
-    Ok(DemoReport { mesh: (mesh.positions.len(), mesh.triangles.len()), params, tiles: run.tiles_total, threads: rayon::current_num_threads(), error, seconds, output: output.to_owned() })
+    let error = shape.rms_error(
+        &mesh.positions,
+        |v| Some(records.record(v, 0)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)),
+        0.0,
+    );
+    Ok(DemoReport {
+        mesh: (mesh.positions.len(), mesh.triangles.len()),
+        params,
+        tiles: run.tiles_total,
+        threads: rayon::current_num_threads(),
+        error,
+        seconds,
+        output: output.to_owned(),
+    })
 }

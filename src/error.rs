@@ -40,7 +40,8 @@ pub fn with_threads<T: Send>(threads: Option<usize>, f: impl FnOnce() -> T + Sen
     match threads {
         None => Ok(f()),
         Some(n) => {
-            let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| Error::Threads { threads: n, cause: e.to_string() })?;
+            let pool =
+                rayon::ThreadPoolBuilder::new().num_threads(n).build().map_err(|e| Error::Threads { threads: n, cause: e.to_string() })?;
             Ok(pool.install(f))
         }
     }

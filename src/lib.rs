@@ -35,12 +35,14 @@
 //! estimator: covariance, eigenvectors, the inversions of Thms 3–6 and eqs. 27/28) → [`store`]
 //! (per-vertex records and their schema) → [`features`] (ridges and ravines at scales) →
 //! [`curves`] (principal curves) → [`output`] (PLY, CSV and curve writers) → [`job`]
-//! (parameters, plan, the tiled run, the job directory). `ARCHITECTURE.md` describes them.
+//! (parameters, plan, the tiled run, the job directory). `docs/ARCHITECTURE.md` describes them.
 //!
 //! Units: world units are those of the mesh; *grid* (voxel) units are world / h. Every public
 //! function names which one it takes. Sign convention: convex is positive, normals point out.
 
 #![warn(missing_docs)]
+// The numeric kernels index several arrays in lockstep; iterator chains would hide the math.
+#![allow(clippy::needless_range_loop)]
 
 pub mod api;
 pub mod brick;
@@ -67,5 +69,5 @@ pub use estimate::Estimator;
 pub use integrate::Integrator;
 pub use job::dir::{Job, JobOptions, OutputKind, OutputOptions, OutputSummary, RunOutcome, Shard};
 pub use job::params::{Params, Radius};
-pub use mesh::{read_mesh, Mesh};
+pub use mesh::{Mesh, read_mesh};
 pub use progress::{NoProgress, Progress, Stage};

@@ -54,16 +54,22 @@ pub struct TileId(pub u32);
 /// Half-open rectangle of column indices `[i0, i1) × [j0, j1)`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct ColumnRect {
+    /// First column along x.
     pub i0: i64,
+    /// First column along y.
     pub j0: i64,
+    /// One past the last column along x.
     pub i1: i64,
+    /// One past the last column along y.
     pub j1: i64,
 }
 
 impl ColumnRect {
+    /// Columns along x.
     pub fn nx(&self) -> usize {
         (self.i1 - self.i0) as usize
     }
+    /// Columns along y.
     pub fn ny(&self) -> usize {
         (self.j1 - self.j0) as usize
     }
@@ -72,6 +78,7 @@ impl ColumnRect {
 /// The tiling of one scale: plain data.
 #[derive(Clone, Debug, PartialEq)]
 pub struct TilePlan {
+    /// The global grid frame.
     pub frame: GridFrame,
     /// Kernel radius in grid units.
     pub radius_vox: f64,
@@ -79,8 +86,9 @@ pub struct TilePlan {
     pub tile_cols: i64,
     /// Halo in columns on each side (≥ radius_vox + the integrator's stencil).
     pub halo_cols: i64,
-    /// Number of tiles along x and y.
+    /// Number of tiles along x.
     pub ntx: i64,
+    /// Number of tiles along y.
     pub nty: i64,
 }
 
@@ -104,8 +112,11 @@ impl TilePlan {
     /// The tile that owns a vertex at grid position `g`.
     #[inline]
     pub fn owner(&self, g: DVec3) -> TileId {
-        let tx = (floor_i(g.x) / self.tile_cols).clamp(0, self.ntx - 1);
-        let ty = (floor_i(g.y) / self.tile_cols).clamp(0, self.nty - 1);
+        // Unreferenced vertices may lie anywhere (even 10³⁰ grid steps away): clamp first, so
+        // that the integer conversion stays in range; they land in a border tile either way.
+        let c = |x: f64| floor_i(x.clamp(-1e15, 1e15));
+        let tx = (c(g.x) / self.tile_cols).clamp(0, self.ntx - 1);
+        let ty = (c(g.y) / self.tile_cols).clamp(0, self.nty - 1);
         TileId((ty * self.ntx + tx) as u32)
     }
 
@@ -216,7 +227,7 @@ pub struct BinningError(String);
 
 impl Binning {
     /// Bins the vertices (those marked in `eval`, or all) and all triangles, into buffers from
-    /// `alloc`. Two parallel passes over the triangles (count, fill) per chunk of [`CHUNK`].
+    /// `alloc`. Two parallel passes over the triangles (count, fill) per chunk of 2²⁰ triangles at most.
     pub fn new(plan: &TilePlan, mesh: MeshView, eval: Option<&[bool]>, alloc: Alloc) -> std::io::Result<Binning> {
         use rayon::prelude::*;
         let nv = mesh.positions.len();
@@ -310,9 +321,12 @@ impl Binning {
             }
             ts[nd] = total;
         }
-        let total = usize::try_from(total).ok().filter(|t| t.checked_mul(4).is_some()).ok_or_else(|| too_many("the binned triangle entries"))?;
+        let total =
+            usize::try_from(total).ok().filter(|t| t.checked_mul(4).is_some()).ok_or_else(|| too_many("the binned triangle entries"))?;
         // Each chunk's range in tile k ends where the next chunk's begins (or the tile's list).
-        let ends: Vec<Vec<u64>> = (0..chunks.len()).map(|ci| (0..nd).map(|k| if ci + 1 < chunks.len() { at[ci + 1][k] } else { tri_start.typed_mut::<u64>()[k + 1] }).collect()).collect();
+        let ends: Vec<Vec<u64>> = (0..chunks.len())
+            .map(|ci| (0..nd).map(|k| if ci + 1 < chunks.len() { at[ci + 1][k] } else { tri_start.typed_mut::<u64>()[k + 1] }).collect())
+            .collect();
         let mut tris = alloc(BIN_PARTS[5].0, 4 * total)?;
         let out = tris.typed_mut::<u32>();
         let out_len = out.len() as u64;

@@ -5,7 +5,7 @@ use crate::estimate::Estimator;
 use crate::integrate::Integrator;
 use crate::job::budget;
 use crate::job::dir::{JobOptions, Shard};
-use crate::job::params::{Params, Radius, DEFAULT_VOXELS_PER_RADIUS};
+use crate::job::params::{DEFAULT_VOXELS_PER_RADIUS, Params, Radius};
 use crate::output::Format;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand, ValueEnum};
@@ -13,7 +13,11 @@ use std::path::PathBuf;
 
 /// The command line.
 #[derive(Parser, Debug)]
-#[command(name = "iicurv", version, about = "Principal curvatures, features and principal curves of large triangle meshes from integral invariants")]
+#[command(
+    name = "iicurv",
+    version,
+    about = "Principal curvatures, features and principal curves of large triangle meshes from integral invariants"
+)]
 pub struct Args {
     /// The command.
     #[command(subcommand)]
@@ -93,7 +97,12 @@ pub struct RunArgs {
 impl RunArgs {
     /// The library parameters at `radii`.
     pub fn params(&self, radii: &[Radius]) -> Params {
-        Params { radii: radii.to_vec(), estimators: self.estimator.clone(), voxels_per_radius: self.voxels_per_radius, integrator: self.integrator }
+        Params {
+            radii: radii.to_vec(),
+            estimators: self.estimator.clone(),
+            voxels_per_radius: self.voxels_per_radius,
+            integrator: self.integrator,
+        }
     }
 }
 

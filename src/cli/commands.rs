@@ -1,7 +1,7 @@
 //! One function per command: turn the arguments into library parameters, call the library, and
 //! print its summary and warnings.
 
-use super::args::{CurveFormat, CurvatureArgs, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, ProgressMode};
+use super::args::{CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, ProgressMode};
 use super::progress::Reporter;
 use crate::curves::{self, Adjacency, Family};
 use crate::error::with_threads;
@@ -13,7 +13,7 @@ use crate::job::plan::Plan;
 use crate::output::OutputFile;
 use crate::say;
 use crate::temp::TempPath;
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result, bail};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -23,7 +23,8 @@ fn job_dir(job: &Option<PathBuf>, output: &Path) -> Result<(PathBuf, Option<Temp
     Ok(match job {
         Some(d) => (d.clone(), None),
         None => {
-            let t = TempPath::dir_for(output).with_context(|| format!("creating a temporary job directory next to {}", output.display()))?;
+            let t =
+                TempPath::dir_for(output).with_context(|| format!("creating a temporary job directory next to {}", output.display()))?;
             (t.path().to_owned(), Some(t))
         }
     })
@@ -35,7 +36,16 @@ fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter) {
         say!("iicurv: warning: {w}");
     }
     let (peak, _) = budget::memory_now();
-    say!("iicurv: {} vertices, {} scales, NaN {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}", s.vertices, s.nan.len(), s.nan, t0.elapsed().as_secs_f64(), peak >> 20, rep.peak_anonymous() >> 20, out.display());
+    say!(
+        "iicurv: {} vertices, {} scales, NaN {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",
+        s.vertices,
+        s.nan.len(),
+        s.nan,
+        t0.elapsed().as_secs_f64(),
+        peak >> 20,
+        rep.peak_anonymous() >> 20,
+        out.display()
+    );
 }
 
 /// `iicurv curvature` (and, with `features` = Some(τ), `iicurv features`): create or resume the
@@ -61,7 +71,15 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
         let shard = a.shard.unwrap_or(Shard::ALL);
         let run = job.run(shard, &rep)?;
         if !run.complete {
-            say!("iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)", shard.k, shard.n, run.tiles_run, run.tiles_total - run.tiles_done, run.tiles_total, dir.display());
+            say!(
+                "iicurv: shard {}/{}: ran {} tiles; {} of the job's {} tiles are not done yet, so the output waits for the other shards (or `iicurv merge --job {}`)",
+                shard.k,
+                shard.n,
+                run.tiles_run,
+                run.tiles_total - run.tiles_done,
+                run.tiles_total,
+                dir.display()
+            );
             return Ok(());
         }
         let kind = features.map_or(OutputKind::Records, |tau| OutputKind::Features { tau });
@@ -98,7 +116,12 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
     let t0 = Instant::now();
     let rep = Reporter::new(a.opts.progress);
     let memory = a.opts.memory.unwrap_or_else(budget::default_budget);
-    let params = Params { radii: vec![a.radius], estimators: vec![Estimator::BallRobust], voxels_per_radius: a.voxels_per_radius, ..Params::new(&[]) };
+    let params = Params {
+        radii: vec![a.radius],
+        estimators: vec![Estimator::BallRobust],
+        voxels_per_radius: a.voxels_per_radius,
+        ..Params::new(&[])
+    };
     params.validate()?;
     let out = OutputFile::create(&a.output, &[&a.input])?;
     let families = match a.family {
@@ -107,17 +130,36 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         FamilyArg::Both => vec![Family::One, Family::Two],
     };
     with_threads(a.threads.map(usize::from), || -> Result<()> {
-        let trace = |out: OutputFile, mesh: crate::mesh::MeshView, records: &dyn crate::store::Records, r: f64, denoise: bool| -> Result<()> {
+        let trace = |out: OutputFile,
+                     mesh: crate::mesh::MeshView,
+                     records: &dyn crate::store::Records,
+                     r: f64,
+                     denoise: bool|
+         -> Result<()> {
             let (lo, hi) = mesh.bbox();
             let diag = (hi - lo).length();
-            let p = curves::Params { radius: r, spacing: a.spacing.map_or(r, |s| s.world(diag)), max_length: a.max_length.map_or(4.0 * diag, |s| s.world(diag)), denoise };
+            let p = curves::Params {
+                radius: r,
+                spacing: a.spacing.map_or(r, |s| s.world(diag)),
+                max_length: a.max_length.map_or(4.0 * diag, |s| s.world(diag)),
+                denoise,
+            };
             let adj = Adjacency::new(mesh);
             let t_trace = Instant::now();
-            let all = curves::trace_all(mesh, &adj, records, 0, p, &families, memory, &rep)?;
+            let (all, p) = curves::trace_all(mesh, &adj, records, 0, p, &families, memory, &rep)?;
             let trace_s = t_trace.elapsed().as_secs_f64();
             let comments = vec![
-                format!("iicurv {} principal curves at scale r = {r}, spacing {}, max length {}, points {}", env!("CARGO_PKG_VERSION"), p.spacing, p.max_length, if denoise { "on the surface at scale r" } else { "on the mesh" }),
-                format!("stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length", curves::UMBILIC),
+                format!(
+                    "iicurv {} principal curves at scale r = {r}, spacing {}, max length {}, points {}",
+                    env!("CARGO_PKG_VERSION"),
+                    p.spacing,
+                    p.max_length,
+                    if denoise { "on the surface at scale r" } else { "on the mesh" }
+                ),
+                format!(
+                    "stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length",
+                    curves::UMBILIC
+                ),
                 "vertex property straightness: the curve's largest distance from its chord / its length (NaN for closed curves)".to_owned(),
             ];
             out.write(|w| match a.format {
@@ -159,7 +201,8 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
 pub fn demo(a: &DemoArgs) -> Result<()> {
     let params = a.run.params(&[]);
     let opts = JobOptions { tile_columns: a.run.tile_columns, ..JobOptions::default() };
-    let report = with_threads(a.run.threads.map(usize::from), || crate::demo::run(&a.output, &params, &opts, &Reporter::new(ProgressMode::Auto)))??;
+    let report =
+        with_threads(a.run.threads.map(usize::from), || crate::demo::run(&a.output, &params, &opts, &Reporter::new(ProgressMode::Auto)))??;
     let _ = write!(std::io::stdout(), "{report}");
     Ok(())
 }

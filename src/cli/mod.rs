@@ -1,9 +1,9 @@
 //! The command line over the library: [`args`] is what the user typed, [`commands`] has one
 //! function per command (argument handling plus library calls), [`progress`] shows the
 //! library's progress. [`main`] maps every outcome to an exit code: 0 success, 1 failure
-//! (reported once, with its cause, on stderr), 2 usage; a panic is reported as an internal error
-//! with exit code 1, and SIGINT, SIGTERM or SIGHUP remove the run's temporary files before it
-//! exits with 1.
+//! (reported once, with its cause, on stderr), 2 usage (what clap rejects: an unknown flag, a
+//! malformed value); a panic is reported as an internal error with exit code 1, and SIGINT,
+//! SIGTERM or SIGHUP remove the run's temporary files before it exits with 1.
 
 pub mod args;
 pub mod commands;
@@ -42,6 +42,10 @@ pub fn main() -> i32 {
     std::panic::set_hook(Box::new(|info| {
         let _ = writeln!(std::io::stderr(), "iicurv: internal error: {info}; please report it");
     }));
+    // A file-size limit (ulimit -f) then fails the write with EFBIG, a reported error, instead
+    // of killing the process.
+    // SAFETY: setting a signal's disposition to SIG_IGN has no preconditions.
+    unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) };
     match std::panic::catch_unwind(|| run(args)) {
         Ok(Ok(())) => 0,
         Ok(Err(e)) => {

@@ -35,13 +35,20 @@ impl Reporter {
             ProgressMode::Auto => ProgressMode::None,
             m => m,
         };
-        Reporter { mode, start: Instant::now(), multi: MultiProgress::new(), stages: Mutex::new(HashMap::new()), peak_anon: Default::default() }
+        Reporter {
+            mode,
+            start: Instant::now(),
+            multi: MultiProgress::new(),
+            stages: Mutex::new(HashMap::new()),
+            peak_anon: Default::default(),
+        }
     }
-
 
     /// The peak anonymous memory seen at the reports so far (and now), bytes.
     pub fn peak_anonymous(&self) -> u64 {
-        self.peak_anon.fetch_max(crate::job::budget::memory_now().1, std::sync::atomic::Ordering::Relaxed).max(crate::job::budget::memory_now().1)
+        self.peak_anon
+            .fetch_max(crate::job::budget::memory_now().1, std::sync::atomic::Ordering::Relaxed)
+            .max(crate::job::budget::memory_now().1)
     }
 }
 
@@ -56,7 +63,11 @@ impl Progress for Reporter {
         let st = stages.entry(stage).or_insert_with(|| {
             let bar = (self.mode == ProgressMode::Bar).then(|| {
                 let b = self.multi.add(ProgressBar::new(total));
-                b.set_style(ProgressStyle::with_template("{prefix:>8} [{bar:40}] {pos}/{len} {msg} {per_sec} eta {eta}").expect("a valid template").progress_chars("=> "));
+                b.set_style(
+                    ProgressStyle::with_template("{prefix:>8} [{bar:40}] {pos}/{len} {msg} {per_sec} eta {eta}")
+                        .expect("a valid template")
+                        .progress_chars("=> "),
+                );
                 b.set_prefix(name);
                 b.set_message(unit);
                 b
@@ -74,7 +85,13 @@ impl Progress for Reporter {
             }
             None => {
                 let rate = (done - st.first_done.min(done)) as f64 / elapsed.max(1e-9);
-                let eta = if done >= total { 0.0 } else if rate > 0.0 { (total - done) as f64 / rate } else { f64::NAN };
+                let eta = if done >= total {
+                    0.0
+                } else if rate > 0.0 {
+                    (total - done) as f64 / rate
+                } else {
+                    f64::NAN
+                };
                 let line = serde_json::json!({
                     "stage": name, "done": done, "total": total, "unit": unit,
                     "elapsed_s": (self.start.elapsed().as_secs_f64() * 1000.0).round() / 1000.0,

@@ -141,7 +141,8 @@ pub struct Curve {
 impl Curve {
     /// Its length, world units (closed curves include the closing segment).
     pub fn length(&self) -> f64 {
-        self.points.windows(2).map(|w| (w[1] - w[0]).length()).sum::<f64>() + if self.closed { (self.points[0] - *self.points.last().unwrap()).length() } else { 0.0 }
+        self.points.windows(2).map(|w| (w[1] - w[0]).length()).sum::<f64>()
+            + if self.closed { (self.points[0] - *self.points.last().unwrap()).length() } else { 0.0 }
     }
 
     /// Largest distance of a point from the chord (first to last point) over the length: 0 for
@@ -153,7 +154,14 @@ impl Curve {
             return f64::NAN;
         }
         let u = (b - a).normalize_or_zero();
-        self.points.iter().map(|&p| { let d = p - a; (d - u * d.dot(u)).length() }).fold(0.0, f64::max) / len
+        self.points
+            .iter()
+            .map(|&p| {
+                let d = p - a;
+                (d - u * d.dot(u)).length()
+            })
+            .fold(0.0, f64::max)
+            / len
     }
 }
 
@@ -169,8 +177,9 @@ enum End {
     Budget,
 }
 
-/// Anonymous bytes per curve point: the point, its k and triangle, and its sample.
-pub const BYTES_PER_POINT: f64 = 96.0;
+/// Anonymous bytes per curve point: the point, its k and triangle, and its sample, with room
+/// for the vectors' growth.
+pub const BYTES_PER_POINT: f64 = 192.0;
 
 /// Why curves could not be traced.
 #[derive(Debug, thiserror::Error)]
@@ -207,7 +216,8 @@ impl Samples {
         for dz in -1..=1 {
             for dy in -1..=1 {
                 for dx in -1..=1 {
-                    if self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).is_some_and(|v| v.iter().any(|q| (*q - p).length_squared() < d * d)) {
+                    if self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).is_some_and(|v| v.iter().any(|q| (*q - p).length_squared() < d * d))
+                    {
                         return true;
                     }
                 }
@@ -330,7 +340,14 @@ impl<'a> Tracer<'a> {
     /// Traces from `start` along `family`, first direction `dir`, for at most `limit`, stopping
     /// near `samples` (when given). Returns the points after the start, their k, their
     /// triangles, and why it stopped.
-    fn trace(&self, start: Loc, dir: DVec3, family: Family, limit: f64, samples: Option<&Samples>) -> (Vec<DVec3>, Vec<[f64; 2]>, Vec<u32>, End) {
+    fn trace(
+        &self,
+        start: Loc,
+        dir: DVec3,
+        family: Family,
+        limit: f64,
+        samples: Option<&Samples>,
+    ) -> (Vec<DVec3>, Vec<[f64; 2]>, Vec<u32>, End) {
         let (mut pts, mut ks, mut tris) = (Vec::new(), Vec::new(), Vec::new());
         let (mut t, mut x, mut reference) = (start.t, start.x, dir);
         let mut len = 0.0;
@@ -350,7 +367,8 @@ impl<'a> Tracer<'a> {
             let xn = x + step * v2;
             let (b0, bn) = (self.bary(t, x), self.bary(t, xn));
             // Leave through the edge whose barycentric coordinate reaches 0 first.
-            let exit = (0..3).filter(|&i| bn[i] < 0.0).map(|i| (b0[i].max(0.0) / (b0[i].max(0.0) - bn[i]), i)).min_by(|a, b| a.0.total_cmp(&b.0));
+            let exit =
+                (0..3).filter(|&i| bn[i] < 0.0).map(|i| (b0[i].max(0.0) / (b0[i].max(0.0) - bn[i]), i)).min_by(|a, b| a.0.total_cmp(&b.0));
             let moved = match exit {
                 None => {
                     x = xn;
@@ -455,7 +473,11 @@ impl<'a> Tracer<'a> {
             }
             let closed = end == End::Closed;
             let fwd_len: f64 = std::iter::once(&seed.x).chain(&fwd).zip(&fwd).map(|(a, b)| (*b - *a).length()).sum();
-            let (back, kb, tb, bend) = if closed { (Vec::new(), Vec::new(), Vec::new(), End::Closed) } else { self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples)) };
+            let (back, kb, tb, bend) = if closed {
+                (Vec::new(), Vec::new(), Vec::new(), End::Closed)
+            } else {
+                self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples))
+            };
             if bend == End::Budget {
                 return Err((out, self.budget_error()));
             }
@@ -510,25 +532,48 @@ impl<'a> Tracer<'a> {
     }
 
     fn budget_error(&self) -> CurvesError {
-        CurvesError::Memory(format!("the curves reached the memory budget's limit on curve points; give a larger --spacing (now {}), a smaller --max-length (now {}) or a larger --memory", self.p.spacing, self.p.max_length))
+        CurvesError::Memory(format!(
+            "the curves reached the memory budget's limit on curve points; give a larger --spacing (now {}), a smaller --max-length (now {}) or a larger --memory",
+            self.p.spacing, self.p.max_length
+        ))
     }
 }
 
 /// Traces the `families` over `mesh` with the records of `slot` of `store`, within `memory`
 /// bytes: refused up front when the surface area at this spacing would need more points than
 /// fit ([`BYTES_PER_POINT`] each, one curve per spacing across the surface, a point per step of
-/// r/8), and stopped with an error should the curves grow past it anyway.
-pub fn trace_all(mesh: MeshView, adj: &Adjacency, store: &dyn Records, slot: usize, p: Params, families: &[Family], memory: u64, progress: &dyn crate::progress::Progress) -> Result<Vec<Curve>, CurvesError> {
-    let area: f64 = mesh.triangles.iter().map(|t| {
-        let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
-        0.5 * (b - a).cross(c - a).length()
-    }).sum();
-    let budget = (memory as f64 / BYTES_PER_POINT).max(1e4);
+/// r/8), and stopped with an error should the curves grow past it anyway. A curve is at most
+/// twice the area over the spacing long: longer, it must have come back within the spacing of
+/// itself (`p.max_length` is lowered to that; the returned parameters say so).
+#[allow(clippy::too_many_arguments)]
+pub fn trace_all(
+    mesh: MeshView,
+    adj: &Adjacency,
+    store: &dyn Records,
+    slot: usize,
+    p: Params,
+    families: &[Family],
+    memory: u64,
+    progress: &dyn crate::progress::Progress,
+) -> Result<(Vec<Curve>, Params), CurvesError> {
+    let area: f64 = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+            0.5 * (b - a).cross(c - a).length()
+        })
+        .sum();
+    let p = Params { max_length: p.max_length.min(2.0 * area / p.spacing), ..p };
+    let budget = (memory as f64 / 2.0 / BYTES_PER_POINT).max(1e4);
     let want = families.len() as f64 * area / p.spacing.max(f64::MIN_POSITIVE) / (p.radius / 8.0);
     if want > budget {
         return Err(CurvesError::Memory(format!(
             "at spacing {} the curves would have about {:.3e} points ({:.0} MiB), beyond the memory budget of {} MiB; give a larger --spacing or --memory",
-            p.spacing, want, want * BYTES_PER_POINT / 1048576.0, memory >> 20
+            p.spacing,
+            want,
+            want * BYTES_PER_POINT / 1048576.0,
+            memory >> 20
         )));
     }
     let tracer = Tracer::new(mesh, adj, store, slot, p).with_point_budget(budget as usize);
@@ -539,5 +584,5 @@ pub fn trace_all(mesh: MeshView, adj: &Adjacency, store: &dyn Records, slot: usi
         all.extend(tracer.try_curves(f, &|d, t| progress.report(stage, d, t)).map_err(|(_, e)| e)?);
         progress.report(stage, n, n);
     }
-    Ok(all)
+    Ok((all, p))
 }

@@ -20,7 +20,20 @@ pub fn lens_at(r: f64, zp: f64) -> Moments {
     let simpson = |f: &dyn Fn(f64) -> f64, a: f64, b: f64| {
         let n = 20000;
         let h = (b - a) / n as f64;
-        (0..=n).map(|i| f(a + i as f64 * h) * if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 }).sum::<f64>() * h / 3.0
+        (0..=n)
+            .map(|i| {
+                f(a + i as f64 * h)
+                    * if i == 0 || i == n {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    }
+            })
+            .sum::<f64>()
+            * h
+            / 3.0
     };
     let tot = |f: &dyn Fn(f64) -> f64| simpson(f, zp - r, zc) + simpson(f, zc, 1.0);
     let v = tot(&|z| PI * rho2(z));
@@ -29,7 +42,6 @@ pub fn lens_at(r: f64, zp: f64) -> Moments {
     let mxx = tot(&|z| PI * rho2(z) * rho2(z) / 4.0);
     Moments { v, m1: [0.0, 0.0, mz], m2: [mxx, mxx, mzz, 0.0, 0.0, 0.0] }
 }
-
 
 /// Patch and curve moments about p = 0 on the exact paraboloid z = ½(k1x² + k2y²) with the
 /// sphere |x| = r, by quadrature in polar coordinates: the curve's ρ(φ) by Newton, Simpson in
@@ -67,7 +79,13 @@ pub fn paraboloid(k1: f64, k2: f64, r: f64) -> (Moments, Moments) {
         // Patch: dA = √(1 + |∇z|²) t dt dφ.
         for j in 0..=nrho {
             let t = rho * j as f64 / nrho as f64;
-            let wj = if j == 0 || j == nrho { 1.0 } else if j % 2 == 1 { 4.0 } else { 2.0 };
+            let wj = if j == 0 || j == nrho {
+                1.0
+            } else if j % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
             let (x, y) = (t * cs, t * sn);
             let g2 = (k1 * x).powi(2) + (k2 * y).powi(2);
             add(&mut patch, DVec3::new(x, y, z(x, y)), (1.0 + g2).sqrt() * t * wj * rho / nrho as f64 / 3.0 * dphi);

@@ -26,11 +26,11 @@
 pub mod ball;
 pub mod ball_robust;
 pub mod eigen;
+#[cfg(test)]
+pub(crate) mod exact;
 pub mod pca;
 pub mod sphere;
 pub mod surface;
-#[cfg(test)]
-pub(crate) mod exact;
 
 use crate::integrate::Moments;
 use glam::DVec3;
@@ -60,7 +60,8 @@ pub enum Estimator {
 
 impl Estimator {
     /// Every estimator, in the order `--help` lists them.
-    pub const ALL: [Estimator; 6] = [Estimator::Ball, Estimator::Sphere, Estimator::SphereTri, Estimator::BallRobust, Estimator::Patch, Estimator::Curve];
+    pub const ALL: [Estimator; 6] =
+        [Estimator::Ball, Estimator::Sphere, Estimator::SphereTri, Estimator::BallRobust, Estimator::Patch, Estimator::Curve];
 
     /// Its implementation.
     pub fn imp(self) -> &'static dyn Estimate {
@@ -102,9 +103,10 @@ impl std::str::FromStr for Estimator {
     type Err = String;
     /// Parses the name users type, or the output prefix (`ballrobust`).
     fn from_str(s: &str) -> Result<Estimator, String> {
-        Estimator::ALL.into_iter().find(|e| e.cli_name() == s || e.name() == s).ok_or_else(|| {
-            format!("'{s}' is not an estimator (one of: {})", Estimator::ALL.map(|e| e.cli_name()).join(", "))
-        })
+        Estimator::ALL
+            .into_iter()
+            .find(|e| e.cli_name() == s || e.name() == s)
+            .ok_or_else(|| format!("'{s}' is not an estimator (one of: {})", Estimator::ALL.map(|e| e.cli_name()).join(", ")))
     }
 }
 

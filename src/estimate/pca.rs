@@ -6,7 +6,7 @@
 //! the sphere, the direction opposite s, since the barycenter lies inside D); the other two
 //! eigenvalues M1 ≤ M2 are the tangential ones the inversions read.
 
-use super::{eigen, BallCurvature};
+use super::{BallCurvature, eigen};
 use crate::integrate::Moments;
 use glam::DVec3;
 use std::f64::consts::PI;

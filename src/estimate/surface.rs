@@ -145,8 +145,14 @@ mod tests {
                 let c6 = PI / 192.0;
                 assert!(rel((mp.v - PI * r * r) / r.powi(4), PI / 32.0 * d * d) < tol, "A_p {k1} {k2} {r}");
                 assert!(rel(mp.m1[2] / mp.v / (r * r), s / 8.0) < tol, "s_p {k1} {k2} {r}");
-                assert!(rel((px - PI * r.powi(4) / 4.0) / r.powi(6), c6 * (k2 * k2 - 3.0 * k1 * k1 - 6.0 * k1 * k2)) < tol, "M_p1 {k1} {k2} {r}");
-                assert!(rel((py - PI * r.powi(4) / 4.0) / r.powi(6), c6 * (k1 * k1 - 3.0 * k2 * k2 - 6.0 * k1 * k2)) < tol, "M_p2 {k1} {k2} {r}");
+                assert!(
+                    rel((px - PI * r.powi(4) / 4.0) / r.powi(6), c6 * (k2 * k2 - 3.0 * k1 * k1 - 6.0 * k1 * k2)) < tol,
+                    "M_p1 {k1} {k2} {r}"
+                );
+                assert!(
+                    rel((py - PI * r.powi(4) / 4.0) / r.powi(6), c6 * (k1 * k1 - 3.0 * k2 * k2 - 6.0 * k1 * k2)) < tol,
+                    "M_p2 {k1} {k2} {r}"
+                );
                 assert!(rel(pz / r.powi(6), c6 * (3.0 * k1 * k1 + 3.0 * k2 * k2 - 2.0 * k1 * k2)) < tol, "M_p3 {k1} {k2} {r}");
                 // The estimators invert them: κ1, κ2 and d1 = x, with the normal along −z
                 // (the paraboloid's solid lies above it, z > ½(k1x² + k2y²)).
@@ -169,7 +175,8 @@ mod tests {
             let h = r * r / 2.0;
             // Cap about p = (0, 0, 0) on the unit sphere centred at (0, 0, −1).
             let mxx = PI * (h * h - h * h * h / 3.0);
-            let cap = Moments { v: PI * r * r, m1: [0.0, 0.0, -PI * r * r * h / 2.0], m2: [mxx, mxx, PI * r * r * h * h / 3.0, 0.0, 0.0, 0.0] };
+            let cap =
+                Moments { v: PI * r * r, m1: [0.0, 0.0, -PI * r * r * h / 2.0], m2: [mxx, mxx, PI * r * r * h * h / 3.0, 0.0, 0.0, 0.0] };
             let rho = r * (1.0 - r * r / 4.0).sqrt();
             let l = 2.0 * PI * rho;
             let circle = Moments { v: l, m1: [0.0, 0.0, -l * h], m2: [PI * rho.powi(3), PI * rho.powi(3), l * h * h, 0.0, 0.0, 0.0] };

@@ -67,7 +67,8 @@ impl<'a> FeatureValues<'a> {
     /// Features from the estimator at index `est` of `n_est` in `store`, at radii `radii`.
     pub fn new(store: &'a dyn Records, radii: &[f64], est: usize, n_est: usize, tau: f64) -> FeatureValues<'a> {
         let scales: Vec<(f64, usize)> = radii.iter().enumerate().map(|(s, &r)| (r, s * n_est + est)).collect();
-        let mut names: Vec<String> = (0..radii.len()).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}"), format!("developable_r{s}")]).collect();
+        let mut names: Vec<String> =
+            (0..radii.len()).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}"), format!("developable_r{s}")]).collect();
         names.extend(["ridge_persistence".to_owned(), "ravine_persistence".to_owned()]);
         FeatureValues { store, scales, tau, names }
     }

@@ -16,7 +16,7 @@
 //! deviation of D from C. A half-space control (κ = 0) leaves the rim jump κr²/2 of the lens
 //! between plane and surface, which is why C is curved.
 //!
-//! **Kernels.** Eight balls at a time, one per lane ([`super::lanes`]): every lane walks the same
+//! **Kernels.** Eight balls at a time, one per lane (`integrate::lanes`): every lane walks the same
 //! list of column offsets from its cell, the [`DiscPattern`], so there is no per-ball row loop,
 //! no ragged row end and no sum across lanes. A lane's result therefore does not depend on which
 //! balls share its batch (nor would it on the lane width). Both passes run in `f32` with `f64` sums (the precision
@@ -26,7 +26,7 @@
 #[cfg(target_arch = "x86_64")]
 use super::lanes::avx2::A8;
 use super::lanes::{F8, P8, W4};
-use super::{half_ball_exact, Moments};
+use super::{Moments, half_ball_exact};
 use crate::brick::floor_i;
 use crate::occupancy::ColumnSet;
 use glam::DVec3;
@@ -63,7 +63,7 @@ struct Run {
 /// r² − dx² − dy² is formed as r0 + 2di·f_x + (2dj·f_y − |f|²), whose terms near the rim are
 /// O(r), so its error is about 8r·2⁻²⁴ (1e-4 voxel² at r = 256) rather than r²·2⁻²⁴; chord ends
 /// relative to p have errors below 2e-5 voxel, and both passes compute the same chords with the
-/// same operations. A lane sums one run, at most [`WIDEN`] = 16 terms, in `f32`; the runs are
+/// same operations. A lane sums one run, at most `WIDEN` = 16 terms, in `f32`; the runs are
 /// widened to `f64` and weighted by dy there, so the sums lose less than 1e-6 relative. The
 /// lattice errors the control cancels are of order one voxel³ in V, five orders above that.
 /// (Measured: `f32_sums_match_f64` below.)
@@ -77,6 +77,7 @@ pub struct DiscPattern {
 }
 
 impl DiscPattern {
+    /// The pattern of balls of radius `r` (grid units).
     pub fn new(r: f64) -> DiscPattern {
         // Distance from the cell to the nearest point of column offset d.
         let near = |d: i32| if d >= 1 { (d - 1) as f64 } else { -d as f64 };
@@ -292,7 +293,10 @@ fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -
     let single = cols.single();
     let rect = cols.rect;
     let nx = rect.nx() as i64;
-    let inside = single.len() < i32::MAX as usize && (0..LANES).all(|l| c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1);
+    let inside = single.len() < i32::MAX as usize
+        && (0..LANES).all(|l| {
+            c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1
+        });
     let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
     let pz = pts.map(|p| p.z);
     let mut sums = Sums::<S::W>::new();
@@ -388,10 +392,13 @@ pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
 
 /// ∫_a^b z^m Σ c_k z^k dz.
 fn poly_int(c: &[f64], m: i32, a: f64, b: f64) -> f64 {
-    c.iter().enumerate().map(|(k, ck)| {
-        let e = k as i32 + m + 1;
-        ck * (b.powi(e) - a.powi(e)) / e as f64
-    }).sum()
+    c.iter()
+        .enumerate()
+        .map(|(k, ck)| {
+            let e = k as i32 + m + 1;
+            ck * (b.powi(e) - a.powi(e)) / e as f64
+        })
+        .sum()
 }
 
 /// Exact moments of B(r, p) ∩ C (the control solid of [`control_moments`]), centred on p.
@@ -451,7 +458,7 @@ fn h_ball(v: f64, r: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::brick::ColumnRect;
-    use crate::mesh::shapes::{torus, SplitMix};
+    use crate::mesh::shapes::{SplitMix, torus};
 
     /// A torus lying in the xz plane (so z-columns through it have one, two or no intervals), in
     /// grid units with r = 12 voxels, its columns, and points on it and off it.
@@ -461,7 +468,15 @@ mod tests {
         let tris: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
         let cols = ColumnSet::build(&grid, &mesh.triangles, &tris, ColumnRect { i0: 0, j0: 0, i1: 128, j1: 128 });
         let mut rng = SplitMix(4);
-        let pts = (0..400).map(|k| if k % 4 == 0 { DVec3::new(20.0 + 88.0 * rng.uniform(), 20.0 + 88.0 * rng.uniform(), 128.0 * rng.uniform()) } else { grid[(rng.uniform() * grid.len() as f64) as usize] }).collect();
+        let pts = (0..400)
+            .map(|k| {
+                if k % 4 == 0 {
+                    DVec3::new(20.0 + 88.0 * rng.uniform(), 20.0 + 88.0 * rng.uniform(), 128.0 * rng.uniform())
+                } else {
+                    grid[(rng.uniform() * grid.len() as f64) as usize]
+                }
+            })
+            .collect();
         (cols, pts)
     }
 
@@ -485,8 +500,10 @@ mod tests {
                 b[3].x = 125.0 + rng.uniform() * 10.0; // the pattern crosses the rectangle's edge
             }
             let pat = DiscPattern::new(4.0 + 14.0 * rng.uniform());
-            let ctl = std::array::from_fn(|_| (DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize(), rng.normal() * 0.05));
-            let portable = [raw_batch::<P8>(&pat, &cols, &b), control_batch::<P8, false>(&pat, &b, &ctl), control_batch::<P8, true>(&pat, &b, &ctl)];
+            let ctl =
+                std::array::from_fn(|_| (DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize(), rng.normal() * 0.05));
+            let portable =
+                [raw_batch::<P8>(&pat, &cols, &b), control_batch::<P8, false>(&pat, &b, &ctl), control_batch::<P8, true>(&pat, &b, &ctl)];
             // SAFETY: AVX2 was detected above.
             let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
@@ -535,7 +552,11 @@ mod tests {
                                 if hi > lo {
                                     let seg = Moments { v: hi - lo, m1: [0.0; 3], m2: [0.0; 6] };
                                     let (z1, z2) = ((hi * hi - lo * lo) / 2.0, (hi.powi(3) - lo.powi(3)) / 3.0);
-                                    let t = Moments { v: seg.v, m1: [dx * seg.v, dy * seg.v, z1], m2: [dx * dx * seg.v, dy * dy * seg.v, z2, dx * dy * seg.v, dx * z1, dy * z1] };
+                                    let t = Moments {
+                                        v: seg.v,
+                                        m1: [dx * seg.v, dy * seg.v, z1],
+                                        m2: [dx * dx * seg.v, dy * dy * seg.v, z2, dx * dy * seg.v, dx * z1, dy * z1],
+                                    };
                                     *m = m.add_scaled(&t, 1.0);
                                 }
                             };

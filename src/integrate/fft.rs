@@ -26,20 +26,23 @@ use std::sync::Arc;
 pub fn fft_size(radius_vox: f64) -> usize {
     let halo = radius_vox.ceil() as usize + 3;
     let want = (6 * halo).clamp(48, 192);
-    (want..).find(|&n| {
-        let mut m = n;
-        while m % 2 == 0 {
-            m /= 2;
-        }
-        while m % 3 == 0 {
-            m /= 3;
-        }
-        m == 1
-    }).unwrap()
+    (want..)
+        .find(|&n| {
+            let mut m = n;
+            while m % 2 == 0 {
+                m /= 2;
+            }
+            while m % 3 == 0 {
+                m /= 3;
+            }
+            m == 1
+        })
+        .unwrap()
 }
 
 /// A planned cubic 3-D real FFT of size n (layout `(x·n + y)·n + z`, z fastest).
 pub struct Fft3 {
+    /// The size along each axis.
     pub n: usize,
     r2c: Arc<dyn RealToComplex<f64>>,
     c2r: Arc<dyn ComplexToReal<f64>>,
@@ -54,6 +57,7 @@ pub struct Scratch {
 }
 
 impl Fft3 {
+    /// Plans the transforms of size n³.
     pub fn new(n: usize) -> Fft3 {
         let mut rp = RealFftPlanner::<f64>::new();
         let mut cp = FftPlanner::<f64>::new();
@@ -65,8 +69,14 @@ impl Fft3 {
         self.n * self.n * (self.n / 2 + 1)
     }
 
+    /// Scratch buffers for this plan.
     pub fn scratch(&self) -> Scratch {
-        let len = self.fwd.get_inplace_scratch_len().max(self.inv.get_inplace_scratch_len()).max(self.r2c.get_scratch_len()).max(self.c2r.get_scratch_len());
+        let len = self
+            .fwd
+            .get_inplace_scratch_len()
+            .max(self.inv.get_inplace_scratch_len())
+            .max(self.r2c.get_scratch_len())
+            .max(self.c2r.get_scratch_len());
         Scratch { line: vec![Complex64::default(); self.n * self.n.max(self.n / 2 + 1)], scratch: vec![Complex64::default(); len.max(1)] }
     }
 
@@ -134,6 +144,7 @@ impl Fft3 {
 
 /// The 10 kernel spectra of one radius and FFT size, conjugated for correlation.
 pub struct FftKernels {
+    /// The transform.
     pub fft: Fft3,
     /// conj(F(1_B·u^α)), α in the order of [`Moments`]: 1, x, y, z, xx, yy, zz, xy, xz, yz.
     spectra: Vec<Vec<Complex64>>,
@@ -141,9 +152,9 @@ pub struct FftKernels {
     pub count: usize,
     /// The kernel taps: offset and the 10 moments ∫_{voxel ∩ B} x^α (order of [`Moments`]).
     pub taps: Vec<(i64, i64, i64, [f64; 10])>,
+    /// The kernel radius, grid units.
     pub radius_vox: f64,
 }
-
 
 impl FftKernels {
     /// Plans the kernels for a radius in grid units.
@@ -229,9 +240,15 @@ pub struct BrickWork {
 }
 
 impl BrickWork {
+    /// Buffers for bricks of the kernels' size.
     pub fn new(k: &FftKernels) -> BrickWork {
         let n = k.fft.n;
-        BrickWork { real: vec![0.0; n * n * n], occ_spec: vec![Complex64::default(); k.fft.spectrum_len()], spec: vec![Complex64::default(); k.fft.spectrum_len()], s: k.fft.scratch() }
+        BrickWork {
+            real: vec![0.0; n * n * n],
+            occ_spec: vec![Complex64::default(); k.fft.spectrum_len()],
+            spec: vec![Complex64::default(); k.fft.spectrum_len()],
+            s: k.fft.scratch(),
+        }
     }
 }
 

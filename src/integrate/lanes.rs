@@ -309,7 +309,18 @@ mod tests {
         #[target_feature(enable = "avx2")]
         fn run<S: F8>(a: [f32; 8], b: [f32; 8], iv: &[[f64; 2]], idx: [i32; 8], pz: &[f64; 8], nan_at: usize) -> Vec<u64> {
             let (x, y) = (S::from_array(a), S::from_array(b));
-            let ops = [x.add(y), x.sub(y), x.mul(y), x.div(y), x.max(S::splat(0.0)).sqrt(), x.min(y), x.max(y), y.max(S::splat(0.0)).with_sign_of(x), S::select_lt(x, y, x, y), S::select_ge(x, y, x, y)];
+            let ops = [
+                x.add(y),
+                x.sub(y),
+                x.mul(y),
+                x.div(y),
+                x.max(S::splat(0.0)).sqrt(),
+                x.min(y),
+                x.max(y),
+                y.max(S::splat(0.0)).with_sign_of(x),
+                S::select_lt(x, y, x, y),
+                S::select_ge(x, y, x, y),
+            ];
             // SAFETY: the indices are in bounds (the caller draws them so).
             let (la, lb) = unsafe { S::gather_ends(iv, S::index_add(S::index(idx), 1), pz) };
             let mut out: Vec<u64> = Vec::new();

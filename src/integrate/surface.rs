@@ -30,7 +30,14 @@ fn origin_triangle(p: DVec2, q: DVec2) -> Planar {
     let a = 0.5 * p.perp_dot(q);
     let s = p + q;
     let c = a / 6.0;
-    [a, a * s.x / 3.0, a * s.y / 3.0, c * (p.x * p.x + q.x * q.x + p.x * q.x), c * (p.y * p.y + q.y * q.y + p.y * q.y), c * (p.x * p.y + q.x * q.y + 0.5 * (p.x * q.y + q.x * p.y))]
+    [
+        a,
+        a * s.x / 3.0,
+        a * s.y / 3.0,
+        c * (p.x * p.x + q.x * q.x + p.x * q.x),
+        c * (p.y * p.y + q.y * q.y + p.y * q.y),
+        c * (p.x * p.y + q.x * q.y + 0.5 * (p.x * q.y + q.x * p.y)),
+    ]
 }
 
 /// Signed moments of the sector of radius ρ from the direction of `p` to that of `q` (the
@@ -40,7 +47,14 @@ fn sector(p: DVec2, q: DVec2, rho: f64) -> Planar {
     let t = u.perp_dot(v).atan2(u.dot(v));
     let (r2, r3, r4) = (rho * rho, rho * rho * rho, rho.powi(4));
     let ds2 = 2.0 * (v.x * v.y - u.x * u.y); // sin 2θ₂ − sin 2θ₁
-    [0.5 * r2 * t, r3 / 3.0 * (v.y - u.y), r3 / 3.0 * (u.x - v.x), r4 / 4.0 * (t / 2.0 + ds2 / 4.0), r4 / 4.0 * (t / 2.0 - ds2 / 4.0), r4 / 8.0 * (v.y * v.y - u.y * u.y)]
+    [
+        0.5 * r2 * t,
+        r3 / 3.0 * (v.y - u.y),
+        r3 / 3.0 * (u.x - v.x),
+        r4 / 4.0 * (t / 2.0 + ds2 / 4.0),
+        r4 / 4.0 * (t / 2.0 - ds2 / 4.0),
+        r4 / 8.0 * (v.y * v.y - u.y * u.y),
+    ]
 }
 
 /// Parameters t ∈ ℝ where a + t(b − a) meets the circle of radius ρ about 0, if it does.
@@ -117,7 +131,9 @@ impl Plane {
         let (q, u, w) = (self.q, self.u, self.w);
         let f = mx * u + my * w;
         let first = m0 * q + f;
-        let e = |i: usize, j: usize| m0 * q[i] * q[j] + q[i] * f[j] + f[i] * q[j] + mxx * u[i] * u[j] + myy * w[i] * w[j] + mxy * (u[i] * w[j] + w[i] * u[j]);
+        let e = |i: usize, j: usize| {
+            m0 * q[i] * q[j] + q[i] * f[j] + f[i] * q[j] + mxx * u[i] * u[j] + myy * w[i] * w[j] + mxy * (u[i] * w[j] + w[i] * u[j])
+        };
         out.v += m0;
         for k in 0..3 {
             out.m1[k] += first[k];
@@ -235,7 +251,8 @@ impl<'a> SurfaceIndex<'a> {
         let lo = cells.iter().fold([i64::MAX; 3], |a, c| [0, 1, 2].map(|k| a[k].min(c[k])));
         let hi = cells.iter().fold([i64::MIN; 3], |a, c| [0, 1, 2].map(|k| a[k].max(c[k])));
         let (lo, dims) = if tris.is_empty() { ([0; 3], [1; 3]) } else { (lo, [0, 1, 2].map(|k| (hi[k] - lo[k] + 1) as usize)) };
-        let mut idx = SurfaceIndex { pos, tris, cell, lo, dims, start: vec![0; dims[0] * dims[1] * dims[2] + 1], items: vec![0; tris.len()], reach };
+        let mut idx =
+            SurfaceIndex { pos, tris, cell, lo, dims, start: vec![0; dims[0] * dims[1] * dims[2] + 1], items: vec![0; tris.len()], reach };
         // Counting sort by cell, stable: triangles stay in order within a cell.
         let flat: Vec<usize> = cells.iter().map(|c| idx.flat([0, 1, 2].map(|k| (c[k] - lo[k]) as usize))).collect();
         for &f in &flat {
@@ -361,8 +378,14 @@ mod tests {
                 // The reference's sampled arc ends are good to 2π/n·ρ each: 1e-4 for curves.
                 let tol = if curve { 1e-4 } else { 1e-6 };
                 let close = |a: f64, b: f64, p: i32| (a - b).abs() <= tol * scale * rho.powi(p);
-                assert!(close(got.v, want[0], 0) && close(got.m1[0], want[1], 1) && close(got.m1[1], want[2], 1), "case {case} curve {curve}: {got:?} vs {want:?}");
-                assert!(close(got.m2[0], want[3], 2) && close(got.m2[1], want[4], 2) && close(got.m2[3], want[5], 2), "case {case} curve {curve}: {got:?} vs {want:?}");
+                assert!(
+                    close(got.v, want[0], 0) && close(got.m1[0], want[1], 1) && close(got.m1[1], want[2], 1),
+                    "case {case} curve {curve}: {got:?} vs {want:?}"
+                );
+                assert!(
+                    close(got.m2[0], want[3], 2) && close(got.m2[1], want[4], 2) && close(got.m2[3], want[5], 2),
+                    "case {case} curve {curve}: {got:?} vs {want:?}"
+                );
                 // Lifting to z = 0.3: ∫z = 0.3·∫1, ∫z² = 0.09·∫1.
                 assert!((got.m1[2] - 0.3 * got.v).abs() < 1e-12 && (got.m2[2] - 0.09 * got.v).abs() < 1e-12);
             }

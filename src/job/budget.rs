@@ -13,8 +13,7 @@
 //! directory.
 
 use super::JobConfig;
-use crate::estimate::Estimator;
-use crate::integrate::{fft, Integrator};
+use crate::integrate::{Integrator, fft};
 use glam::DVec3;
 
 /// Anonymous bytes per triangle binned to a tile.
@@ -100,17 +99,40 @@ pub fn plan_job(budget: u64, m: &MeshSize, cfg: &JobConfig, threads: usize) -> O
     plan_tiles(budget, m, r / cfg.voxels_per_radius, halo, JobConfig::DEFAULT_TILE_COLS, threads)
 }
 
-/// Throughput used for `--plan`'s time estimate: vertices per second per core at r/h = 16,
-/// from the README's benchmark, scaled by (16 / (r/h))² for columns, and each estimator's cost
-/// in ball evaluations beyond the shared ball (`cargo bench --bench estimators`; the surface
-/// ones at ~700 triangles per ball, their cost grows with that number).
-pub fn est_seconds(vertices: usize, n: f64, integ: Integrator, estimators: &[Estimator], scales: usize, threads: usize) -> f64 {
-    let per_core = match integ {
-        Integrator::Columns => 140e3 * (16.0 / n).powi(2),
-        Integrator::Fft => 70e3 * (16.0 / n).powi(3),
-    };
-    let extra: f64 = estimators.iter().map(|e| e.imp().extra_cost()).sum();
-    vertices as f64 * scales as f64 * (1.0 + extra) / (per_core * threads.max(1) as f64)
+/// Vertices per second per core at r/h = 16 (columns integrator, `ball`), from the
+/// throughput benchmark; the cost grows as (r/h)².
+pub const VERTEX_RATE: f64 = 140e3;
+/// Column crossings built per second per core (the occupancy), fitted to armadillo at r/h = 16
+/// and 32 (`docs/benchmarks.md`).
+pub const CROSSING_RATE: f64 = 9.5e6;
+/// Voxels per second per core of one 3-D real FFT (half the plain benchmark's forward + inverse).
+pub const FFT_RATE: f64 = 1.0e8;
+
+/// Estimated wall time of a job, seconds, for `--plan`: per scale, the balls (each estimator's
+/// extra cost in ball evaluations, [`crate::estimate::Estimate::extra_cost`]), the occupancy
+/// (two crossings per column over the bounding box's three faces, for the three column axes),
+/// and for fft the bricks (11 FFTs of n³ each, over about 60% of the box), on `threads` cores.
+pub fn est_seconds(m: &MeshSize, cfg: &JobConfig, threads: usize) -> f64 {
+    let n = cfg.voxels_per_radius;
+    let extra: f64 = cfg.estimators.iter().map(|e| e.imp().extra_cost()).sum();
+    let ext = m.bbox.1 - m.bbox.0;
+    let mut core_seconds = 0.0;
+    for &r in &cfg.radii_world {
+        let h = r / n;
+        let balls = m.vertices as f64 * (1.0 + extra);
+        core_seconds += match cfg.integrator {
+            Integrator::Columns => balls * (n / 16.0).powi(2) / VERTEX_RATE,
+            Integrator::Fft => balls / VERTEX_RATE,
+        };
+        core_seconds += 2.0 * (ext.x * ext.y + ext.y * ext.z + ext.z * ext.x) / (h * h) / CROSSING_RATE;
+        if cfg.integrator == Integrator::Fft {
+            let size = fft::fft_size(n) as f64;
+            let core = (size - 2.0 * (n.ceil() + 3.0)).max(1.0);
+            let bricks = 0.6 * [ext.x, ext.y, ext.z].iter().map(|e| (e / h / core).ceil().max(1.0)).product::<f64>();
+            core_seconds += bricks * 11.0 * size.powi(3) / FFT_RATE;
+        }
+    }
+    core_seconds / threads.max(1) as f64
 }
 
 /// Anonymous bytes of the FFT integrator at radius `radius_vox` (grid units) with `threads`
@@ -159,7 +181,9 @@ pub fn parse_size(s: &str) -> Result<u64, String> {
 /// Peak resident and current anonymous memory of this process, bytes (Linux; 0 elsewhere).
 pub fn memory_now() -> (u64, u64) {
     let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    let kb = |key: &str| status.lines().find(|l| l.starts_with(key)).and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok()).unwrap_or(0) * 1024;
+    let kb = |key: &str| {
+        status.lines().find(|l| l.starts_with(key)).and_then(|l| l.split_whitespace().nth(1)?.parse::<u64>().ok()).unwrap_or(0) * 1024
+    };
     (kb("VmHWM:"), kb("RssAnon:"))
 }
 

@@ -23,15 +23,15 @@
 use super::budget;
 use super::ingest::{self, MappedMesh};
 use super::journal::{self, Entry};
-use super::manifest::{FileSum, InputError, InputId, Manifest, ManifestError, MeshRecord, ScaleInfo, FORMAT, MANIFEST};
+use super::manifest::{FORMAT, FileSum, InputId, MANIFEST, Manifest, ManifestError, MeshRecord, ScaleInfo};
 use super::params::{ParamError, Params};
-use super::store::{block_hash, JobRecords, ShardStore};
-use super::{run_tiles, JobConfig, ScalePlan, TileResult};
-use crate::brick::{Binning, Buf, TilePlan, BIN_PARTS};
-use crate::output::{csv, ply, Format, OutputError, OutputFile};
+use super::store::{JobRecords, ShardStore, block_hash};
+use super::{JobConfig, ScalePlan, TileResult, run_tiles};
+use crate::brick::{BIN_PARTS, Binning, Buf, TilePlan};
+use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
 use crate::store::schema::{ResultHeader, ScaleHeader};
-use crate::store::{RecordColumns, Units, VertexValues, RECORD};
+use crate::store::{RECORD, RecordColumns, Units, VertexValues};
 use glam::DVec3;
 use std::fs::{File, OpenOptions};
 use std::io;
@@ -51,7 +51,7 @@ pub enum JobError {
     },
     /// The input is not usable.
     #[error(transparent)]
-    Input(#[from] InputError),
+    Input(#[from] crate::mesh::MeshError),
     /// The input could not be read, or a job file not written, during the ingest.
     #[error(transparent)]
     Ingest(#[from] ingest::IngestError),
@@ -108,6 +108,14 @@ pub enum JobError {
     NoFaces {
         /// The input.
         path: PathBuf,
+    },
+    /// The referenced vertices span no volume (all on one point).
+    #[error("{path}: the mesh spans no volume (bounding-box diagonal {diagonal})")]
+    NoVolume {
+        /// The input.
+        path: PathBuf,
+        /// The diagonal.
+        diagonal: f64,
     },
     /// The memory budget is too small for what was asked.
     #[error("{what}")]
@@ -234,12 +242,18 @@ pub struct OutputSummary {
     pub unreferenced: usize,
     /// Columns crossing an open surface, per scale (tile cores).
     pub unbalanced: Vec<usize>,
+    /// Columns through overlapping or nested pieces, per scale.
+    pub overlapping: Vec<usize>,
+    /// Faces with the same three vertices as an earlier face (ignored).
+    pub duplicate_faces: usize,
     /// Tiles recomputed because their block was damaged or missing.
     pub tiles_recomputed: usize,
     /// Journal lines ignored as damaged.
     pub bad_journal_lines: usize,
     /// Whether the values were written as `double` (an extreme mesh scale).
     pub double: bool,
+    /// Job files found damaged and remade.
+    pub remade: Vec<String>,
 }
 
 impl OutputSummary {
@@ -248,11 +262,24 @@ impl OutputSummary {
         let mut w = Vec::new();
         for (s, (&n, &ub)) in self.nan.iter().zip(&self.unbalanced).enumerate() {
             if n > 0 {
-                w.push(format!("scale {s}: {n} vertices have no value (NaN): {} unreferenced, {} degenerate balls", self.unreferenced, n.saturating_sub(self.unreferenced)));
+                w.push(format!(
+                    "scale {s}: {n} vertices have no value (NaN): {} unreferenced, {} degenerate balls",
+                    self.unreferenced,
+                    n.saturating_sub(self.unreferenced)
+                ));
             }
             if ub > 0 {
                 w.push(format!("scale {s}: {ub} grid columns cross an open surface (holes); the solid is taken as outside there"));
             }
+            if let Some(&ov) = self.overlapping.get(s).filter(|&&ov| ov > 0) {
+                w.push(format!("scale {s}: {ov} grid columns pass through overlapping or nested pieces of the surface; the overlap is taken as outside, so values near it are wrong"));
+            }
+        }
+        if self.duplicate_faces > 0 {
+            w.push(format!("{} duplicated faces (the same three vertices as an earlier face) were ignored", self.duplicate_faces));
+        }
+        for r in &self.remade {
+            w.push(format!("job directory: {r}"));
         }
         if self.tiles_recomputed > 0 {
             w.push(format!("{} tiles were recomputed: their records in the job directory were damaged or missing", self.tiles_recomputed));
@@ -277,6 +304,8 @@ pub struct Job {
     _use_lock: File,
     /// Whether this process has checked the ingest and binning files.
     verified: AtomicBool,
+    /// Job files this process found damaged and remade.
+    remade: std::sync::Mutex<Vec<String>>,
 }
 
 const JOB_LOCK: &str = "job.lock";
@@ -292,7 +321,9 @@ const COMMIT_EVERY: std::time::Duration = std::time::Duration::from_secs(2);
 /// lists them is damaged (the directory is known to be a job's by the manifest's name).
 fn is_own_name(name: &str) -> bool {
     let shard_tag = |rest: &str| rest.split_once("of").is_some_and(|(k, n)| k.parse::<usize>().is_ok() && n.parse::<usize>().is_ok());
-    let tagged = |prefix: &str, suffix: &str| name.strip_prefix(prefix).and_then(|r| r.strip_suffix(suffix)).is_some_and(|r| shard_tag(r) || r == REPAIR);
+    let tagged = |prefix: &str, suffix: &str| {
+        name.strip_prefix(prefix).and_then(|r| r.strip_suffix(suffix)).is_some_and(|r| shard_tag(r) || r == REPAIR)
+    };
     let plain = [JOB_LOCK, SETUP_LOCK, MERGE_LOCK, ingest::POSITIONS, ingest::TRIANGLES, ingest::POLYGONS];
     let base = name.strip_suffix(".tmp").unwrap_or(name);
     plain.contains(&base)
@@ -309,8 +340,22 @@ fn mismatch(old: &Manifest, id: &InputId, params: &Params) -> Option<String> {
         return Some(format!("made by iicurv {}, this is {}", old.tool_version, env!("CARGO_PKG_VERSION")));
     }
     if old.input != *id {
-        let what = if old.input.path != id.path { "path" } else if old.input.size != id.size { "size" } else { "content" };
-        return Some(format!("input was {} ({} bytes, hash {}), now {} ({} bytes, hash {}): its {what} changed", old.input.path.display(), old.input.size, &old.input.xxh3_128[..16], id.path.display(), id.size, &id.xxh3_128[..16]));
+        let what = if old.input.path != id.path {
+            "path"
+        } else if old.input.size != id.size {
+            "size"
+        } else {
+            "content"
+        };
+        return Some(format!(
+            "input was {} ({} bytes, hash {}), now {} ({} bytes, hash {}): its {what} changed",
+            old.input.path.display(),
+            old.input.size,
+            &old.input.xxh3_128[..16],
+            id.path.display(),
+            id.size,
+            &id.xxh3_128[..16]
+        ));
     }
     let (o, n) = (&old.params, params);
     let mut d = Vec::new();
@@ -399,7 +444,10 @@ impl Job {
             Err(e) => return Err(e.into()),
         };
         if existing.is_none() {
-            let foreign = std::fs::read_dir(dir).map_err(io_at(dir))?.flatten().any(|e| !e.file_name().to_string_lossy().starts_with(&format!("{MANIFEST}.tmp")));
+            let foreign = std::fs::read_dir(dir)
+                .map_err(io_at(dir))?
+                .flatten()
+                .any(|e| !e.file_name().to_string_lossy().starts_with(&format!("{MANIFEST}.tmp")));
             if foreign {
                 return Err(JobError::NotAJob { dir: dir.to_owned() });
             }
@@ -428,7 +476,11 @@ impl Job {
             Some(old) if opts.restart => {
                 let l = lock_file(&lock_path)?;
                 if l.try_lock().is_err() {
-                    return Err(JobError::Locked { dir: dir.to_owned(), what: "this job (--restart needs it to itself)".into(), lock: lock_path });
+                    return Err(JobError::Locked {
+                        dir: dir.to_owned(),
+                        what: "this job (--restart needs it to itself)".into(),
+                        lock: lock_path,
+                    });
                 }
                 Job::wipe(dir, old.ok().as_ref())?;
                 fresh().write(dir)?;
@@ -438,7 +490,10 @@ impl Job {
             Some(Err(e)) => return Err(e.into()),
             Some(Ok(old)) => {
                 if old.format != FORMAT {
-                    return Err(JobError::Mismatch { dir: dir.to_owned(), what: format!("it has job format {} (this iicurv writes {FORMAT})", old.format) });
+                    return Err(JobError::Mismatch {
+                        dir: dir.to_owned(),
+                        what: format!("it has job format {} (this iicurv writes {FORMAT})", old.format),
+                    });
                 }
                 if let Some(what) = mismatch(&old, &id, params) {
                     return Err(JobError::Mismatch { dir: dir.to_owned(), what });
@@ -448,7 +503,14 @@ impl Job {
                 l
             }
         };
-        Ok(Job { dir: dir.to_owned(), expect: Some((input.to_owned(), id, params.clone(), opts.tile_columns)), memory: opts.memory, _use_lock: use_lock, verified: AtomicBool::new(false) })
+        Ok(Job {
+            dir: dir.to_owned(),
+            expect: Some((input.to_owned(), id, params.clone(), opts.tile_columns)),
+            memory: opts.memory,
+            _use_lock: use_lock,
+            verified: AtomicBool::new(false),
+            remade: Default::default(),
+        })
     }
 
     /// Opens the job in `dir` as it is (to merge its shards' results or read its records).
@@ -459,7 +521,16 @@ impl Job {
         let lock_path = dir.join(JOB_LOCK);
         let l = lock_file(&lock_path)?;
         l.lock_shared().map_err(io_at(&lock_path))?;
-        Ok(Job { dir: dir.to_owned(), expect: None, memory, _use_lock: l, verified: AtomicBool::new(false) })
+        Ok(Job { dir: dir.to_owned(), expect: None, memory, _use_lock: l, verified: AtomicBool::new(false), remade: Default::default() })
+    }
+
+    fn note(&self, what: String) {
+        self.remade.lock().unwrap_or_else(|e| e.into_inner()).push(what);
+    }
+
+    /// The job files this process found damaged and remade so far.
+    pub fn remade(&self) -> Vec<String> {
+        self.remade.lock().unwrap_or_else(|e| e.into_inner()).clone()
     }
 
     /// The job directory.
@@ -474,7 +545,10 @@ impl Job {
 
     /// The resolved configuration, once the job is planned.
     pub fn config(&self) -> Result<JobConfig, JobError> {
-        self.manifest()?.config.ok_or_else(|| JobError::Incomplete { dir: self.dir.clone(), what: "the job has not finished its set-up; run the curvature command".into() })
+        self.manifest()?.config.ok_or_else(|| JobError::Incomplete {
+            dir: self.dir.clone(),
+            what: "the job has not finished its set-up; run the curvature command".into(),
+        })
     }
 
     /// Removes the files a job recorded (or, when its manifest is damaged, the files iicurv
@@ -482,7 +556,12 @@ impl Job {
     fn wipe(dir: &Path, m: Option<&Manifest>) -> Result<(), JobError> {
         let names: Vec<String> = match m {
             Some(m) => m.files.clone(),
-            None => std::fs::read_dir(dir).map_err(io_at(dir))?.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| is_own_name(n)).collect(),
+            None => std::fs::read_dir(dir)
+                .map_err(io_at(dir))?
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| is_own_name(n))
+                .collect(),
         };
         for name in names.iter().filter(|n| *n != MANIFEST && *n != JOB_LOCK) {
             if name.contains('/') || name.contains("..") {
@@ -543,21 +622,31 @@ impl Job {
     /// Brings the ingest, plan and binning up to date and checks them (under the setup lock):
     /// returns the manifest, the mapped mesh, the scale plans and the binnings.
     fn setup(&self, m: &mut Manifest, progress: &dyn Progress) -> Result<(MappedMesh, Vec<ScalePlan>, Vec<Binning>), JobError> {
-        if let Some((_, id, params, _)) = &self.expect {
-            if let Some(what) = mismatch(m, id, params) {
-                return Err(JobError::Mismatch { dir: self.dir.clone(), what });
-            }
+        if let Some((_, id, params, _)) = &self.expect
+            && let Some(what) = mismatch(m, id, params)
+        {
+            return Err(JobError::Mismatch { dir: self.dir.clone(), what });
         }
         let verify = !self.verified.load(Ordering::Relaxed);
         // The ingest: kept when every file matches its checksum, else (re)done from the input.
         let good = m.mesh.as_ref().is_some_and(|r| !verify || r.files.iter().all(|f| f.matches(&self.dir)));
         if !good {
+            if let Some(r) = &m.mesh {
+                let bad: Vec<&str> = r.files.iter().filter(|f| !f.matches(&self.dir)).map(|f| f.name.as_str()).collect();
+                self.note(format!("{} damaged or missing: the mesh was ingested again", bad.join(", ")));
+            }
             let input = match &self.expect {
                 Some((p, ..)) => p.clone(),
                 None => {
                     let p = m.input.path.clone();
                     if InputId::of(&p).ok().as_ref() != Some(&m.input) {
-                        return Err(JobError::Damaged { dir: self.dir.clone(), what: format!("the ingested mesh is damaged or missing and the input {} has changed since; rerun the curvature command with --restart", p.display()) });
+                        return Err(JobError::Damaged {
+                            dir: self.dir.clone(),
+                            what: format!(
+                                "the ingested mesh is damaged or missing and the input {} has changed since; rerun the curvature command with --restart",
+                                p.display()
+                            ),
+                        });
                     }
                     p
                 }
@@ -582,13 +671,22 @@ impl Job {
             }
         };
         let diag = (bbox.1 - bbox.0).length();
+        if !(diag.is_finite() && diag > 0.0) {
+            return Err(JobError::NoVolume { path: m.input.path.clone(), diagonal: diag });
+        }
         m.units.get_or_insert(Units::of_diagonal(diag));
         // The tile width is fixed when the job is planned and kept on resume: it does not
         // change results, but the binning and the journal refer to it.
         let cfg = match &m.config {
             Some(c) => c.clone(),
             None => {
-                let c = plan_config(&m.params, m.tile_columns, diag, &budget::MeshSize { vertices: mesh.positions.len(), triangles: mesh.triangles.len(), bbox }, self.memory)?;
+                let c = plan_config(
+                    &m.params,
+                    m.tile_columns,
+                    diag,
+                    &budget::MeshSize { vertices: mesh.positions.len(), triangles: mesh.triangles.len(), bbox },
+                    self.memory,
+                )?;
                 m.config = Some(c.clone());
                 c
             }
@@ -604,8 +702,17 @@ impl Job {
             let b = match kept.and_then(|_| self.open_bins(&name, &mesh).ok()) {
                 Some(b) => b,
                 None => {
+                    if s < m.scales.len() {
+                        self.note(format!("{name} damaged or missing: binned again"));
+                    }
                     let (b, sums) = self.build_bins(m, &name, &sp.plan, mesh)?;
-                    let info = ScaleInfo { radius_world: r, h_world: sp.plan.frame.h, radius_used_vox: sp.radius_used_vox(), tiles: b.len(), bins: sums };
+                    let info = ScaleInfo {
+                        radius_world: r,
+                        h_world: sp.plan.frame.h,
+                        radius_used_vox: sp.radius_used_vox(),
+                        tiles: b.len(),
+                        bins: sums,
+                    };
                     if s < m.scales.len() {
                         m.scales[s] = info;
                     } else {
@@ -625,7 +732,13 @@ impl Job {
 
     /// Builds a scale's binning into mapped files under a temporary directory that is renamed
     /// when complete, and returns it with its checksums.
-    fn build_bins(&self, m: &mut Manifest, name: &str, plan: &TilePlan, mesh: crate::mesh::MeshView) -> Result<(Binning, Vec<FileSum>), JobError> {
+    fn build_bins(
+        &self,
+        m: &mut Manifest,
+        name: &str,
+        plan: &TilePlan,
+        mesh: crate::mesh::MeshView,
+    ) -> Result<(Binning, Vec<FileSum>), JobError> {
         let tmp_name = ingest::tmp_name(name);
         self.register(m, &[name, &tmp_name])?;
         let (dir, tmp) = (self.path(name), self.path(&tmp_name));
@@ -637,7 +750,15 @@ impl Job {
         for p in b.parts() {
             p.flush().map_err(io_at(&tmp))?;
         }
-        let sums: Vec<FileSum> = BIN_PARTS.iter().zip(b.parts()).map(|((part, _), buf)| FileSum { name: format!("{part}.bin"), bytes: buf.bytes().len() as u64, xxh3: format!("{:016x}", xxhash_rust::xxh3::xxh3_64(buf.bytes())) }).collect();
+        let sums: Vec<FileSum> = BIN_PARTS
+            .iter()
+            .zip(b.parts())
+            .map(|((part, _), buf)| FileSum {
+                name: format!("{part}.bin"),
+                bytes: buf.bytes().len() as u64,
+                xxh3: format!("{:016x}", xxhash_rust::xxh3::xxh3_64(buf.bytes())),
+            })
+            .collect();
         drop(b);
         std::fs::rename(&tmp, &dir).map_err(io_at(&dir))?;
         let b = self.open_bins(name, &mesh).map_err(|e| JobError::Damaged { dir: self.dir.clone(), what: format!("{name}: {e}") })?;
@@ -646,7 +767,10 @@ impl Job {
 
     fn open_bins(&self, name: &str, mesh: &crate::mesh::MeshView) -> Result<Binning, String> {
         let dir = self.path(name);
-        let parts: Vec<Buf> = BIN_PARTS.iter().map(|(p, _)| map_part(&dir.join(format!("{p}.bin")), None).map_err(|e| e.to_string())).collect::<Result<_, _>>()?;
+        let parts: Vec<Buf> = BIN_PARTS
+            .iter()
+            .map(|(p, _)| map_part(&dir.join(format!("{p}.bin")), None).map_err(|e| e.to_string()))
+            .collect::<Result<_, _>>()?;
         let parts: [Buf; 6] = parts.try_into().map_err(|_| "parts".to_string())?;
         Binning::from_parts(parts, mesh.positions.len(), mesh.triangles.len()).map_err(|e| e.to_string())
     }
@@ -665,8 +789,10 @@ impl Job {
         let cfg = m.config.clone().expect("set-up records the configuration");
         let (done, bad_lines) = self.journalled(&m, &bins)?;
         let total: usize = bins.iter().map(Binning::len).sum();
-        let mut out = RunOutcome { tiles_total: total, vertices: mapped.view().positions.len(), bad_journal_lines: bad_lines, ..Default::default() };
-        let todo: Vec<Vec<usize>> = bins.iter().enumerate().map(|(s, b)| (0..b.len()).filter(|&k| shard.owns(k) && !done.contains(&(s, k))).collect()).collect();
+        let mut out =
+            RunOutcome { tiles_total: total, vertices: mapped.view().positions.len(), bad_journal_lines: bad_lines, ..Default::default() };
+        let todo: Vec<Vec<usize>> =
+            bins.iter().enumerate().map(|(s, b)| (0..b.len()).filter(|&k| shard.owns(k) && !done.contains(&(s, k))).collect()).collect();
         out.tiles_run = self.compute(&m, &cfg, &mapped, &plans, &bins, &todo, &store_name, &journal_name, done.len(), progress)?;
         // Other shards may have registered their journals since this process read the manifest.
         out.tiles_done = self.journalled(&self.manifest()?, &bins)?.0.len();
@@ -705,7 +831,19 @@ impl Job {
     /// Evaluates the tiles `todo` (per scale) into store `store_name` and journal
     /// `journal_name` (registered, and locked by the caller); returns how many it ran.
     #[allow(clippy::too_many_arguments)]
-    fn compute(&self, m: &Manifest, cfg: &JobConfig, mapped: &MappedMesh, plans: &[ScalePlan], bins: &[Binning], todo: &[Vec<usize>], store_name: &str, journal_name: &str, done_before: usize, progress: &dyn Progress) -> Result<usize, JobError> {
+    fn compute(
+        &self,
+        m: &Manifest,
+        cfg: &JobConfig,
+        mapped: &MappedMesh,
+        plans: &[ScalePlan],
+        bins: &[Binning],
+        todo: &[Vec<usize>],
+        store_name: &str,
+        journal_name: &str,
+        done_before: usize,
+        progress: &dyn Progress,
+    ) -> Result<usize, JobError> {
         let units = m.units.unwrap_or_default();
         let (jpath, spath) = (self.path(journal_name), self.path(store_name));
         let mut journal = journal::Writer::open(&jpath).map_err(io_at(&jpath))?;
@@ -724,7 +862,15 @@ impl Job {
             progress.report(Stage::Tiles, finished, total as u64);
             run_tiles(sp, mapped.view(), b, todo, cfg, units, |t: TileResult| -> Result<(), JobError> {
                 let offset = store.append(&t.block).map_err(io_at(&spath))?;
-                journal.push(&Entry { scale: s, tile: t.k, offset, len: t.block.len() as u64, hash: block_hash(&t.block), evaluated: t.evaluated, unbalanced: t.unbalanced });
+                journal.push(&Entry {
+                    scale: s,
+                    tile: t.k,
+                    offset,
+                    len: t.block.len() as u64,
+                    hash: block_hash(&t.block),
+                    evaluated: t.evaluated,
+                    counts: t.counts,
+                });
                 if last.elapsed() >= COMMIT_EVERY {
                     commit(&mut store, &mut journal)?;
                     last = std::time::Instant::now();
@@ -747,7 +893,10 @@ impl Job {
         let setup_lock = self.lock(SETUP_LOCK, true, "setup")?;
         let mut m = self.manifest()?;
         if m.config.is_none() {
-            return Err(JobError::Incomplete { dir: self.dir.clone(), what: "the job has not finished its set-up; run the curvature command".into() });
+            return Err(JobError::Incomplete {
+                dir: self.dir.clone(),
+                what: "the job has not finished its set-up; run the curvature command".into(),
+            });
         }
         let (mapped, plans, bins) = self.setup(&mut m, progress)?;
         let (store_name, journal_name) = (format!("store-{REPAIR}.f32"), format!("journal-{REPAIR}.log"));
@@ -756,7 +905,10 @@ impl Job {
         let (done, bad_lines) = self.journalled(&m, &bins)?;
         let total: usize = bins.iter().map(Binning::len).sum();
         if done.len() < total {
-            return Err(JobError::Incomplete { dir: self.dir.clone(), what: format!("{} of {total} tiles are done; run the remaining shards first", done.len()) });
+            return Err(JobError::Incomplete {
+                dir: self.dir.clone(),
+                what: format!("{} of {total} tiles are done; run the remaining shards first", done.len()),
+            });
         }
         let cfg = m.config.clone().expect("checked above");
         let units = m.units.unwrap_or_default();
@@ -768,7 +920,11 @@ impl Job {
         let missing = records.missing();
         if !missing.is_empty() {
             // Rebuilt bins (the records own the first ones) for the recomputation.
-            let bins2: Vec<Binning> = (0..plans.len()).map(|s| self.open_bins(&format!("bins-s{s}"), &mapped.view()).map_err(|e| JobError::Damaged { dir: self.dir.clone(), what: e })).collect::<Result<_, _>>()?;
+            let bins2: Vec<Binning> = (0..plans.len())
+                .map(|s| {
+                    self.open_bins(&format!("bins-s{s}"), &mapped.view()).map_err(|e| JobError::Damaged { dir: self.dir.clone(), what: e })
+                })
+                .collect::<Result<_, _>>()?;
             let mut todo = vec![Vec::new(); plans.len()];
             for &(s, k) in &missing {
                 todo[s].push(k);
@@ -776,18 +932,38 @@ impl Job {
             self.compute(&m, &cfg, &mapped, &plans, &bins2, &todo, &store_name, &journal_name, total - missing.len(), progress)?;
             records = open(bins2)?;
             if !records.missing().is_empty() {
-                return Err(JobError::Damaged { dir: self.dir.clone(), what: format!("{} tiles could not be recomputed", records.missing().len()) });
+                return Err(JobError::Damaged {
+                    dir: self.dir.clone(),
+                    what: format!("{} tiles could not be recomputed", records.missing().len()),
+                });
             }
         }
         let info = &m.mesh.as_ref().expect("set-up ingests").info;
-        let mut summary = OutputSummary { vertices: info.vertices, unreferenced: info.unreferenced, tiles_recomputed: missing.len(), bad_journal_lines: bad_lines, double: units.needs_double(), ..Default::default() };
-        summary.unbalanced = records.entries.iter().map(|es| es.iter().flatten().map(|e| e.unbalanced).sum()).collect();
+        let mut summary = OutputSummary {
+            vertices: info.vertices,
+            unreferenced: info.unreferenced,
+            tiles_recomputed: missing.len(),
+            bad_journal_lines: bad_lines,
+            double: units.needs_double(),
+            remade: self.remade(),
+            ..Default::default()
+        };
+        let per_scale = |f: fn(&Entry) -> usize| records.entries.iter().map(|es| es.iter().flatten().map(f).sum()).collect::<Vec<usize>>();
+        summary.unbalanced = per_scale(|e| e.counts.unbalanced);
+        summary.overlapping = per_scale(|e| e.counts.overlapping);
+        summary.duplicate_faces = per_scale(|e| e.counts.duplicate_faces).first().copied().unwrap_or(0);
         Ok((records, mapped, summary))
     }
 
     /// Writes the output of a complete job to `out`: the curvature records or the features,
     /// after verifying (and where needed recomputing) every record; returns what it found.
-    pub fn write_output(&self, out: OutputFile, kind: OutputKind, opts: OutputOptions, progress: &dyn Progress) -> Result<OutputSummary, JobError> {
+    pub fn write_output(
+        &self,
+        out: OutputFile,
+        kind: OutputKind,
+        opts: OutputOptions,
+        progress: &dyn Progress,
+    ) -> Result<OutputSummary, JobError> {
         let (records, mapped, mut summary) = self.records(progress)?;
         let m = self.manifest()?;
         let cfg = m.config.as_ref().expect("records checks the set-up");
@@ -796,7 +972,9 @@ impl Job {
         let n = info.vertices as u64;
         progress.report(Stage::Output, 0, n);
         let feats = match kind {
-            OutputKind::Features { tau } => Some(crate::features::FeatureValues::new(&records, &cfg.radii_world, 0, cfg.estimators.len(), tau)),
+            OutputKind::Features { tau } => {
+                Some(crate::features::FeatureValues::new(&records, &cfg.radii_world, 0, cfg.estimators.len(), tau))
+            }
             OutputKind::Records => None,
         };
         let cols = RecordColumns::new(&records);
@@ -809,13 +987,22 @@ impl Job {
             estimators: cfg.estimators.clone(),
             integrator: cfg.integrator,
             voxels_per_radius: cfg.voxels_per_radius,
-            scales: m.scales.iter().map(|s| ScaleHeader { radius_world: s.radius_world, h_world: s.h_world, radius_used_vox: s.radius_used_vox }).collect(),
+            scales: m
+                .scales
+                .iter()
+                .map(|s| ScaleHeader { radius_world: s.radius_world, h_world: s.h_world, radius_used_vox: s.radius_used_vox })
+                .collect(),
             features: match kind {
                 OutputKind::Features { tau } => Some(tau),
                 OutputKind::Records => None,
             },
         };
-        let src = crate::mesh::PolygonMesh { positions: mapped.view().positions, double_precision: info.double_precision, polygon_count: info.polygons, polygons: mapped.polygons() };
+        let src = crate::mesh::PolygonMesh {
+            positions: mapped.view().positions,
+            double_precision: info.double_precision,
+            polygon_count: info.polygons,
+            polygons: mapped.polygons(),
+        };
         out.write(|w| match opts.format {
             Format::Ply => ply::write_ply(w, src, &vals, &header.comments(), opts.ascii),
             Format::Csv => csv::write_csv(w, src.positions, &vals),
@@ -826,6 +1013,9 @@ impl Job {
     }
 }
 
+/// Most tiles a triangle may be binned to (a tile of 8 columns with a halo of 18 is about 32).
+const MAX_TILES_PER_TRIANGLE: f64 = 256.0;
+
 /// The configuration of a new job: parameters resolved for a mesh of diagonal `diag`, and a tile
 /// width and batch that fit `memory` (or the width asked for, if it fits).
 fn plan_config(params: &Params, tile_columns: Option<i64>, diag: f64, size: &budget::MeshSize, memory: u64) -> Result<JobConfig, JobError> {
@@ -835,25 +1025,68 @@ fn plan_config(params: &Params, tile_columns: Option<i64>, diag: f64, size: &bud
     if c.integrator == crate::integrate::Integrator::Fft {
         let need = budget::FIXED_BYTES as f64 + budget::fft_bytes(c.voxels_per_radius, threads);
         if need > memory as f64 {
-            return Err(JobError::Memory { what: format!("--integrator fft at r/h = {} needs about {} MiB for its kernels and bricks, above --memory {} MiB; use --integrator columns or a smaller --voxels-per-radius", c.voxels_per_radius, mib(need), memory >> 20) });
+            return Err(JobError::Memory {
+                what: format!(
+                    "--integrator fft at r/h = {} needs about {} MiB for its kernels and bricks, above --memory {} MiB; use --integrator columns or a smaller --voxels-per-radius",
+                    c.voxels_per_radius,
+                    mib(need),
+                    memory >> 20
+                ),
+            });
         }
     }
     (c.tile_cols, c.max_batch) = match tile_columns {
         Some(t) => {
             let halo = c.voxels_per_radius.ceil() as i64 + 2;
             let r = c.radii_world.iter().copied().fold(0.0, f64::max);
-            let need = budget::FIXED_BYTES as f64 + budget::tiles_in_flight(threads) * budget::tile_bytes(size, t, halo, r / c.voxels_per_radius);
+            let need =
+                budget::FIXED_BYTES as f64 + budget::tiles_in_flight(threads) * budget::tile_bytes(size, t, halo, r / c.voxels_per_radius);
             if need > memory as f64 {
-                return Err(JobError::Memory { what: format!("--tile-columns {t} needs about {} MiB with {threads} threads, above --memory {} MiB; give a smaller --tile-columns or leave it out", mib(need), memory >> 20) });
+                return Err(JobError::Memory {
+                    what: format!(
+                        "--tile-columns {t} needs about {} MiB with {threads} threads, above --memory {} MiB; give a smaller --tile-columns or leave it out",
+                        mib(need),
+                        memory >> 20
+                    ),
+                });
             }
             (t, 0)
         }
-        None => budget::plan_job(memory, size, &c, threads).ok_or_else(|| JobError::Memory { what: format!("--memory {} MiB is too small for this mesh at r/h = {}: even 8-column tiles need more (see --plan)", memory >> 20, c.voxels_per_radius) })?,
+        None => budget::plan_job(memory, size, &c, threads).ok_or_else(|| JobError::Memory {
+            what: format!(
+                "--memory {} MiB is too small for this mesh at r/h = {}: even 8-column tiles need more (see --plan)",
+                memory >> 20,
+                c.voxels_per_radius
+            ),
+        })?,
     };
     for &r in &c.radii_world {
         let plan = ScalePlan::new(size.bbox, r, &c).plan;
         if plan.tile_count().is_none() {
-            return Err(JobError::Memory { what: format!("tiles of {} columns cut this mesh into {} x {} tiles at radius {r}, more than {}; give a larger --tile-columns", plan.tile_cols, plan.ntx, plan.nty, TilePlan::MAX_TILES) });
+            return Err(JobError::Memory {
+                what: format!(
+                    "tiles of {} columns cut this mesh into {} x {} tiles at radius {r}, more than {}; give a larger --tile-columns",
+                    plan.tile_cols,
+                    plan.ntx,
+                    plan.nty,
+                    TilePlan::MAX_TILES
+                ),
+            });
+        }
+        // Every triangle is binned to each tile whose extended rectangle it meets: about
+        // ((w + 2·halo + 1)/w)² tiles, which tiles much narrower than their halo multiply.
+        let per_triangle =
+            ((plan.tile_cols + 2 * plan.halo_cols + 1) as f64 / plan.tile_cols as f64).powi(2).min((plan.ntx * plan.nty) as f64);
+        if per_triangle > MAX_TILES_PER_TRIANGLE {
+            return Err(JobError::Memory {
+                what: format!(
+                    "tiles of {} columns with halos of {} bin each triangle into about {per_triangle:.0} tiles ({:.0} MiB of bins at radius {r}); give a --tile-columns of at least {} or leave it out",
+                    plan.tile_cols,
+                    plan.halo_cols,
+                    4.0 * per_triangle * size.triangles as f64 / 1048576.0,
+                    plan.halo_cols / 4
+                ),
+            });
         }
     }
     Ok(c)
@@ -905,7 +1138,18 @@ mod tests {
 
     #[test]
     fn own_names_are_exact() {
-        for n in ["positions.f64", "positions.f64.tmp", "bins-s0", "bins-s12.tmp", "store-2of8.f32", "journal-1of1.log", "store-repair.f32", "shard-3of4.lock", "job.lock", "iicurv-job.toml.tmp"] {
+        for n in [
+            "positions.f64",
+            "positions.f64.tmp",
+            "bins-s0",
+            "bins-s12.tmp",
+            "store-2of8.f32",
+            "journal-1of1.log",
+            "store-repair.f32",
+            "shard-3of4.lock",
+            "job.lock",
+            "iicurv-job.toml.tmp",
+        ] {
             assert!(is_own_name(n), "{n}");
         }
         for n in ["positions.xyz", "store.json", "bins-sx", "journal-notes.log", "store-1of.f32", "positions.f64.bak", "my-job.lock"] {

@@ -10,7 +10,7 @@
 
 use super::manifest::FileSum;
 use crate::mesh::ply_read::fan;
-use crate::mesh::{stream_mesh, MeshError, MeshSink, MeshView, ReadStats};
+use crate::mesh::{MeshError, MeshSink, MeshView, ReadStats, stream_mesh};
 use glam::DVec3;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -71,7 +71,8 @@ struct Writers<'a> {
     info: MeshInfo,
     /// One bit per vertex: used by a polygon (1 bit, so 6 MB at 50M vertices).
     used: Vec<u64>,
-    err: Option<io::Error>,
+    /// The first write error, and the file it happened in.
+    err: Option<(&'static str, io::Error)>,
 }
 
 impl Writers<'_> {
@@ -81,9 +82,9 @@ impl Writers<'_> {
             (self.report)(self.records, self.total);
         }
     }
-    fn keep(&mut self, r: io::Result<()>) {
+    fn keep(&mut self, file: &'static str, r: io::Result<()>) {
         if let Err(e) = r {
-            self.err.get_or_insert(e);
+            self.err.get_or_insert((file, e));
         }
     }
 }
@@ -98,7 +99,7 @@ impl MeshSink for Writers<'_> {
         self.tick();
         self.info.vertices += 1;
         let r = self.pos.write_all(bytemuck::bytes_of(&p.to_array()));
-        self.keep(r);
+        self.keep(POSITIONS, r);
     }
     fn polygon(&mut self, idx: &[u32]) {
         self.tick();
@@ -110,7 +111,7 @@ impl MeshSink for Writers<'_> {
             self.used[i as usize / 64] |= 1 << (i % 64);
         }
         let r = self.poly.write_all(bytemuck::bytes_of(&(idx.len() as u32))).and_then(|_| self.poly.write_all(bytemuck::cast_slice(idx)));
-        self.keep(r);
+        self.keep(POLYGONS, r);
         let (tri, mut n) = (&mut self.tri, 0);
         let mut r = Ok(());
         fan(idx, |t| {
@@ -123,7 +124,7 @@ impl MeshSink for Writers<'_> {
             r = r.and(Err(io::Error::other("the mesh has more than 2³² − 1 triangles, which iicurv does not support")));
         }
         self.info.triangles += n;
-        self.keep(r);
+        self.keep(TRIANGLES, r);
     }
 }
 
@@ -157,13 +158,27 @@ pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(Me
         move |cause| IngestError::Write { path, cause }
     };
     let tmp = |n: &str| dir.join(tmp_name(n));
-    let open = |n: &str| File::create(tmp(n)).map(|f| Hashed { w: BufWriter::with_capacity(1 << 20, f), h: xxhash_rust::xxh3::Xxh3::new(), n: 0 }).map_err(werr(&tmp(n)));
-    let mut w = Writers { report, records: 0, total: 0, pos: open(POSITIONS)?, tri: open(TRIANGLES)?, poly: open(POLYGONS)?, info: MeshInfo::default(), used: Vec::new(), err: None };
+    let open = |n: &str| {
+        File::create(tmp(n))
+            .map(|f| Hashed { w: BufWriter::with_capacity(1 << 20, f), h: xxhash_rust::xxh3::Xxh3::new(), n: 0 })
+            .map_err(werr(&tmp(n)))
+    };
+    let mut w = Writers {
+        report,
+        records: 0,
+        total: 0,
+        pos: open(POSITIONS)?,
+        tri: open(TRIANGLES)?,
+        poly: open(POLYGONS)?,
+        info: MeshInfo::default(),
+        used: Vec::new(),
+        err: None,
+    };
     let stats = stream_mesh(input, &mut w)?;
     w.info.skipped_faces = stats.skipped_faces;
     w.info.unreferenced = w.info.vertices - w.used.iter().map(|b| b.count_ones() as usize).sum::<usize>();
-    if let Some(e) = w.err.take() {
-        return Err(IngestError::Write { path: dir.to_owned(), cause: e });
+    if let Some((file, e)) = w.err.take() {
+        return Err(IngestError::Write { path: tmp(file), cause: e });
     }
     let mut sums = Vec::new();
     for (n, hw) in [(POSITIONS, w.pos), (TRIANGLES, w.tri), (POLYGONS, w.poly)] {
@@ -207,9 +222,15 @@ fn cast<T: bytemuck::Pod>(b: &[u8]) -> Option<&[T]> {
 impl MappedMesh {
     /// Maps the three files of `dir` and checks their structure.
     pub fn open(dir: &Path) -> io::Result<MappedMesh> {
-        let m = MappedMesh { positions: map(&dir.join(POSITIONS))?, triangles: map(&dir.join(TRIANGLES))?, polygons: map(&dir.join(POLYGONS))? };
+        let m = MappedMesh {
+            positions: map(&dir.join(POSITIONS))?,
+            triangles: map(&dir.join(TRIANGLES))?,
+            polygons: map(&dir.join(POLYGONS))?,
+        };
         let bad = |what: &str| io::Error::other(format!("{}: {what}; the job directory is damaged (rerun with --restart)", dir.display()));
-        let (Some(p), Some(t), Some(q)) = (cast::<[f64; 3]>(bytes(&m.positions)), cast::<[u32; 3]>(bytes(&m.triangles)), cast::<u32>(bytes(&m.polygons))) else {
+        let (Some(p), Some(t), Some(q)) =
+            (cast::<[f64; 3]>(bytes(&m.positions)), cast::<[u32; 3]>(bytes(&m.triangles)), cast::<u32>(bytes(&m.polygons)))
+        else {
             return Err(bad("a mesh file is not a whole number of records"));
         };
         let nv = p.len();

@@ -1,13 +1,14 @@
 //! The journal of a shard: one line per finished tile, appended after the tile's block is synced
 //! into the shard's store file (`job::store`).
 //!
-//! A line is `t <scale> <tile> <offset> <len> <block xxh3> <evaluated> <unbalanced> <line xxh3>`:
-//! where the block is in the store file (offset and length in `f32` values), its checksum, the
-//! tile's counts, and a checksum of the line itself. Only complete lines whose checksum matches
+//! A line is `t <scale> <tile> <offset> <len> <block xxh3> <evaluated> <unbalanced> <overlapping>
+//! <duplicate faces> <line xxh3>`: where the block is in the store file (offset and length in
+//! `f32` values), its checksum, the tile's counts, and a checksum of the line itself. Only complete lines whose checksum matches
 //! count; a line that does not (a torn write, a flipped byte, a line typed by hand) is ignored
 //! and counted. Before a process appends, it cuts a torn last line off (it holds the shard's
 //! lock, so it is the journal's only writer), so an append never glues onto a partial line.
 
+use super::TileCounts;
 use std::fs::{File, OpenOptions};
 use std::io::{self, Read, Seek, Write};
 use std::path::{Path, PathBuf};
@@ -27,13 +28,17 @@ pub struct Entry {
     pub hash: u64,
     /// Vertices that got a value from the first estimator.
     pub evaluated: usize,
-    /// Columns of the tile's core that cross an open surface.
-    pub unbalanced: usize,
+    /// What the tile found wrong with the surface.
+    pub counts: TileCounts,
 }
 
 impl Entry {
     fn line(&self) -> String {
-        let body = format!("t {} {} {} {} {:016x} {} {}", self.scale, self.tile, self.offset, self.len, self.hash, self.evaluated, self.unbalanced);
+        let c = &self.counts;
+        let body = format!(
+            "t {} {} {} {} {:016x} {} {} {} {}",
+            self.scale, self.tile, self.offset, self.len, self.hash, self.evaluated, c.unbalanced, c.overlapping, c.duplicate_faces
+        );
         format!("{body} {:016x}\n", xxhash_rust::xxh3::xxh3_64(body.as_bytes()))
     }
 
@@ -43,9 +48,18 @@ impl Entry {
             return None;
         }
         let w: Vec<&str> = body.split(' ').collect();
-        let [tag, s, k, o, l, h, ev, ub] = w[..] else { return None };
+        let [tag, s, k, o, l, h, ev, ub, ov, du] = w[..] else { return None };
         (tag == "t").then_some(())?;
-        Some(Entry { scale: s.parse().ok()?, tile: k.parse().ok()?, offset: o.parse().ok()?, len: l.parse().ok()?, hash: u64::from_str_radix(h, 16).ok()?, evaluated: ev.parse().ok()?, unbalanced: ub.parse().ok()? })
+        let counts = TileCounts { unbalanced: ub.parse().ok()?, overlapping: ov.parse().ok()?, duplicate_faces: du.parse().ok()? };
+        Some(Entry {
+            scale: s.parse().ok()?,
+            tile: k.parse().ok()?,
+            offset: o.parse().ok()?,
+            len: l.parse().ok()?,
+            hash: u64::from_str_radix(h, 16).ok()?,
+            evaluated: ev.parse().ok()?,
+            counts,
+        })
     }
 }
 
@@ -130,7 +144,15 @@ mod tests {
     use super::*;
 
     fn entry(k: usize) -> Entry {
-        Entry { scale: 1, tile: k, offset: 44 * k as u64, len: 44, hash: 0xdead_beef_0000 + k as u64, evaluated: 3, unbalanced: 0 }
+        Entry {
+            scale: 1,
+            tile: k,
+            offset: 44 * k as u64,
+            len: 44,
+            hash: 0xdead_beef_0000 + k as u64,
+            evaluated: 88,
+            counts: TileCounts { unbalanced: 0, overlapping: k, duplicate_faces: 1 },
+        }
     }
 
     #[test]

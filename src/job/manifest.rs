@@ -11,9 +11,10 @@
 //! The manifest is written under a temporary name and renamed; its first line is an xxh3
 //! checksum of the rest, so a damaged manifest is recognised as such ([`ManifestError::Damaged`]).
 
+use super::JobConfig;
 use super::ingest::MeshInfo;
 use super::params::Params;
-use super::JobConfig;
+use crate::mesh::MeshError;
 use crate::store::Units;
 use serde::{Deserialize, Serialize};
 use std::io::{self, Read};
@@ -99,57 +100,17 @@ pub struct InputId {
     pub xxh3_128: String,
 }
 
-/// Why an input cannot be used.
-#[derive(Debug, thiserror::Error)]
-pub enum InputError {
-    /// It cannot be opened or read.
-    #[error("{path}: {cause}")]
-    Io {
-        /// The input.
-        path: PathBuf,
-        /// The cause.
-        cause: io::Error,
-    },
-    /// It is not a regular file (a directory, a FIFO, a device).
-    #[error("{path}: not a regular file (a {kind}); give a mesh file")]
-    NotRegular {
-        /// The input.
-        path: PathBuf,
-        /// What it is.
-        kind: &'static str,
-    },
-}
-
-/// Opens an input for reading, refusing anything but a regular file (a FIFO would block, a
-/// device never end). The check is made on the open handle, and the open itself cannot block.
-pub fn open_input(path: &Path) -> Result<std::fs::File, InputError> {
-    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
-    let f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path).map_err(|cause| InputError::Io { path: path.to_owned(), cause })?;
-    let ft = f.metadata().map_err(|cause| InputError::Io { path: path.to_owned(), cause })?.file_type();
-    if !ft.is_file() {
-        let kind = if ft.is_dir() {
-            "directory"
-        } else if ft.is_fifo() {
-            "FIFO"
-        } else if ft.is_socket() {
-            "socket"
-        } else if ft.is_block_device() || ft.is_char_device() {
-            "device"
-        } else {
-            "special file"
-        };
-        return Err(InputError::NotRegular { path: path.to_owned(), kind });
-    }
-    Ok(f)
-}
-
 impl InputId {
     /// The identity of `path` now: one pass over every byte.
-    pub fn of(path: &Path) -> Result<InputId, InputError> {
-        let io = |cause| InputError::Io { path: path.to_owned(), cause };
-        let mut f = open_input(path)?;
+    pub fn of(path: &Path) -> Result<InputId, MeshError> {
+        let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+        let mut f = crate::mesh::open_input(path)?;
         let md = f.metadata().map_err(io)?;
-        let mtime = md.modified().ok().and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok()).map_or([0, 0], |d| [d.as_secs(), d.subsec_nanos() as u64]);
+        let mtime = md
+            .modified()
+            .ok()
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or([0, 0], |d| [d.as_secs(), d.subsec_nanos() as u64]);
         let mut h = xxhash_rust::xxh3::Xxh3::new();
         let mut buf = vec![0u8; 1 << 20];
         loop {
@@ -244,7 +205,10 @@ impl Manifest {
     /// Writes the manifest into `dir` (temporary name, then rename).
     pub fn write(&self, dir: &Path) -> Result<(), ManifestError> {
         let path = dir.join(MANIFEST);
-        let body = format!("# iicurv job directory: made and used by iicurv; do not edit (rerun with --restart to discard it)\n{}", toml::to_string(self).expect("the manifest serializes"));
+        let body = format!(
+            "# iicurv job directory: made and used by iicurv; do not edit (rerun with --restart to discard it)\n{}",
+            toml::to_string(self).expect("the manifest serializes")
+        );
         let text = format!("# xxh3 {:016x}\n{body}", xxhash_rust::xxh3::xxh3_64(body.as_bytes()));
         // A name of this process's own: processes creating one job at once each rename theirs.
         static N: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
@@ -287,7 +251,7 @@ mod tests {
             params: Params::new(&[Radius::World(0.1), Radius::Diag(0.02)]),
             tile_columns: None,
             mesh: None,
-            bbox: Some([[-1.0, -0.1234567890123456789, 1e-300], [1.0, 2.0 / 3.0, 1e300]]),
+            bbox: Some([[-1.0, -0.123_456_789_012_345_68, 1e-300], [1.0, 2.0 / 3.0, 1e300]]),
             units: Some(Units { exp: -3 }),
             config: None,
             scales: vec![],
@@ -313,12 +277,12 @@ mod tests {
     #[test]
     fn inputs_must_be_regular_files() {
         let d = tempfile::tempdir().unwrap();
-        assert!(matches!(InputId::of(d.path()), Err(InputError::NotRegular { kind: "directory", .. })));
+        assert!(matches!(InputId::of(d.path()), Err(MeshError::NotRegular { kind: "directory", .. })));
         let fifo = d.path().join("fifo");
         let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
         // SAFETY: a valid NUL-terminated path.
         assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
-        assert!(matches!(InputId::of(&fifo), Err(InputError::NotRegular { kind: "FIFO", .. })), "a FIFO is refused without blocking");
+        assert!(matches!(InputId::of(&fifo), Err(MeshError::NotRegular { kind: "FIFO", .. })), "a FIFO is refused without blocking");
         let f = d.path().join("m.ply");
         std::fs::write(&f, b"ply\n").unwrap();
         let a = InputId::of(&f).unwrap();

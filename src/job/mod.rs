@@ -4,8 +4,8 @@
 //! [`journal`], [`store`]).
 //!
 //! The tiled run of one scale is a bounded pipeline: a loader thread gathers each tile's local
-//! mesh ([`tile::gather`]), the rayon pool builds the next tiles' occupancy ([`tile::prepare`])
-//! while it evaluates the current ones ([`tile::evaluate`]), and a writer thread hands finished
+//! mesh (`tile::gather`), the rayon pool builds the next tiles' occupancy (`tile::prepare`)
+//! while it evaluates the current ones (`tile::evaluate`), and a writer thread hands finished
 //! tiles to a sink (the in-memory store for [`run`], the shard store and journal for a job).
 //! The stages are joined by bounded crossbeam channels, so at most a few tiles are in memory
 //! whatever the mesh size.
@@ -23,13 +23,13 @@ pub mod plan;
 pub mod store;
 mod tile;
 
-pub use tile::TileResult;
+pub use tile::{TileCounts, TileResult};
 
-use crate::brick::{mem_alloc, Binning, TilePlan};
+use crate::brick::{Binning, TilePlan, mem_alloc};
 use crate::estimate::Estimator;
-use crate::integrate::{fft, Integrator};
+use crate::integrate::{Integrator, fft};
 use crate::mesh::{Mesh, MeshView};
-use crate::store::{ResultStore, Units, RECORD};
+use crate::store::{RECORD, ResultStore, Units};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -117,10 +117,11 @@ pub struct ScaleReport {
     pub evaluated: usize,
     /// Vertices that got no value at this scale (unreferenced or degenerate ball).
     pub nan: usize,
-    /// Columns whose crossings did not balance (holes in the surface).
+    /// Tile-core columns that cross an open surface (holes).
     pub unbalanced_columns: usize,
-    /// Wall time of the scale, and of its serial set-up (plan and binning).
+    /// Wall time of the scale, seconds.
     pub seconds: f64,
+    /// Wall time of its serial set-up (plan and binning), seconds.
     pub setup_seconds: f64,
 }
 
@@ -135,7 +136,15 @@ pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 /// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
 /// so that the cores never wait for a serial stage. Tiles alive at once: a batch (one tile per
 /// thread) evaluating, one being prepared, one in the channel, and the loader's: see `budget`.
-pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &[usize], cfg: &JobConfig, units: Units, mut sink: impl FnMut(TileResult) -> Result<(), E> + Send) -> Result<(), E> {
+pub fn run_tiles<E: Send>(
+    sp: &ScalePlan,
+    mesh: MeshView,
+    bin: &Binning,
+    todo: &[usize],
+    cfg: &JobConfig,
+    units: Units,
+    mut sink: impl FnMut(TileResult) -> Result<(), E> + Send,
+) -> Result<(), E> {
     let integ = cfg.integrator;
     let est = &cfg.estimators;
     // As many tiles at a time as threads. Each thread then works mostly on its own tile's
@@ -174,7 +183,14 @@ pub fn run_tiles<E: Send>(sp: &ScalePlan, mesh: MeshView, bin: &Binning, todo: &
             let incoming = next_batch();
             let (next, done) = rayon::join(
                 || prepare(incoming),
-                || cur.par_iter().map_init(|| sp.kernels.as_ref().map(fft::BrickWork::new), |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut(), est, units)).collect::<Vec<_>>(),
+                || {
+                    cur.par_iter()
+                        .map_init(
+                            || sp.kernels.as_ref().map(fft::BrickWork::new),
+                            |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut(), est, units),
+                        )
+                        .collect::<Vec<_>>()
+                },
             );
             if done.into_iter().any(|r| rtx.send(r).is_err()) {
                 break;
@@ -208,7 +224,14 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Prog
         let t0 = Instant::now();
         let sp = ScalePlan::new(bbox, r, cfg);
         let bin = Binning::new(&sp.plan, mesh.view(), eval, &mem_alloc).expect("anonymous buffers do not fail");
-        let mut rep = ScaleReport { radius_world: r, h_world: sp.plan.frame.h, radius_used_vox: sp.radius_used_vox(), tiles: bin.len(), setup_seconds: t0.elapsed().as_secs_f64(), ..Default::default() };
+        let mut rep = ScaleReport {
+            radius_world: r,
+            h_world: sp.plan.frame.h,
+            radius_used_vox: sp.radius_used_vox(),
+            tiles: bin.len(),
+            setup_seconds: t0.elapsed().as_secs_f64(),
+            ..Default::default()
+        };
         let todo: Vec<usize> = (0..bin.len()).collect();
         let mut done = 0;
         let _ = run_tiles(&sp, mesh.view(), &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
@@ -219,7 +242,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Prog
                 }
             }
             rep.evaluated += t.evaluated;
-            rep.unbalanced_columns += t.unbalanced;
+            rep.unbalanced_columns += t.counts.unbalanced;
             done += 1;
             progress(s, done, todo.len());
             Ok(())

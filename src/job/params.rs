@@ -89,13 +89,22 @@ pub const DEFAULT_VOXELS_PER_RADIUS: f64 = 16.0;
 /// Allowed grid steps per radius.
 pub const VOXELS_PER_RADIUS: std::ops::RangeInclusive<f64> = 2.0..=256.0;
 
+/// Most grid steps per radius for the fft integrator: its bricks are at most 192³ voxels, and
+/// a brick's core must stay wider than its two halos of r + 3.
+pub const FFT_MAX_VOXELS_PER_RADIUS: f64 = 64.0;
+
 /// Most grid steps per axis over the mesh's bounding box (21-bit Morton keys, i64 tiles).
 pub const MAX_GRID_STEPS: f64 = 1.0e6;
 
 impl Params {
     /// The `ball` estimator at `radii`, r/h = 16, columns integrator.
     pub fn new(radii: &[Radius]) -> Params {
-        Params { radii: radii.to_vec(), estimators: vec![Estimator::Ball], voxels_per_radius: DEFAULT_VOXELS_PER_RADIUS, integrator: Integrator::Columns }
+        Params {
+            radii: radii.to_vec(),
+            estimators: vec![Estimator::Ball],
+            voxels_per_radius: DEFAULT_VOXELS_PER_RADIUS,
+            integrator: Integrator::Columns,
+        }
     }
 
     /// Checks everything that does not need the mesh, before any work: at least one radius,
@@ -115,12 +124,27 @@ impl Params {
             return invalid(format!("estimator {e} is given twice (position {} of --estimator)", i + 1));
         }
         if !(self.voxels_per_radius.is_finite() && VOXELS_PER_RADIUS.contains(&self.voxels_per_radius)) {
-            return invalid(format!("--voxels-per-radius must be between {} and {}, got {}", VOXELS_PER_RADIUS.start(), VOXELS_PER_RADIUS.end(), self.voxels_per_radius));
+            return invalid(format!(
+                "--voxels-per-radius must be between {} and {}, got {}",
+                VOXELS_PER_RADIUS.start(),
+                VOXELS_PER_RADIUS.end(),
+                self.voxels_per_radius
+            ));
+        }
+        if self.integrator == Integrator::Fft && self.voxels_per_radius > FFT_MAX_VOXELS_PER_RADIUS {
+            return invalid(format!(
+                "--integrator fft supports --voxels-per-radius up to {FFT_MAX_VOXELS_PER_RADIUS} (its FFT bricks are at most 192³), got {}; use --integrator columns",
+                self.voxels_per_radius
+            ));
         }
         if self.integrator != Integrator::Columns {
-            let bad: Vec<&str> = self.estimators.iter().filter(|e| e.imp().requests().iter().any(|q| q.needs_columns())).map(|e| e.cli_name()).collect();
+            let bad: Vec<&str> =
+                self.estimators.iter().filter(|e| e.imp().requests().iter().any(|q| q.needs_columns())).map(|e| e.cli_name()).collect();
             if !bad.is_empty() {
-                return invalid(format!("--estimator {} need --integrator columns (they integrate on the column occupancy)", bad.join(" and ")));
+                return invalid(format!(
+                    "--estimator {} need --integrator columns (they integrate on the column occupancy)",
+                    bad.join(" and ")
+                ));
             }
         }
         Ok(())
@@ -139,10 +163,19 @@ impl Params {
                 return invalid(format!("radius {r} is {w} in world units for this mesh (diagonal {diag})"));
             }
             if diag / (w / self.voxels_per_radius) > MAX_GRID_STEPS {
-                return invalid(format!("radius {w} is too small for this mesh (diagonal {diag}): the grid would exceed 10⁶ steps per axis"));
+                return invalid(format!(
+                    "radius {w} is too small for this mesh (diagonal {diag}): the grid would exceed 10⁶ steps per axis"
+                ));
             }
         }
-        Ok(JobConfig { radii_world, voxels_per_radius: self.voxels_per_radius, integrator: self.integrator, tile_cols, estimators: self.estimators.clone(), max_batch: 0 })
+        Ok(JobConfig {
+            radii_world,
+            voxels_per_radius: self.voxels_per_radius,
+            integrator: self.integrator,
+            tile_cols,
+            estimators: self.estimators.clone(),
+            max_batch: 0,
+        })
     }
 }
 

@@ -88,6 +88,20 @@ pub enum PlanError {
     /// The parameters were refused.
     #[error(transparent)]
     Param(#[from] super::params::ParamError),
+    /// The vertices span no volume.
+    #[error("{path}: the mesh spans no volume (bounding-box diagonal {diagonal})")]
+    NoVolume {
+        /// The input.
+        path: PathBuf,
+        /// The diagonal.
+        diagonal: f64,
+    },
+    /// The mesh has no faces.
+    #[error("{path}: the mesh has no faces (a point cloud?); iicurv needs a triangle or polygon mesh")]
+    NoFaces {
+        /// The input.
+        path: PathBuf,
+    },
 }
 
 impl Plan {
@@ -97,8 +111,14 @@ impl Plan {
         params.validate()?;
         let mut sc = Scan::default();
         crate::mesh::stream_mesh(input, &mut sc)?;
+        if sc.tris == 0 {
+            return Err(PlanError::NoFaces { path: input.to_owned() });
+        }
         let bbox = (sc.lo, sc.hi);
         let diagonal = if sc.n > 0 { (sc.hi - sc.lo).length() } else { 0.0 };
+        if !(diagonal.is_finite() && diagonal > 0.0) {
+            return Err(PlanError::NoVolume { path: input.to_owned(), diagonal });
+        }
         let cfg = params.resolve(diagonal, JobConfig::DEFAULT_TILE_COLS)?;
         let size = MeshSize { vertices: sc.n, triangles: sc.tris, bbox };
         let (cols, batch) = match opts.tile_columns {
@@ -112,7 +132,14 @@ impl Plan {
             .map(|&r| {
                 let plan = ScalePlan::new(bbox, r, &config).plan;
                 let h = r / config.voxels_per_radius;
-                ScaleLine { radius_world: r, h_world: h, tiles: (plan.ntx, plan.nty), tile_cols: plan.tile_cols, halo_cols: plan.halo_cols, tile_bytes: budget::tile_bytes(&size, plan.tile_cols, plan.halo_cols, h) }
+                ScaleLine {
+                    radius_world: r,
+                    h_world: h,
+                    tiles: (plan.ntx, plan.nty),
+                    tile_cols: plan.tile_cols,
+                    halo_cols: plan.halo_cols,
+                    tile_bytes: budget::tile_bytes(&size, plan.tile_cols, plan.halo_cols, h),
+                }
             })
             .collect();
         let (v, t, f) = (sc.n as f64, sc.tris as f64, sc.polys as f64);
@@ -126,8 +153,19 @@ impl Plan {
         if config.integrator == Integrator::Fft {
             anon += budget::fft_bytes(config.voxels_per_radius, threads);
         }
-        let seconds = budget::est_seconds(sc.n, config.voxels_per_radius, config.integrator, &config.estimators, config.radii_world.len(), threads);
-        Ok(Plan { input: input.to_owned(), counts: (sc.n, sc.tris, sc.polys), diagonal, memory: opts.memory, threads, config, scales, disk, in_flight: (in_flight, anon), seconds })
+        let seconds = budget::est_seconds(&size, &config, threads);
+        Ok(Plan {
+            input: input.to_owned(),
+            counts: (sc.n, sc.tris, sc.polys),
+            diagonal,
+            memory: opts.memory,
+            threads,
+            config,
+            scales,
+            disk,
+            in_flight: (in_flight, anon),
+            seconds,
+        })
     }
 }
 
@@ -136,13 +174,47 @@ impl std::fmt::Display for Plan {
         let mib = |b: f64| b / 1048576.0;
         let c = &self.config;
         writeln!(f, "iicurv plan for {} (vertex bbox; the run uses the bbox of referenced vertices)", self.input.display())?;
-        writeln!(f, "  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}", self.counts.0, self.counts.1, self.counts.2, self.diagonal)?;
-        writeln!(f, "  memory budget {} MiB, {} threads, integrator {}, r/h = {}", self.memory >> 20, self.threads, c.integrator, c.voxels_per_radius)?;
+        writeln!(
+            f,
+            "  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}",
+            self.counts.0, self.counts.1, self.counts.2, self.diagonal
+        )?;
+        writeln!(
+            f,
+            "  memory budget {} MiB, {} threads, integrator {}, r/h = {}",
+            self.memory >> 20,
+            self.threads,
+            c.integrator,
+            c.voxels_per_radius
+        )?;
         for (s, l) in self.scales.iter().enumerate() {
-            writeln!(f, "  scale {s}: radius {:.6}, h {:.6}, tiles {} x {} of {} columns, halo {} columns, ~{:.0} MiB per tile", l.radius_world, l.h_world, l.tiles.0, l.tiles.1, l.tile_cols, l.halo_cols, mib(l.tile_bytes))?;
+            writeln!(
+                f,
+                "  scale {s}: radius {:.6}, h {:.6}, tiles {} x {} of {} columns, halo {} columns, ~{:.0} MiB per tile",
+                l.radius_world,
+                l.h_world,
+                l.tiles.0,
+                l.tiles.1,
+                l.tile_cols,
+                l.halo_cols,
+                mib(l.tile_bytes)
+            )?;
         }
-        writeln!(f, "  disk: ingest {:.0} MiB (positions, triangles, polygons), bins ~{:.0} MiB per scale, store {:.0} MiB", mib(self.disk.0), mib(self.disk.1), mib(self.disk.2))?;
-        writeln!(f, "  anonymous memory: ~{:.0} MiB ({} tiles in flight + {} MiB fixed), budget {} MiB", mib(self.in_flight.1), self.in_flight.0, budget::FIXED_BYTES >> 20, self.memory >> 20)?;
-        writeln!(f, "  estimated time: {:.0} s on {} threads", self.seconds, self.threads)
+        writeln!(
+            f,
+            "  disk: ingest {:.0} MiB (positions, triangles, polygons), bins ~{:.0} MiB per scale, store {:.0} MiB",
+            mib(self.disk.0),
+            mib(self.disk.1),
+            mib(self.disk.2)
+        )?;
+        writeln!(
+            f,
+            "  anonymous memory: ~{:.0} MiB ({} tiles in flight + {} MiB fixed), budget {} MiB",
+            mib(self.in_flight.1),
+            self.in_flight.0,
+            budget::FIXED_BYTES >> 20,
+            self.memory >> 20
+        )?;
+        writeln!(f, "  estimated time: {:.1} s on {} threads (the tile stage; an estimate within about 2x)", self.seconds, self.threads)
     }
 }

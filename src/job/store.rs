@@ -15,7 +15,7 @@
 use super::journal::Entry;
 use crate::brick::Binning;
 use crate::estimate::Estimator;
-use crate::store::{Records, Units, RECORD};
+use crate::store::{RECORD, Records, Units};
 use std::fs::{File, OpenOptions};
 use std::io::{self, Seek, Write};
 use std::path::Path;
@@ -114,7 +114,14 @@ impl JobRecords {
     /// Opens the store files `stores` (names in the job directory `dir`, with their journals'
     /// entries) and picks, for each tile of each scale of `bins`, the first entry whose block
     /// is in its file and matches its checksum. Blocks are checked in parallel.
-    pub fn open(dir: &Path, stores: &[(String, Vec<Entry>)], bins: Vec<Binning>, estimators: &[Estimator], units: Units, n_vertices: usize) -> io::Result<JobRecords> {
+    pub fn open(
+        dir: &Path,
+        stores: &[(String, Vec<Entry>)],
+        bins: Vec<Binning>,
+        estimators: &[Estimator],
+        units: Units,
+        n_vertices: usize,
+    ) -> io::Result<JobRecords> {
         use rayon::prelude::*;
         let mapped: Vec<Mapped> = stores.iter().map(|(name, _)| Mapped::open(&dir.join(name))).collect::<io::Result<_>>()?;
         let ne = estimators.len();
@@ -141,7 +148,11 @@ impl JobRecords {
 
     /// The (scale, tile) pairs without a verified block.
     pub fn missing(&self) -> Vec<(usize, usize)> {
-        self.blocks.iter().enumerate().flat_map(|(s, b)| b.iter().enumerate().filter(|(_, l)| l.is_none()).map(move |(k, _)| (s, k))).collect()
+        self.blocks
+            .iter()
+            .enumerate()
+            .flat_map(|(s, b)| b.iter().enumerate().filter(|(_, l)| l.is_none()).map(move |(k, _)| (s, k)))
+            .collect()
     }
 }
 

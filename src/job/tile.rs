@@ -11,11 +11,11 @@
 
 use crate::brick::{Binning, ColumnRect, TilePlan};
 use crate::estimate::{Estimator, Inputs, Request};
-use crate::integrate::{columns, fft, surface::SurfaceIndex, Integrator, Moments};
+use crate::integrate::{Integrator, Moments, columns, fft, surface::SurfaceIndex};
 use crate::mesh::MeshView;
-use crate::occupancy::axes::{self, SIGMA};
 use crate::occupancy::ColumnSet;
-use crate::store::{Units, RECORD};
+use crate::occupancy::axes::{self, SIGMA};
+use crate::store::{RECORD, Units};
 use glam::DVec3;
 use rayon::prelude::*;
 
@@ -24,6 +24,8 @@ pub struct Gathered {
     k: usize,
     owned: usize,
     ext: ColumnRect,
+    core: ColumnRect,
+    duplicates: usize,
     grid: Vec<DVec3>,
     tris: Vec<[u32; 3]>,
     order: [Vec<(u32, u32)>; 3],
@@ -44,9 +46,22 @@ pub struct Prepared {
     grids: [Vec<DVec3>; 3],
     /// Columns along each axis in use.
     cols: [Option<ColumnSet>; 3],
-    /// The local triangles (in global order), for the patch and curve estimators.
+    /// The local triangles (in global order, duplicates dropped), for the patch and curve
+    /// estimators.
     tris: Vec<[u32; 3]>,
-    unbalanced: usize,
+    counts: TileCounts,
+}
+
+/// What a tile found wrong with the surface, counted where the tile owns it (its core columns,
+/// the faces whose lowest vertex it owns), so that sums do not depend on the tiling.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct TileCounts {
+    /// Core columns that cross an open surface (an odd number of crossings).
+    pub unbalanced: usize,
+    /// Core columns through overlapping or nested pieces of the surface.
+    pub overlapping: usize,
+    /// Faces with the same three vertices as an earlier face, which were ignored.
+    pub duplicate_faces: usize,
 }
 
 /// What a finished tile hands to the store.
@@ -58,8 +73,37 @@ pub struct TileResult {
     pub block: Vec<f32>,
     /// Records that hold a value.
     pub evaluated: usize,
-    /// Columns whose crossings did not balance (holes in the surface).
-    pub unbalanced: usize,
+    /// Defects of the surface the tile found.
+    pub counts: TileCounts,
+}
+
+/// `tris` without the faces whose three vertices (in any order) an earlier face already has,
+/// and the number dropped among the faces whose lowest global vertex (`global(local)`) is in
+/// `owned` (ascending global ids). Two copies of a face would count the surface twice in every
+/// column through it, so one copy is kept: the first in global order, which is the order of
+/// `tris` in every tile.
+fn drop_duplicates(tris: Vec<[u32; 3]>, global: impl Fn(u32) -> u32, owned: &[u32]) -> (Vec<[u32; 3]>, usize) {
+    let key = |t: &[u32; 3]| {
+        let mut k = *t;
+        k.sort_unstable();
+        k
+    };
+    let mut by_key: Vec<u32> = (0..tris.len() as u32).collect();
+    by_key.sort_unstable_by_key(|&i| (key(&tris[i as usize]), i));
+    let mut drop = vec![false; tris.len()];
+    let mut any = false;
+    for w in by_key.windows(2) {
+        if key(&tris[w[0] as usize]) == key(&tris[w[1] as usize]) {
+            drop[w[1] as usize] = true;
+            any = true;
+        }
+    }
+    if !any {
+        return (tris, 0);
+    }
+    let counted =
+        tris.iter().zip(&drop).filter(|(t, d)| **d && owned.binary_search(&t.iter().map(|&l| global(l)).min().unwrap()).is_ok()).count();
+    (tris.into_iter().zip(drop).filter(|(_, d)| !d).map(|(t, _)| t).collect(), counted)
 }
 
 /// Interleaves the bits of three 21-bit integers.
@@ -130,6 +174,7 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     let grid: Vec<DVec3> = ids.iter().map(|&v| plan.frame.to_grid(mesh.positions[v as usize])).collect();
     let tris: Vec<[u32; 3]> = local_of[..3 * gtris.len()].chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let owned_local = &local_of[3 * gtris.len()..];
+    let (tris, duplicates) = drop_duplicates(tris, |l| ids[l as usize], owned);
     // Area-weighted normals, summed in global triangle order, choose each vertex's column axis:
     // the one closest to the normal, so that columns are never nearly tangent to the surface.
     let mut normal = vec![DVec3::ZERO; grid.len()];
@@ -162,16 +207,17 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
             morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2)
         });
     }
-    Gathered { k, owned: owned.len(), ext: plan.extended(bin.tile(k)), grid, tris, order }
+    Gathered { k, owned: owned.len(), ext: plan.extended(bin.tile(k)), core: plan.core(bin.tile(k)), grid, tris, order, duplicates }
 }
 
 /// Builds the occupancy a gathered tile needs: z-columns over its extended rectangle, and
 /// columns along x and y for the vertices that integrate along them.
 pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
-    let Gathered { k, owned, ext, grid, tris, order } = g;
+    let Gathered { k, owned, ext, core, grid, tris, order, duplicates } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
     let zcols = ColumnSet::build(&grid, &tris, &all, ext);
-    let unbalanced = zcols.unbalanced;
+    let defects = zcols.defects_in(core);
+    let counts = TileCounts { unbalanced: defects.odd, overlapping: defects.overlapping, duplicate_faces: duplicates };
     // The two side frames are independent: built in parallel.
     let side = |axis: usize| -> (Vec<DVec3>, Option<ColumnSet>) {
         if order[axis].is_empty() {
@@ -188,12 +234,19 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     let mut cols = [c0, c1, None];
     grids[2] = grid;
     cols[2] = Some(zcols);
-    Prepared { k, owned, order, grids, cols, tris, unbalanced }
+    Prepared { k, owned, order, grids, cols, tris, counts }
 }
 
 /// Evaluates a prepared tile: the ball moments, the moment sets the estimators `est` request,
 /// then each estimator's record, stored in `units`.
-pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>, work: Option<&mut fft::BrickWork>, est: &[Estimator], units: Units) -> TileResult {
+pub fn evaluate(
+    p: &Prepared,
+    plan: &TilePlan,
+    kernels: Option<&fft::FftKernels>,
+    work: Option<&mut fft::BrickWork>,
+    est: &[Estimator],
+    units: Units,
+) -> TileResult {
     let r = plan.radius_vox;
     // Every point in evaluation order: (axis, rank, local id).
     let points: Vec<(usize, u32, u32)> = (0..3).flat_map(|a| p.order[a].iter().map(move |&(rank, l)| (a, rank, l))).collect();
@@ -204,10 +257,13 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
         let mut all = Vec::with_capacity(points.len());
         for axis in 0..3 {
             let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
-            let part: Vec<Moments> = p.order[axis].par_chunks(256).flat_map_iter(|c| {
-                let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
-                kernel.corrected(cols, &pts).into_iter().map(|m| m.unpermute(axis))
-            }).collect();
+            let part: Vec<Moments> = p.order[axis]
+                .par_chunks(256)
+                .flat_map_iter(|c| {
+                    let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
+                    kernel.corrected(cols, &pts).into_iter().map(|m| m.unpermute(axis))
+                })
+                .collect();
             all.extend(part);
         }
         all
@@ -244,14 +300,22 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
             Request::SphereTriangulation => points
                 .par_iter()
                 .with_min_len(64)
-                .map(|&(axis, _, l)| crate::integrate::sphere_tri::sphere_moments(p.cols[axis].as_ref().expect("columns of the point's axis"), p.grids[axis][l as usize], r).unpermute(axis))
+                .map(|&(axis, _, l)| {
+                    crate::integrate::sphere_tri::sphere_moments(
+                        p.cols[axis].as_ref().expect("columns of the point's axis"),
+                        p.grids[axis][l as usize],
+                        r,
+                    )
+                    .unpermute(axis)
+                })
                 .collect(),
             Request::Patch => surface.iter().map(|m| m.0).collect(),
             Request::Curve => surface.iter().map(|m| m.1).collect(),
         })
         .collect();
     // Which requests each estimator reads, in its order.
-    let reads: Vec<Vec<usize>> = est.iter().map(|e| e.imp().requests().iter().map(|q| requests.iter().position(|x| x == q).unwrap()).collect()).collect();
+    let reads: Vec<Vec<usize>> =
+        est.iter().map(|e| e.imp().requests().iter().map(|q| requests.iter().position(|x| x == q).unwrap()).collect()).collect();
     let ne = est.len();
     let mut block = vec![f32::NAN; p.owned * ne * RECORD];
     let mut evaluated = 0;
@@ -268,11 +332,20 @@ pub fn evaluate(p: &Prepared, plan: &TilePlan, kernels: Option<&fft::FftKernels>
             }
         }
     }
-    TileResult { k: p.k, block, evaluated, unbalanced: p.unbalanced }
+    TileResult { k: p.k, block, evaluated, counts: p.counts }
 }
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn duplicate_faces_are_dropped_once_and_counted_by_their_owner() {
+        let tris = vec![[0, 1, 2], [2, 3, 0], [2, 1, 0], [0, 2, 1], [4, 5, 6]];
+        let (kept, n) = super::drop_duplicates(tris.clone(), |l| l + 10, &[10, 11]);
+        assert_eq!(kept, vec![[0, 1, 2], [2, 3, 0], [4, 5, 6]]);
+        assert_eq!(n, 2, "both copies of face (0, 1, 2), whose lowest vertex 10 is owned");
+        assert_eq!(super::drop_duplicates(tris, |l| l + 10, &[12]).1, 0, "counted by another tile");
+    }
+
     #[test]
     fn compact_maps_every_entry_to_its_distinct_value() {
         let mut rng = crate::mesh::shapes::SplitMix(3);

@@ -15,7 +15,31 @@ pub mod shapes;
 use glam::DVec3;
 use std::path::Path;
 
-pub use ply_read::{read_ply, MeshError, MeshSink, ReadStats};
+pub use ply_read::{MeshError, MeshSink, ReadStats, read_ply};
+
+/// Opens an input for reading, refusing anything but a regular file (a FIFO would block, a
+/// device never end). The check is made on the open handle, and the open itself cannot block.
+pub fn open_input(path: &Path) -> Result<std::fs::File, MeshError> {
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path).map_err(io)?;
+    let ft = f.metadata().map_err(io)?.file_type();
+    if ft.is_file() {
+        return Ok(f);
+    }
+    let kind = if ft.is_dir() {
+        "directory"
+    } else if ft.is_fifo() {
+        "FIFO"
+    } else if ft.is_socket() {
+        "socket"
+    } else if ft.is_block_device() || ft.is_char_device() {
+        "device"
+    } else {
+        "special file"
+    };
+    Err(MeshError::NotRegular { path: path.to_owned(), kind })
+}
 
 /// Reads a mesh file into memory, with statistics about the read. The format is recognised from
 /// the file's content (today: PLY, ASCII or binary of either endianness).
@@ -46,7 +70,9 @@ pub struct PolygonMesh<'a, P: Iterator<Item = &'a [u32]>> {
 /// pipeline needs of a mesh.
 #[derive(Clone, Copy, Debug)]
 pub struct MeshView<'a> {
+    /// Vertex positions, world units.
     pub positions: &'a [DVec3],
+    /// Fan triangles, indices into `positions`.
     pub triangles: &'a [[u32; 3]],
 }
 
@@ -58,7 +84,9 @@ impl MeshView<'_> {
         let empty = || (DVec3::splat(f64::INFINITY), DVec3::splat(f64::NEG_INFINITY));
         self.triangles
             .par_iter()
-            .fold(empty, |(lo, hi), t| t.iter().fold((lo, hi), |(lo, hi), &v| (lo.min(self.positions[v as usize]), hi.max(self.positions[v as usize]))))
+            .fold(empty, |(lo, hi), t| {
+                t.iter().fold((lo, hi), |(lo, hi), &v| (lo.min(self.positions[v as usize]), hi.max(self.positions[v as usize])))
+            })
             .reduce(empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
 }
@@ -110,7 +138,12 @@ impl Mesh {
     /// The mesh as output writers stream it.
     pub fn polygon_mesh(&self) -> PolygonMesh<'_, impl Iterator<Item = &[u32]>> {
         let polys = self.poly_start.windows(2).map(|w| &self.poly_indices[w[0] as usize..w[1] as usize]);
-        PolygonMesh { positions: &self.positions, double_precision: self.double_precision, polygon_count: self.polygon_count(), polygons: polys }
+        PolygonMesh {
+            positions: &self.positions,
+            double_precision: self.double_precision,
+            polygon_count: self.polygon_count(),
+            polygons: polys,
+        }
     }
 
     /// Marks the vertices that some triangle uses.

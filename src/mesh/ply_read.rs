@@ -22,26 +22,85 @@ use std::time::Instant;
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
     /// The file could not be opened or mapped: check the path and permissions.
-    #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
-    /// The header is not valid PLY; the line says where.
+    #[error("{path}: {cause}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        cause: std::io::Error,
+    },
+    /// The path is not a regular file (a directory, a FIFO, a device): it is not read.
+    #[error("{path}: not a regular file (a {kind}); give a mesh file")]
+    NotRegular {
+        /// The file.
+        path: PathBuf,
+        /// What it is.
+        kind: &'static str,
+    },
+    /// The header is not valid PLY, or declares more than the file holds; the line says where.
     #[error("{path}: header line {line}: {msg}")]
-    Header { path: PathBuf, line: usize, msg: String },
+    Header {
+        /// The file.
+        path: PathBuf,
+        /// The header line, 1-based.
+        line: usize,
+        /// What is wrong.
+        msg: String,
+    },
     /// The data ended before an element record was complete: the file is truncated.
     #[error("{path}: {element} {index}: file ends at byte {offset} inside this record (truncated file?)")]
-    Truncated { path: PathBuf, element: String, index: usize, offset: usize },
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// The element.
+        element: String,
+        /// The record, 0-based.
+        index: usize,
+        /// Where the file ends.
+        offset: usize,
+    },
     /// A face refers to a vertex that does not exist.
     #[error("{path}: face {face} (byte/line {location}) refers to vertex {vertex} but the file has {count} vertices")]
-    BadIndex { path: PathBuf, face: usize, location: String, vertex: i64, count: usize },
+    BadIndex {
+        /// The file.
+        path: PathBuf,
+        /// The face, 0-based.
+        face: usize,
+        /// `byte N` or `line N`.
+        location: String,
+        /// The index it holds.
+        vertex: i64,
+        /// The number of vertices.
+        count: usize,
+    },
     /// A vertex coordinate is NaN or infinite.
     #[error("{path}: vertex {index} (byte/line {location}) has a non-finite coordinate")]
-    NonFinite { path: PathBuf, index: usize, location: String },
-    /// A record could not be parsed by the ASCII/big-endian reader; its message says where.
+    NonFinite {
+        /// The file.
+        path: PathBuf,
+        /// The vertex, 0-based.
+        index: usize,
+        /// `byte N` or `line N`.
+        location: String,
+    },
+    /// A record could not be parsed by the ASCII reader; its message says where.
     #[error("{path}: element '{element}': {msg}")]
-    Parse { path: PathBuf, element: String, msg: String },
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// The element.
+        element: String,
+        /// What is wrong, and where.
+        msg: String,
+    },
     /// The file has no usable vertex or face element.
     #[error("{path}: {msg}")]
-    Missing { path: PathBuf, msg: String },
+    Missing {
+        /// The file.
+        path: PathBuf,
+        /// What is missing.
+        msg: String,
+    },
 }
 
 /// How a file was read, for reports and the README's throughput figures.
@@ -133,6 +192,16 @@ struct ElemDef {
     name: String,
     count: usize,
     props: Vec<PropDef>,
+    /// The header line that declares it.
+    line: usize,
+}
+
+impl ElemDef {
+    /// The fewest bytes a record can take: binary, each scalar's size and each list's count
+    /// (lists may be empty); ASCII, one character and one separator per property.
+    fn min_record_bytes(&self, ascii: bool) -> usize {
+        if ascii { 2 * self.props.len() } else { self.props.iter().map(|p| p.list.map_or(p.ty.size(), Scalar::size)).sum() }
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -178,6 +247,7 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
             continue;
         }
         match first {
+            "format" if format.is_some() => return Err(err(line_no, "a second 'format' line".into())),
             "format" => {
                 format = Some(match words.next() {
                     Some("ascii") => Format::Ascii,
@@ -190,11 +260,14 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
             "obj_info" | "" => {}
             "element" => {
                 let name = words.next().ok_or_else(|| err(line_no, "element without a name".into()))?;
+                if elements.iter().any(|e| e.name == name) {
+                    return Err(err(line_no, format!("element '{name}' is declared twice")));
+                }
                 let count = words
                     .next()
                     .and_then(|c| c.parse::<usize>().ok())
                     .ok_or_else(|| err(line_no, format!("element '{name}' has no valid count")))?;
-                elements.push(ElemDef { name: name.to_owned(), count, props: Vec::new() });
+                elements.push(ElemDef { name: name.to_owned(), count, props: Vec::new(), line: line_no });
             }
             "property" => {
                 let elem = elements.last_mut().ok_or_else(|| err(line_no, "property before any element".into()))?;
@@ -219,6 +292,28 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
         }
     }
     let format = format.ok_or_else(|| err(line_no, "no 'format' line".into()))?;
+    // No count may promise more records than the file can hold: every allocation sized from a
+    // count is then bounded by the file's length.
+    let mut need = 0usize;
+    let data = bytes.len() - pos;
+    for e in &elements {
+        let min = e.min_record_bytes(format == Format::Ascii);
+        need = e.count.checked_mul(min).and_then(|b| need.checked_add(b)).filter(|&n| n <= data).ok_or_else(|| {
+            err(
+                e.line,
+                format!(
+                    "element '{}' declares {} records of at least {min} bytes each, but only {data} bytes follow the header (truncated file?)",
+                    e.name, e.count
+                ),
+            )
+        })?;
+        if min == 0 && e.count > data.max(1 << 20) {
+            return Err(err(e.line, format!("element '{}' declares {} records without properties", e.name, e.count)));
+        }
+        if e.name == "vertex" && e.count >= u32::MAX as usize {
+            return Err(err(e.line, format!("{} vertices: iicurv supports up to 2³² − 2", e.count)));
+        }
+    }
     Ok(Header { format, comments, elements, data_start: pos, lines: line_no })
 }
 
@@ -227,8 +322,8 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
 /// only, without reading the data). Errors name the file,
 /// the missing property (with the ones there are), or the vertex record and its byte or line.
 pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
-    let io = |source| MeshError::Io { path: path.to_owned(), source };
-    let file = std::fs::File::open(path).map_err(io)?;
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let file = super::open_input(path)?;
     // SAFETY: read-only private map, as in `stream_ply`.
     let b = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     let h = parse_header(path, &b)?;
@@ -237,7 +332,14 @@ pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>
     let e = &h.elements[ve];
     let want: Vec<usize> = names
         .iter()
-        .map(|n| e.props.iter().position(|p| &p.name == n && p.list.is_none()).ok_or_else(|| missing(format!("no vertex property '{n}' (it has: {})", e.props.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(" ")))))
+        .map(|n| {
+            e.props.iter().position(|p| &p.name == n && p.list.is_none()).ok_or_else(|| {
+                missing(format!(
+                    "no vertex property '{n}' (it has: {})",
+                    e.props.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(" ")
+                ))
+            })
+        })
         .collect::<Result<_, _>>()?;
     if names.is_empty() {
         return Ok((h.comments, Vec::new()));
@@ -245,12 +347,20 @@ pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>
     let mut cols = vec![Vec::with_capacity(e.count); names.len()];
     let mut vals = vec![0f64; e.props.len()];
     if h.format == Format::Ascii {
-        let text = std::str::from_utf8(&b[h.data_start..]).map_err(|_| MeshError::Parse { path: path.to_owned(), element: "vertex".into(), msg: "data is not text".into() })?;
+        let text = std::str::from_utf8(&b[h.data_start..]).map_err(|_| MeshError::Parse {
+            path: path.to_owned(),
+            element: "vertex".into(),
+            msg: "data is not text".into(),
+        })?;
         let skip: usize = h.elements[..ve].iter().map(|e| e.count).sum();
         let mut lines = text.lines().skip(skip);
         for i in 0..e.count {
             let line_no = h.lines + skip + i + 1;
-            let bad = || MeshError::Parse { path: path.to_owned(), element: "vertex".into(), msg: format!("record {i} (line {line_no}) is missing or not numbers") };
+            let bad = || MeshError::Parse {
+                path: path.to_owned(),
+                element: "vertex".into(),
+                msg: format!("record {i} (line {line_no}) is missing or not numbers"),
+            };
             let mut words = lines.next().ok_or_else(bad)?.split_whitespace();
             for v in vals.iter_mut() {
                 *v = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
@@ -267,7 +377,12 @@ pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>
         for i in 0..el.count {
             let start = pos;
             for (pi, p) in el.props.iter().enumerate() {
-                let v = step_property(&b, &mut pos, p, be).ok_or(MeshError::Truncated { path: path.to_owned(), element: el.name.clone(), index: i, offset: start })?;
+                let v = step_property(&b, &mut pos, p, be).ok_or(MeshError::Truncated {
+                    path: path.to_owned(),
+                    element: el.name.clone(),
+                    index: i,
+                    offset: start,
+                })?;
                 if k == ve {
                     vals[pi] = v;
                 }
@@ -297,6 +412,7 @@ pub fn read_ply(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
 pub trait MeshSink {
     /// Called once before any record, with the header's counts.
     fn begin(&mut self, vertices: usize, faces: usize, double_precision: bool);
+    /// A vertex, world units.
     fn vertex(&mut self, p: DVec3);
     /// A polygon whose indices are all below the vertex count; it may have fewer than 3 corners.
     fn polygon(&mut self, idx: &[u32]);
@@ -307,24 +423,38 @@ pub trait MeshSink {
 /// which holds one element's records at a time.
 pub fn stream_ply(path: &Path, sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
     let t0 = Instant::now();
-    let io = |source| MeshError::Io { path: path.to_owned(), source };
-    let file = std::fs::File::open(path).map_err(io)?;
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let file = super::open_input(path)?;
     // SAFETY: the map is read-only and private to this call; a concurrent truncation of the
     // input by another process is outside what any reader can defend against.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-    let header = parse_header(path, &map)?;
+    let mut stats = stream_ply_bytes(path, &map, sink)?;
+    stats.seconds = t0.elapsed().as_secs_f64();
+    Ok(stats)
+}
+
+/// [`stream_ply`] over the bytes of a file already in memory; `path` only names it in errors.
+pub fn stream_ply_bytes(path: &Path, bytes: &[u8], sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
+    let header = parse_header(path, bytes)?;
     let mut counted = SkipCounter { inner: sink, skipped: 0 };
     let used = match header.format {
         Format::BinaryLe | Format::BinaryBe => {
-            read_mapped(path, &map, &header, header.format == Format::BinaryBe, &mut counted)?;
+            read_mapped(path, bytes, &header, header.format == Format::BinaryBe, &mut counted)?;
             "mapped"
         }
         _ => {
-            read_with_crate(path, &map, &header, &mut counted)?;
+            read_with_crate(path, bytes, &header, &mut counted)?;
             "ply-rs-bw"
         }
     };
-    Ok(ReadStats { path_used: used, bytes: map.len() as u64, seconds: t0.elapsed().as_secs_f64(), skipped_faces: counted.skipped })
+    Ok(ReadStats { path_used: used, bytes: bytes.len() as u64, seconds: 0.0, skipped_faces: counted.skipped })
+}
+
+/// A mesh from the bytes of a PLY file in memory; `path` only names it in errors.
+pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
+    let mut bld = Builder::default();
+    stream_ply_bytes(path, bytes, &mut bld)?;
+    Ok(bld.mesh)
 }
 
 /// Counts the polygons of fewer than 3 corners on their way to the sink.
@@ -386,10 +516,10 @@ pub fn fan(idx: &[u32], mut f: impl FnMut([u32; 3])) {
 
 fn xyz_props(path: &Path, e: &ElemDef) -> Result<[usize; 3], MeshError> {
     let find = |n: &str| {
-        e.props.iter().position(|p| p.name == n && p.list.is_none()).ok_or_else(|| MeshError::Missing {
-            path: path.to_owned(),
-            msg: format!("element 'vertex' has no scalar property '{n}'"),
-        })
+        e.props
+            .iter()
+            .position(|p| p.name == n && p.list.is_none())
+            .ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: format!("element 'vertex' has no scalar property '{n}'") })
     };
     Ok([find("x")?, find("y")?, find("z")?])
 }
@@ -399,7 +529,11 @@ fn face_list_prop(e: &ElemDef) -> Option<usize> {
 }
 
 fn check_elements<'a>(path: &Path, h: &'a Header) -> Result<(&'a ElemDef, Option<&'a ElemDef>), MeshError> {
-    let v = h.elements.iter().find(|e| e.name == "vertex").ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no 'vertex' element".into() })?;
+    let v = h
+        .elements
+        .iter()
+        .find(|e| e.name == "vertex")
+        .ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no 'vertex' element".into() })?;
     let f = h.elements.iter().find(|e| e.name == "face");
     if f.is_some_and(|f| face_list_prop(f).is_none()) {
         return Err(MeshError::Missing { path: path.to_owned(), msg: "element 'face' has no list property 'vertex_indices'".into() });
@@ -415,7 +549,8 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
     let mut pos = h.data_start;
     let mut idx: Vec<u32> = Vec::with_capacity(16);
     for e in &h.elements {
-        let truncated = |index: usize, offset: usize| MeshError::Truncated { path: path.to_owned(), element: e.name.clone(), index, offset };
+        let truncated =
+            |index: usize, offset: usize| MeshError::Truncated { path: path.to_owned(), element: e.name.clone(), index, offset };
         let fixed: Option<usize> = e.props.iter().map(|p| p.list.is_none().then_some(p.ty.size())).sum();
         if e.name == "vertex" {
             let xyz = xyz_props(path, e)?;
@@ -425,7 +560,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                 for (k, &pi) in xyz.iter().enumerate() {
                     offs[k] = e.props[..pi].iter().map(|p| p.ty.size()).sum();
                 }
-                let end = pos.checked_add(stride * e.count).filter(|&end| end <= b.len());
+                let end = stride.checked_mul(e.count).and_then(|n| pos.checked_add(n)).filter(|&end| end <= b.len());
                 if end.is_none() {
                     let i = (b.len() - pos) / stride.max(1);
                     return Err(truncated(i, b.len()));
@@ -438,13 +573,17 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                         DVec3::new(f(offs[0]), f(offs[1]), f(offs[2]))
                     } else {
                         DVec3::new(
-                        e.props[xyz[0]].ty.read(&r[offs[0]..], be),
-                        e.props[xyz[1]].ty.read(&r[offs[1]..], be),
-                        e.props[xyz[2]].ty.read(&r[offs[2]..], be),
+                            e.props[xyz[0]].ty.read(&r[offs[0]..], be),
+                            e.props[xyz[1]].ty.read(&r[offs[1]..], be),
+                            e.props[xyz[2]].ty.read(&r[offs[2]..], be),
                         )
                     };
                     if !p.is_finite() {
-                        return Err(MeshError::NonFinite { path: path.to_owned(), index: i, location: format!("byte {}", pos + i * stride) });
+                        return Err(MeshError::NonFinite {
+                            path: path.to_owned(),
+                            index: i,
+                            location: format!("byte {}", pos + i * stride),
+                        });
                     }
                     bld.vertex(p);
                 }
@@ -499,7 +638,11 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                     let n = ct.read(&b[pos..], be);
                     pos += ct.size();
                     if !(0.0..=1e6).contains(&n) {
-                        return Err(MeshError::Parse { path: path.to_owned(), element: "face".into(), msg: format!("face {f} at byte {start} has corner count {n}") });
+                        return Err(MeshError::Parse {
+                            path: path.to_owned(),
+                            element: "face".into(),
+                            msg: format!("face {f} at byte {start} has corner count {n}"),
+                        });
                     }
                     let n = n as usize;
                     let sz = pd.ty.size();
@@ -510,7 +653,13 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                     for k in 0..n {
                         let v = pd.ty.read(&b[pos + k * sz..], be);
                         if !(v >= 0.0 && (v as usize) < nv) {
-                            return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: format!("byte {start}"), vertex: v as i64, count: nv });
+                            return Err(MeshError::BadIndex {
+                                path: path.to_owned(),
+                                face: f,
+                                location: format!("byte {start}"),
+                                vertex: v as i64,
+                                count: nv,
+                            });
                         }
                         idx.push(v as u32);
                     }
@@ -519,10 +668,10 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                 bld.polygon(&idx);
             }
         } else if let Some(stride) = fixed {
-            if pos + stride * e.count > b.len() {
-                return Err(truncated((b.len() - pos) / stride.max(1), b.len()));
+            match stride.checked_mul(e.count).and_then(|n| pos.checked_add(n)).filter(|&end| end <= b.len()) {
+                Some(end) => pos = end,
+                None => return Err(truncated(b.len().saturating_sub(pos) / stride.max(1), b.len())),
             }
-            pos += stride * e.count;
         } else {
             for i in 0..e.count {
                 for pd in &e.props {
@@ -548,7 +697,7 @@ fn step_property(b: &[u8], pos: &mut usize, p: &PropDef, be: bool) -> Option<f64
             if n < 0.0 {
                 return None;
             }
-            let end = *pos + ct.size() + n as usize * p.ty.size();
+            let end = (n as usize).checked_mul(p.ty.size())?.checked_add(*pos + ct.size())?;
             if end > b.len() {
                 return None;
             }
@@ -634,12 +783,20 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
     let double = ve.props.iter().any(|p| ["x", "y", "z"].contains(&p.name.as_str()) && p.ty == Scalar::F64);
     let mut reader = Reader::new(std::io::BufReader::new(b));
     let vp = Parser::<VertexRec>::new();
-    let header = vp.read_header(&mut reader).map_err(|e| MeshError::Header { path: path.to_owned(), line: e.line().unwrap_or(0), msg: e.to_string() })?;
+    let header = vp.read_header(&mut reader).map_err(|e| MeshError::Header {
+        path: path.to_owned(),
+        line: e.line().unwrap_or(0),
+        msg: e.to_string(),
+    })?;
     let nv = ve.count;
     bld.begin(nv, fe.map_or(0, |f| f.count), double);
     // First line of each element's records (ASCII: one record per line).
     let mut first_line = h.lines + 1;
-    let perr = |name: &str, e: ply_rs_bw::parser::ParseError| MeshError::Parse { path: path.to_owned(), element: name.to_owned(), msg: e.to_string() };
+    let perr = |name: &str, e: ply_rs_bw::parser::ParseError| MeshError::Parse {
+        path: path.to_owned(),
+        element: name.to_owned(),
+        msg: e.to_string(),
+    };
     for (name, def) in &header.elements {
         match name.as_str() {
             "vertex" => {
@@ -660,7 +817,13 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
                     idx.clear();
                     for &v in &r.idx {
                         if v < 0 || v as usize >= nv {
-                            return Err(MeshError::BadIndex { path: path.to_owned(), face: f, location: record_location(first_line, f), vertex: v, count: nv });
+                            return Err(MeshError::BadIndex {
+                                path: path.to_owned(),
+                                face: f,
+                                location: record_location(first_line, f),
+                                vertex: v,
+                                count: nv,
+                            });
                         }
                         idx.push(v as u32);
                     }
@@ -789,7 +952,14 @@ mod tests {
 
     #[test]
     fn garbage_headers() {
-        for h in ["", "obj\n", "ply\nformat ascii 1.0\n", "ply\nformat foo 1.0\nend_header\n", "ply\nformat ascii 1.0\nproperty float x\nend_header\n", "ply\nformat ascii 1.0\nelement vertex x\nend_header\n"] {
+        for h in [
+            "",
+            "obj\n",
+            "ply\nformat ascii 1.0\n",
+            "ply\nformat foo 1.0\nend_header\n",
+            "ply\nformat ascii 1.0\nproperty float x\nend_header\n",
+            "ply\nformat ascii 1.0\nelement vertex x\nend_header\n",
+        ] {
             let f = write_tmp(h.as_bytes());
             let e = read_ply(f.path()).unwrap_err();
             assert!(matches!(e, MeshError::Header { .. } | MeshError::Missing { .. }), "{h:?}: {e}");

@@ -11,16 +11,41 @@ use std::f64::consts::PI;
 #[derive(Clone, Copy, Debug)]
 pub enum Shape {
     /// Sphere of the given radius centred at the origin.
-    Sphere { radius: f64 },
+    Sphere {
+        /// Radius.
+        radius: f64,
+    },
     /// Ellipsoid x²/a² + y²/b² + z²/c² = 1.
-    Ellipsoid { a: f64, b: f64, c: f64 },
-    /// Torus around the z axis: distance `major` from the axis to the tube centre, tube radius `minor`.
-    Torus { major: f64, minor: f64 },
-    /// Cylinder of `radius` around the z axis for |z| ≤ length/2, closed by flat caps.
-    Cylinder { radius: f64, length: f64 },
+    Ellipsoid {
+        /// Semi-axis along x.
+        a: f64,
+        /// Semi-axis along y.
+        b: f64,
+        /// Semi-axis along z.
+        c: f64,
+    },
+    /// Torus around the z axis.
+    Torus {
+        /// Distance from the axis to the tube centre.
+        major: f64,
+        /// Tube radius.
+        minor: f64,
+    },
+    /// Cylinder around the z axis for |z| ≤ length/2, closed by flat caps.
+    Cylinder {
+        /// Radius.
+        radius: f64,
+        /// Length along z.
+        length: f64,
+    },
     /// The cube [−half, half]³ grown by `radius` (its Minkowski sum with a ball): flat faces,
     /// edges rounded to cylinders of `radius`, corners to spheres; for feature detection.
-    RoundedCube { half: f64, radius: f64 },
+    RoundedCube {
+        /// Half the inner cube's side.
+        half: f64,
+        /// Radius of the rounding.
+        radius: f64,
+    },
 }
 
 impl Shape {
@@ -35,8 +60,16 @@ impl Shape {
                 }
                 m
             }
-            Shape::Torus { major, minor } => torus(major, minor, (2.0 * PI * (major + minor) / edge).ceil() as usize, (2.0 * PI * minor / edge).ceil() as usize),
-            Shape::Cylinder { radius, length } => capped_cylinder(radius, length, (2.0 * PI * radius / edge).ceil() as usize, (length / edge).ceil() as usize, (radius / edge).ceil() as usize),
+            Shape::Torus { major, minor } => {
+                torus(major, minor, (2.0 * PI * (major + minor) / edge).ceil() as usize, (2.0 * PI * minor / edge).ceil() as usize)
+            }
+            Shape::Cylinder { radius, length } => capped_cylinder(
+                radius,
+                length,
+                (2.0 * PI * radius / edge).ceil() as usize,
+                (length / edge).ceil() as usize,
+                (radius / edge).ceil() as usize,
+            ),
             Shape::RoundedCube { half, radius } => rounded_cube(half, radius, edge),
         }
     }
@@ -139,16 +172,43 @@ fn ico_level(radius: f64, edge: f64) -> u32 {
 pub fn icosphere(radius: f64, level: u32) -> Mesh {
     let t = (1.0 + 5f64.sqrt()) / 2.0;
     let mut pos: Vec<DVec3> = [
-        [-1.0, t, 0.0], [1.0, t, 0.0], [-1.0, -t, 0.0], [1.0, -t, 0.0],
-        [0.0, -1.0, t], [0.0, 1.0, t], [0.0, -1.0, -t], [0.0, 1.0, -t],
-        [t, 0.0, -1.0], [t, 0.0, 1.0], [-t, 0.0, -1.0], [-t, 0.0, 1.0],
+        [-1.0, t, 0.0],
+        [1.0, t, 0.0],
+        [-1.0, -t, 0.0],
+        [1.0, -t, 0.0],
+        [0.0, -1.0, t],
+        [0.0, 1.0, t],
+        [0.0, -1.0, -t],
+        [0.0, 1.0, -t],
+        [t, 0.0, -1.0],
+        [t, 0.0, 1.0],
+        [-t, 0.0, -1.0],
+        [-t, 0.0, 1.0],
     ]
     .iter()
     .map(|v| DVec3::from(*v).normalize())
     .collect();
     let mut tris: Vec<[u32; 3]> = vec![
-        [0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8],
-        [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1],
+        [0, 11, 5],
+        [0, 5, 1],
+        [0, 1, 7],
+        [0, 7, 10],
+        [0, 10, 11],
+        [1, 5, 9],
+        [5, 11, 4],
+        [11, 10, 2],
+        [10, 7, 6],
+        [7, 1, 8],
+        [3, 9, 4],
+        [3, 4, 2],
+        [3, 2, 6],
+        [3, 6, 8],
+        [3, 8, 9],
+        [4, 9, 5],
+        [2, 4, 11],
+        [6, 2, 10],
+        [8, 6, 7],
+        [9, 8, 1],
     ];
     for _ in 0..level {
         let mut mid: HashMap<(u32, u32), u32> = HashMap::new();
@@ -343,10 +403,13 @@ mod tests {
 
     /// Signed volume by the divergence theorem: positive iff the faces point outward.
     fn volume(m: &Mesh) -> f64 {
-        m.triangles.iter().map(|t| {
-            let [a, b, c] = t.map(|v| m.positions[v as usize]);
-            a.dot(b.cross(c)) / 6.0
-        }).sum()
+        m.triangles
+            .iter()
+            .map(|t| {
+                let [a, b, c] = t.map(|v| m.positions[v as usize]);
+                a.dot(b.cross(c)) / 6.0
+            })
+            .sum()
     }
 
     /// Every edge is used exactly twice, in opposite directions (closed, oriented, manifold).

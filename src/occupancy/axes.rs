@@ -5,8 +5,8 @@
 //! box of the vertices that use them, with their state at the box's start taken from the
 //! complete z-columns ([`side_columns`]).
 
-use crate::brick::ColumnRect;
 use super::ColumnSet;
+use crate::brick::ColumnRect;
 use glam::DVec3;
 
 /// Cyclic permutations that bring each axis to z: coordinate a of the permuted frame is
@@ -17,7 +17,16 @@ pub const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
 /// over their box plus the radius `r`, clamped to the tile's extended rectangle `ext` along
 /// grid x and y; the state at each column's start comes from `zcols`.
 #[allow(clippy::too_many_arguments)]
-pub fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &ColumnSet, ext: ColumnRect, r: f64, triangles: &[[u32; 3]], tris: &[u32]) -> ColumnSet {
+pub fn side_columns(
+    axis: usize,
+    vs: &[u32],
+    pg: &[DVec3],
+    zcols: &ColumnSet,
+    ext: ColumnRect,
+    r: f64,
+    triangles: &[[u32; 3]],
+    tris: &[u32],
+) -> ColumnSet {
     let (lo, hi) = vs.iter().fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(pg[v as usize]), hi.max(pg[v as usize])));
     // The permuted frame's (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
     let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));
@@ -46,10 +55,7 @@ pub fn side_columns(axis: usize, vs: &[u32], pg: &[DVec3], zcols: &ColumnSet, ex
         let (x, y, z) = point(c);
         (c as f64, zcols.inside_above(x, y, z))
     };
-    let start: Box<dyn Fn(i64, i64) -> (f64, bool)> = if axis == 0 {
-        Box::new(move |y, z| pick(&|c| (c, y, z as f64)))
-    } else {
-        Box::new(move |z, x| pick(&|c| (x, c, z as f64)))
-    };
+    let start: Box<dyn Fn(i64, i64) -> (f64, bool)> =
+        if axis == 0 { Box::new(move |y, z| pick(&|c| (c, y, z as f64))) } else { Box::new(move |z, x| pick(&|c| (x, c, z as f64))) };
     ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), &*start)
 }

@@ -16,25 +16,65 @@
 //! Open meshes: when a column has an odd number of crossings (it passes through a hole), a point
 //! counts as inside only if both the crossings below and those above it are odd in number; such
 //! columns are counted in [`ColumnSet::unbalanced`] so that callers can warn.
+//!
+//! Overlapping pieces: the crossings' orientations give the winding number along a column;
+//! where it reaches 2 and comes back to 0 the column passes through two consistently oriented
+//! pieces that overlap (or one nested in another), which even-odd counts as outside there.
+//! Each column's defects are kept as flags ([`ColumnSet::defects_in`]), so that a tile can
+//! count those of its own core, the same whatever the tiling.
 
 pub mod axes;
 
 use glam::DVec3;
-use robust::{orient2d, Coord};
+use robust::{Coord, orient2d};
 
-use crate::brick::{ceil_i, floor_i, ColumnRect};
+use crate::brick::{ColumnRect, ceil_i, floor_i};
 
 /// Inside intervals of D for a rectangle of columns, in grid units.
 #[derive(Clone, Debug)]
 pub struct ColumnSet {
+    /// The columns it covers.
     pub rect: ColumnRect,
     start: Vec<u32>,
     iv: Vec<[f64; 2]>,
     /// Row-major copy of each column's interval when it has exactly one, NaN ends otherwise:
     /// hot loops gather these without reading the offsets.
     single: Vec<[f64; 2]>,
+    /// Per column: [`ODD`] and [`OVERLAP`] flags.
+    flags: Vec<u8>,
     /// Columns whose crossings did not balance (open surface there).
     pub unbalanced: usize,
+}
+
+/// Column flag: an odd number of crossings (the column passes through a hole).
+pub const ODD: u8 = 1;
+/// Column flag: the winding number reaches 2 and returns to 0 (overlapping or nested pieces).
+pub const OVERLAP: u8 = 2;
+
+/// Column defects counted over a rectangle.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Defects {
+    /// Columns with an odd number of crossings.
+    pub odd: usize,
+    /// Columns through overlapping or nested pieces.
+    pub overlapping: usize,
+}
+
+/// The flags of one column's crossings.
+fn column_flags(cr: &[(f64, i8)]) -> u8 {
+    let (mut w, mut most) = (0i32, 0i32);
+    for &(_, d) in cr {
+        w += d as i32;
+        most = most.max(w.abs());
+    }
+    let mut f = 0;
+    if cr.len() % 2 == 1 {
+        f |= ODD;
+    }
+    if w == 0 && most >= 2 {
+        f |= OVERLAP;
+    }
+    f
 }
 
 #[inline]
@@ -144,13 +184,34 @@ impl ColumnSet {
     /// `grid`, the vertices' grid coordinates).
     pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect) -> ColumnSet {
         let mut unbalanced = 0;
+        let mut flags = Vec::with_capacity(rect.nx() * rect.ny());
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
             if !crossings_to_intervals(cr, iv) {
                 unbalanced += 1;
             }
+            // Sorted by z (crossings_to_intervals sorts), so the orientations give the winding.
+            flags.push(column_flags(cr));
         });
         cs.unbalanced = unbalanced;
+        cs.flags = flags;
         cs
+    }
+
+    /// The defects of the columns of `rect` (clipped to this set's rectangle).
+    pub fn defects_in(&self, rect: ColumnRect) -> Defects {
+        let r = &self.rect;
+        let mut d = Defects::default();
+        if self.flags.is_empty() {
+            return d;
+        }
+        for j in rect.j0.max(r.j0)..rect.j1.min(r.j1) {
+            for i in rect.i0.max(r.i0)..rect.i1.min(r.i1) {
+                let f = self.flags[(j - r.j0) as usize * r.nx() + (i - r.i0) as usize];
+                d.odd += (f & ODD != 0) as usize;
+                d.overlapping += (f & OVERLAP != 0) as usize;
+            }
+        }
+        d
     }
 
     /// Intervals of columns along one axis restricted to the range `z_range` (in the permuted
@@ -158,7 +219,14 @@ impl ColumnSet {
     /// column, a start coordinate s ≥ `z_range.0` and the inside state there; crossings at or
     /// below s are ignored. Used for columns along x and y, whose state at the start comes from
     /// the complete z-columns. `grid` holds permuted grid coordinates.
-    pub fn build_clipped(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), start: &dyn Fn(i64, i64) -> (f64, bool)) -> ColumnSet {
+    pub fn build_clipped(
+        grid: &[DVec3],
+        triangles: &[[u32; 3]],
+        tris: &[u32],
+        rect: ColumnRect,
+        z_range: (f64, f64),
+        start: &dyn Fn(i64, i64) -> (f64, bool),
+    ) -> ColumnSet {
         Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
             let (s, inside) = start(i, j);
             let mut kept: Vec<(f64, i8)> = cr.iter().copied().filter(|c| c.0 > s).collect();
@@ -168,7 +236,14 @@ impl ColumnSet {
 
     /// Gathers the crossings strictly inside `z_range` of every column in `rect`, groups them by
     /// column (counting sort), and lets `close(column, crossings, out)` append its intervals.
-    fn from_crossings(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, z_range: (f64, f64), mut close: impl FnMut((i64, i64), &mut [(f64, i8)], &mut Vec<[f64; 2]>)) -> ColumnSet {
+    fn from_crossings(
+        grid: &[DVec3],
+        triangles: &[[u32; 3]],
+        tris: &[u32],
+        rect: ColumnRect,
+        z_range: (f64, f64),
+        mut close: impl FnMut((i64, i64), &mut [(f64, i8)], &mut Vec<[f64; 2]>),
+    ) -> ColumnSet {
         let (nx, ny) = (rect.nx(), rect.ny());
         let mut hits: Vec<(u32, f64, i8)> = Vec::new();
         for &t in tris {
@@ -204,7 +279,7 @@ impl ColumnSet {
             start.push(iv.len() as u32);
         }
         let single = (0..nx * ny).map(|k| if start[k + 1] == start[k] + 1 { iv[start[k] as usize] } else { [f64::NAN; 2] }).collect();
-        ColumnSet { rect, start, iv, single, unbalanced: 0 }
+        ColumnSet { rect, start, iv, single, flags: Vec::new(), unbalanced: 0 }
     }
 
     /// Whether the point (i, j, z) lies inside D, from the intervals of column (i, j).
@@ -253,7 +328,13 @@ mod tests {
     #[test]
     fn shared_vertex_and_edges_counted_exactly_once() {
         // Square pyramid: apex above (0,0), base corners on integer columns.
-        let p = [DVec3::new(0.0, 0.0, 1.0), DVec3::new(-2.0, -2.0, 0.0), DVec3::new(2.0, -2.0, 0.0), DVec3::new(2.0, 2.0, 0.0), DVec3::new(-2.0, 2.0, 0.0)];
+        let p = [
+            DVec3::new(0.0, 0.0, 1.0),
+            DVec3::new(-2.0, -2.0, 0.0),
+            DVec3::new(2.0, -2.0, 0.0),
+            DVec3::new(2.0, 2.0, 0.0),
+            DVec3::new(-2.0, 2.0, 0.0),
+        ];
         // Upper faces (normals up) and a two-triangle base (normal down) split along a diagonal
         // through column (0, 0).
         let tris = [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1], [1, 3, 2], [1, 4, 3]];
@@ -294,6 +375,29 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn overlapping_shells_are_flagged_and_flipped_faces_are_not() {
+        assert_eq!(column_flags(&[(0.0, 1), (1.0, 1), (2.0, -1), (3.0, -1)]), OVERLAP);
+        assert_eq!(column_flags(&[(0.0, 1), (1.0, -1), (2.0, 1), (3.0, -1)]), 0);
+        // An inward-oriented closed mesh, and one face flipped: not overlaps.
+        assert_eq!(column_flags(&[(0.0, -1), (1.0, 1)]), 0);
+        assert_eq!(column_flags(&[(0.0, 1), (1.0, 1)]), 0);
+        assert_eq!(column_flags(&[(0.0, 1), (1.0, -1), (2.0, 1)]), ODD);
+        // Two spheres of radius 10 whose centres are 6 apart along x: the lens columns overlap.
+        let mut m = icosphere(10.0, 5);
+        let n = m.positions.len() as u32;
+        let second: Vec<DVec3> = m.positions.iter().map(|p| *p + DVec3::new(6.0, 0.0, 0.0)).collect();
+        m.positions.extend(second);
+        let t2: Vec<[u32; 3]> = m.triangles.iter().map(|t| t.map(|v| v + n)).collect();
+        m.triangles.extend(t2);
+        let tris: Vec<u32> = (0..m.triangles.len() as u32).collect();
+        let rect = ColumnRect { i0: -12, j0: -12, i1: 18, j1: 12 };
+        let cs = ColumnSet::build(&m.positions, &m.triangles, &tris, rect);
+        let d = cs.defects_in(rect);
+        assert!(d.overlapping > 150 && d.odd == 0, "{d:?}");
+        assert_eq!(cs.defects_in(ColumnRect { i0: -12, j0: -12, i1: -5, j1: 12 }).overlapping, 0, "left of the lens");
     }
 
     #[test]

@@ -13,7 +13,10 @@ pub fn write_ply<W: Write>(w: &mut W, curves: &[Curve], radius: f64, comments: &
     for c in comments {
         writeln!(w, "comment {c}")?;
     }
-    writeln!(w, "element vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar family\nproperty float scale\nproperty float k1\nproperty float k2\nproperty int curve\nproperty float straightness")?;
+    writeln!(
+        w,
+        "element vertex {nv}\nproperty float x\nproperty float y\nproperty float z\nproperty uchar family\nproperty float scale\nproperty float k1\nproperty float k2\nproperty int curve\nproperty float straightness"
+    )?;
     writeln!(w, "element edge {ne}\nproperty int vertex1\nproperty int vertex2\nend_header")?;
     for (i, c) in curves.iter().enumerate() {
         let straightness = c.straightness() as f32;

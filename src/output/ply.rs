@@ -10,7 +10,13 @@ use crate::store::VertexValues;
 use std::io::{self, Write};
 
 /// Writes `mesh` with the extra per-vertex properties of `vals` and the given header comments.
-pub fn write_ply<'a, W: Write>(w: &mut W, mesh: PolygonMesh<'a, impl Iterator<Item = &'a [u32]>>, vals: &dyn VertexValues, comments: &[String], ascii: bool) -> io::Result<()> {
+pub fn write_ply<'a, W: Write>(
+    w: &mut W,
+    mesh: PolygonMesh<'a, impl Iterator<Item = &'a [u32]>>,
+    vals: &dyn VertexValues,
+    comments: &[String],
+    ascii: bool,
+) -> io::Result<()> {
     let ct = if mesh.double_precision { "double" } else { "float" };
     writeln!(w, "ply")?;
     writeln!(w, "format {} 1.0", if ascii { "ascii" } else { "binary_little_endian" })?;
@@ -126,7 +132,10 @@ mod tests {
             write_ply(&mut out, m.polygon_mesh(), &vals, &["iicurv test".into()], ascii).unwrap();
             let text = String::from_utf8_lossy(&out);
             let header: String = text.split("end_header").next().unwrap().into();
-            let golden = format!("ply\nformat {} 1.0\ncomment iicurv test\nelement vertex 12\nproperty float x\nproperty float y\nproperty float z\nproperty float ball_k1_r0\nproperty float ball_k2_r0\nelement face 20\nproperty list uchar int vertex_indices\n", if ascii { "ascii" } else { "binary_little_endian" });
+            let golden = format!(
+                "ply\nformat {} 1.0\ncomment iicurv test\nelement vertex 12\nproperty float x\nproperty float y\nproperty float z\nproperty float ball_k1_r0\nproperty float ball_k2_r0\nelement face 20\nproperty list uchar int vertex_indices\n",
+                if ascii { "ascii" } else { "binary_little_endian" }
+            );
             assert_eq!(header, golden);
             if ascii {
                 assert!(text.contains(" nan\n"), "NaN must be written as nan");

@@ -8,7 +8,7 @@
 
 pub mod schema;
 
-pub use schema::{Units, FIELDS, RECORD};
+pub use schema::{FIELDS, RECORD, Units};
 
 use crate::estimate::Estimator;
 

@@ -1,6 +1,6 @@
 //! The result schema, in one place: the fields of a record and their units, the output property
 //! names, the header comments of a result file (written by [`ResultHeader::comments`], read back
-//! by [`ResultHeader::parse`]), and reading a result file back as a field ([`read_result`]).
+//! by [`ResultHeader::parse_scales`]), and reading a result file back as a field ([`read_result`]).
 //!
 //! A record is [`RECORD`] `f32` values per vertex, scale and estimator: [`FIELDS`] in order, the
 //! fifth being the estimator's own ([`crate::estimate::Estimate::fifth_field`]). Output names are
@@ -138,7 +138,14 @@ impl ResultHeader {
     /// The header comment lines.
     pub fn comments(&self) -> Vec<String> {
         let names = self.estimators.iter().map(|e| e.name()).collect::<Vec<_>>().join(",");
-        let mut c = vec![format!("iicurv {} integral-invariant curvature, estimators {names}, integrator {:?}", env!("CARGO_PKG_VERSION"), self.integrator), PROPERTIES.to_owned()];
+        let mut c = vec![
+            format!(
+                "iicurv {} integral-invariant curvature, estimators {names}, integrator {:?}",
+                env!("CARGO_PKG_VERSION"),
+                self.integrator
+            ),
+            PROPERTIES.to_owned(),
+        ];
         if let Some(tau) = self.features {
             c[1] = format!(
                 "properties feature_r<scale>: +1 ridge, -1 ravine, 0 neither, NaN no value, from {} k1>=k2: ridge if r*(k1-max(k2,0)) >= tau and >= r*(min(k1,0)-k2), ravine likewise; strength_r<scale>: the larger of the two (ravine negative); developable_r<scale>: 1 if |k2| <= {}*|k1| and r*|k1-k2| >= {}; ridge_persistence, ravine_persistence: number of scales; tau {tau}",
@@ -148,7 +155,10 @@ impl ResultHeader {
             );
         }
         for (s, sc) in self.scales.iter().enumerate() {
-            c.push(format!("scale {s} radius {} h {} voxels_per_radius {} radius_used_vox {}", sc.radius_world, sc.h_world, self.voxels_per_radius, sc.radius_used_vox));
+            c.push(format!(
+                "scale {s} radius {} h {} voxels_per_radius {} radius_used_vox {}",
+                sc.radius_world, sc.h_world, self.voxels_per_radius, sc.radius_used_vox
+            ));
         }
         c
     }
@@ -262,7 +272,10 @@ mod tests {
             estimators: vec![Estimator::Ball, Estimator::Patch],
             integrator: Integrator::Columns,
             voxels_per_radius: 16.0,
-            scales: vec![ScaleHeader { radius_world: 0.125, h_world: 0.125 / 16.0, radius_used_vox: 16.0 }, ScaleHeader { radius_world: 0.3, h_world: 0.3 / 16.0, radius_used_vox: 16.0 }],
+            scales: vec![
+                ScaleHeader { radius_world: 0.125, h_world: 0.125 / 16.0, radius_used_vox: 16.0 },
+                ScaleHeader { radius_world: 0.3, h_world: 0.3 / 16.0, radius_used_vox: 16.0 },
+            ],
             features: None,
         };
         assert_eq!(ResultHeader::parse_scales(&h.comments()), vec![(0, 0.125), (1, 0.3)]);

@@ -74,7 +74,11 @@ fn cylinder_directions_and_values() {
             count += 1;
         }
         let (e1, e2) = ((e1 / count as f64).sqrt() * radius, (e2 / count as f64).sqrt() * radius);
-        eprintln!("cylinder r/h={n}: RMS k1 {:.3}% k2 {:.3}% of 1/R, worst |d1·t| {worst_dir:.5} ({count} vertices)", 100.0 * e1, 100.0 * e2);
+        eprintln!(
+            "cylinder r/h={n}: RMS k1 {:.3}% k2 {:.3}% of 1/R, worst |d1·t| {worst_dir:.5} ({count} vertices)",
+            100.0 * e1,
+            100.0 * e2
+        );
         assert!(count > 1000);
         assert!(e1 < 0.02 && e2 < 0.02, "{e1} {e2}");
         assert!(worst_dir > 0.99, "d1 must follow the circle: {worst_dir}");
@@ -103,7 +107,15 @@ fn sphere_estimator_converges() {
             let (b1, b2, _) = rms_error(&mesh, &store, 0, &shape, 0.0);
             let (e1, e2, count) = rms_error(&mesh, &store, 1, &shape, 0.0);
             let (t1, t2, _) = rms_error(&mesh, &store, 2, &shape, 0.0);
-            eprintln!("{shape:?} sphere estimator r/h={n}: RMS k1 {:.3}% k2 {:.3}% (triangulation {:.3}% {:.3}%; ball {:.3}% {:.3}%, {count} vertices)", 100.0 * e1, 100.0 * e2, 100.0 * t1, 100.0 * t2, 100.0 * b1, 100.0 * b2);
+            eprintln!(
+                "{shape:?} sphere estimator r/h={n}: RMS k1 {:.3}% k2 {:.3}% (triangulation {:.3}% {:.3}%; ball {:.3}% {:.3}%, {count} vertices)",
+                100.0 * e1,
+                100.0 * e2,
+                100.0 * t1,
+                100.0 * t2,
+                100.0 * b1,
+                100.0 * b2
+            );
             assert!(count > 1000);
             assert!(e1 <= bound && e2 <= bound, "{shape:?} r/h={n}: {e1} {e2} above {bound}");
             let e = e1.max(e2);
@@ -149,7 +161,12 @@ fn surface_errors(shape: &Shape, r: f64, edge: f64) -> [(f64, f64); 2] {
     let store = iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
     [0, 1].map(|slot| {
         let (e1, e2, count) = rms_error(&mesh, &store, slot, shape, 0.0);
-        eprintln!("{shape:?} {} r={r} edge={edge}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)", ["patch", "curve"][slot], 100.0 * e1, 100.0 * e2);
+        eprintln!(
+            "{shape:?} {} r={r} edge={edge}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)",
+            ["patch", "curve"][slot],
+            100.0 * e1,
+            100.0 * e2
+        );
         assert!(count > 2000);
         (e1, e2)
     })
@@ -164,7 +181,11 @@ fn patch_and_curve_converge() {
             for (k, (e1, e2)) in surface_errors(&shape, r, r / 10.0).into_iter().enumerate() {
                 let e = e1.max(e2);
                 assert!(e <= bound, "{shape:?} estimator {k} r={r}: {e} above {bound}");
-                assert!(e < prev[k] || e < 0.006, "{shape:?} estimator {k}: error must shrink with r to the facet floor: {e} after {}", prev[k]);
+                assert!(
+                    e < prev[k] || e < 0.006,
+                    "{shape:?} estimator {k}: error must shrink with r to the facet floor: {e} after {}",
+                    prev[k]
+                );
                 prev[k] = e;
                 if r == 0.1 {
                     at_01[k] = e;
@@ -189,7 +210,11 @@ fn patch_and_curve_converge() {
 #[test]
 fn ball_robust_converges() {
     use iicurv::estimate::Estimator;
-    for (shape, bounds) in [(Shape::Sphere { radius: 1.0 }, [0.01, 0.006]), (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.015, 0.012]), (Shape::Torus { major: 1.0, minor: 0.4 }, [0.02, 0.015])] {
+    for (shape, bounds) in [
+        (Shape::Sphere { radius: 1.0 }, [0.01, 0.006]),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.015, 0.012]),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, [0.02, 0.015]),
+    ] {
         let mesh = shape.mesh(0.01);
         let eval = subset(&mesh, 0.1, 21);
         for (n, bound) in [16.0, 32.0].into_iter().zip(bounds) {

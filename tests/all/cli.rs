@@ -24,7 +24,14 @@ fn curvature_csv_on_a_sphere_with_percent_radius() {
         write_mesh(&Shape::Sphere { radius: 2.0 }.mesh(0.04), &input, ascii);
         let out = dir.path().join("k.csv");
         // 2.5% of the diagonal (4√3) is r ≈ 0.173 on a sphere of radius 2.
-        let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "2.5%,0.3", "--format", "csv", "--voxels-per-radius", "12"]).output().unwrap();
+        let o = Command::new(bin())
+            .arg("curvature")
+            .arg(&input)
+            .arg("-o")
+            .arg(&out)
+            .args(["--radius", "2.5%,0.3", "--format", "csv", "--voxels-per-radius", "12"])
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
         let csv = std::fs::read_to_string(&out).unwrap();
         let mut lines = csv.lines();
@@ -55,7 +62,8 @@ fn bad_input_names_the_file_and_leaves_no_output() {
     // A usage error exits 2.
     let o = Command::new(bin()).arg("curvature").arg(&bad).args(["-o", "x.ply", "--radius", "-3"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
-    let o = Command::new(bin()).arg("curvature").arg(dir.path().join("missing.ply")).args(["-o", "x.ply", "--radius", "1"]).output().unwrap();
+    let o =
+        Command::new(bin()).arg("curvature").arg(dir.path().join("missing.ply")).args(["-o", "x.ply", "--radius", "1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("missing.ply"));
 }
@@ -66,7 +74,14 @@ fn ball_and_sphere_estimators_in_one_run() {
     let input = dir.path().join("s.ply");
     write_mesh(&Shape::Sphere { radius: 2.0 }.mesh(0.02), &input, false);
     let out = dir.path().join("k.csv");
-    let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3,0.5", "--estimator", "ball,sphere", "--format", "csv"]).output().unwrap();
+    let o = Command::new(bin())
+        .arg("curvature")
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .args(["--radius", "0.3,0.5", "--estimator", "ball,sphere", "--format", "csv"])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let csv = std::fs::read_to_string(&out).unwrap();
     let mut lines = csv.lines();
@@ -88,7 +103,14 @@ fn ball_and_sphere_estimators_in_one_run() {
         let rms = (sq[k] / n).sqrt();
         assert!(rms < 0.015, "{}: RMS error {rms} of 1/R = 0.5", header[c]);
     }
-    let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3", "--estimator", "sphere", "--integrator", "fft"]).output().unwrap();
+    let o = Command::new(bin())
+        .arg("curvature")
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .args(["--radius", "0.3", "--estimator", "sphere", "--integrator", "fft"])
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.code() == Some(1) && err.contains("need --integrator columns"), "{err}");
 }

@@ -6,8 +6,8 @@ use glam::{DMat3, DVec2, DVec3};
 use iicurv::curves::{Adjacency, Curve, Family, Params, Tracer};
 use iicurv::integrate::Integrator;
 use iicurv::job::{self, JobConfig};
-use iicurv::mesh::shapes::{capped_frustum, Shape};
 use iicurv::mesh::Mesh;
+use iicurv::mesh::shapes::{Shape, capped_frustum};
 use std::process::Command;
 
 /// Curves of `family` at scale `r` (the offset-robust ball, as `iicurv curves` uses, r/h = 16,
@@ -17,7 +17,8 @@ fn trace(mesh: &Mesh, r: f64, spacing: f64, family: Family, tile: i64) -> Vec<Cu
     cfg.estimators = vec![iicurv::estimate::Estimator::BallRobust];
     let store = job::run(mesh, &cfg, &|_, _, _| {}).0;
     let adj = Adjacency::new(mesh.view());
-    let tracer = Tracer::new(mesh.view(), &adj, &store, 0, Params { radius: r, spacing, max_length: 4.0 * mesh.bbox_diagonal(), denoise: true });
+    let tracer =
+        Tracer::new(mesh.view(), &adj, &store, 0, Params { radius: r, spacing, max_length: 4.0 * mesh.bbox_diagonal(), denoise: true });
     tracer.curves(family, &|_, _| {})
 }
 
@@ -26,7 +27,10 @@ fn trace(mesh: &Mesh, r: f64, spacing: f64, family: Family, tile: i64) -> Vec<Cu
 /// length; near the rims, at scale r, family 2 runs around them instead): (count, worst
 /// straightness).
 fn rulings(curves: &[Curve], min_len: f64) -> (usize, f64) {
-    let side: Vec<&Curve> = curves.iter().filter(|c| !c.closed && c.length() > min_len && (c.points[0].z - c.points.last().unwrap().z).abs() > 0.5 * c.length()).collect();
+    let side: Vec<&Curve> = curves
+        .iter()
+        .filter(|c| !c.closed && c.length() > min_len && (c.points[0].z - c.points.last().unwrap().z).abs() > 0.5 * c.length())
+        .collect();
     (side.len(), side.iter().map(|c| c.straightness()).fold(0.0, f64::max))
 }
 
@@ -42,20 +46,37 @@ fn cylinder_and_cone_rulings_are_straight() {
         let mut cfg = JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
         cfg.estimators = vec![iicurv::estimate::Estimator::BallRobust];
         let store = job::run(&mesh, &cfg, &|_, _, _| {}).0;
-        let side: Vec<usize> = (0..mesh.positions.len()).filter(|&v| { let p = mesh.positions[v]; p.z.abs() < half - r && (p.x * p.x + p.y * p.y).sqrt() > rim_radius * 0.5 }).collect();
-        let flagged = side.iter().filter(|&&v| { let x = store.get(v, 0); iicurv::curves::developable(x[0] as f64, x[1] as f64, r) }).count();
+        let side: Vec<usize> = (0..mesh.positions.len())
+            .filter(|&v| {
+                let p = mesh.positions[v];
+                p.z.abs() < half - r && (p.x * p.x + p.y * p.y).sqrt() > rim_radius * 0.5
+            })
+            .collect();
+        let flagged = side
+            .iter()
+            .filter(|&&v| {
+                let x = store.get(v, 0);
+                iicurv::curves::developable(x[0] as f64, x[1] as f64, r)
+            })
+            .count();
         eprintln!("{name}: {flagged} of {} side vertices near-developable", side.len());
         assert!(flagged == side.len(), "{name}: {flagged} of {} side vertices flagged", side.len());
         let curves = trace(&mesh, r, spacing, Family::Two, 192);
         let (n, worst) = rulings(&curves, 0.5);
-        eprintln!("{name}: {} family-2 curves, {n} rulings on the side, worst deviation from the chord {:.4}% of the length", curves.len(), 100.0 * worst);
+        eprintln!(
+            "{name}: {} family-2 curves, {n} rulings on the side, worst deviation from the chord {:.4}% of the length",
+            curves.len(),
+            100.0 * worst
+        );
         // About one ruling per spacing around the narrowest rim.
         assert!(n as f64 >= 0.7 * std::f64::consts::TAU * rim_radius / spacing, "{name}: only {n} rulings");
         // Even seeding: around the circle z = 0, neighbouring rulings are between half a
         // spacing (Jobard–Lefer's d_test) and two spacings apart.
-        let mut at: Vec<f64> = curves.iter().filter_map(|c| c.points.windows(2).find(|w| w[0].z * w[1].z <= 0.0).map(|w| w[0].y.atan2(w[0].x))).collect();
+        let mut at: Vec<f64> =
+            curves.iter().filter_map(|c| c.points.windows(2).find(|w| w[0].z * w[1].z <= 0.0).map(|w| w[0].y.atan2(w[0].x))).collect();
         at.sort_by(f64::total_cmp);
-        let gaps: Vec<f64> = (0..at.len()).map(|i| if i + 1 < at.len() { at[i + 1] - at[i] } else { at[0] + std::f64::consts::TAU - at[i] }).collect();
+        let gaps: Vec<f64> =
+            (0..at.len()).map(|i| if i + 1 < at.len() { at[i + 1] - at[i] } else { at[0] + std::f64::consts::TAU - at[i] }).collect();
         let radius_at_0 = mesh.positions.iter().filter(|p| p.z.abs() < 0.02).map(|p| (p.x * p.x + p.y * p.y).sqrt()).fold(0.0, f64::max);
         let (lo, hi) = gaps.iter().fold((f64::INFINITY, 0.0f64), |(a, b), &g| (a.min(g * radius_at_0), b.max(g * radius_at_0)));
         eprintln!("{name}: {} curves cross z = 0, neighbours {lo:.3} to {hi:.3} apart (spacing {spacing})", at.len());
@@ -67,7 +88,10 @@ fn cylinder_and_cone_rulings_are_straight() {
 /// Radius of the least-squares circle through `pts` in their best plane.
 fn circle_radius(pts: &[DVec3]) -> f64 {
     let c = pts.iter().copied().sum::<DVec3>() / pts.len() as f64;
-    let cov = pts.iter().fold(DMat3::ZERO, |m, p| { let d = *p - c; m + DMat3::from_cols(d * d.x, d * d.y, d * d.z) });
+    let cov = pts.iter().fold(DMat3::ZERO, |m, p| {
+        let d = *p - c;
+        m + DMat3::from_cols(d * d.x, d * d.y, d * d.z)
+    });
     let (_, v) = iicurv::estimate::eigen::sym_eigen(cov);
     let (u, w) = (v[2], v[1]);
     // Kåsa fit: x² + y² + Dx + Ey + F = 0 in the plane (u, w).
@@ -90,7 +114,13 @@ fn torus_tube_curves_are_circles() {
     let closed: Vec<&Curve> = curves.iter().filter(|c| c.closed).collect();
     let worst = curves.iter().filter(|c| c.length() > 0.5).map(|c| (circle_radius(&c.points) / minor - 1.0).abs()).fold(0.0, f64::max);
     let worst_len = closed.iter().map(|c| (c.length() / (std::f64::consts::TAU * minor) - 1.0).abs()).fold(0.0, f64::max);
-    eprintln!("torus: {} family-1 curves, {} closed; worst circle radius error {:.3}%, worst closed length error {:.3}%", curves.len(), closed.len(), 100.0 * worst, 100.0 * worst_len);
+    eprintln!(
+        "torus: {} family-1 curves, {} closed; worst circle radius error {:.3}%, worst closed length error {:.3}%",
+        curves.len(),
+        closed.len(),
+        100.0 * worst,
+        100.0 * worst_len
+    );
     // Tube circles converge towards the hole, so most stop where they come within half a
     // spacing of a neighbour (Jobard–Lefer); the first closes.
     assert!(!closed.is_empty() && curves.iter().filter(|c| c.length() > 0.5).count() >= 20, "{} closed tube circles", closed.len());
@@ -108,7 +138,12 @@ fn sphere_has_no_curves_and_no_developable_points() {
     }
     let cfg = JobConfig::ball(vec![0.2], 16.0, Integrator::Columns, 192);
     let store = job::run(&mesh, &cfg, &|_, _, _| {}).0;
-    let flagged = (0..mesh.positions.len()).filter(|&v| { let r = store.get(v, 0); iicurv::curves::developable(r[0] as f64, r[1] as f64, 0.2) }).count();
+    let flagged = (0..mesh.positions.len())
+        .filter(|&v| {
+            let r = store.get(v, 0);
+            iicurv::curves::developable(r[0] as f64, r[1] as f64, 0.2)
+        })
+        .count();
     assert_eq!(flagged, 0);
 }
 
@@ -121,14 +156,25 @@ fn noisy_cylinder_rulings_depend_on_scale() {
     let mut figures = Vec::new();
     for (r, spacing) in [(0.4, 0.25), (0.05, 0.25)] {
         let curves = trace(&mesh, r, spacing, Family::Two, 192);
-        let side: Vec<&Curve> = curves.iter().filter(|c| c.points.iter().all(|p| p.z.abs() < 1.5 - 0.5 * r) && c.length() > spacing).collect();
+        let side: Vec<&Curve> =
+            curves.iter().filter(|c| c.points.iter().all(|p| p.z.abs() < 1.5 - 0.5 * r) && c.length() > spacing).collect();
         let worst = side.iter().map(|c| c.straightness()).fold(0.0, f64::max);
         // Length of axial rulings traced, against the ~16 × 2.4 that straight rulings cover.
         let axial: f64 = side.iter().map(|c| (c.points[0].z - c.points.last().unwrap().z).abs()).sum();
         for c in &side {
-            eprintln!("   length {:.3}, straightness {:.4}, z {:.3} -> {:.3}", c.length(), c.straightness(), c.points[0].z, c.points.last().unwrap().z);
+            eprintln!(
+                "   length {:.3}, straightness {:.4}, z {:.3} -> {:.3}",
+                c.length(),
+                c.straightness(),
+                c.points[0].z,
+                c.points.last().unwrap().z
+            );
         }
-        eprintln!("noisy cylinder r = {r}: {} curves on the side, worst straightness {:.2}%, axial extent {axial:.2}", side.len(), 100.0 * worst);
+        eprintln!(
+            "noisy cylinder r = {r}: {} curves on the side, worst straightness {:.2}%, axial extent {axial:.2}",
+            side.len(),
+            100.0 * worst
+        );
         figures.push((worst, axial));
     }
     assert!(figures[0].0 < 0.02 && figures[0].1 > 25.0, "coarse scale: {:?}", figures[0]);
@@ -146,7 +192,6 @@ fn one_tile_or_many_gives_the_same_curves() {
     }
 }
 
-
 /// `iicurv curves` end to end: PLY polylines whose size matches the header, and OBJ lines whose
 /// indices are in range; bad arguments fail with a message.
 #[test]
@@ -155,7 +200,14 @@ fn curves_command_writes_ply_and_obj() {
     let input = d.path().join("cyl.ply");
     write_mesh(&Shape::Cylinder { radius: 0.5, length: 3.0 }.mesh(0.03), &input, false);
     let ply = d.path().join("c.ply");
-    let out = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&ply).args(["--radius", "0.1", "--spacing", "0.2", "--progress", "none"]).output().unwrap();
+    let out = Command::new(bin())
+        .arg("curves")
+        .arg(&input)
+        .arg("-o")
+        .arg(&ply)
+        .args(["--radius", "0.1", "--spacing", "0.2", "--progress", "none"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let bytes = std::fs::read(&ply).unwrap();
     let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
@@ -170,7 +222,14 @@ fn curves_command_writes_ply_and_obj() {
     let nc = i32::from_le_bytes(bytes[end + 33 * (nv - 1) + 25..][..4].try_into().unwrap()) as usize + 1;
     assert!(nc >= 10 && ne >= nv - nc && ne <= nv, "{nv} {ne} {nc}");
     let obj = d.path().join("c.obj");
-    let out = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--spacing", "0.2", "--family", "2", "--format", "obj", "--progress", "none"]).output().unwrap();
+    let out = Command::new(bin())
+        .arg("curves")
+        .arg(&input)
+        .arg("-o")
+        .arg(&obj)
+        .args(["--radius", "0.1", "--spacing", "0.2", "--family", "2", "--format", "obj", "--progress", "none"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let text = std::fs::read_to_string(&obj).unwrap();
     let nv = text.lines().filter(|l| l.starts_with("v ")).count();
@@ -179,18 +238,35 @@ fn curves_command_writes_ply_and_obj() {
     assert!(lines.iter().all(|l| l.split_whitespace().skip(1).all(|i| (1..=nv).contains(&i.parse::<usize>().unwrap()))));
     // From a result PLY of `iicurv curvature` (the same records): the same curves.
     let result = d.path().join("r.ply");
-    let st = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&result).args(["--radius", "0.1", "--estimator", "ball,ball-robust", "--progress", "none"]).status().unwrap();
+    let st = Command::new(bin())
+        .arg("curvature")
+        .arg(&input)
+        .arg("-o")
+        .arg(&result)
+        .args(["--radius", "0.1", "--estimator", "ball,ball-robust", "--progress", "none"])
+        .status()
+        .unwrap();
     assert!(st.success());
     let again = d.path().join("c2.ply");
-    let out = Command::new(bin()).arg("curves").arg(&result).arg("-o").arg(&again).args(["--from-result", "--radius", "0.1", "--spacing", "0.2", "--progress", "none"]).output().unwrap();
+    let out = Command::new(bin())
+        .arg("curves")
+        .arg(&result)
+        .arg("-o")
+        .arg(&again)
+        .args(["--from-result", "--radius", "0.1", "--spacing", "0.2", "--progress", "none"])
+        .output()
+        .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let b2 = std::fs::read(&again).unwrap();
     let end2 = b2.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
     assert!(b2[end2..] == bytes[end..], "curves from the result PLY differ");
-    let wrong = Command::new(bin()).arg("curves").arg(&result).arg("-o").arg(&again).args(["--from-result", "--radius", "0.2"]).output().unwrap();
+    let wrong =
+        Command::new(bin()).arg("curves").arg(&result).arg("-o").arg(&again).args(["--from-result", "--radius", "0.2"]).output().unwrap();
     assert!(!wrong.status.success() && String::from_utf8_lossy(&wrong.stderr).contains("no scale of radius"));
-    let bad = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--family", "3"]).output().unwrap();
+    let bad =
+        Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--family", "3"]).output().unwrap();
     assert!(!bad.status.success());
-    let missing = Command::new(bin()).arg("curves").arg(d.path().join("none.ply")).arg("-o").arg(&obj).args(["--radius", "0.1"]).output().unwrap();
+    let missing =
+        Command::new(bin()).arg("curves").arg(d.path().join("none.ply")).arg("-o").arg(&obj).args(["--radius", "0.1"]).output().unwrap();
     assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("none.ply"));
 }

@@ -8,11 +8,11 @@
 //! within r/2 of the crease; vertices farther than r from every crease are smooth and must never
 //! be found. Measured: see the printed table, copied to the README.
 use super::util::{bin, shared_mesh, write_mesh};
-use iicurv::features::{Feature, FeatureValues, DEFAULT_THRESHOLD};
+use iicurv::features::{DEFAULT_THRESHOLD, Feature, FeatureValues};
 use iicurv::integrate::Integrator;
 use iicurv::job::{self, JobConfig};
-use iicurv::mesh::shapes::Shape;
 use iicurv::mesh::Mesh;
+use iicurv::mesh::shapes::Shape;
 use std::process::Command;
 
 const RADII: [f64; 3] = [0.1, 0.2, 0.3];
@@ -34,7 +34,14 @@ fn classes(mesh: &Mesh, radii: &[f64], eval: &[bool]) -> Vec<Vec<Option<Feature>
 /// Precision and recall at each scale, given each vertex's distance to the nearest crease
 /// (`None`: don't care) and the kind that crease has; asserts that nothing is found on smooth
 /// vertices and nothing of the wrong kind.
-fn score(name: &str, cls: &[Vec<Option<Feature>>], dist: &[Option<f64>], kind: Feature, crease_band: f64, radii: &[f64]) -> Vec<(f64, f64)> {
+fn score(
+    name: &str,
+    cls: &[Vec<Option<Feature>>],
+    dist: &[Option<f64>],
+    kind: Feature,
+    crease_band: f64,
+    radii: &[f64],
+) -> Vec<(f64, f64)> {
     radii
         .iter()
         .enumerate()
@@ -130,9 +137,19 @@ fn fandisk_sharp_edges() {
     let radii: Vec<f64> = [0.01, 0.02, 0.03].iter().map(|f| f * diag).collect();
     // Sharp edges from the dihedral angle, with the sign from the face orientation (outward:
     // the signed volume is positive).
-    let vol: f64 = mesh.triangles.iter().map(|t| { let [a, b, c] = t.map(|v| mesh.positions[v as usize]); a.dot(b.cross(c)) / 6.0 }).sum();
+    let vol: f64 = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+            a.dot(b.cross(c)) / 6.0
+        })
+        .sum();
     let sign = vol.signum();
-    let normal = |t: &[u32; 3]| { let [a, b, c] = t.map(|v| mesh.positions[v as usize]); (b - a).cross(c - a).normalize() * sign };
+    let normal = |t: &[u32; 3]| {
+        let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
+        (b - a).cross(c - a).normalize() * sign
+    };
     let mut faces_of: std::collections::HashMap<(u32, u32), Vec<usize>> = Default::default();
     for (f, t) in mesh.triangles.iter().enumerate() {
         for k in 0..3 {
@@ -163,7 +180,8 @@ fn fandisk_sharp_edges() {
         eprintln!("fandisk: {} sharp {} edges", sharp[k].len(), ["convex", "concave"][k]);
         let dist: Vec<Option<f64>> = mesh.positions.iter().map(|&p| sharp[k].iter().map(|&s| seg(p, s)).reduce(f64::min)).collect();
         // Only this kind is scored; vertices near the other kind's creases are don't-care.
-        let other: Vec<f64> = mesh.positions.iter().map(|&p| sharp[1 - k].iter().map(|&s| seg(p, s)).fold(f64::INFINITY, f64::min)).collect();
+        let other: Vec<f64> =
+            mesh.positions.iter().map(|&p| sharp[1 - k].iter().map(|&s| seg(p, s)).fold(f64::INFINITY, f64::min)).collect();
         let mut per_kind: Vec<Vec<Option<Feature>>> = cls.clone();
         for (c, o) in per_kind.iter_mut().zip(&other) {
             for (s, x) in c.iter_mut().enumerate() {
@@ -200,7 +218,11 @@ fn fandisk_score(name: &str, cls: &[Vec<Option<Feature>>], dist: &[Option<f64>],
                 }
             }
             let (p, rc) = (found_near as f64 / found.max(1) as f64, found_crease as f64 / crease.max(1) as f64);
-            eprintln!("| {name} | r {r:.4} | crease vertices {crease} | found {found} | precision {:.1}% | recall {:.1}% |", 100.0 * p, 100.0 * rc);
+            eprintln!(
+                "| {name} | r {r:.4} | crease vertices {crease} | found {found} | precision {:.1}% | recall {:.1}% |",
+                100.0 * p,
+                100.0 * rc
+            );
             (p, rc)
         })
         .collect()
@@ -216,12 +238,34 @@ fn features_command_writes_persistence() {
     let input = d.path().join("cube.ply");
     write_mesh(&mesh, &input, false);
     let out = d.path().join("f.csv");
-    let st = Command::new(bin()).args(["features"]).arg(&input).arg("-o").arg(&out).args(["--radius", "0.1,0.2,0.3", "--format", "csv", "--progress", "none"]).status().unwrap();
+    let st = Command::new(bin())
+        .args(["features"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .args(["--radius", "0.1,0.2,0.3", "--format", "csv", "--progress", "none"])
+        .status()
+        .unwrap();
     assert!(st.success());
     let text = std::fs::read_to_string(&out).unwrap();
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    assert_eq!(&head[4..], ["feature_r0", "strength_r0", "developable_r0", "feature_r1", "strength_r1", "developable_r1", "feature_r2", "strength_r2", "developable_r2", "ridge_persistence", "ravine_persistence"]);
+    assert_eq!(
+        &head[4..],
+        [
+            "feature_r0",
+            "strength_r0",
+            "developable_r0",
+            "feature_r1",
+            "strength_r1",
+            "developable_r1",
+            "feature_r2",
+            "strength_r2",
+            "developable_r2",
+            "ridge_persistence",
+            "ravine_persistence"
+        ]
+    );
     let (mut edge, mut middle) = (0, 0);
     for (v, line) in lines.enumerate() {
         let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
@@ -236,6 +280,13 @@ fn features_command_writes_persistence() {
         }
     }
     assert!(edge > 100 && middle > 100, "{edge} {middle}");
-    let bad = Command::new(bin()).args(["features"]).arg(&input).arg("-o").arg(&out).args(["--radius", "0.1", "--threshold", "0"]).output().unwrap();
+    let bad = Command::new(bin())
+        .args(["features"])
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .args(["--radius", "0.1", "--threshold", "0"])
+        .output()
+        .unwrap();
     assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--threshold"));
 }

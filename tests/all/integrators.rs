@@ -1,9 +1,9 @@
 //! The fast integrators against the brute-force reference and against each other.
+use glam::DVec3;
 use iicurv::brick::ColumnRect;
-use iicurv::integrate::{brute, columns, fft, Moments};
+use iicurv::integrate::{Moments, brute, columns, fft};
 use iicurv::mesh::shapes::{Shape, SplitMix};
 use iicurv::occupancy::ColumnSet;
-use glam::DVec3;
 
 /// An ellipsoid in grid units (h = 0.025, so r = 0.2 is 8 voxels) with all its columns.
 fn setup() -> (Vec<DVec3>, Vec<[u32; 3]>, ColumnSet) {
@@ -73,7 +73,8 @@ fn corrected_columns_and_fft_agree_with_fine_reference() {
 fn fft_at_grid_points_equals_direct_voxel_sum() {
     let (grid, tris, _) = setup();
     let (kern, cols) = fft_brick(&grid, &tris);
-    let pts: Vec<DVec3> = sample(&grid, 12, 4, |p| (p.x - 52.0).abs() < 15.0 && (p.y - 52.0).abs() < 15.0).iter().map(|p| p.round()).collect();
+    let pts: Vec<DVec3> =
+        sample(&grid, 12, 4, |p| (p.x - 52.0).abs() < 15.0 && (p.y - 52.0).abs() < 15.0).iter().map(|p| p.round()).collect();
     let mut work = fft::BrickWork::new(&kern);
     let fm = fft::tile_moments(&kern, &cols, &pts, &mut work);
     let occ = |i: i64, j: i64, k: i64| -> f64 {

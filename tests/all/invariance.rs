@@ -1,8 +1,8 @@
 //! Results under rigid motions, scaling and tiling.
 use super::util::{run, subset};
+use glam::{DMat3, DVec3};
 use iicurv::integrate::Integrator;
 use iicurv::mesh::shapes::Shape;
-use glam::{DMat3, DVec3};
 
 fn k_of(store: &iicurv::store::ResultStore, v: usize) -> (f64, f64) {
     let r = store.get(v, 0);
@@ -22,7 +22,10 @@ fn translation_and_scale_change_nothing_but_units() {
             let (b1, b2) = k_of(&other, v);
             // Same grid coordinates up to rounding of the transform: agreement far below the
             // discretization error.
-            assert!((b1 * s - a1).abs() < 1e-3 * a1.abs().max(1.0) && (b2 * s - a2).abs() < 1e-3 * a1.abs().max(1.0), "s={s} v={v}: {a1} {a2} vs {b1} {b2}");
+            assert!(
+                (b1 * s - a1).abs() < 1e-3 * a1.abs().max(1.0) && (b2 * s - a2).abs() < 1e-3 * a1.abs().max(1.0),
+                "s={s} v={v}: {a1} {a2} vs {b1} {b2}"
+            );
         }
     }
 }
@@ -102,7 +105,12 @@ fn inverted_faces_give_identical_results() {
     let a = run(&mesh, &eval, 0.1, 10.0, Integrator::Columns, 192);
     let b = run(&inv, &eval, 0.1, 10.0, Integrator::Columns, 192);
     for v in (0..mesh.positions.len()).filter(|&v| eval[v]) {
-        assert!(a.get(v, 0).iter().zip(b.get(v, 0)).all(|(x, y)| (x - y).abs() <= 1e-4 * x.abs().max(1.0)), "vertex {v}: {:?} vs {:?}", a.get(v, 0), b.get(v, 0));
+        assert!(
+            a.get(v, 0).iter().zip(b.get(v, 0)).all(|(x, y)| (x - y).abs() <= 1e-4 * x.abs().max(1.0)),
+            "vertex {v}: {:?} vs {:?}",
+            a.get(v, 0),
+            b.get(v, 0)
+        );
         let r = a.get(v, 0);
         assert!(DVec3::new(r[5] as f64, r[6] as f64, r[7] as f64).dot(mesh.positions[v]) > 0.0);
     }

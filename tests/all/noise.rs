@@ -49,7 +49,15 @@ fn patch_is_the_most_noise_sensitive() {
         for sigma in [0.005, 0.02] {
             for r in radii {
                 let [ball, sphere, patch, curve, robust] = errors(&shape, sigma, r);
-                eprintln!("| {shape:?} | σ {:.1}% | r {r} | ball {:.2}% | sphere {:.2}% | patch {:.2}% | curve {:.2}% | ballrobust {:.2}% |", 100.0 * sigma, 100.0 * ball, 100.0 * sphere, 100.0 * patch, 100.0 * curve, 100.0 * robust);
+                eprintln!(
+                    "| {shape:?} | σ {:.1}% | r {r} | ball {:.2}% | sphere {:.2}% | patch {:.2}% | curve {:.2}% | ballrobust {:.2}% |",
+                    100.0 * sigma,
+                    100.0 * ball,
+                    100.0 * sphere,
+                    100.0 * patch,
+                    100.0 * curve,
+                    100.0 * robust
+                );
                 let row = format!("{shape:?} σ {sigma} r {r}: ball {ball} sphere {sphere} patch {patch} curve {curve} ballrobust {robust}");
                 assert!(patch > 1.5 * ball.max(sphere), "patch must be the most sensitive: {row}");
                 assert!(patch > 1.25 * curve, "patch must be worse than the curve: {row}");

@@ -9,7 +9,14 @@ fn real_meshes_run_end_to_end_with_finite_output() {
         let Some(input) = shared_mesh(name) else { continue };
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("out.csv");
-        let o = Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "1%,3%", "--format", "csv"]).output().unwrap();
+        let o = Command::new(bin())
+            .arg("curvature")
+            .arg(&input)
+            .arg("-o")
+            .arg(&out)
+            .args(["--radius", "1%,3%", "--format", "csv"])
+            .output()
+            .unwrap();
         assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
         let (mesh, _) = iicurv::mesh::read_ply(&input).unwrap();
         let used = mesh.referenced();

@@ -39,7 +39,14 @@ fn output_does_not_depend_on_tiles_threads_or_memory() {
     let reference = d.path().join("ref.ply");
     ok(&mut cmd(&input, &reference, &["--threads", "2"]));
     let want = std::fs::read(&reference).unwrap();
-    for (k, extra) in [&["--threads", "1", "--tile-columns", "16"][..], &["--threads", "2", "--memory", "200MiB"], &["--threads", "2", "--tile-columns", "7", "--progress", "json"]].iter().enumerate() {
+    for (k, extra) in [
+        &["--threads", "1", "--tile-columns", "16"][..],
+        &["--threads", "2", "--memory", "200MiB"],
+        &["--threads", "2", "--tile-columns", "7", "--progress", "json"],
+    ]
+    .iter()
+    .enumerate()
+    {
         let out = d.path().join(format!("o{k}.ply"));
         ok(&mut cmd(&input, &out, extra));
         assert!(std::fs::read(&out).unwrap() == want, "output differs with {extra:?}");
@@ -79,7 +86,10 @@ fn resume_after_kill_is_byte_identical() {
         ("after ingest", Box::new(stage("ingest", 1))),
         ("after the first binning", Box::new(stage("bin", 1))),
         ("after 3 tiles", Box::new(stage("tiles", 3))),
-        ("half way", Box::new(|v: &serde_json::Value| v["stage"] == "tiles" && v["done"].as_u64().unwrap() * 2 >= v["total"].as_u64().unwrap())),
+        (
+            "half way",
+            Box::new(|v: &serde_json::Value| v["stage"] == "tiles" && v["done"].as_u64().unwrap() * 2 >= v["total"].as_u64().unwrap()),
+        ),
         ("at output", Box::new(stage("output", 0))),
     ];
     let mut killed = 0;
@@ -105,7 +115,12 @@ fn three_concurrent_shards_equal_one_process() {
     let job = d.path().join("job");
     let out = d.path().join("sharded.ply");
     let children: Vec<Child> = (1..=3)
-        .map(|k| with_job(&mut cmd(&input, &out, &["--threads", "1", "--tile-columns", "20", "--shard", &format!("{k}/3")]), &job).stderr(Stdio::piped()).spawn().unwrap())
+        .map(|k| {
+            with_job(&mut cmd(&input, &out, &["--threads", "1", "--tile-columns", "20", "--shard", &format!("{k}/3")]), &job)
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
         .collect();
     for c in children {
         let o = c.wait_with_output().unwrap();
@@ -125,7 +140,10 @@ fn a_second_process_on_the_same_shard_is_refused() {
     let input = torus(d.path());
     let job = d.path().join("job");
     let out = d.path().join("o.ply");
-    let mut first = with_job(&mut cmd(&input, &out, &["--threads", "1", "--tile-columns", "8", "--progress", "json"]), &job).stderr(Stdio::piped()).spawn().unwrap();
+    let mut first = with_job(&mut cmd(&input, &out, &["--threads", "1", "--tile-columns", "8", "--progress", "json"]), &job)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
     let mut lines = BufReader::new(first.stderr.take().unwrap()).lines();
     // Wait until the first process is running tiles, then start a second one.
     assert!(lines.by_ref().map_while(Result::ok).any(|l| l.contains("\"tiles\"")));
@@ -147,7 +165,8 @@ fn changed_input_or_parameters_are_refused_unless_restart() {
     ok(with_job(&mut cmd(&input, &out, &[]), &job));
     let first = std::fs::read(&out).unwrap();
     // Another radius.
-    let o = with_job(Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.2"]), &job).output().unwrap();
+    let o =
+        with_job(Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.2"]), &job).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1));
     assert!(err.contains("different job") && err.contains("radii") && err.contains("--restart"), "{err}");
@@ -176,4 +195,30 @@ fn plan_prints_without_running() {
         assert!(text.contains(want), "missing '{want}' in:\n{text}");
     }
     assert!(!out.exists());
+}
+
+/// Shards as they would run on separate cluster nodes: one after another, each its own
+/// process with its own store file and journal, the output byte for byte a single run's.
+#[test]
+fn shards_write_separate_stores_and_equal_one_process() {
+    let d = tempfile::tempdir().unwrap();
+    let input = torus(d.path());
+    let reference = d.path().join("ref.ply");
+    ok(&mut cmd(&input, &reference, &["--tile-columns", "20"]));
+    let job = d.path().join("job");
+    let out = d.path().join("sharded.ply");
+    for k in [3, 1, 2] {
+        ok(with_job(&mut cmd(&input, &out, &["--tile-columns", "20", "--shard", &format!("{k}/3")]), &job));
+        assert_eq!(out.exists(), k == 2, "only the last shard writes the output");
+    }
+    assert!(std::fs::read(&out).unwrap() == std::fs::read(&reference).unwrap(), "sharded output differs");
+    for k in 1..=3 {
+        let journal = std::fs::read_to_string(job.join(format!("journal-{k}of3.log"))).unwrap();
+        let tiles: Vec<usize> = journal.lines().map(|l| l.split(' ').nth(2).unwrap().parse().unwrap()).collect();
+        assert!(!tiles.is_empty() && tiles.iter().all(|t| t % 3 == k - 1), "shard {k} journalled {tiles:?}");
+        let store = std::fs::metadata(job.join(format!("store-{k}of3.f32"))).unwrap().len();
+        let want: u64 = journal.lines().map(|l| l.split(' ').nth(4).unwrap().parse::<u64>().unwrap()).sum();
+        assert_eq!(store, 4 * want, "shard {k}'s store holds exactly its own blocks");
+    }
+    assert!(!job.join("store-1of1.f32").exists());
 }

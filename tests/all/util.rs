@@ -1,8 +1,8 @@
 //! Test helpers: running the pipeline on a generated shape, vertex subsets, the binary.
 use iicurv::integrate::Integrator;
 use iicurv::job::{self, JobConfig};
-use iicurv::mesh::shapes::SplitMix;
 use iicurv::mesh::Mesh;
+use iicurv::mesh::shapes::SplitMix;
 use iicurv::store::ResultStore;
 
 /// Runs the ball estimator at one radius on the vertices marked in `eval`.
