@@ -21,5 +21,8 @@ for t in $TARGETS; do
     -max_total_time="$SECS" -max_len=65536 -rss_limit_mb=4096 -timeout=30 -print_final_stats=1 \
     -fork=1 -ignore_crashes=1 || status=1
 done
-ls tests/fuzz/artifacts/*/ 2>/dev/null && { echo "fuzz: crashes found (above)"; status=1; }
+if find tests/fuzz/artifacts -type f 2>/dev/null | grep .; then
+  echo "fuzz: crashes found (above)"
+  status=1
+fi
 exit $status

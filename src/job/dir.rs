@@ -722,7 +722,9 @@ impl Job {
                     b
                 }
             };
-            progress.report(Stage::Bin, s as u64 + 1, cfg.radii_world.len() as u64);
+            if verify {
+                progress.report(Stage::Bin, s as u64 + 1, cfg.radii_world.len() as u64);
+            }
             plans.push(sp);
             bins.push(b);
         }

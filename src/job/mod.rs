@@ -126,7 +126,7 @@ pub struct ScaleReport {
 }
 
 /// Called after each finished tile with (scale index, tiles done, tiles total).
-pub type Progress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
+pub type TileProgress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 
 /// Runs the tiles `todo` (indices into the binning's live tiles) of one scale through the
 /// loader → evaluator → writer pipeline; `sink` receives each finished tile on the writer
@@ -205,16 +205,16 @@ pub fn run_tiles<E: Send>(
 
 /// Runs the job on every vertex of `mesh` in memory, returning the store and a report per
 /// scale. Unreferenced vertices stay NaN.
-pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
+pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: TileProgress) -> (ResultStore, Vec<ScaleReport>) {
     run_inner(mesh, cfg, None, progress)
 }
 
 /// Runs the job on the vertices marked in `eval` only (the others stay NaN).
-pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
+pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: TileProgress) -> (ResultStore, Vec<ScaleReport>) {
     run_inner(mesh, cfg, Some(eval), progress)
 }
 
-fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Progress) -> (ResultStore, Vec<ScaleReport>) {
+fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: TileProgress) -> (ResultStore, Vec<ScaleReport>) {
     let units = Units::of_diagonal(mesh.bbox_diagonal());
     let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len(), &cfg.estimators, units);
     let ne = cfg.estimators.len();

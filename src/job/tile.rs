@@ -83,18 +83,22 @@ pub struct TileResult {
 /// column through it, so one copy is kept: the first in global order, which is the order of
 /// `tris` in every tile.
 fn drop_duplicates(tris: Vec<[u32; 3]>, global: impl Fn(u32) -> u32, owned: &[u32]) -> (Vec<[u32; 3]>, usize) {
-    let key = |t: &[u32; 3]| {
-        let mut k = *t;
-        k.sort_unstable();
-        k
-    };
-    let mut by_key: Vec<u32> = (0..tris.len() as u32).collect();
-    by_key.sort_unstable_by_key(|&i| (key(&tris[i as usize]), i));
+    // Each face's sorted corners and its index, sorted: copies end up next to each other, the
+    // first in global order first (min, median by xor, max).
+    let mut keys: Vec<[u32; 4]> = tris
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let (lo, hi) = (t[0].min(t[1]).min(t[2]), t[0].max(t[1]).max(t[2]));
+            [lo, t[0] ^ t[1] ^ t[2] ^ lo ^ hi, hi, i as u32]
+        })
+        .collect();
+    keys.sort_unstable();
     let mut drop = vec![false; tris.len()];
     let mut any = false;
-    for w in by_key.windows(2) {
-        if key(&tris[w[0] as usize]) == key(&tris[w[1] as usize]) {
-            drop[w[1] as usize] = true;
+    for w in keys.windows(2) {
+        if w[0][..3] == w[1][..3] {
+            drop[w[1][3] as usize] = true;
             any = true;
         }
     }
