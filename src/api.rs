@@ -117,6 +117,12 @@ pub struct VertexCurvature {
     pub normal: DVec3,
     /// Unit direction of k1.
     pub d1: DVec3,
+    /// The share of the ball's disc where the surface through the vertex was found or the solid
+    /// is known: 1 on a closed surface, less near holes and open rims (NaN: not measured).
+    pub cover: f64,
+    /// The share of the inner disc (radius r/2) where another sheet crossed the ball: at 0.5 or
+    /// more it was left out (a thin wall).
+    pub other: f64,
 }
 
 impl VertexCurvature {
@@ -165,6 +171,8 @@ impl CurvatureField {
             fifth: r[4],
             normal: DVec3::new(r[5], r[6], r[7]),
             d1: DVec3::new(r[8], r[9], r[10]),
+            cover: r[11],
+            other: r[12],
         })
     }
 

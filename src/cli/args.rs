@@ -129,6 +129,10 @@ pub struct CurvatureArgs {
     /// The job directory and its options.
     #[command(flatten)]
     pub opts: JobOpts,
+    /// Exit with an error (after writing the output) when more than P per cent of the vertices
+    /// have no value at some scale; flagged vertices have values and do not count.
+    #[arg(long, value_name = "P")]
+    pub max_nan: Option<f64>,
     /// Print the plan (grid, tiles, bytes per stage, time estimate) and exit without running.
     #[arg(long)]
     pub plan: bool,

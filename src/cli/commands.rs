@@ -37,15 +37,33 @@ fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter) {
     }
     let (peak, _) = budget::memory_now();
     say!(
-        "iicurv: {} vertices, {} scales, NaN {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",
+        "iicurv: {} vertices, {} scales, NaN {:?}, flagged {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",
         s.vertices,
         s.nan.len(),
         s.nan,
+        s.flagged,
         t0.elapsed().as_secs_f64(),
         peak >> 20,
         rep.peak_anonymous() >> 20,
         out.display()
     );
+}
+
+/// The `--max-nan` check: an error when a scale has more than `limit` per cent of the vertices
+/// without a value (the output is written either way, for inspection).
+fn max_nan(s: &OutputSummary, limit: Option<f64>) -> Result<()> {
+    let Some(limit) = limit else { return Ok(()) };
+    for (k, &n) in s.nan.iter().enumerate() {
+        let share = 100.0 * n as f64 / s.vertices.max(1) as f64;
+        if share > limit {
+            bail!(
+                "scale {k}: {n} of {} vertices ({share:.2}%) have no value ({} of them used by no face), more than --max-nan {limit}%",
+                s.vertices,
+                s.unreferenced.min(n)
+            );
+        }
+    }
+    Ok(())
 }
 
 /// `iicurv curvature` (and, with `features` = Some(τ), `iicurv features`): create or resume the
@@ -85,7 +103,7 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
         let kind = features.map_or(OutputKind::Records, |tau| OutputKind::Features { tau });
         let s = job.write_output(out, kind, OutputOptions { format: a.format.into(), ascii: a.ascii }, &rep)?;
         summary(&s, t0, &a.output, &rep);
-        Ok(())
+        max_nan(&s, a.max_nan)
     })?
 }
 

@@ -28,7 +28,7 @@ use super::lanes::avx2::A8;
 use super::lanes::{F8, P8, W4};
 use super::{Moments, half_ball_exact};
 use crate::brick::floor_i;
-use crate::occupancy::ColumnSet;
+use crate::occupancy::{BIG, ColumnSet};
 use glam::DVec3;
 
 /// Balls evaluated together, one per lane.
@@ -158,12 +158,175 @@ fn add_segment<S: F8>(acc: &mut [S; 6], [dx, dx2, _]: &[S; 3], (len, iz, izz): (
     }
 }
 
-/// Adds the intervals [a, b] clipped to the chords [−w, w] (empty when outside: lo = hi).
+/// Adds the intervals [a, b] clipped to the chords [−w, w] (empty when outside: lo = hi, both
+/// within the chord, so that ends of ±[`BIG`] never reach the squares of [`segment`]).
 #[inline(always)]
 fn clip_add<S: F8>(acc: &mut [S; 6], ch: &[S; 3], a: S, b: S) {
     let w = ch[2];
-    let lo = a.max(S::splat(0.0).sub(w));
+    let lo = a.max(S::splat(0.0).sub(w)).min(w);
     add_segment(acc, ch, segment(lo, b.min(w).max(lo)));
+}
+
+/// No sheets (the even-odd solid), for tests.
+#[cfg(test)]
+const NO_SHEETS: [Sheet; LANES] = [Sheet::NONE; LANES];
+
+/// Ends beyond this (in grid units) are the ±[`BIG`] of [`ColumnSet::single`].
+const FAR: f32 = 1e29;
+
+/// The sheet through a ball's centre p, which bounds its one-sided solid (module doc, "One-sided
+/// solid"). Permuted frame, grid units, relative to p.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Sheet {
+    /// Slopes of the tangent plane, z = gx·dx + gy·dy.
+    pub gx: f64,
+    /// See `gx`.
+    pub gy: f64,
+    /// How far from the plane a crossing may lie to be the sheet's.
+    pub window: f64,
+    /// Whether the solid lies below the sheet (the outward normal points up the column).
+    pub below: bool,
+    /// Whether a mesh boundary meets the cylinder of the ball's columns: the sheet may end
+    /// inside the disc, so columns without it take the tangent plane instead of being trusted.
+    pub open: bool,
+    /// Whether a mesh boundary meets the cylinder of the ball's columns at any height: a column
+    /// where the plane crosses the chord but no crossing does may then pass through a hole, and
+    /// has lost its sheet. (Without a boundary near, such a column is a surface curving away.)
+    pub rim: bool,
+    /// Whether to leave other sheets out where the even-odd solid has them (a thin wall):
+    /// set by [`BallKernel::corrected_sheets`] for balls where they cover [`THIN_SHARE`] of the
+    /// disc, so that the scattered folds of a noisy surface keep their even-odd solid.
+    pub thin: bool,
+}
+
+/// How far beyond the radius, along a column from p, the sheet is looked for (grid units): the
+/// columns of every tile hold the crossings that far, whatever the tiling (`occupancy::axes`),
+/// so that the one-sided solid does not depend on it.
+pub const REACH: f64 = 1.0;
+
+/// How far along a column from a ball's tangent plane a crossing may lie to be its sheet's
+/// (grid units, for a ball of radius `r`): half the radius, and a step for the grid.
+pub fn window(r: f64) -> f64 {
+    0.5 * r + 1.0
+}
+
+impl Sheet {
+    /// No sheet: the even-odd solid.
+    pub const NONE: Sheet = Sheet { gx: 0.0, gy: 0.0, window: 0.0, below: true, open: false, rim: false, thin: false };
+}
+
+/// The share of a ball's inner disc (radius r/2, [`INNER`]) where other sheets must cross its
+/// chord for the one-sided solid to leave them out: a thin wall, whose other face runs under
+/// the sheet at a depth below r, rather than the folds of noise or the far side of a convex
+/// surface curving round, which reach the chord only near the rim of the disc.
+pub const THIN_SHARE: f64 = 0.5;
+
+/// The share of a half ball that a ball's even-odd solid must stay below for the one-sided
+/// solid to leave other sheets out: a wall thinner than about 0.4 r (a slab of thickness t
+/// fills 1.5 t/r of it), where the folds of noise keep close to a half ball.
+pub const THIN_VOLUME: f64 = 0.6;
+
+/// Columns whose half-chord exceeds this share of r lie in the inner disc (radius r/2).
+pub const INNER: f64 = 0.866_025_403_784_438_6;
+
+/// What the one-sided solid of a ball found, in columns of its disc.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Cover {
+    /// Columns where the sheet was missing and the tangent plane stood in for it.
+    pub extrapolated: f32,
+    /// Columns of the inner disc (radius r/2) where another sheet crossed the chord.
+    pub other: f32,
+}
+
+impl Cover {
+    /// `[cover, other]` as shares: of the disc of a ball of radius `r` (grid units) that the
+    /// sheet covered, and of its inner disc where another sheet crossed the chord.
+    pub fn shares(&self, r: f64) -> [f64; 2] {
+        let disc = std::f64::consts::PI * r * r;
+        [(1.0 - self.extrapolated as f64 / disc).max(0.0), (4.0 * self.other as f64 / disc).min(1.0)]
+    }
+
+    /// Whether a ball of radius `r` and volume `v` (grid units) is in a thin wall: another
+    /// sheet crossed the chord over [`THIN_SHARE`] of the inner disc, and the solid fills less
+    /// than [`THIN_VOLUME`] of a half ball.
+    fn thin(&self, r: f64, v: f64) -> bool {
+        self.shares(r)[1] >= THIN_SHARE && v < THIN_VOLUME * 2.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+    }
+}
+
+/// Per-lane constants of the sheet pass: slopes, window, the sign that makes the solid lie
+/// below (−1 flips z), and whether the ball is open.
+struct SheetLanes<S> {
+    gx: S,
+    gy: S,
+    win: S,
+    sgn: S,
+    open: S,
+    rim: S,
+    thin: S,
+    /// The half-chord beyond which a column lies in the inner disc ([`INNER`]·r).
+    inner: S,
+    /// How far from p along a column the sheet is looked for ([`REACH`]).
+    reach: S,
+}
+
+impl<S: F8> SheetLanes<S> {
+    fn new(sh: &[Sheet; LANES], r: f64) -> Self {
+        let f = |g: &dyn Fn(&Sheet) -> f32| S::from_array(std::array::from_fn(|l| g(&sh[l])));
+        SheetLanes {
+            gx: f(&|s| s.gx as f32),
+            gy: f(&|s| s.gy as f32),
+            win: f(&|s| s.window as f32),
+            sgn: f(&|s| if s.below { 1.0 } else { -1.0 }),
+            open: f(&|s| s.open as u8 as f32),
+            rim: f(&|s| s.rim as u8 as f32),
+            thin: f(&|s| s.thin as u8 as f32),
+            inner: S::splat((INNER * r) as f32),
+            reach: S::splat((r + REACH) as f32),
+        }
+    }
+}
+
+/// The one-sided interval of a column, lane by lane ([a, b] relative to p as gathered from
+/// [`ColumnSet::single`]), with the counters: in each lane's frame flipped so that the solid
+/// lies below (`sgn`), the column's top b is the sheet when it lies within the window of the
+/// tangent plane z0; then, in a thin ball, everything below it counts as inside (other sheets
+/// left out). A column without the sheet keeps its interval (the sheet lies beyond the chord,
+/// or curves away from the plane) unless the sheet is missing: in an open ball (a mesh boundary
+/// meets its cylinder near the plane, so the sheet may have ended), or, with a boundary anywhere
+/// in the cylinder, where the plane crosses the chord but no end of the interval does (a hole). There the tangent plane stands in, counted where it
+/// crosses the chord; in a thin ball it stands in uncounted (the interval would bring the other
+/// wall back).
+/// Unflipped afterwards.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext: &mut S, other: &mut S) -> (S, S) {
+    let (zero, one) = (S::splat(0.0), S::splat(1.0));
+    let (fa, fb) = (a.mul(sh.sgn), b.mul(sh.sgn));
+    let (lo, hi) = (fa.min(fb), fa.max(fb));
+    let z0 = sh.gx.mul(dx).add(sh.gy.mul(dy)).mul(sh.sgn);
+    let d = hi.sub(z0);
+    let dist = d.max(zero.sub(d));
+    // found: a top within the window of the plane and within the reach of p.
+    let found = S::select_ge(sh.reach, hi.max(zero.sub(hi)), S::select_ge(sh.win, dist, one, zero), zero);
+    // Where the plane crosses the chord but no end of the column's interval lies in it, the
+    // sheet is missing (a hole): the column's interval comes from other parts of the surface.
+    let crosses = S::select_lt(z0.max(zero.sub(z0)), w, one, zero);
+    let nw = zero.sub(w);
+    let end_in = S::select_lt(nw, lo, S::select_lt(lo, w, one, zero), zero).max(S::select_lt(nw, hi, S::select_lt(hi, w, one, zero), zero));
+    let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(crosses).mul(one.sub(end_in))));
+    let plane = missing.max(one.sub(found).mul(sh.thin));
+    // Extrapolated where the plane crosses the chord (elsewhere it only says which side of the
+    // sheet the whole chord lies on).
+    *ext = ext.add(missing.mul(crosses));
+    // Another sheet: the found interval's bottom inside the chord, in the inner disc.
+    *other = other.add(found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero)));
+    let half = S::splat(0.5);
+    let lo2 = S::select_ge(found.mul(sh.thin).max(plane), half, S::splat(-BIG as f32), lo);
+    let hi2 = S::select_ge(plane, half, z0, hi);
+    // Back to the lane's frame.
+    let (ua, ub) = (lo2.mul(sh.sgn), hi2.mul(sh.sgn));
+    (ua.min(ub), ua.max(ub))
 }
 
 /// Each lane's ten sums in `f64` (the order of [`Moments`]: V, ∫x, ∫y, ∫z, ∫x², ∫y², ∫z², ∫xy,
@@ -230,18 +393,42 @@ impl BallKernel {
     /// errors of the accuracy tests by less than 0.02 percentage points at r/h ≥ 16, at twice
     /// the cost.)
     pub fn corrected(&self, cols: &ColumnSet, pts: &[DVec3]) -> Vec<Moments> {
+        self.corrected_any::<false>(cols, pts, &[]).into_iter().map(|(m, _)| m).collect()
+    }
+
+    /// [`BallKernel::corrected`] of each ball's one-sided solid: the solid bounded by the sheet
+    /// through p only (`sheets`, one per point), with what each ball's disc covered.
+    pub fn corrected_sheets(&self, cols: &ColumnSet, pts: &[DVec3], sheets: &[Sheet]) -> Vec<(Moments, Cover)> {
+        self.corrected_any::<true>(cols, pts, sheets)
+    }
+
+    fn corrected_any<const SHEET: bool>(&self, cols: &ColumnSet, pts: &[DVec3], sheets: &[Sheet]) -> Vec<(Moments, Cover)> {
         let r = self.pat.r;
         let mut out = Vec::with_capacity(pts.len());
-        for chunk in pts.chunks(LANES) {
+        let none = Sheet::NONE;
+        for (ci, chunk) in pts.chunks(LANES).enumerate() {
             let batch: [DVec3; LANES] = std::array::from_fn(|l| chunk[l.min(chunk.len() - 1)]);
-            let raw = self.raw(cols, &batch);
+            let sh: [Sheet; LANES] = std::array::from_fn(|l| if SHEET { sheets[ci * LANES + l.min(chunk.len() - 1)] } else { none });
+            let (mut raw, mut cover) = self.raw_any::<SHEET>(cols, &batch, &sh);
+            // Balls in a thin wall: again, with the other sheets left out.
+            let thin: [bool; LANES] = std::array::from_fn(|l| SHEET && cover[l].thin(r, raw[l].v));
+            if thin.iter().any(|&t| t) {
+                let thin: [Sheet; LANES] = std::array::from_fn(|l| Sheet { thin: thin[l], ..sh[l] });
+                let (raw2, cover2) = self.raw_any::<SHEET>(cols, &batch, &thin);
+                for l in 0..LANES {
+                    if thin[l].thin {
+                        (raw[l], cover[l]) = (raw2[l], cover2[l]);
+                    }
+                }
+            }
             let ctl: [Option<(DVec3, f64)>; LANES] = raw.map(|m| normal_from(&m).map(|n| (n, h_ball(m.v, r))));
             let disc = self.control(&batch, &ctl.map(|c| c.unwrap_or((DVec3::Z, 0.0))));
             for l in 0..chunk.len() {
-                out.push(match ctl[l] {
+                let m = match ctl[l] {
                     Some((n, kappa)) => raw[l].add_scaled(&disc[l], -1.0).add_scaled(&control_exact(r, n, kappa), 1.0),
                     None => raw[l],
-                });
+                };
+                out.push((m, cover[l]));
             }
         }
         out
@@ -249,16 +436,36 @@ impl BallKernel {
 
     /// Raw discrete moments of B(r, p) ∩ D at eight points (grid units, centred on each p).
     pub fn raw(&self, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
+        let none = [Sheet::NONE; LANES];
+        self.raw_any::<false>(cols, pts, &none).0
+    }
+
+    /// Raw discrete moments of each ball's one-sided solid at eight points, with their covers.
+    pub fn raw_sheets(&self, cols: &ColumnSet, pts: &[DVec3; LANES], sheets: &[Sheet; LANES]) -> ([Moments; LANES], [Cover; LANES]) {
+        self.raw_any::<true>(cols, pts, sheets)
+    }
+
+    fn raw_any<const SHEET: bool>(
+        &self,
+        cols: &ColumnSet,
+        pts: &[DVec3; LANES],
+        sheets: &[Sheet; LANES],
+    ) -> ([Moments; LANES], [Cover; LANES]) {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             #[target_feature(enable = "avx2")]
-            fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
-                raw_batch::<A8>(pat, cols, pts)
+            fn avx2<const SHEET: bool>(
+                pat: &DiscPattern,
+                cols: &ColumnSet,
+                pts: &[DVec3; LANES],
+                sheets: &[Sheet; LANES],
+            ) -> ([Moments; LANES], [Cover; LANES]) {
+                raw_batch::<A8, SHEET>(pat, cols, pts, sheets)
             }
             // SAFETY: the feature was detected at run time.
-            return unsafe { avx2(&self.pat, cols, pts) };
+            return unsafe { avx2::<SHEET>(&self.pat, cols, pts, sheets) };
         }
-        raw_batch::<P8>(&self.pat, cols, pts)
+        raw_batch::<P8, SHEET>(&self.pat, cols, pts, sheets)
     }
 
     /// Discrete moments, with the same columns and chords as [`BallKernel::raw`], of the
@@ -283,12 +490,22 @@ impl BallKernel {
 }
 
 /// The raw pass: for each pattern column, the k-th interval of each lane's column clipped to
-/// its chord. When every lane's column has exactly one interval (the common case) the eight
-/// are gathered at once; otherwise they are read one by one, a missing interval (or a column
-/// outside the rectangle) adding a zero-length segment, with the same values and so the same
-/// results.
+/// its chord. When every lane's column is one interval in [`ColumnSet::single`] (the common
+/// case) the eight are gathered at once; otherwise they are read one by one, a missing interval
+/// (or a column outside the rectangle) adding a zero-length segment, with the same values and so
+/// the same results.
+///
+/// With `SHEET`, each lane integrates its ball's one-sided solid instead ([`sheet_interval`],
+/// [`sheet_segments`] for the columns read one by one) and counts its [`Cover`]; without, the
+/// solid of the even-odd intervals (a column of one oriented crossing is then empty, as its
+/// parity intervals are).
 #[inline(always)]
-fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
+fn raw_batch<S: F8, const SHEET: bool>(
+    pat: &DiscPattern,
+    cols: &ColumnSet,
+    pts: &[DVec3; LANES],
+    sheets: &[Sheet; LANES],
+) -> ([Moments; LANES], [Cover; LANES]) {
     let c = cell::<S>(pts);
     let single = cols.single();
     let rect = cols.rect;
@@ -299,19 +516,68 @@ fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -
         });
     let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
     let pz = pts.map(|p| p.z);
+    let sh = SheetLanes::<S>::new(sheets, pat.r);
+    let (inner, reach) = ((INNER * pat.r) as f32, (pat.r + REACH) as f32);
+    let (mut ext, mut other) = (S::splat(0.0), S::splat(0.0));
+    let (far, nfar, big, nbig) = (S::splat(FAR), S::splat(-FAR), S::splat(BIG as f32), S::splat(-BIG as f32));
     let mut sums = Sums::<S::W>::new();
     for run in &pat.runs {
         let mut acc = [S::splat(0.0); 6];
-        let (_, row) = run_row(&c, run);
+        let (dy, row) = run_row(&c, run);
         for o in &pat.offs[run.offs.clone()] {
             let ch = chord(&c, row, o);
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let (a, b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
                 if !a.any_nan() {
+                    let (a, b) = if SHEET {
+                        sheet_interval(&sh, a, b, ch[0], dy, ch[2], &mut ext, &mut other)
+                    } else {
+                        // A single oriented crossing has no even-odd interval.
+                        (S::select_lt(a, nfar, big, a), S::select_ge(b, far, nbig, b))
+                    };
                     clip_add(&mut acc, &ch, a, b);
                     continue;
                 }
+            }
+            if SHEET {
+                let (dxs, dys, ws) = (ch[0].to_array(), dy.to_array(), ch[2].to_array());
+                let segs: [([f32; 2], [f32; 2]); LANES] = std::array::from_fn(|l| {
+                    sheet_segments(
+                        cols,
+                        (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64),
+                        pz[l],
+                        &sheets[l],
+                        dxs[l],
+                        dys[l],
+                        ws[l],
+                        [inner, reach],
+                    )
+                });
+                let (mut e, mut ot) = ([0.0f32; LANES], [0.0f32; LANES]);
+                // Each lane's one-sided solid is at most one segment, or its even-odd intervals.
+                let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| {
+                    if segs[l].1[0] < 0.0 { cols.intervals(c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64) } else { &[] }
+                });
+                for l in 0..LANES {
+                    e[l] = segs[l].1[1];
+                    ot[l] = if segs[l].1[0] < 0.0 { -1.0 - segs[l].1[0] } else { segs[l].1[0] };
+                }
+                ext = ext.add(S::from_array(e));
+                other = other.add(S::from_array(ot));
+                let seg_a = S::from_array(std::array::from_fn(|l| if segs[l].1[0] < 0.0 { BIG as f32 } else { segs[l].0[0] }));
+                let seg_b = S::from_array(std::array::from_fn(|l| if segs[l].1[0] < 0.0 { BIG as f32 } else { segs[l].0[1] }));
+                clip_add(&mut acc, &ch, seg_a, seg_b);
+                for k in 0..ivs.iter().map(|v| v.len()).max().unwrap_or(0) {
+                    let (mut a, mut b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
+                    for l in 0..LANES {
+                        if let Some(&[x, y]) = ivs[l].get(k) {
+                            (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
+                        }
+                    }
+                    clip_add(&mut acc, &ch, S::from_array(a), S::from_array(b));
+                }
+                continue;
             }
             // Each lane's intervals (none outside the rectangle).
             let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| cols.intervals(c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64));
@@ -327,7 +593,67 @@ fn raw_batch<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES]) -
         }
         sums.add(&acc, run.dj, &c.fy64);
     }
-    sums.moments()
+    let (e, ot) = (ext.to_array(), other.to_array());
+    (sums.moments(), std::array::from_fn(|l| Cover { extrapolated: e[l], other: ot[l] }))
+}
+
+/// The one-sided solid of column `col` for one ball (centre height `pz`, its [`Sheet`], offsets
+/// dx, dy and half-chord w), the column read one by one: its crossings' roles
+/// ([`ColumnSet::roles`]), the top nearest the tangent plane within the window as the sheet
+/// (in the frame where the solid lies below). Returns the segment relative to p and
+/// (other, extrapolated): `other` is negative when the column's even-odd intervals are to be
+/// used instead (a parity column without the sheet, or not thin), −1 − the number of other sheets
+/// in the chord of an inner-disc column (half-chord beyond `inner`), else that number;
+/// `extrapolated` is 1 when the tangent plane stood in.
+#[allow(clippy::too_many_arguments)]
+fn sheet_segments(
+    cols: &ColumnSet,
+    (i, j): (i64, i64),
+    pz: f64,
+    sh: &Sheet,
+    dx: f32,
+    dy: f32,
+    w: f32,
+    [inner, reach]: [f32; 2],
+) -> ([f32; 2], [f32; 2]) {
+    let sgn = if sh.below { 1.0 } else { -1.0 };
+    let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) as f64;
+    let (mut best, mut end_in) = (None::<f64>, false);
+    cols.roles(i, j, |z, top| {
+        end_in |= ((z - pz) as f32).abs() < w;
+        let (fz, ftop) = (sgn * (z - pz), if sgn > 0.0 { top } else { !top });
+        if ftop
+            && fz.abs() <= reach as f64
+            && (fz - sgn * z0).abs() <= sh.window
+            && best.is_none_or(|b: f64| (fz - sgn * z0).abs() < (b - sgn * z0).abs())
+        {
+            best = Some(fz);
+        }
+    });
+    let back = |lo: f64, hi: f64| {
+        let (a, b) = (sgn * lo, sgn * hi);
+        [a.min(b) as f32, a.max(b) as f32]
+    };
+    let crosses = ((z0 as f32).abs() < w) as u8 as f32;
+    match best {
+        Some(top) => {
+            // Another sheet: the bottom of the sheet's own interval inside the chord with nothing
+            // solid below it there (a wall's other face, not the folds of a noisy surface, which
+            // have more solid just below).
+            let mut bottoms_tops: Vec<(f64, bool)> = Vec::new();
+            cols.roles(i, j, |z, t| bottoms_tops.push((sgn * (z - pz), if sgn > 0.0 { t } else { !t })));
+            bottoms_tops.sort_by(|x, y| x.0.total_cmp(&y.0));
+            let at = bottoms_tops.iter().position(|&(z, t)| t && z == top).unwrap_or(0);
+            let below: Vec<&(f64, bool)> = bottoms_tops[..at].iter().rev().collect();
+            let wall = matches!(below.first(), Some(&&(a, false)) if a > -(w as f64))
+                && !matches!(below.get(1), Some(&&(b, true)) if b > -(w as f64));
+            let other = (wall && w > inner) as u8 as f32;
+            if sh.thin { (back(-BIG, top), [other, 0.0]) } else { ([0.0; 2], [-1.0 - other, 0.0]) }
+        }
+        None if sh.open || (sh.rim && crosses > 0.0 && !end_in) => (back(-BIG, sgn * z0), [0.0, crosses]),
+        None if sh.thin => (back(-BIG, sgn * z0), [0.0; 2]),
+        None => ([0.0; 2], [-1.0, 0.0]),
+    }
 }
 
 /// The control pass: each lane's C between the roots of κz² + 2n_z z + c = 0, clipped to the
@@ -490,7 +816,11 @@ mod tests {
         }
         #[target_feature(enable = "avx2")]
         fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [[Moments; LANES]; 3] {
-            [raw_batch::<A8>(pat, cols, pts), control_batch::<A8, false>(pat, pts, ctl), control_batch::<A8, true>(pat, pts, ctl)]
+            [
+                raw_batch::<A8, false>(pat, cols, pts, &NO_SHEETS).0,
+                control_batch::<A8, false>(pat, pts, ctl),
+                control_batch::<A8, true>(pat, pts, ctl),
+            ]
         }
         let (cols, pts) = setup();
         let mut rng = SplitMix(7);
@@ -502,8 +832,11 @@ mod tests {
             let pat = DiscPattern::new(4.0 + 14.0 * rng.uniform());
             let ctl =
                 std::array::from_fn(|_| (DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize(), rng.normal() * 0.05));
-            let portable =
-                [raw_batch::<P8>(&pat, &cols, &b), control_batch::<P8, false>(&pat, &b, &ctl), control_batch::<P8, true>(&pat, &b, &ctl)];
+            let portable = [
+                raw_batch::<P8, false>(&pat, &cols, &b, &NO_SHEETS).0,
+                control_batch::<P8, false>(&pat, &b, &ctl),
+                control_batch::<P8, true>(&pat, &b, &ctl),
+            ];
             // SAFETY: AVX2 was detected above.
             let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));

@@ -12,6 +12,7 @@ pub trait F8: Copy {
     type I: Copy;
     fn splat(x: f32) -> Self;
     fn from_array(a: [f32; 8]) -> Self;
+    fn to_array(self) -> [f32; 8];
     fn add(self, o: Self) -> Self;
     fn sub(self, o: Self) -> Self;
     fn mul(self, o: Self) -> Self;
@@ -72,6 +73,10 @@ impl F8 for P8 {
     #[inline(always)]
     fn from_array(a: [f32; 8]) -> Self {
         P8(a)
+    }
+    #[inline(always)]
+    fn to_array(self) -> [f32; 8] {
+        self.0
     }
     #[inline(always)]
     fn add(self, o: Self) -> Self {
@@ -206,6 +211,12 @@ pub mod avx2 {
         #[inline(always)]
         fn from_array(a: [f32; 8]) -> Self {
             A8(avx!(_mm256_loadu_ps(a.as_ptr())))
+        }
+        #[inline(always)]
+        fn to_array(self) -> [f32; 8] {
+            let mut a = [0f32; 8];
+            avx!(_mm256_storeu_ps(a.as_mut_ptr(), self.0));
+            a
         }
         lanewise!(A8: add _mm256_add_ps, sub _mm256_sub_ps, mul _mm256_mul_ps, div _mm256_div_ps, min _mm256_min_ps, max _mm256_max_ps);
         #[inline(always)]

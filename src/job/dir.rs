@@ -28,6 +28,7 @@ use super::params::{ParamError, Params};
 use super::store::{JobRecords, ShardStore, block_hash};
 use super::{JobConfig, ScalePlan, TileResult, run_tiles};
 use crate::brick::{BIN_PARTS, Binning, Buf, TilePlan};
+use crate::mesh::topology::Topology;
 use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
 use crate::store::schema::{ResultHeader, ScaleHeader};
@@ -242,6 +243,11 @@ pub struct OutputSummary {
     pub unreferenced: usize,
     /// Columns crossing an open surface, per scale (tile cores).
     pub unbalanced: Vec<usize>,
+    /// Vertices whose ball's disc the sheet through them did not cover (`cover` below
+    /// [`crate::store::schema::COVERED`]), per scale.
+    pub flagged: Vec<usize>,
+    /// The surface's topology.
+    pub topology: Topology,
     /// Columns through overlapping or nested pieces, per scale.
     pub overlapping: Vec<usize>,
     /// Faces with the same three vertices as an earlier face (ignored).
@@ -260,7 +266,14 @@ impl OutputSummary {
     /// The warnings a user should see, one sentence each.
     pub fn warnings(&self) -> Vec<String> {
         let mut w = Vec::new();
-        for (s, (&n, &ub)) in self.nan.iter().zip(&self.unbalanced).enumerate() {
+        let t = &self.topology;
+        if !t.closed() {
+            w.push(format!(
+                "the surface is not closed: {} boundary edges in {} loops (holes, open rims), {} non-manifold edges, {} pieces; the solid is read one-sided, from the faces' orientation",
+                t.boundary_edges, t.boundary_loops, t.nonmanifold_edges, t.pieces
+            ));
+        }
+        for (s, &n) in self.nan.iter().enumerate() {
             if n > 0 {
                 w.push(format!(
                     "scale {s}: {n} vertices have no value (NaN): {} unreferenced, {} degenerate balls",
@@ -268,10 +281,15 @@ impl OutputSummary {
                     n.saturating_sub(self.unreferenced)
                 ));
             }
-            if ub > 0 {
-                w.push(format!("scale {s}: {ub} grid columns cross an open surface (holes); the solid is taken as outside there"));
+            if let Some(&f) = self.flagged.get(s).filter(|&&f| f > 0) {
+                w.push(format!(
+                    "scale {s}: {f} vertices ({:.1}%) are flagged: their ball reaches past a rim of the surface, where the tangent plane stood in (field cover < {}); mask them out for exact values",
+                    100.0 * f as f64 / self.vertices.max(1) as f64,
+                    crate::store::schema::COVERED
+                ));
             }
-            if let Some(&ov) = self.overlapping.get(s).filter(|&&ov| ov > 0) {
+            // An open surface is read one-sided, which leaves overlaps alone.
+            if let Some(&ov) = self.overlapping.get(s).filter(|&&ov| ov > 0 && t.closed()) {
                 w.push(format!("scale {s}: {ov} grid columns pass through overlapping or nested pieces of the surface; the overlap is taken as outside, so values near it are wrong"));
             }
         }
@@ -462,6 +480,7 @@ impl Job {
             mesh: None,
             bbox: None,
             units: None,
+            topology: None,
             config: None,
             scales: Vec::new(),
         };
@@ -675,6 +694,9 @@ impl Job {
             return Err(JobError::NoVolume { path: m.input.path.clone(), diagonal: diag });
         }
         m.units.get_or_insert(Units::of_diagonal(diag));
+        if m.topology.is_none() {
+            m.topology = Some(Topology::of(mesh.triangles, mesh.positions.len(), self.memory as usize));
+        }
         // The tile width is fixed when the job is planned and kept on resume: it does not
         // change results, but the binning and the journal refer to it.
         let cfg = match &m.config {
@@ -847,6 +869,7 @@ impl Job {
         progress: &dyn Progress,
     ) -> Result<usize, JobError> {
         let units = m.units.unwrap_or_default();
+        let closed = m.topology.is_some_and(|t| t.closed());
         let (jpath, spath) = (self.path(journal_name), self.path(store_name));
         let mut journal = journal::Writer::open(&jpath).map_err(io_at(&jpath))?;
         let own = journal::read(&jpath).map_err(io_at(&jpath))?;
@@ -862,7 +885,7 @@ impl Job {
         };
         for (s, ((sp, b), todo)) in plans.iter().zip(bins).zip(todo).enumerate() {
             progress.report(Stage::Tiles, finished, total as u64);
-            run_tiles(sp, mapped.view(), b, todo, cfg, units, |t: TileResult| -> Result<(), JobError> {
+            run_tiles(sp, mapped.view(), closed, b, todo, cfg, units, |t: TileResult| -> Result<(), JobError> {
                 let offset = store.append(&t.block).map_err(io_at(&spath))?;
                 journal.push(&Entry {
                     scale: s,
@@ -952,6 +975,8 @@ impl Job {
         };
         let per_scale = |f: fn(&Entry) -> usize| records.entries.iter().map(|es| es.iter().flatten().map(f).sum()).collect::<Vec<usize>>();
         summary.unbalanced = per_scale(|e| e.counts.unbalanced);
+        summary.flagged = per_scale(|e| e.counts.flagged);
+        summary.topology = m.topology.unwrap_or_default();
         summary.overlapping = per_scale(|e| e.counts.overlapping);
         summary.duplicate_faces = per_scale(|e| e.counts.duplicate_faces).first().copied().unwrap_or(0);
         Ok((records, mapped, summary))

@@ -1,9 +1,9 @@
 //! The journal of a shard: one line per finished tile, appended after the tile's block is synced
 //! into the shard's store file (`job::store`).
 //!
-//! A line is `t <scale> <tile> <offset> <len> <block xxh3> <evaluated> <unbalanced> <overlapping>
-//! <duplicate faces> <line xxh3>`: where the block is in the store file (offset and length in
-//! `f32` values), its checksum, the tile's counts, and a checksum of the line itself. Only complete lines whose checksum matches
+//! A line is `t <scale> <tile> <offset> <len> <block xxh3> <evaluated> <counts…> <line xxh3>`:
+//! where the block is in the store file (offset and length in `f32` values), its checksum, the
+//! tile's counts (`TileCounts::to_array`), and a checksum of the line itself. Only complete lines whose checksum matches
 //! count; a line that does not (a torn write, a flipped byte, a line typed by hand) is ignored
 //! and counted. Before a process appends, it cuts a torn last line off (it holds the shard's
 //! lock, so it is the journal's only writer), so an append never glues onto a partial line.
@@ -34,11 +34,8 @@ pub struct Entry {
 
 impl Entry {
     fn line(&self) -> String {
-        let c = &self.counts;
-        let body = format!(
-            "t {} {} {} {} {:016x} {} {} {} {}",
-            self.scale, self.tile, self.offset, self.len, self.hash, self.evaluated, c.unbalanced, c.overlapping, c.duplicate_faces
-        );
+        let c = self.counts.to_array().map(|x| x.to_string()).join(" ");
+        let body = format!("t {} {} {} {} {:016x} {} {c}", self.scale, self.tile, self.offset, self.len, self.hash, self.evaluated);
         format!("{body} {:016x}\n", xxhash_rust::xxh3::xxh3_64(body.as_bytes()))
     }
 
@@ -48,9 +45,13 @@ impl Entry {
             return None;
         }
         let w: Vec<&str> = body.split(' ').collect();
-        let [tag, s, k, o, l, h, ev, ub, ov, du] = w[..] else { return None };
-        (tag == "t").then_some(())?;
-        let counts = TileCounts { unbalanced: ub.parse().ok()?, overlapping: ov.parse().ok()?, duplicate_faces: du.parse().ok()? };
+        let [tag, s, k, o, l, h, ev, ref c @ ..] = w[..] else { return None };
+        (tag == "t" && c.len() == 6).then_some(())?;
+        let mut n = [0usize; 6];
+        for (x, t) in n.iter_mut().zip(c) {
+            *x = t.parse().ok()?;
+        }
+        let counts = TileCounts::from_array(n);
         Some(Entry {
             scale: s.parse().ok()?,
             tile: k.parse().ok()?,
@@ -151,7 +152,7 @@ mod tests {
             len: 44,
             hash: 0xdead_beef_0000 + k as u64,
             evaluated: 88,
-            counts: TileCounts { unbalanced: 0, overlapping: k, duplicate_faces: 1 },
+            counts: TileCounts { overlapping: k, duplicate_faces: 1, ..Default::default() },
         }
     }
 

@@ -174,6 +174,9 @@ pub struct Manifest {
     /// The units records are stored in.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub units: Option<Units>,
+    /// The surface's topology, which decides how the solid is read.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub topology: Option<crate::mesh::topology::Topology>,
     /// The resolved configuration, fixed when the job is planned.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub config: Option<JobConfig>,
@@ -253,6 +256,7 @@ mod tests {
             mesh: None,
             bbox: Some([[-1.0, -0.123_456_789_012_345_68, 1e-300], [1.0, 2.0 / 3.0, 1e300]]),
             units: Some(Units { exp: -3 }),
+            topology: None,
             config: None,
             scales: vec![],
         }

@@ -7,6 +7,7 @@ use super::dir::JobOptions;
 use super::params::Params;
 use super::{JobConfig, ScalePlan};
 use crate::integrate::Integrator;
+use crate::mesh::topology::Topology;
 use crate::mesh::{MeshError, MeshSink};
 use crate::store::RECORD;
 use glam::DVec3;
@@ -36,6 +37,9 @@ pub struct Plan {
     pub input: PathBuf,
     /// Vertices, triangles and polygons of the input.
     pub counts: (usize, usize, usize),
+    /// The surface's topology (`None` when the mesh's triangles do not fit in half the budget:
+    /// the run counts it).
+    pub topology: Option<Topology>,
     /// Diagonal of the vertices' bounding box, world units.
     pub diagonal: f64,
     /// Memory budget, bytes.
@@ -62,6 +66,9 @@ struct Scan {
     hi: DVec3,
     tris: usize,
     polys: usize,
+    /// The fan triangles, kept while they fit in `keep` triangles (for the topology).
+    triangles: Vec<[u32; 3]>,
+    keep: usize,
 }
 
 impl MeshSink for Scan {
@@ -76,6 +83,11 @@ impl MeshSink for Scan {
     fn polygon(&mut self, idx: &[u32]) {
         self.polys += (idx.len() >= 3) as usize;
         self.tris += idx.len().saturating_sub(2);
+        if self.tris <= self.keep {
+            crate::mesh::ply_read::fan(idx, |t| self.triangles.push(t));
+        } else {
+            self.triangles = Vec::new();
+        }
     }
 }
 
@@ -109,7 +121,8 @@ impl Plan {
     /// `threads` worker threads, the same way [`super::dir::Job::run`] does.
     pub fn for_input(input: &Path, params: &Params, opts: &JobOptions, threads: usize) -> Result<Plan, PlanError> {
         params.validate()?;
-        let mut sc = Scan::default();
+        // The triangles are kept for the topology while they take at most half the budget.
+        let mut sc = Scan { keep: (opts.memory / 2 / 12) as usize, ..Default::default() };
         crate::mesh::stream_mesh(input, &mut sc)?;
         if sc.tris == 0 {
             return Err(PlanError::NoFaces { path: input.to_owned() });
@@ -157,6 +170,7 @@ impl Plan {
         Ok(Plan {
             input: input.to_owned(),
             counts: (sc.n, sc.tris, sc.polys),
+            topology: (sc.tris <= sc.keep).then(|| Topology::of(&sc.triangles, sc.n, (opts.memory / 4) as usize)),
             diagonal,
             memory: opts.memory,
             threads,
@@ -179,6 +193,10 @@ impl std::fmt::Display for Plan {
             "  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}",
             self.counts.0, self.counts.1, self.counts.2, self.diagonal
         )?;
+        match &self.topology {
+            Some(t) => writeln!(f, "  surface: {t}")?,
+            None => writeln!(f, "  surface: not counted here (the triangles exceed half the memory budget); the run reports it")?,
+        }
         writeln!(
             f,
             "  memory budget {} MiB, {} threads, integrator {}, r/h = {}",

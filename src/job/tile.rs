@@ -11,10 +11,12 @@
 
 use crate::brick::{Binning, ColumnRect, TilePlan};
 use crate::estimate::{Estimator, Inputs, Request};
+use crate::integrate::columns::{Cover, Sheet};
 use crate::integrate::{Integrator, Moments, columns, fft, surface::SurfaceIndex};
 use crate::mesh::MeshView;
 use crate::occupancy::ColumnSet;
 use crate::occupancy::axes::{self, SIGMA};
+use crate::store::schema::COVERED;
 use crate::store::{RECORD, Units};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -25,7 +27,14 @@ pub struct Gathered {
     owned: usize,
     ext: ColumnRect,
     core: ColumnRect,
-    duplicates: usize,
+    /// Whether the mesh is closed ([`crate::mesh::topology::Topology::closed`]).
+    closed: bool,
+    counts: TileCounts,
+    /// Area-weighted normal of each local vertex (grid frame, not normalized).
+    normal: Vec<DVec3>,
+    /// Whether a mesh boundary meets the column cylinder of radius r of each local vertex, and
+    /// whether it does near the tangent plane (owned vertices only; [`near_boundary`]).
+    open: Vec<[bool; 2]>,
     grid: Vec<DVec3>,
     tris: Vec<[u32; 3]>,
     order: [Vec<(u32, u32)>; 3],
@@ -42,6 +51,10 @@ pub struct Prepared {
     /// axis, each group in Morton order so that consecutive balls share columns in cache. Owned
     /// vertices that no triangle uses are in no group: their records stay NaN.
     order: [Vec<(u32, u32)>; 3],
+    /// Area-weighted normal of each local vertex (grid frame).
+    normal: Vec<DVec3>,
+    /// As in [`Gathered`].
+    open: Vec<[bool; 2]>,
     /// Local grid coordinates in each axis' permuted frame (only the axes in use are filled).
     grids: [Vec<DVec3>; 3],
     /// Columns along each axis in use.
@@ -53,7 +66,8 @@ pub struct Prepared {
 }
 
 /// What a tile found wrong with the surface, counted where the tile owns it (its core columns,
-/// the faces whose lowest vertex it owns), so that sums do not depend on the tiling.
+/// the faces and edges whose lowest vertex it owns, its vertices), so that sums do not depend on
+/// the tiling.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TileCounts {
     /// Core columns that cross an open surface (an odd number of crossings).
@@ -62,6 +76,115 @@ pub struct TileCounts {
     pub overlapping: usize,
     /// Faces with the same three vertices as an earlier face, which were ignored.
     pub duplicate_faces: usize,
+    /// Edges with one face (a hole's or an open sheet's rim), counted by their lower vertex.
+    pub boundary_edges: usize,
+    /// Edges with three faces or more, counted by their lower vertex.
+    pub nonmanifold_edges: usize,
+    /// Owned vertices whose ball's disc the sheet through them covers less than
+    /// [`crate::store::schema::COVERED`] of (first scale estimator's ball).
+    pub flagged: usize,
+}
+
+impl TileCounts {
+    /// The counts in a fixed order (for the journal).
+    pub fn to_array(&self) -> [usize; 6] {
+        [self.unbalanced, self.overlapping, self.duplicate_faces, self.boundary_edges, self.nonmanifold_edges, self.flagged]
+    }
+
+    /// The counts from [`TileCounts::to_array`]'s order.
+    pub fn from_array([unbalanced, overlapping, duplicate_faces, boundary_edges, nonmanifold_edges, flagged]: [usize; 6]) -> TileCounts {
+        TileCounts { unbalanced, overlapping, duplicate_faces, boundary_edges, nonmanifold_edges, flagged }
+    }
+}
+
+/// The edges of a tile's local mesh with one face (boundary) and with three or more
+/// (non-manifold), among those with an end inside the tile's extended rectangle (whose faces are
+/// all in the tile); and the numbers of each whose lower global vertex (`global(local)`) is in
+/// `owned`, so that every edge of the mesh is counted by one tile.
+fn edges(tris: &[[u32; 3]], inside: impl Fn(u32) -> bool, global: impl Fn(u32) -> u32, owned: &[u32]) -> (Vec<[u32; 2]>, usize, usize) {
+    let mut keys: Vec<u64> = Vec::with_capacity(3 * tris.len());
+    for t in tris {
+        for k in 0..3 {
+            let (a, b) = (t[k], t[(k + 1) % 3]);
+            keys.push((a.min(b) as u64) << 32 | a.max(b) as u64);
+        }
+    }
+    keys.sort_unstable();
+    let (mut boundary, mut nb, mut nm) = (Vec::new(), 0, 0);
+    let mut i = 0;
+    while i < keys.len() {
+        let mut j = i + 1;
+        while j < keys.len() && keys[j] == keys[i] {
+            j += 1;
+        }
+        let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
+        if (j - i != 2) && (inside(a) || inside(b)) {
+            let own = owned.binary_search(&global(a).min(global(b))).is_ok();
+            if j - i == 1 {
+                boundary.push([a, b]);
+                nb += own as usize;
+            } else {
+                nm += own as usize;
+            }
+        }
+        i = j;
+    }
+    (boundary, nb, nm)
+}
+
+/// Whether a `boundary` edge comes within the column cylinder of radius `r` (grid units) around
+/// each point (local ids, grouped by the axis its columns run along, as in `order`), and whether
+/// it does so within `window` of the point's tangent plane (normal `normal`) along the axis:
+/// where the columns of its ball may pass through a hole, and where the sheet through the point
+/// may end inside the disc, also when the ball itself does not reach the rim (a tilted sheet
+/// ending above or below it). A hash grid of cells of size r across the axis.
+fn near_boundary(
+    grid: &[DVec3],
+    normal: &[DVec3],
+    boundary: &[[u32; 2]],
+    order: &[Vec<(u32, u32)>; 3],
+    r: f64,
+    window: f64,
+    out: &mut [[bool; 2]],
+) {
+    if boundary.is_empty() {
+        return;
+    }
+    for (axis, points) in order.iter().enumerate().filter(|(_, o)| !o.is_empty()) {
+        let [u, v, w] = SIGMA[axis];
+        let flat = |p: DVec3| glam::DVec2::new(p[u], p[v]);
+        let cell = |p: glam::DVec2| (p / r).floor().as_i64vec2().to_array();
+        let mut map: std::collections::HashMap<[i64; 2], Vec<usize>> = Default::default();
+        for (e, &[a, b]) in boundary.iter().enumerate() {
+            let (pa, pb) = (flat(grid[a as usize]), flat(grid[b as usize]));
+            let (lo, hi) = (cell(pa.min(pb)), cell(pa.max(pb)));
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    map.entry([x, y]).or_default().push(e);
+                }
+            }
+        }
+        for &(_, l) in points {
+            let (p3, n) = (grid[l as usize], normal[l as usize]);
+            let p = flat(p3);
+            let c = cell(p);
+            let mut hit = [false; 2];
+            for k in 0..9 {
+                for &e in map.get(&[c[0] + k % 3 - 1, c[1] + k / 3 - 1]).map_or(&[][..], |v| v.as_slice()) {
+                    let [a, b] = boundary[e].map(|x| grid[x as usize]);
+                    let (fa, fb) = (flat(a), flat(b));
+                    let t = ((p - fa).dot(fb - fa) / (fb - fa).length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
+                    let q = a + (b - a) * t - p3;
+                    if glam::DVec2::new(q[u], q[v]).length_squared() < r * r {
+                        // Height above the tangent plane along the axis (the axis is the
+                        // normal's largest component, so n[w] is not small).
+                        hit = [true, hit[1] || (q.dot(n) / n[w]).abs() <= window];
+                    }
+                }
+            }
+            out[l as usize] = hit;
+        }
+    }
 }
 
 /// What a finished tile hands to the store.
@@ -75,6 +198,28 @@ pub struct TileResult {
     pub evaluated: usize,
     /// Defects of the surface the tile found.
     pub counts: TileCounts,
+}
+
+/// The sheet of the ball at `g` (its axis' permuted grid frame) on the columns `cols` of `axis`:
+/// the tangent plane of the vertex's normal `n` (grid frame), the side of the solid, and whether
+/// the ball is open. The side comes from the parity of the nearest column when it has a crossing
+/// near g (robust to the faces' orientation), else from the normal and the tile's orientation.
+fn sheet(cols: &ColumnSet, axis: usize, g: DVec3, n: DVec3, [rim, open]: [bool; 2], r: f64) -> Sheet {
+    let s = SIGMA[axis];
+    let np = DVec3::new(n[s[0]], n[s[1]], n[s[2]]);
+    let window = columns::window(r);
+    let mut below = cols.orient() as f64 * np.z > 0.0;
+    let (i, j) = (g.x.round() as i64, g.y.round() as i64);
+    if !cols.is_delta(i, j) {
+        let mut best = window;
+        cols.roles(i, j, |z, top| {
+            if (z - g.z).abs() < best {
+                (best, below) = ((z - g.z).abs(), top);
+            }
+        });
+    }
+    let (gx, gy) = if np.z.abs() > 1e-12 { (-np.x / np.z, -np.y / np.z) } else { (0.0, 0.0) };
+    Sheet { gx, gy, window, below, open, rim, thin: false }
 }
 
 /// `tris` without the faces whose three vertices (in any order) an earlier face already has,
@@ -164,7 +309,7 @@ fn compact(ids: &[u32]) -> (Vec<u32>, Vec<u32>) {
 
 /// Gathers tile `k`: its local mesh, and its owned vertices grouped by column axis. This is the
 /// part that reads the (possibly memory-mapped) mesh; the pipeline's loader thread runs it.
-pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator) -> Gathered {
+pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator, closed: bool) -> Gathered {
     let gtris = bin.triangles(k);
     let owned = bin.vertices(k);
     // Local vertex ids: the sorted distinct vertices of the tile's triangles and owned vertices.
@@ -179,6 +324,12 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     let tris: Vec<[u32; 3]> = local_of[..3 * gtris.len()].chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let owned_local = &local_of[3 * gtris.len()..];
     let (tris, duplicates) = drop_duplicates(tris, |l| ids[l as usize], owned);
+    let ext = plan.extended(bin.tile(k));
+    let in_ext = |l: u32| {
+        let g = grid[l as usize];
+        g.x >= ext.i0 as f64 && g.x < ext.i1 as f64 && g.y >= ext.j0 as f64 && g.y < ext.j1 as f64
+    };
+    let (boundary, boundary_edges, nonmanifold_edges) = edges(&tris, in_ext, |l| ids[l as usize], owned);
     // Area-weighted normals, summed in global triangle order, choose each vertex's column axis:
     // the one closest to the normal, so that columns are never nearly tangent to the surface.
     let mut normal = vec![DVec3::ZERO; grid.len()];
@@ -211,17 +362,22 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
             morton(g.x as u64 >> 2, g.y as u64 >> 2, g.z as u64 >> 2)
         });
     }
-    Gathered { k, owned: owned.len(), ext: plan.extended(bin.tile(k)), core: plan.core(bin.tile(k)), grid, tris, order, duplicates }
+    let mut open = vec![[false; 2]; grid.len()];
+    near_boundary(&grid, &normal, &boundary, &order, plan.radius_vox, columns::window(plan.radius_vox), &mut open);
+    let counts = TileCounts { duplicate_faces: duplicates, boundary_edges, nonmanifold_edges, ..Default::default() };
+    Gathered { k, owned: owned.len(), ext, core: plan.core(bin.tile(k)), closed, counts, normal, open, grid, tris, order }
 }
 
 /// Builds the occupancy a gathered tile needs: z-columns over its extended rectangle, and
 /// columns along x and y for the vertices that integrate along them.
 pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
-    let Gathered { k, owned, ext, core, grid, tris, order, duplicates } = g;
+    let Gathered { k, owned, ext, core, closed, mut counts, normal, open, grid, tris, order } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
     let zcols = ColumnSet::build(&grid, &tris, &all, ext);
+    // Parity holds on a closed surface only; any other is read one-sided.
+    let zcols = if closed { zcols } else { zcols.one_sided() };
     let defects = zcols.defects_in(core);
-    let counts = TileCounts { unbalanced: defects.odd, overlapping: defects.overlapping, duplicate_faces: duplicates };
+    (counts.unbalanced, counts.overlapping) = (defects.odd, defects.overlapping);
     // The two side frames are independent: built in parallel.
     let side = |axis: usize| -> (Vec<DVec3>, Option<ColumnSet>) {
         if order[axis].is_empty() {
@@ -238,7 +394,7 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     let mut cols = [c0, c1, None];
     grids[2] = grid;
     cols[2] = Some(zcols);
-    Prepared { k, owned, order, grids, cols, tris, counts }
+    Prepared { k, owned, order, normal, open, grids, cols, tris, counts }
 }
 
 /// Evaluates a prepared tile: the ball moments, the moment sets the estimators `est` request,
@@ -254,30 +410,42 @@ pub fn evaluate(
     let r = plan.radius_vox;
     // Every point in evaluation order: (axis, rank, local id).
     let points: Vec<(usize, u32, u32)> = (0..3).flat_map(|a| p.order[a].iter().map(move |&(rank, l)| (a, rank, l))).collect();
-    // The bias-corrected ball moments of each point, unpermuted, with `kernel` (columns) or
-    // the FFT bricks. A ball's value does not depend on the others in its batch, so the result
-    // is that of `order` whatever the thread count.
-    let columns_moments = |kernel: &columns::BallKernel| -> Vec<Moments> {
+    // Each point's sheet (columns integrator): the one-sided solid's boundary through it.
+    let sheets: [Vec<Sheet>; 3] = std::array::from_fn(|axis| match p.cols[axis].as_ref() {
+        Some(cols) if kernels.is_none() => p.order[axis]
+            .iter()
+            .map(|&(_, l)| sheet(cols, axis, p.grids[axis][l as usize], p.normal[l as usize], p.open[l as usize], r))
+            .collect(),
+        _ => Vec::new(),
+    });
+    // The bias-corrected ball moments of each point's one-sided solid, unpermuted, and its
+    // cover, with `kernel` (columns) or the FFT bricks. A ball's value does not depend on the
+    // others in its batch, so the result is that of `order` whatever the thread count.
+    let columns_moments = |kernel: &columns::BallKernel| -> Vec<(Moments, Cover)> {
         let mut all = Vec::with_capacity(points.len());
         for axis in 0..3 {
             let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
-            let part: Vec<Moments> = p.order[axis]
+            let part: Vec<(Moments, Cover)> = p.order[axis]
                 .par_chunks(256)
-                .flat_map_iter(|c| {
+                .zip(sheets[axis].par_chunks(256))
+                .flat_map_iter(|(c, sh)| {
                     let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
-                    kernel.corrected(cols, &pts).into_iter().map(|m| m.unpermute(axis))
+                    kernel.corrected_sheets(cols, &pts, sh).into_iter().map(move |(m, cv)| (m.unpermute(axis), cv))
                 })
                 .collect();
             all.extend(part);
         }
         all
     };
-    let (ball, r_used): (Vec<Moments>, f64) = match (kernels, work) {
+    let (ball, r_used): (Vec<(Moments, [f64; 2])>, f64) = match (kernels, work) {
         (Some(kern), Some(w)) => {
             let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
-            (fft::tile_moments(kern, p.cols[2].as_ref().unwrap(), &pts, w), kern.radius_eff())
+            (
+                fft::tile_moments(kern, p.cols[2].as_ref().unwrap(), &pts, w).into_iter().map(|m| (m, [f64::NAN; 2])).collect(),
+                kern.radius_eff(),
+            )
         }
-        _ => (columns_moments(&columns::BallKernel::new(r)), r),
+        _ => (columns_moments(&columns::BallKernel::new(r)).into_iter().map(|(m, cv)| (m, cv.shares(r))).collect(), r),
     };
     // The distinct requests of the chosen estimators, each computed once.
     let mut requests: Vec<Request> = Vec::new();
@@ -300,7 +468,7 @@ pub fn evaluate(
     let extra: Vec<Vec<Moments>> = requests
         .iter()
         .map(|q| match *q {
-            Request::BallAt { dr_vox } => columns_moments(&columns::BallKernel::new(r + dr_vox)),
+            Request::BallAt { dr_vox } => columns_moments(&columns::BallKernel::new(r + dr_vox)).into_iter().map(|(m, _)| m).collect(),
             Request::SphereTriangulation => points
                 .par_iter()
                 .with_min_len(64)
@@ -324,7 +492,9 @@ pub fn evaluate(
     let mut block = vec![f32::NAN; p.owned * ne * RECORD];
     let mut evaluated = 0;
     let mut ex: Vec<&Moments> = Vec::with_capacity(4);
-    for (i, (&(_, rank, _), m)) in points.iter().zip(&ball).enumerate() {
+    let mut counts = p.counts;
+    for (i, (&(_, rank, _), (m, reliability))) in points.iter().zip(&ball).enumerate() {
+        counts.flagged += (reliability[0] < COVERED) as usize;
         for (e, &kind) in est.iter().enumerate() {
             ex.clear();
             ex.extend(reads[e].iter().map(|&q| &extra[q][i]));
@@ -332,11 +502,11 @@ pub fn evaluate(
             if let Some(c) = kind.imp().estimate(&inputs, plan.frame.h) {
                 evaluated += (e == 0) as usize;
                 let o = (rank as usize * ne + e) * RECORD;
-                block[o..o + RECORD].copy_from_slice(&units.store(kind, &c));
+                block[o..o + RECORD].copy_from_slice(&units.store(kind, &c, *reliability));
             }
         }
     }
-    TileResult { k: p.k, block, evaluated, counts: p.counts }
+    TileResult { k: p.k, block, evaluated, counts }
 }
 
 #[cfg(test)]

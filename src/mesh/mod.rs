@@ -11,6 +11,7 @@
 
 pub mod ply_read;
 pub mod shapes;
+pub mod topology;
 
 use glam::DVec3;
 use std::path::Path;

@@ -534,11 +534,40 @@ fn check_elements<'a>(path: &Path, h: &'a Header) -> Result<(&'a ElemDef, Option
         .iter()
         .find(|e| e.name == "vertex")
         .ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no 'vertex' element".into() })?;
-    let f = h.elements.iter().find(|e| e.name == "face");
-    if f.is_some_and(|f| face_list_prop(f).is_none()) {
-        return Err(MeshError::Missing { path: path.to_owned(), msg: "element 'face' has no list property 'vertex_indices'".into() });
+    let f = h.elements.iter().find(|e| is_faces(&e.name));
+    if let Some(f) = f.filter(|f| face_list_prop(f).is_none()) {
+        return Err(MeshError::Missing {
+            path: path.to_owned(),
+            msg: format!("element '{}' has no list property 'vertex_indices'", f.name),
+        });
     }
     Ok((v, f))
+}
+
+/// The elements that hold faces: `face` (polygons) and `tristrips` (triangle strips).
+fn is_faces(name: &str) -> bool {
+    name == "face" || name == "tristrips"
+}
+
+/// The restart marker of a triangle strip (−1 in the file).
+const RESTART: u32 = u32::MAX;
+
+/// Hands one record of a face element to the sink: a `face` record is a polygon; a `tristrips`
+/// record is strips separated by [`RESTART`], whose k-th triangle is (v_k, v_k+1, v_k+2) with
+/// every other one reversed so that all keep the strip's winding; triangles with a repeated
+/// vertex (which strips use to turn) are dropped.
+fn emit(strip: bool, idx: &[u32], bld: &mut impl MeshSink) {
+    if !strip {
+        bld.polygon(idx);
+        return;
+    }
+    for run in idx.split(|&v| v == RESTART) {
+        for (k, t) in run.windows(3).enumerate() {
+            if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
+                bld.polygon(&if k % 2 == 0 { [t[0], t[1], t[2]] } else { [t[1], t[0], t[2]] });
+            }
+        }
+    }
 }
 
 fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshSink) -> Result<(), MeshError> {
@@ -605,14 +634,15 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                     bld.vertex(p);
                 }
             }
-        } else if e.name == "face" {
+        } else if is_faces(&e.name) {
+            let strip = e.name == "tristrips";
             let lp = face_list_prop(e).unwrap();
             let pd = &e.props[lp];
             // Fast path for the common layout (uchar count, 32-bit indices, nothing else):
             // triangles are copied straight from the mapping; anything else, including every
             // error, takes the general loop below from the first face it cannot handle.
             let mut f0 = 0;
-            if !be && e.props.len() == 1 && pd.list == Some(Scalar::U8) && matches!(pd.ty, Scalar::I32 | Scalar::U32) {
+            if !strip && !be && e.props.len() == 1 && pd.list == Some(Scalar::U8) && matches!(pd.ty, Scalar::I32 | Scalar::U32) {
                 while f0 < e.count && pos + 13 <= b.len() && b[pos] == 3 {
                     let r = &b[pos + 1..pos + 13];
                     let t = [0, 4, 8].map(|o| u32::from_le_bytes(r[o..o + 4].try_into().unwrap()));
@@ -652,6 +682,10 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                     idx.clear();
                     for k in 0..n {
                         let v = pd.ty.read(&b[pos + k * sz..], be);
+                        if strip && v == -1.0 {
+                            idx.push(RESTART);
+                            continue;
+                        }
                         if !(v >= 0.0 && (v as usize) < nv) {
                             return Err(MeshError::BadIndex {
                                 path: path.to_owned(),
@@ -665,7 +699,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                     }
                     pos += n * sz;
                 }
-                bld.polygon(&idx);
+                emit(strip, &idx, bld);
             }
         } else if let Some(stride) = fixed {
             match stride.checked_mul(e.count).and_then(|n| pos.checked_add(n)).filter(|&end| end <= b.len()) {
@@ -809,13 +843,18 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
                     bld.vertex(p);
                 }
             }
-            "face" => {
+            "face" | "tristrips" => {
+                let strip = name == "tristrips";
                 let fp = Parser::<FaceRec>::new();
                 let recs = fp.read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
                 let mut idx = Vec::new();
                 for (f, r) in recs.iter().enumerate() {
                     idx.clear();
                     for &v in &r.idx {
+                        if strip && v == -1 {
+                            idx.push(RESTART);
+                            continue;
+                        }
                         if v < 0 || v as usize >= nv {
                             return Err(MeshError::BadIndex {
                                 path: path.to_owned(),
@@ -827,7 +866,7 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
                         }
                         idx.push(v as u32);
                     }
-                    bld.polygon(&idx);
+                    emit(strip, &idx, bld);
                 }
             }
             _ => {
@@ -856,6 +895,42 @@ mod tests {
     }
 
     const TETRA_ASCII: &str = "ply\nformat ascii 1.0\ncomment test\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nelement face 2\nproperty list uchar int vertex_indices\nelement camera 1\nproperty float view_px\nend_header\n0 0 0 1\n1 0 0 2\n0 1 0 3\n0 0 1 4\n3 0 2 1\n4 0 1 3 2\n7\n";
+
+    /// Triangle strips (Stanford's originals store faces so): restarts at −1, alternating
+    /// corners, turns through repeated vertices dropped; ASCII and binary alike, every triangle
+    /// facing +z as the strip does.
+    #[test]
+    fn tristrips_decode_with_restarts_and_winding() {
+        // A 4 × 2 grid of vertices; strip 0 4 1 5 2 6 3 7 covers it with six triangles facing
+        // +z; after the restart, 0 4 4 1 is a turn (two degenerate triangles, dropped).
+        let verts = "0 1 0\n1 1 0\n2 1 0\n3 1 0\n0 0 0\n1 0 0\n2 0 0\n3 0 0\n";
+        let strip = [0i32, 4, 1, 5, 2, 6, 3, 7, -1, 0, 4, 4, 1];
+        let head = |fmt: &str| {
+            format!(
+                "ply\nformat {fmt} 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\nelement tristrips 1\nproperty list int int vertex_indices\nend_header\n"
+            )
+        };
+        let ascii = format!("{}{verts}{} {}\n", head("ascii"), strip.len(), strip.map(|v| v.to_string()).join(" "));
+        let mut bin = head("binary_little_endian").into_bytes();
+        for l in verts.lines() {
+            for x in l.split(' ') {
+                bin.extend(x.parse::<f32>().unwrap().to_le_bytes());
+            }
+        }
+        bin.extend((strip.len() as i32).to_le_bytes());
+        for v in strip {
+            bin.extend(v.to_le_bytes());
+        }
+        for bytes in [ascii.into_bytes(), bin] {
+            let f = write_tmp(&bytes);
+            let m = read_ply_bytes(f.path(), &bytes).unwrap();
+            assert_eq!(m.triangles.len(), 6, "{:?}", m.triangles);
+            for t in &m.triangles {
+                let [a, b, c] = t.map(|v| m.positions[v as usize]);
+                assert!((b - a).cross(c - a).z > 0.0, "triangle {t:?} is reversed");
+            }
+        }
+    }
 
     #[test]
     fn ascii_with_quad_and_unknown_element() {

@@ -53,9 +53,9 @@ pub fn side_columns(
         });
         let c = c.unwrap_or(z0 + 1);
         let (x, y, z) = point(c);
-        (c as f64, zcols.inside_above(x, y, z))
+        (c as f64, zcols.inside_above(x, y, z), !zcols.is_delta(x, y))
     };
-    let start: Box<dyn Fn(i64, i64) -> (f64, bool)> =
+    let start: Box<dyn Fn(i64, i64) -> (f64, bool, bool)> =
         if axis == 0 { Box::new(move |y, z| pick(&|c| (c, y, z as f64))) } else { Box::new(move |z, x| pick(&|c| (x, c, z as f64))) };
-    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), &*start)
+    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), &*start)
 }

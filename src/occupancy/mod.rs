@@ -37,13 +37,59 @@ pub struct ColumnSet {
     pub rect: ColumnRect,
     start: Vec<u32>,
     iv: Vec<[f64; 2]>,
-    /// Row-major copy of each column's interval when it has exactly one, NaN ends otherwise:
-    /// hot loops gather these without reading the offsets.
+    /// Row-major dense copy of each column as one interval where it can be ([`ColumnSet::single`]).
     single: Vec<[f64; 2]>,
-    /// Per column: [`ODD`] and [`OVERLAP`] flags.
+    /// Per column: [`ODD`], [`OVERLAP`] and [`DELTA`] flags.
     flags: Vec<u8>,
+    /// Every column's crossings, sorted by z: CSR offsets, heights and orientations (+1 entering
+    /// going up, −1 leaving).
+    xstart: Vec<u32>,
+    xz: Vec<f64>,
+    xd: Vec<i8>,
+    /// +1 when the crossings' orientations agree with parity (faces point out), −1 when they
+    /// are reversed (faces point in).
+    orient: i8,
     /// Columns whose crossings did not balance (open surface there).
     pub unbalanced: usize,
+}
+
+/// Column flag: the column's parity is not to be trusted (an odd number of crossings, or a
+/// side column whose start state came from such a column): the one-sided solid reads the roles
+/// of its crossings from their orientation instead ([`ColumnSet::roles`]).
+pub const DELTA: u8 = 4;
+
+/// The stand-in for infinity in [`ColumnSet::single`]: kernels square interval ends (after
+/// clipping them to the chord), so they stay finite in `f32`.
+pub const BIG: f64 = 1e30;
+
+/// The inside intervals of a column read from its crossings' orientations alone (sorted by z,
+/// `top` meaning the solid lies below): inside below a first crossing that is a top (from
+/// −[`BIG`]), from each bottom to the top that brings the count of open bottoms back to zero,
+/// and above a last bottom (to [`BIG`]). On a closed, consistently oriented surface these are the
+/// even-odd intervals; through a hole they keep the side each crossing faces.
+fn orientation_intervals(crossings: impl Iterator<Item = (f64, bool)>, out: &mut Vec<[f64; 2]>) {
+    let (mut depth, mut from) = (0usize, -BIG);
+    let mut first = true;
+    for (z, top) in crossings {
+        if first && top {
+            depth = 1;
+        }
+        first = false;
+        if top {
+            if depth == 1 {
+                out.push([from, z]);
+            }
+            depth = depth.saturating_sub(1);
+        } else {
+            if depth == 0 {
+                from = z;
+            }
+            depth += 1;
+        }
+    }
+    if depth > 0 {
+        out.push([from, BIG]);
+    }
 }
 
 /// Column flag: an odd number of crossings (the column passes through a hole).
@@ -184,16 +230,27 @@ impl ColumnSet {
     /// `grid`, the vertices' grid coordinates).
     pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect) -> ColumnSet {
         let mut unbalanced = 0;
-        let mut flags = Vec::with_capacity(rect.nx() * rect.ny());
+        // Orientation votes: each interval whose bottom enters and top leaves (+1) or the
+        // reverse (−1).
+        let mut votes = 0i64;
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
-            if !crossings_to_intervals(cr, iv) {
+            let even = crossings_to_intervals(cr, iv);
+            if !even {
                 unbalanced += 1;
+            } else {
+                for pair in cr.chunks_exact(2) {
+                    votes += match (pair[0].1, pair[1].1) {
+                        (1, -1) => 1,
+                        (-1, 1) => -1,
+                        _ => 0,
+                    };
+                }
             }
-            // Sorted by z (crossings_to_intervals sorts), so the orientations give the winding.
-            flags.push(column_flags(cr));
+            // Sorted by z, so the orientations give the winding.
+            column_flags(cr) | if even { 0 } else { DELTA }
         });
         cs.unbalanced = unbalanced;
-        cs.flags = flags;
+        cs.finish(if votes >= 0 { 1 } else { -1 });
         cs
     }
 
@@ -216,33 +273,41 @@ impl ColumnSet {
 
     /// Intervals of columns along one axis restricted to the range `z_range` (in the permuted
     /// frame whose third coordinate runs along the columns). `start(i, j)` gives, for each
-    /// column, a start coordinate s ≥ `z_range.0` and the inside state there; crossings at or
-    /// below s are ignored. Used for columns along x and y, whose state at the start comes from
-    /// the complete z-columns. `grid` holds permuted grid coordinates.
+    /// column, a start coordinate s ≥ `z_range.0`, the inside state there, and whether that state
+    /// is to be trusted (it came from a column of even parity); crossings at or below s are
+    /// ignored. Used for columns along x and y, whose state at the start comes from the complete
+    /// z-columns, whose crossing orientation `orient` they share. `grid` holds permuted grid
+    /// coordinates.
     pub fn build_clipped(
         grid: &[DVec3],
         triangles: &[[u32; 3]],
         tris: &[u32],
         rect: ColumnRect,
         z_range: (f64, f64),
-        start: &dyn Fn(i64, i64) -> (f64, bool),
+        orient: i8,
+        start: &dyn Fn(i64, i64) -> (f64, bool, bool),
     ) -> ColumnSet {
-        Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
-            let (s, inside) = start(i, j);
-            let mut kept: Vec<(f64, i8)> = cr.iter().copied().filter(|c| c.0 > s).collect();
-            parity_intervals(&mut kept, inside as i32, 0, (s, z_range.1), iv)
-        })
+        let mut cs = Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
+            let (s, inside, trusted) = start(i, j);
+            let first = cr.partition_point(|c| c.0 <= s);
+            let mut kept = cr[first..].to_vec();
+            parity_intervals(&mut kept, inside as i32, 0, (s, z_range.1), iv);
+            if trusted { 0 } else { DELTA }
+        });
+        cs.finish(orient);
+        cs
     }
 
     /// Gathers the crossings strictly inside `z_range` of every column in `rect`, groups them by
-    /// column (counting sort), and lets `close(column, crossings, out)` append its intervals.
+    /// column (counting sort), sorts each column's by z, and lets `close(column, crossings, out)`
+    /// append its intervals and return its flags.
     fn from_crossings(
         grid: &[DVec3],
         triangles: &[[u32; 3]],
         tris: &[u32],
         rect: ColumnRect,
         z_range: (f64, f64),
-        mut close: impl FnMut((i64, i64), &mut [(f64, i8)], &mut Vec<[f64; 2]>),
+        mut close: impl FnMut((i64, i64), &mut [(f64, i8)], &mut Vec<[f64; 2]>) -> u8,
     ) -> ColumnSet {
         let (nx, ny) = (rect.nx(), rect.ny());
         let mut hits: Vec<(u32, f64, i8)> = Vec::new();
@@ -270,16 +335,98 @@ impl ColumnSet {
             sorted[fill[h.0 as usize] as usize] = (h.1, h.2);
             fill[h.0 as usize] += 1;
         }
+        drop(hits);
         let mut start = Vec::with_capacity(nx * ny + 1);
         start.push(0u32);
-        let mut iv = Vec::with_capacity(hits.len() / 2);
+        let mut iv = Vec::with_capacity(sorted.len() / 2);
+        let mut flags = Vec::with_capacity(nx * ny);
         for k in 0..nx * ny {
             let col = (rect.i0 + (k % nx) as i64, rect.j0 + (k / nx) as i64);
-            close(col, &mut sorted[cstart[k] as usize..cstart[k + 1] as usize], &mut iv);
+            let cr = &mut sorted[cstart[k] as usize..cstart[k + 1] as usize];
+            cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+            flags.push(close(col, cr, &mut iv));
             start.push(iv.len() as u32);
         }
-        let single = (0..nx * ny).map(|k| if start[k + 1] == start[k] + 1 { iv[start[k] as usize] } else { [f64::NAN; 2] }).collect();
-        ColumnSet { rect, start, iv, single, flags: Vec::new(), unbalanced: 0 }
+        let (xz, xd) = sorted.into_iter().unzip();
+        ColumnSet { rect, start, iv, single: Vec::new(), flags, xstart: cstart, xz, xd, orient: 1, unbalanced: 0 }
+    }
+
+    /// Records the orientation, replaces the intervals of [`DELTA`] columns by those their
+    /// crossings' orientations give ([`orientation_intervals`]), and fills the dense copy
+    /// [`ColumnSet::single`]: a column with one interval is that interval, one with none is
+    /// [`BIG`, `BIG`], any other NaN.
+    fn finish(&mut self, orient: i8) {
+        self.orient = orient;
+        let n = self.flags.len();
+        if self.flags.iter().any(|f| f & DELTA != 0) {
+            let (mut start, mut iv) = (Vec::with_capacity(n + 1), Vec::with_capacity(self.iv.len()));
+            start.push(0u32);
+            for k in 0..n {
+                if self.flags[k] & DELTA != 0 {
+                    let x = self.xstart[k] as usize..self.xstart[k + 1] as usize;
+                    orientation_intervals(self.xz[x.clone()].iter().zip(&self.xd[x]).map(|(&z, &d)| (z, d * orient < 0)), &mut iv);
+                } else {
+                    iv.extend_from_slice(&self.iv[self.start[k] as usize..self.start[k + 1] as usize]);
+                }
+                start.push(iv.len() as u32);
+            }
+            (self.start, self.iv) = (start, iv);
+        }
+        self.single = (0..n)
+            .map(|k| match self.start[k + 1] - self.start[k] {
+                0 => [BIG, BIG],
+                1 => self.iv[self.start[k] as usize],
+                _ => [f64::NAN; 2],
+            })
+            .collect();
+    }
+
+    /// The set with every column read one-sided ([`DELTA`]): for a surface that is not closed
+    /// and manifold, where even-odd parity is wrong along any column through a hole, and the
+    /// solid near a crossing is known only from its orientation.
+    pub fn one_sided(mut self) -> ColumnSet {
+        for f in &mut self.flags {
+            *f |= DELTA;
+        }
+        self.finish(self.orient);
+        self
+    }
+
+    /// The crossing orientation of this set's faces: +1 outward, −1 inward.
+    pub fn orient(&self) -> i8 {
+        self.orient
+    }
+
+    /// The flags of column (i, j) (0 outside the rect).
+    #[inline]
+    pub fn flags(&self, i: i64, j: i64) -> u8 {
+        self.index(i, j).map_or(0, |k| self.flags[k])
+    }
+
+    #[inline]
+    fn index(&self, i: i64, j: i64) -> Option<usize> {
+        let r = &self.rect;
+        (i >= r.i0 && i < r.i1 && j >= r.j0 && j < r.j1).then(|| (j - r.j0) as usize * r.nx() + (i - r.i0) as usize)
+    }
+
+    /// The ends of the inside intervals of column (i, j) with the side of each that the solid
+    /// lies on, for the one-sided solid: `f(z, top)`, `top` meaning the solid lies below z (ends
+    /// at ±[`BIG`] left out).
+    pub fn roles(&self, i: i64, j: i64, mut f: impl FnMut(f64, bool)) {
+        for &[a, b] in self.intervals(i, j) {
+            if a > -BIG {
+                f(a, false);
+            }
+            if b < BIG {
+                f(b, true);
+            }
+        }
+    }
+
+    /// Whether column (i, j) reads its crossings' roles from their orientation ([`DELTA`]).
+    #[inline]
+    pub fn is_delta(&self, i: i64, j: i64) -> bool {
+        self.flags(i, j) & DELTA != 0
     }
 
     /// Whether the point (i, j, z) lies inside D, from the intervals of column (i, j).
@@ -311,8 +458,10 @@ impl ColumnSet {
         &self.iv[self.start[k] as usize..self.start[k + 1] as usize]
     }
 
-    /// Each column's interval when it has exactly one, NaN otherwise, row-major over the
-    /// rectangle: hot loops gather these and fall back to [`ColumnSet::intervals`].
+    /// Each column as one interval where it can be (one parity interval; an empty column as
+    /// [`BIG`, `BIG`]; one oriented crossing as [−`BIG`, z] or [z, `BIG`]), NaN otherwise, row-major over the
+    /// rectangle: hot loops gather these and fall back to [`ColumnSet::intervals`] and
+    /// [`ColumnSet::roles`].
     pub fn single(&self) -> &[[f64; 2]] {
         &self.single
     }

@@ -20,14 +20,22 @@ use crate::mesh::MeshError;
 use std::path::Path;
 
 /// Fields of one record, in order; `H*` is the estimator's fifth field (`Hball`, `Hsphere`,
-/// `Hbary` or `offset`).
-pub const FIELDS: [&str; 11] = ["k1", "k2", "H", "K", "H*", "nx", "ny", "nz", "d1x", "d1y", "d1z"];
+/// `Hbary` or `offset`). The last two are the ball's reliability: `cover`, the share of its disc
+/// where the surface through p was found or the solid is known (1 everywhere on a closed
+/// surface, less near holes and rims), and `other`, the share of its inner disc (radius r/2)
+/// where another sheet crossed the ball, left out from 0.5 on (thin walls); NaN where not
+/// measured (the fft integrator).
+pub const FIELDS: [&str; 13] = ["k1", "k2", "H", "K", "H*", "nx", "ny", "nz", "d1x", "d1y", "d1z", "cover", "other"];
+/// A ball whose `cover` is below this is flagged (counted in the summary): the tangent plane stood
+/// in for the sheet somewhere in its disc, which moves curvatures by up to a third where it
+/// covers a few per cent of the disc at its rim (measured on spheres with holes).
+pub const COVERED: f64 = 0.999;
 /// Number of `f32` values per vertex, scale and estimator.
 pub const RECORD: usize = FIELDS.len();
 
 /// Power of world length of each field's unit; the fifth comes from the estimator.
 fn length_powers(e: Estimator) -> [i32; RECORD] {
-    [-1, -1, -1, -2, e.imp().fifth_field().length_power, 0, 0, 0, 0, 0, 0]
+    [-1, -1, -1, -2, e.imp().fifth_field().length_power, 0, 0, 0, 0, 0, 0, 0, 0]
 }
 
 /// The mesh's own unit L = 2ᵉ, the power of two nearest its bounding-box diagonal: what records
@@ -56,9 +64,14 @@ impl Units {
         x * if k >= 0 { 2.0f64.powi(n % 64) } else { 2.0f64.powi(-(n % 64)) }
     }
 
-    /// The stored record of an estimate of estimator `e`.
-    pub fn store(&self, e: Estimator, c: &BallCurvature) -> [f32; RECORD] {
-        self.store_world(e, &[c.k1, c.k2, c.mean(), c.gauss(), c.h_ball, c.normal.x, c.normal.y, c.normal.z, c.d1.x, c.d1.y, c.d1.z])
+    /// The stored record of an estimate of estimator `e` with the ball's reliability
+    /// `[cover, other]`.
+    pub fn store(&self, e: Estimator, c: &BallCurvature, reliability: [f64; 2]) -> [f32; RECORD] {
+        let [cover, other] = reliability;
+        self.store_world(
+            e,
+            &[c.k1, c.k2, c.mean(), c.gauss(), c.h_ball, c.normal.x, c.normal.y, c.normal.z, c.d1.x, c.d1.y, c.d1.z, cover, other],
+        )
     }
 
     /// The stored record of a world-unit record of estimator `e`.
@@ -225,10 +238,14 @@ pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<Re
         return Err(ResultError::NoScale { path: path.to_owned(), want, have: scales.iter().map(|x| x.1).collect() });
     };
     for est in [Estimator::BallRobust, Estimator::Ball, Estimator::Sphere, Estimator::SphereTri, Estimator::Patch, Estimator::Curve] {
-        let Ok((_, cols)) = crate::mesh::ply_read::read_vertex_columns(path, &record_names(est, s)) else { continue };
+        // The reliability fields are optional (files written before they existed).
+        let names = record_names(est, s);
+        let Ok((_, cols)) = crate::mesh::ply_read::read_vertex_columns(path, &names[..11]) else { continue };
+        let extra = crate::mesh::ply_read::read_vertex_columns(path, &names[11..]).map(|r| r.1).ok();
         let mut store = super::ResultStore::new(mesh.positions.len(), 1, &[est], Units::of_diagonal(mesh.bbox_diagonal()));
         for v in 0..mesh.positions.len() {
-            store.put_world(v as u32, 0, &std::array::from_fn(|k| cols[k][v] as f64));
+            let at = |k: usize| if k < 11 { cols[k][v] as f64 } else { extra.as_ref().map_or(f64::NAN, |x| x[k - 11][v] as f64) };
+            store.put_world(v as u32, 0, &std::array::from_fn(at));
         }
         return Ok(ResultField { mesh, store, radius_world: r, estimator: est });
     }
@@ -243,27 +260,27 @@ mod tests {
     #[test]
     fn stored_records_round_trip_exactly_at_any_scale() {
         let c = BallCurvature { k1: 2.5, k2: -0.75, h_ball: 0.3, normal: DVec3::new(0.0, 0.6, 0.8), d1: DVec3::X };
-        let plain = Units { exp: 0 }.store(Estimator::Ball, &c);
+        let plain = Units { exp: 0 }.store(Estimator::Ball, &c, [1.0, 0.0]);
         for s in [1e-30, 0.37, 1.0, 3.0, 1e30] {
             // The same mesh scaled by s: curvatures by 1/s, K by 1/s².
             let u = Units::of_diagonal(2.0 * s);
             let cs = BallCurvature { k1: c.k1 / s, k2: c.k2 / s, h_ball: c.h_ball / s, ..c };
-            let w = u.world(Estimator::Ball, &u.store(Estimator::Ball, &cs));
+            let w = u.world(Estimator::Ball, &u.store(Estimator::Ball, &cs, [1.0, 0.0]));
             for k in 0..RECORD {
-                let want = [cs.k1, cs.k2, cs.mean(), cs.gauss(), cs.h_ball, 0.0, 0.6, 0.8, 1.0, 0.0, 0.0][k];
+                let want = [cs.k1, cs.k2, cs.mean(), cs.gauss(), cs.h_ball, 0.0, 0.6, 0.8, 1.0, 0.0, 0.0, 1.0, 0.0][k];
                 assert!((w[k] - want).abs() <= 1e-6 * want.abs() && w[k].is_finite(), "scale {s} field {k}: {} vs {want}", w[k]);
             }
             assert_eq!(u.needs_double(), !(1e-6..=1e6).contains(&s), "{s}");
             if !u.needs_double() {
                 // Within the f32 range, world values have the bits of a direct conversion.
-                let direct = Units { exp: 0 }.store(Estimator::Ball, &cs);
-                assert_eq!(u.world_f32(Estimator::Ball, &u.store(Estimator::Ball, &cs)), direct);
+                let direct = Units { exp: 0 }.store(Estimator::Ball, &cs, [1.0, 0.0]);
+                assert_eq!(u.world_f32(Estimator::Ball, &u.store(Estimator::Ball, &cs, [1.0, 0.0])), direct);
             }
         }
         assert_eq!(plain[3], (2.5f64 * -0.75) as f32);
         // The offset of ball-robust is a length: stored divided by L.
         let u = Units { exp: 3 };
-        assert_eq!(u.store(Estimator::BallRobust, &c)[4], (0.3 / 8.0) as f32);
+        assert_eq!(u.store(Estimator::BallRobust, &c, [1.0, 0.0])[4], (0.3 / 8.0) as f32);
     }
 
     #[test]

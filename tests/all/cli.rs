@@ -88,7 +88,7 @@ fn ball_and_sphere_estimators_in_one_run() {
     let header: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| header.iter().position(|h| *h == n).unwrap_or_else(|| panic!("no column {n} in {header:?}"));
     let (b0, s0, s1, hs) = (col("ball_k1_r0"), col("sphere_k1_r0"), col("sphere_k2_r1"), col("sphere_Hsphere_r1"));
-    assert_eq!(s0, b0 + 11, "slots are scale major, estimators in the order given");
+    assert_eq!(s0, b0 + iicurv::store::RECORD, "slots are scale major, estimators in the order given");
     // The ball estimator per vertex; the sphere one (a derivative, noisier) in RMS.
     let (mut sq, mut n) = ([0.0; 3], 0.0);
     for l in lines {
@@ -113,4 +113,46 @@ fn ball_and_sphere_estimators_in_one_run() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.code() == Some(1) && err.contains("need --integrator columns"), "{err}");
+}
+
+/// `--max-nan`: the output is written, and the run fails when a scale has more vertices without
+/// a value than allowed; an open surface is described in the summary; files without faces
+/// are refused by name.
+#[test]
+fn max_nan_fails_the_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut m = Shape::Sphere { radius: 1.0 }.mesh(0.1);
+    let n = m.positions.len();
+    // A tenth as many vertices again, used by no face (no value), and a hole.
+    m.positions.extend((0..n / 10).map(|i| glam::DVec3::new(i as f64 * 1e-3, 0.0, 0.0)));
+    m.triangles.remove(0);
+    let m = iicurv::mesh::Mesh::from_triangles(m.positions, m.triangles);
+    let input = dir.path().join("holed.ply");
+    write_mesh(&m, &input, false);
+    let out = dir.path().join("o.ply");
+    let run = |p: &str| {
+        Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3", "--max-nan", p]).output().unwrap()
+    };
+    let o = run("5");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("more than --max-nan 5%") && out.exists(), "{err}");
+    assert!(err.contains("3 boundary edges in 1 loops") && err.contains("1 pieces") && err.contains("flagged"), "{err}");
+    let o = run("10");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (name, body) in [("cloud.ply", ""), ("face0.ply", "element face 0\nproperty list uchar int vertex_indices\n")] {
+        let p = dir.path().join(name);
+        std::fs::write(&p, format!("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n{body}end_header\n0 0 0\n1 0 0\n0 1 0\n")).unwrap();
+        let o = Command::new(bin())
+            .arg("curvature")
+            .arg(&p)
+            .args(["-o"])
+            .arg(dir.path().join("x.ply"))
+            .args(["--radius", "1"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{err}");
+        assert!(err.contains(name) && err.contains("no faces"), "{err}");
+    }
 }

@@ -8,6 +8,7 @@ mod fuzz;
 mod integrators;
 mod invariance;
 mod noise;
+mod open_surfaces;
 mod real_meshes;
 mod reliability;
 mod streaming;

@@ -32,3 +32,154 @@ fn real_meshes_run_end_to_end_with_finite_output() {
         assert_eq!(n, used.iter().filter(|&&u| u).count());
     }
 }
+
+/// Edges with one face: the rims of holes and open sheets.
+fn boundary_vertices(mesh: &iicurv::mesh::Mesh) -> Vec<glam::DVec3> {
+    let mut keys: Vec<(u32, u32)> =
+        mesh.triangles.iter().flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))).collect();
+    keys.sort_unstable();
+    let mut out = Vec::new();
+    for (i, e) in keys.iter().enumerate() {
+        if (i == 0 || keys[i - 1] != *e) && keys.get(i + 1) != Some(e) {
+            out.push(mesh.positions[e.0 as usize]);
+            out.push(mesh.positions[e.1 as usize]);
+        }
+    }
+    out
+}
+
+/// Vertices on the convex hull: each extreme in one of `n` directions spread over the sphere.
+fn hull_vertices(mesh: &iicurv::mesh::Mesh, used: &[bool], n: usize) -> Vec<usize> {
+    let mut hull: Vec<usize> = (0..n)
+        .map(|i| {
+            let z = 1.0 - (2.0 * i as f64 + 1.0) / n as f64;
+            let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+            let d = glam::DVec3::new((1.0 - z * z).sqrt() * phi.cos(), (1.0 - z * z).sqrt() * phi.sin(), z);
+            (0..mesh.positions.len())
+                .filter(|&v| used[v])
+                .max_by(|&a, &b| mesh.positions[a].dot(d).total_cmp(&mesh.positions[b].dot(d)))
+                .unwrap()
+        })
+        .collect();
+    hull.sort_unstable();
+    hull.dedup();
+    hull
+}
+
+fn median(mut x: Vec<f64>) -> f64 {
+    if x.is_empty() {
+        return f64::NAN;
+    }
+    x.sort_by(f64::total_cmp);
+    x[x.len() / 2]
+}
+
+/// What the table measures on one mesh, at radii of 1% and 3% of the diagonal (`ball`):
+/// NaN and flagged shares of the referenced vertices, the share of trusted convex-hull vertices
+/// with H < 0 at 3%, and the median max(|k1|, |k2|)·r at 3% of trusted vertices within 3% of the
+/// diagonal of a boundary and elsewhere.
+struct Row {
+    nan: [f64; 2],
+    flagged: [f64; 2],
+    hull_concave: f64,
+    near: f64,
+    /// Trusted vertices near a boundary.
+    near_n: usize,
+    interior: f64,
+}
+
+fn measure(input: &std::path::Path) -> Row {
+    use iicurv::{Curvature, Estimator, Radius};
+    let (mesh, _) = iicurv::mesh::read_mesh(input).unwrap();
+    let used = mesh.referenced();
+    let n_used = used.iter().filter(|&&u| u).count() as f64;
+    let diag = mesh.bbox_diagonal();
+    let field = Curvature::new(&mesh).radii(&[Radius::Diag(0.01), Radius::Diag(0.03)]).run().unwrap();
+    let rim = boundary_vertices(&mesh);
+    // Near a boundary: within 3% of the diagonal of a rim vertex (hash grid of that cell size).
+    let cell = 0.03 * diag;
+    let key = |p: glam::DVec3| (p / cell).floor().as_i64vec3().to_array();
+    let mut grid: std::collections::HashMap<[i64; 3], Vec<glam::DVec3>> = Default::default();
+    for &p in &rim {
+        grid.entry(key(p)).or_default().push(p);
+    }
+    let near: Vec<bool> = mesh
+        .positions
+        .iter()
+        .map(|&p| {
+            let c = key(p);
+            (0..27).any(|k| {
+                let q = [c[0] + k % 3 - 1, c[1] + k / 3 % 3 - 1, c[2] + k / 9 - 1];
+                grid.get(&q).is_some_and(|ps| ps.iter().any(|&b| b.distance(p) < cell))
+            })
+        })
+        .collect();
+    let mut row = Row { nan: [0.0; 2], flagged: [0.0; 2], hull_concave: 0.0, near: 0.0, near_n: 0, interior: 0.0 };
+    for s in 0..2 {
+        let r = field.scales()[s].radius_world;
+        let (mut nan, mut flagged, mut kn, mut ki) = (0, 0, Vec::new(), Vec::new());
+        for v in (0..mesh.positions.len()).filter(|&v| used[v]) {
+            match field.get(v, s, Estimator::Ball) {
+                None => nan += 1,
+                Some(c) if c.cover < iicurv::store::schema::COVERED => flagged += 1,
+                Some(c) => {
+                    let k = c.k1.abs().max(c.k2.abs()) * r;
+                    if near[v] { kn.push(k) } else { ki.push(k) }
+                }
+            }
+        }
+        row.nan[s] = nan as f64 / n_used;
+        row.flagged[s] = flagged as f64 / n_used;
+        if s == 1 {
+            (row.near_n, row.near, row.interior) = (kn.len(), median(kn), median(ki));
+        }
+    }
+    let hull = hull_vertices(&mesh, &used, 4000);
+    let trusted: Vec<_> =
+        hull.iter().filter_map(|&v| field.get(v, 1, Estimator::Ball)).filter(|c| c.cover >= iicurv::store::schema::COVERED).collect();
+    row.hull_concave = trusted.iter().filter(|c| c.mean < 0.0).count() as f64 / trusted.len().max(1) as f64;
+    row
+}
+
+/// The table, asserted: every shared mesh has a value at (nearly) every vertex, no
+/// trusted (unflagged) convex-hull vertex reads concave at 3% of the diagonal, and trusted values
+/// within 3% of the diagonal of a boundary are not inflated against the rest (the ball sees the
+/// boundary there; untrusted ones are flagged, which closed meshes never are).
+#[test]
+fn shared_meshes_have_values_or_flags() {
+    let Some(dir) = super::util::shared_dir() else { return };
+    let mut names: Vec<String> =
+        std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()?.file_name().into_string().ok()).filter(|n| n.ends_with(".ply")).collect();
+    names.sort();
+    eprintln!(
+        "| mesh | NaN 1% / 3% | flagged 1% / 3% | hull H < 0 at 3% | median max abs k·r at 3%, near a boundary (trusted vertices there) / elsewhere |"
+    );
+    eprintln!("|---|---|---|---|---|");
+    for name in names {
+        let Some(input) = shared_mesh(&name) else { continue };
+        let r = measure(&input);
+        let pc = |x: f64| format!("{:.2}%", 100.0 * x);
+        eprintln!(
+            "| {name} | {} / {} | {} / {} | {} | {:.2} ({}) / {:.2} |",
+            pc(r.nan[0]),
+            pc(r.nan[1]),
+            pc(r.flagged[0]),
+            pc(r.flagged[1]),
+            pc(r.hull_concave),
+            r.near,
+            r.near_n,
+            r.interior
+        );
+        assert!(r.nan.iter().all(|&x| x <= 0.001), "{name}: NaN share {:?}", r.nan);
+        assert!(r.hull_concave <= 0.02, "{name}: {} of the trusted convex-hull vertices have H < 0", pc(r.hull_concave));
+        // A median of fewer than 50 trusted vertices near a boundary (where nearly all are
+        // flagged) says nothing; NaN where a mesh has no boundary or nothing else.
+        if r.near_n >= 50 && !r.interior.is_nan() {
+            assert!(r.near <= 1.3 * r.interior, "{name}: near a boundary {:.2}, elsewhere {:.2}", r.near, r.interior);
+        }
+        let (mesh, _) = iicurv::mesh::read_mesh(&input).unwrap();
+        if boundary_vertices(&mesh).is_empty() {
+            assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
+        }
+    }
+}

@@ -31,6 +31,18 @@ pub fn bin() -> std::path::PathBuf {
     env!("CARGO_BIN_EXE_iicurv").into()
 }
 
+/// The directory of the shared real meshes, or `None` (with a loud note) when it is absent.
+pub fn shared_dir() -> Option<std::path::PathBuf> {
+    let d = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes");
+    if d.is_dir() {
+        Some(d)
+    } else {
+        use std::io::Write;
+        let _ = writeln!(std::io::stderr(), "SKIPPED: {} is absent; real-mesh test not run", d.display());
+        None
+    }
+}
+
 /// The shared real meshes, or `None` (with a loud note) when they are not on this machine.
 pub fn shared_mesh(name: &str) -> Option<std::path::PathBuf> {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes").join(name);

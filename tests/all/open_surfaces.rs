@@ -1,0 +1,202 @@
+//! Surfaces that do not bound a solid, against the exact curvature: spheres and tori with holes
+//! punched, an open hemisphere, an open paraboloid height field, and a shell thinner than the
+//! ball. Holes are punched by removing the faces whose centroid is within the hole radius of a
+//! centre; "flagged" means a `cover` below [`COVERED`].
+use super::util::{run, subset};
+use glam::DVec3;
+use iicurv::integrate::Integrator;
+use iicurv::mesh::Mesh;
+use iicurv::mesh::shapes::Shape;
+use iicurv::store::ResultStore;
+use iicurv::store::schema::COVERED;
+
+/// `mesh` without the faces whose centroid lies within `radius[i]` of `centre[i]`.
+fn punch(mesh: &Mesh, holes: &[(DVec3, f64)]) -> Mesh {
+    let keep = |t: &&[u32; 3]| {
+        let c = t.iter().map(|&v| mesh.positions[v as usize]).sum::<DVec3>() / 3.0;
+        holes.iter().all(|&(h, r)| c.distance(h) > r)
+    };
+    Mesh::from_triangles(mesh.positions.clone(), mesh.triangles.iter().filter(keep).copied().collect())
+}
+
+/// Ten hole centres spread over the surface of `shape` (a Fibonacci spiral projected onto it),
+/// with radii from 0.5 r to 2 r.
+fn holes(mesh: &Mesh, r: f64) -> Vec<(DVec3, f64)> {
+    (0..10)
+        .map(|i| {
+            let z = 1.0 - (2.0 * i as f64 + 1.0) / 10.0;
+            let phi = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+            let d = DVec3::new((1.0 - z * z).sqrt() * phi.cos(), (1.0 - z * z).sqrt() * phi.sin(), z);
+            let v = mesh.positions.iter().copied().max_by(|a, b| a.normalize().dot(d).total_cmp(&b.normalize().dot(d))).unwrap();
+            (v, r * (0.5 + 1.5 * i as f64 / 9.0))
+        })
+        .collect()
+}
+
+/// k1, k2 and cover of vertex `v` (slot 0), `None` without a value.
+fn value(store: &ResultStore, v: usize) -> Option<(f64, f64, f64)> {
+    let r = store.get(v, 0);
+    (!r[0].is_nan()).then(|| (r[0] as f64, r[1] as f64, r[11] as f64))
+}
+
+/// RMS of the k1 and k2 errors over `vs`, relative to `kmax`.
+fn rms(vs: &[(f64, f64, f64, f64)], kmax: f64) -> f64 {
+    let s: f64 = vs.iter().map(|&(a, b, e1, e2)| (a - e1).powi(2) + (b - e2).powi(2)).sum();
+    (s / (2 * vs.len().max(1)) as f64).sqrt() / kmax
+}
+
+/// Distance from each vertex to the nearest vertex of a boundary edge (brute force over the rim).
+fn rim_distance(mesh: &Mesh) -> Vec<f64> {
+    let mut keys: Vec<(u32, u32)> =
+        mesh.triangles.iter().flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))).collect();
+    keys.sort_unstable();
+    let mut rim = Vec::new();
+    for (i, e) in keys.iter().enumerate() {
+        if (i == 0 || keys[i - 1] != *e) && keys.get(i + 1) != Some(e) {
+            rim.extend([mesh.positions[e.0 as usize], mesh.positions[e.1 as usize]]);
+        }
+    }
+    mesh.positions.iter().map(|p| rim.iter().map(|q| q.distance(*p)).fold(f64::INFINITY, f64::min)).collect()
+}
+
+/// Holes punched in a closed shape: far from the holes the values are the closed mesh's (within
+/// its own error against the truth), near them every value is either flagged or close to the
+/// truth.
+fn holed(shape: Shape, r: f64) {
+    let closed = shape.mesh(0.01);
+    let hs = holes(&closed, r);
+    let open = punch(&closed, &hs);
+    let eval = subset(&closed, 0.3, 3);
+    let (a, b) = (run(&closed, &eval, r, 16.0, Integrator::Columns, 192), run(&open, &eval, r, 16.0, Integrator::Columns, 192));
+    let used = open.referenced();
+    let dist = rim_distance(&open);
+    let (mut far_closed, mut far_open, mut near, mut flagged, mut far_flagged, mut kmax) = (vec![], vec![], vec![], 0, 0, 0.0f64);
+    for v in (0..closed.positions.len()).filter(|&v| eval[v] && used[v]) {
+        let (e1, e2, _) = shape.exact(closed.positions[v], 0.0).unwrap();
+        kmax = kmax.max(e1.abs()).max(e2.abs());
+        let (c, o) = (value(&a, v).unwrap(), value(&b, v).expect("every vertex of the holed mesh has a value"));
+        if dist[v] > 2.0 * r {
+            far_closed.push((c.0, c.1, e1, e2));
+            far_open.push((o.0, o.1, e1, e2));
+            far_flagged += (o.2 < COVERED) as usize;
+        } else if dist[v] < r {
+            if o.2 < COVERED {
+                flagged += 1;
+            } else {
+                near.push((o.0, o.1, e1, e2));
+            }
+        }
+    }
+    let (ec, eo, en) = (rms(&far_closed, kmax), rms(&far_open, kmax), rms(&near, kmax));
+    eprintln!(
+        "{shape:?} with 10 holes, r = {r}: far from the holes {} vertices, RMS {:.3}% (closed {:.3}%); within r: {} flagged, {} trusted with RMS {:.2}%",
+        far_open.len(),
+        100.0 * eo,
+        100.0 * ec,
+        flagged,
+        near.len(),
+        100.0 * en
+    );
+    assert!(far_open.len() > 1000 && flagged > 100);
+    assert!(far_flagged * 200 <= far_open.len(), "{far_flagged} vertices far from the holes are flagged");
+    assert!(eo <= ec * 1.02 + 1e-4, "far from the holes: {eo} against the closed mesh's {ec}");
+    // Trusted values near a hole are as good as the closed mesh's (its RMS is below 1%).
+    assert!(en <= 0.015, "trusted values within r of a hole: RMS {en}");
+    for &(k1, k2, e1, e2) in &near {
+        assert!((k1 - e1).abs().max((k2 - e2).abs()) <= 0.1 * kmax, "unflagged wild value near a hole: {k1} {k2} vs {e1} {e2}");
+    }
+}
+
+#[test]
+fn sphere_with_holes() {
+    holed(Shape::Sphere { radius: 1.0 }, 0.15);
+}
+
+#[test]
+fn torus_with_holes() {
+    holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1);
+}
+
+/// An open surface's interior (farther than r from its rim) meets the closed shapes' accuracy
+/// target (RMS of k1 and k2 ≤ 3% of max |k| at r/h = 16, `tests/all/accuracy.rs`).
+fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, exact: impl Fn(DVec3) -> (f64, f64)) -> f64 {
+    let eval = subset(mesh, 0.3, 5);
+    let store = run(mesh, &eval, r, 16.0, Integrator::Columns, 192);
+    let dist = rim_distance(mesh);
+    let used = mesh.referenced();
+    let (mut vs, mut kmax, mut nan) = (vec![], 0.0f64, 0);
+    for v in (0..mesh.positions.len()).filter(|&v| eval[v] && used[v]) {
+        let Some((k1, k2, cover)) = value(&store, v) else {
+            nan += 1;
+            continue;
+        };
+        if dist[v] > r {
+            let (e1, e2) = exact(mesh.positions[v]);
+            kmax = kmax.max(e1.abs()).max(e2.abs());
+            assert!(cover >= COVERED, "{name}: interior vertex {v} flagged (cover {cover})");
+            vs.push((k1, k2, e1, e2));
+        }
+    }
+    let e = rms(&vs, kmax);
+    eprintln!("{name}, r = {r}: {} interior vertices, RMS {:.3}%, {nan} without a value", vs.len(), 100.0 * e);
+    assert_eq!(nan, 0, "{name}: every vertex has a value");
+    assert!(vs.len() > 1000 && e <= 0.03, "{name}: RMS {e}");
+    e
+}
+
+#[test]
+fn open_hemisphere_interior_is_accurate() {
+    let sphere = Shape::Sphere { radius: 1.0 }.mesh(0.01);
+    let upper = punch(&sphere, &[(DVec3::new(0.0, 0.0, -1.0), 2f64.sqrt())]);
+    interior_accuracy("open hemisphere", &upper, 0.1, |_| (1.0, 1.0));
+}
+
+/// The height field z = (a x² + b y²)/2 over [−1, 1]², faces facing up: seen from above it is
+/// concave, so with the solid below k = −(principal curvatures of the graph).
+#[test]
+fn open_paraboloid_interior_is_accurate() {
+    let (a, b, n) = (1.0, 0.4, 200usize);
+    let at = |i: usize| -1.0 + 2.0 * i as f64 / n as f64;
+    let positions: Vec<DVec3> =
+        (0..=n).flat_map(|j| (0..=n).map(move |i| (at(i), at(j)))).map(|(x, y)| DVec3::new(x, y, (a * x * x + b * y * y) / 2.0)).collect();
+    let id = |i: usize, j: usize| (j * (n + 1) + i) as u32;
+    let triangles = (0..n)
+        .flat_map(|j| (0..n).flat_map(move |i| [[id(i, j), id(i + 1, j), id(i + 1, j + 1)], [id(i, j), id(i + 1, j + 1), id(i, j + 1)]]))
+        .collect();
+    let mesh = Mesh::from_triangles(positions, triangles);
+    interior_accuracy("open paraboloid", &mesh, 0.1, |p| {
+        // Principal curvatures of a graph: H and K from the first and second fundamental forms.
+        let (fx, fy) = (a * p.x, b * p.y);
+        let w = 1.0 + fx * fx + fy * fy;
+        let k = a * b / (w * w);
+        let h = ((1.0 + fy * fy) * a + (1.0 + fx * fx) * b) / (2.0 * w.powf(1.5));
+        let d = (h * h - k).max(0.0).sqrt();
+        (-(h - d), -(h + d))
+    });
+}
+
+/// A closed spherical shell thinner than the ball (0.2 r): the outer surface reads as the sphere
+/// it bounds (k = 1/R_out) and the inner one as the cavity (k = −1/R_in), within 3%.
+#[test]
+fn thin_shell_reads_each_wall() {
+    let (r, r_out) = (0.1, 1.0);
+    let r_in = r_out - 0.2 * r;
+    let outer = Shape::Sphere { radius: r_out }.mesh(0.01);
+    let inner = Shape::Sphere { radius: r_in }.mesh(0.01);
+    let no = outer.positions.len() as u32;
+    let mut positions = outer.positions.clone();
+    positions.extend(&inner.positions);
+    let mut triangles = outer.triangles.clone();
+    triangles.extend(inner.triangles.iter().map(|t| [t[0] + no, t[2] + no, t[1] + no]));
+    let mesh = Mesh::from_triangles(positions, triangles);
+    let eval = subset(&mesh, 0.2, 9);
+    let store = run(&mesh, &eval, r, 16.0, Integrator::Columns, 192);
+    for (wall, range, want) in [("outer", 0..no as usize, 1.0 / r_out), ("inner", no as usize..mesh.positions.len(), -1.0 / r_in)] {
+        let vs: Vec<(f64, f64, f64, f64)> =
+            range.filter(|&v| eval[v]).map(|v| value(&store, v).expect("a value")).map(|(k1, k2, _)| (k1, k2, want, want)).collect();
+        let e = rms(&vs, want.abs());
+        let worst = vs.iter().map(|&(k1, k2, _, _)| ((k1 - want).abs()).max((k2 - want).abs()) / want.abs()).fold(0.0, f64::max);
+        eprintln!("shell of thickness 0.2 r, {wall} wall: {} vertices, RMS {:.2}%, worst {:.2}%", vs.len(), 100.0 * e, 100.0 * worst);
+        assert!(vs.len() > 1000 && e <= 0.03, "{wall} wall: RMS {e}");
+    }
+}
