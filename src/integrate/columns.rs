@@ -598,9 +598,8 @@ fn raw_batch<S: F8, const SHEET: bool>(
 }
 
 /// The one-sided solid of column `col` for one ball (centre height `pz`, its [`Sheet`], offsets
-/// dx, dy and half-chord w), the column read one by one: its crossings' roles
-/// ([`ColumnSet::roles`]), the top nearest the tangent plane within the window as the sheet
-/// (in the frame where the solid lies below). Returns the segment relative to p and
+/// dx, dy and half-chord w), the column read one by one: of its intervals, the top nearest the
+/// tangent plane within the window as the sheet (in the frame where the solid lies below). Returns the segment relative to p and
 /// (other, extrapolated): `other` is negative when the column's even-odd intervals are to be
 /// used instead (a parity column without the sheet, or not thin), −1 − the number of other sheets
 /// in the chord of an inner-disc column (half-chord beyond `inner`), else that number;
@@ -618,35 +617,37 @@ fn sheet_segments(
 ) -> ([f32; 2], [f32; 2]) {
     let sgn = if sh.below { 1.0 } else { -1.0 };
     let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) as f64;
-    let (mut best, mut end_in) = (None::<f64>, false);
-    cols.roles(i, j, |z, top| {
-        end_in |= ((z - pz) as f32).abs() < w;
-        let (fz, ftop) = (sgn * (z - pz), if sgn > 0.0 { top } else { !top });
-        if ftop
-            && fz.abs() <= reach as f64
-            && (fz - sgn * z0).abs() <= sh.window
-            && best.is_none_or(|b: f64| (fz - sgn * z0).abs() < (b - sgn * z0).abs())
-        {
-            best = Some(fz);
+    let iv = cols.intervals(i, j);
+    // Each interval in the frame where the solid lies below: (bottom, top), ±BIG ends kept.
+    let flipped = |k: usize| {
+        let [a, b] = iv[k];
+        let (x, y) = (sgn * (a - pz), sgn * (b - pz));
+        (x.min(y), x.max(y))
+    };
+    let finite = |z: f64| z.abs() < FAR as f64;
+    // The sheet: the top nearest the plane within the window and the reach.
+    let (mut best, mut end_in) = (None::<(usize, f64)>, false);
+    for k in 0..iv.len() {
+        let (lo, hi) = flipped(k);
+        end_in |= (finite(lo) && (lo as f32).abs() < w) || (finite(hi) && (hi as f32).abs() < w);
+        let d = (hi - sgn * z0).abs();
+        if finite(hi) && hi.abs() <= reach as f64 && d <= sh.window && best.is_none_or(|(_, b)| d < (b - sgn * z0).abs()) {
+            best = Some((k, hi));
         }
-    });
+    }
     let back = |lo: f64, hi: f64| {
         let (a, b) = (sgn * lo, sgn * hi);
         [a.min(b) as f32, a.max(b) as f32]
     };
     let crosses = ((z0 as f32).abs() < w) as u8 as f32;
     match best {
-        Some(top) => {
+        Some((k, top)) => {
             // Another sheet: the bottom of the sheet's own interval inside the chord with nothing
-            // solid below it there (a wall's other face, not the folds of a noisy surface, which
+            // solid just below it (a wall's other face, not the folds of a noisy surface, which
             // have more solid just below).
-            let mut bottoms_tops: Vec<(f64, bool)> = Vec::new();
-            cols.roles(i, j, |z, t| bottoms_tops.push((sgn * (z - pz), if sgn > 0.0 { t } else { !t })));
-            bottoms_tops.sort_by(|x, y| x.0.total_cmp(&y.0));
-            let at = bottoms_tops.iter().position(|&(z, t)| t && z == top).unwrap_or(0);
-            let below: Vec<&(f64, bool)> = bottoms_tops[..at].iter().rev().collect();
-            let wall = matches!(below.first(), Some(&&(a, false)) if a > -(w as f64))
-                && !matches!(below.get(1), Some(&&(b, true)) if b > -(w as f64));
+            let (lo, _) = flipped(k);
+            let below = if sgn > 0.0 { k.checked_sub(1) } else { Some(k + 1).filter(|&n| n < iv.len()) };
+            let wall = finite(lo) && lo > -(w as f64) && !below.is_some_and(|n| flipped(n).1 > -(w as f64));
             let other = (wall && w > inner) as u8 as f32;
             if sh.thin { (back(-BIG, top), [other, 0.0]) } else { ([0.0; 2], [-1.0 - other, 0.0]) }
         }
