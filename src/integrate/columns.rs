@@ -615,31 +615,34 @@ fn sheet_segments(
     w: f32,
     [inner, reach]: [f32; 2],
 ) -> ([f32; 2], [f32; 2]) {
-    let sgn = if sh.below { 1.0 } else { -1.0 };
-    let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) as f64;
+    // In `f32`, as [`sheet_interval`] computes, so that a column gives the same solid on either
+    // path (which path a column takes depends on its neighbours, and so on the tiling).
+    let sgn: f32 = if sh.below { 1.0 } else { -1.0 };
+    let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) * sgn;
+    let (win, far) = (sh.window as f32, FAR);
     let iv = cols.intervals(i, j);
-    // Each interval in the frame where the solid lies below: (bottom, top), ±BIG ends kept.
+    // Each interval relative to p in the frame where the solid lies below: (bottom, top).
     let flipped = |k: usize| {
         let [a, b] = iv[k];
-        let (x, y) = (sgn * (a - pz), sgn * (b - pz));
+        let (x, y) = (((a - pz) as f32) * sgn, ((b - pz) as f32) * sgn);
         (x.min(y), x.max(y))
     };
-    let finite = |z: f64| z.abs() < FAR as f64;
+    let finite = |z: f32| z.abs() < far;
     // The sheet: the top nearest the plane within the window and the reach.
-    let (mut best, mut end_in) = (None::<(usize, f64)>, false);
+    let (mut best, mut end_in) = (None::<(usize, f32)>, false);
     for k in 0..iv.len() {
         let (lo, hi) = flipped(k);
-        end_in |= (finite(lo) && (lo as f32).abs() < w) || (finite(hi) && (hi as f32).abs() < w);
-        let d = (hi - sgn * z0).abs();
-        if finite(hi) && hi.abs() <= reach as f64 && d <= sh.window && best.is_none_or(|(_, b)| d < (b - sgn * z0).abs()) {
+        end_in |= (finite(lo) && lo.abs() < w) || (finite(hi) && hi.abs() < w);
+        let d = (hi - z0).abs();
+        if finite(hi) && hi.abs() <= reach && d <= win && best.is_none_or(|(_, b)| d < (b - z0).abs()) {
             best = Some((k, hi));
         }
     }
-    let back = |lo: f64, hi: f64| {
+    let back = |lo: f32, hi: f32| {
         let (a, b) = (sgn * lo, sgn * hi);
-        [a.min(b) as f32, a.max(b) as f32]
+        [a.min(b), a.max(b)]
     };
-    let crosses = ((z0 as f32).abs() < w) as u8 as f32;
+    let crosses = (z0.abs() < w) as u8 as f32;
     match best {
         Some((k, top)) => {
             // Another sheet: the bottom of the sheet's own interval inside the chord with nothing
@@ -647,12 +650,12 @@ fn sheet_segments(
             // have more solid just below).
             let (lo, _) = flipped(k);
             let below = if sgn > 0.0 { k.checked_sub(1) } else { Some(k + 1).filter(|&n| n < iv.len()) };
-            let wall = finite(lo) && lo > -(w as f64) && !below.is_some_and(|n| flipped(n).1 > -(w as f64));
+            let wall = finite(lo) && lo > -w && !below.is_some_and(|n| flipped(n).1 > -w);
             let other = (wall && w > inner) as u8 as f32;
-            if sh.thin { (back(-BIG, top), [other, 0.0]) } else { ([0.0; 2], [-1.0 - other, 0.0]) }
+            if sh.thin { (back(-BIG as f32, top), [other, 0.0]) } else { ([0.0; 2], [-1.0 - other, 0.0]) }
         }
-        None if sh.open || (sh.rim && crosses > 0.0 && !end_in) => (back(-BIG, sgn * z0), [0.0, crosses]),
-        None if sh.thin => (back(-BIG, sgn * z0), [0.0; 2]),
+        None if sh.open || (sh.rim && crosses > 0.0 && !end_in) => (back(-BIG as f32, z0), [0.0, crosses]),
+        None if sh.thin => (back(-BIG as f32, z0), [0.0; 2]),
         None => ([0.0; 2], [-1.0, 0.0]),
     }
 }

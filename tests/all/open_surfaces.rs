@@ -200,3 +200,22 @@ fn thin_shell_reads_each_wall() {
         assert!(vs.len() > 1000 && e <= 0.03, "{wall} wall: RMS {e}");
     }
 }
+
+/// The one-sided solid does not depend on the tiling: a sphere with holes gives the same records
+/// bit for bit with tiles of 192 and of 12 columns (the halo then holds most of each tile).
+/// Not yet true: k differs by up to about 1% at some vertices (closed meshes are tiling
+/// independent, `invariance`).
+#[test]
+#[ignore = "open surfaces are not yet tiling independent (issue 13 stays open on this)"]
+fn open_surfaces_are_tiling_independent() {
+    let closed = Shape::Sphere { radius: 1.0 }.mesh(0.03);
+    let open = punch(&closed, &holes(&closed, 0.2));
+    let eval = subset(&open, 0.5, 4);
+    let (a, b) = (run(&open, &eval, 0.2, 8.0, Integrator::Columns, 192), run(&open, &eval, 0.2, 8.0, Integrator::Columns, 12));
+    let mut n = 0;
+    for v in (0..open.positions.len()).filter(|&v| eval[v]) {
+        assert_eq!(format!("{:?}", a.get(v, 0)), format!("{:?}", b.get(v, 0)), "vertex {v}");
+        n += value(&a, v).is_some_and(|x| x.2 < COVERED) as usize;
+    }
+    assert!(n > 100, "the holes flag vertices ({n})");
+}
