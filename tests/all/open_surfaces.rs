@@ -203,8 +203,11 @@ fn thin_shell_reads_each_wall() {
 
 /// The one-sided solid does not depend on the tiling: a sphere with holes gives the same records
 /// bit for bit with tiles of 192 and of 12 columns (the halo then holds most of each tile).
-/// Not yet true: k differs by up to about 1% at some vertices (closed meshes are tiling
-/// independent, `invariance`).
+/// Not yet true: with tiles of 48 columns or fewer one vertex in 5,000 differs (k2 by 1.2%).
+/// Columns along x and y span only their tile, and a column through a hole is read from the
+/// crossings it holds, so a far wall seen in one tiling and not in another changes it where no
+/// boundary is near enough to call it a hole. Closed meshes are tiling independent
+/// (`invariance`).
 #[test]
 #[ignore = "open surfaces are not yet tiling independent (issue 13 stays open on this)"]
 fn open_surfaces_are_tiling_independent() {
