@@ -90,3 +90,32 @@ fn fft_at_grid_points_equals_direct_voxel_sum() {
         assert!(f.rel_diff(&d, 8.0) < 1e-10, "{p}: {f:?} vs {d:?}");
     }
 }
+
+/// On a closed surface the one-sided solid is the even-odd one: every ball's moments through
+/// the sheet pass equal the parity pass's bit for bit, and no column is extrapolated (the
+/// ellipsoid's exact normals give the sheets; z-columns, so points where the normal is nearest z).
+#[test]
+fn one_sided_equals_parity_on_a_closed_surface() {
+    let (grid, _, cols) = setup();
+    let (a, b, c) = (1.0, 0.7, 0.5);
+    let world = |g: DVec3| g * 0.025 - DVec3::splat(1.3);
+    let normal = |g: DVec3| {
+        let p = world(g);
+        DVec3::new(p.x / (a * a), p.y / (b * b), p.z / (c * c)).normalize()
+    };
+    let pts = sample(&grid, 400, 9, |g| normal(g).z.abs() > 0.6);
+    let sheets: Vec<columns::Sheet> = pts
+        .iter()
+        .map(|&g| {
+            let n = normal(g);
+            columns::Sheet { gx: -n.x / n.z, gy: -n.y / n.z, window: columns::window(8.0), below: n.z > 0.0, ..columns::Sheet::NONE }
+        })
+        .collect();
+    let kernel = columns::BallKernel::new(8.0);
+    let parity = kernel.corrected(&cols, &pts);
+    let one_sided = kernel.corrected_sheets(&cols, &pts, &sheets);
+    for (k, (m, (s, cover))) in parity.iter().zip(&one_sided).enumerate() {
+        assert_eq!(format!("{m:?}"), format!("{s:?}"), "ball {k} at {}", pts[k]);
+        assert_eq!(cover.extrapolated, 0.0, "ball {k}");
+    }
+}
