@@ -46,8 +46,8 @@ impl Entry {
         }
         let w: Vec<&str> = body.split(' ').collect();
         let [tag, s, k, o, l, h, ev, ref c @ ..] = w[..] else { return None };
-        (tag == "t" && c.len() == 6).then_some(())?;
-        let mut n = [0usize; 6];
+        let mut n = [0usize; 4];
+        (tag == "t" && c.len() == n.len()).then_some(())?;
         for (x, t) in n.iter_mut().zip(c) {
             *x = t.parse().ok()?;
         }

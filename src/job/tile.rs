@@ -66,8 +66,8 @@ pub struct Prepared {
 }
 
 /// What a tile found wrong with the surface, counted where the tile owns it (its core columns,
-/// the faces and edges whose lowest vertex it owns, its vertices), so that sums do not depend on
-/// the tiling.
+/// the faces whose lowest vertex it owns, its vertices), so that sums do not depend on the
+/// tiling. (Boundary and non-manifold edges are counted once for the mesh: `mesh::topology`.)
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct TileCounts {
     /// Core columns that cross an open surface (an odd number of crossings).
@@ -76,10 +76,6 @@ pub struct TileCounts {
     pub overlapping: usize,
     /// Faces with the same three vertices as an earlier face, which were ignored.
     pub duplicate_faces: usize,
-    /// Edges with one face (a hole's or an open sheet's rim), counted by their lower vertex.
-    pub boundary_edges: usize,
-    /// Edges with three faces or more, counted by their lower vertex.
-    pub nonmanifold_edges: usize,
     /// Owned vertices whose ball's disc the sheet through them covers less than
     /// [`crate::store::schema::COVERED`] of (first scale estimator's ball).
     pub flagged: usize,
@@ -87,49 +83,27 @@ pub struct TileCounts {
 
 impl TileCounts {
     /// The counts in a fixed order (for the journal).
-    pub fn to_array(&self) -> [usize; 6] {
-        [self.unbalanced, self.overlapping, self.duplicate_faces, self.boundary_edges, self.nonmanifold_edges, self.flagged]
+    pub fn to_array(&self) -> [usize; 4] {
+        [self.unbalanced, self.overlapping, self.duplicate_faces, self.flagged]
     }
 
     /// The counts from [`TileCounts::to_array`]'s order.
-    pub fn from_array([unbalanced, overlapping, duplicate_faces, boundary_edges, nonmanifold_edges, flagged]: [usize; 6]) -> TileCounts {
-        TileCounts { unbalanced, overlapping, duplicate_faces, boundary_edges, nonmanifold_edges, flagged }
+    pub fn from_array([unbalanced, overlapping, duplicate_faces, flagged]: [usize; 4]) -> TileCounts {
+        TileCounts { unbalanced, overlapping, duplicate_faces, flagged }
     }
 }
 
-/// The edges of a tile's local mesh with one face (boundary) and with three or more
-/// (non-manifold), among those with an end inside the tile's extended rectangle (whose faces are
-/// all in the tile); and the numbers of each whose lower global vertex (`global(local)`) is in
-/// `owned`, so that every edge of the mesh is counted by one tile.
-fn edges(tris: &[[u32; 3]], inside: impl Fn(u32) -> bool, global: impl Fn(u32) -> u32, owned: &[u32]) -> (Vec<[u32; 2]>, usize, usize) {
-    let mut keys: Vec<u64> = Vec::with_capacity(3 * tris.len());
-    for t in tris {
-        for k in 0..3 {
-            let (a, b) = (t[k], t[(k + 1) % 3]);
-            keys.push((a.min(b) as u64) << 32 | a.max(b) as u64);
-        }
-    }
+/// The edges of a tile's local mesh with one face (the rims of holes and open sheets), among
+/// those with an end inside the tile's extended rectangle (whose faces are all in the tile).
+fn boundary_edges(tris: &[[u32; 3]], inside: impl Fn(u32) -> bool) -> Vec<[u32; 2]> {
+    let mut keys: Vec<u64> =
+        tris.iter().flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]) as u64) << 32 | t[k].max(t[(k + 1) % 3]) as u64)).collect();
     keys.sort_unstable();
-    let (mut boundary, mut nb, mut nm) = (Vec::new(), 0, 0);
-    let mut i = 0;
-    while i < keys.len() {
-        let mut j = i + 1;
-        while j < keys.len() && keys[j] == keys[i] {
-            j += 1;
-        }
-        let (a, b) = ((keys[i] >> 32) as u32, keys[i] as u32);
-        if (j - i != 2) && (inside(a) || inside(b)) {
-            let own = owned.binary_search(&global(a).min(global(b))).is_ok();
-            if j - i == 1 {
-                boundary.push([a, b]);
-                nb += own as usize;
-            } else {
-                nm += own as usize;
-            }
-        }
-        i = j;
-    }
-    (boundary, nb, nm)
+    keys.chunk_by(|x, y| x == y)
+        .filter(|run| run.len() == 1)
+        .map(|run| [(run[0] >> 32) as u32, run[0] as u32])
+        .filter(|&[a, b]| inside(a) || inside(b))
+        .collect()
 }
 
 /// Whether a `boundary` edge comes within the column cylinder of radius `r` (grid units) around
@@ -329,7 +303,8 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
         let g = grid[l as usize];
         g.x >= ext.i0 as f64 && g.x < ext.i1 as f64 && g.y >= ext.j0 as f64 && g.y < ext.j1 as f64
     };
-    let (boundary, boundary_edges, nonmanifold_edges) = edges(&tris, in_ext, |l| ids[l as usize], owned);
+    // Only a surface that is not closed has rims (none on the hot path of a closed one).
+    let boundary = if closed { Vec::new() } else { boundary_edges(&tris, in_ext) };
     // Area-weighted normals, summed in global triangle order, choose each vertex's column axis:
     // the one closest to the normal, so that columns are never nearly tangent to the surface.
     let mut normal = vec![DVec3::ZERO; grid.len()];
@@ -364,7 +339,7 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     }
     let mut open = vec![[false; 2]; grid.len()];
     near_boundary(&grid, &normal, &boundary, &order, plan.radius_vox, columns::window(plan.radius_vox), &mut open);
-    let counts = TileCounts { duplicate_faces: duplicates, boundary_edges, nonmanifold_edges, ..Default::default() };
+    let counts = TileCounts { duplicate_faces: duplicates, ..Default::default() };
     Gathered { k, owned: owned.len(), ext, core: plan.core(bin.tile(k)), closed, counts, normal, open, grid, tris, order }
 }
 

@@ -47,15 +47,7 @@ fn rms(vs: &[(f64, f64, f64, f64)], kmax: f64) -> f64 {
 
 /// Distance from each vertex to the nearest vertex of a boundary edge (brute force over the rim).
 fn rim_distance(mesh: &Mesh) -> Vec<f64> {
-    let mut keys: Vec<(u32, u32)> =
-        mesh.triangles.iter().flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))).collect();
-    keys.sort_unstable();
-    let mut rim = Vec::new();
-    for (i, e) in keys.iter().enumerate() {
-        if (i == 0 || keys[i - 1] != *e) && keys.get(i + 1) != Some(e) {
-            rim.extend([mesh.positions[e.0 as usize], mesh.positions[e.1 as usize]]);
-        }
-    }
+    let rim = super::util::rim_vertices(mesh);
     mesh.positions.iter().map(|p| rim.iter().map(|q| q.distance(*p)).fold(f64::INFINITY, f64::min)).collect()
 }
 

@@ -33,21 +33,6 @@ fn real_meshes_run_end_to_end_with_finite_output() {
     }
 }
 
-/// Edges with one face: the rims of holes and open sheets.
-fn boundary_vertices(mesh: &iicurv::mesh::Mesh) -> Vec<glam::DVec3> {
-    let mut keys: Vec<(u32, u32)> =
-        mesh.triangles.iter().flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))).collect();
-    keys.sort_unstable();
-    let mut out = Vec::new();
-    for (i, e) in keys.iter().enumerate() {
-        if (i == 0 || keys[i - 1] != *e) && keys.get(i + 1) != Some(e) {
-            out.push(mesh.positions[e.0 as usize]);
-            out.push(mesh.positions[e.1 as usize]);
-        }
-    }
-    out
-}
-
 /// Vertices on the convex hull: each extreme in one of `n` directions spread over the sphere.
 fn hull_vertices(mesh: &iicurv::mesh::Mesh, used: &[bool], n: usize) -> Vec<usize> {
     let mut hull: Vec<usize> = (0..n)
@@ -86,6 +71,8 @@ struct Row {
     /// Trusted vertices near a boundary.
     near_n: usize,
     interior: f64,
+    /// Whether the mesh has no boundary edge.
+    closed: bool,
 }
 
 fn measure(input: &std::path::Path) -> Row {
@@ -95,7 +82,7 @@ fn measure(input: &std::path::Path) -> Row {
     let n_used = used.iter().filter(|&&u| u).count() as f64;
     let diag = mesh.bbox_diagonal();
     let field = Curvature::new(&mesh).radii(&[Radius::Diag(0.01), Radius::Diag(0.03)]).run().unwrap();
-    let rim = boundary_vertices(&mesh);
+    let rim = super::util::rim_vertices(&mesh);
     // Near a boundary: within 3% of the diagonal of a rim vertex (hash grid of that cell size).
     let cell = 0.03 * diag;
     let key = |p: glam::DVec3| (p / cell).floor().as_i64vec3().to_array();
@@ -114,7 +101,7 @@ fn measure(input: &std::path::Path) -> Row {
             })
         })
         .collect();
-    let mut row = Row { nan: [0.0; 2], flagged: [0.0; 2], hull_concave: 0.0, near: 0.0, near_n: 0, interior: 0.0 };
+    let mut row = Row { nan: [0.0; 2], flagged: [0.0; 2], hull_concave: 0.0, near: 0.0, near_n: 0, interior: 0.0, closed: rim.is_empty() };
     for s in 0..2 {
         let r = field.scales()[s].radius_world;
         let (mut nan, mut flagged, mut kn, mut ki) = (0, 0, Vec::new(), Vec::new());
@@ -177,8 +164,7 @@ fn shared_meshes_have_values_or_flags() {
         if r.near_n >= 50 && !r.interior.is_nan() {
             assert!(r.near <= 1.3 * r.interior, "{name}: near a boundary {:.2}, elsewhere {:.2}", r.near, r.interior);
         }
-        let (mesh, _) = iicurv::mesh::read_mesh(&input).unwrap();
-        if boundary_vertices(&mesh).is_empty() {
+        if r.closed {
             assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
         }
     }

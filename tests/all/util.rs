@@ -69,3 +69,14 @@ pub fn write_mesh(mesh: &Mesh, path: &std::path::Path, ascii: bool) {
 pub fn rms_error(mesh: &Mesh, store: &ResultStore, slot: usize, shape: &iicurv::mesh::shapes::Shape, margin: f64) -> (f64, f64, usize) {
     shape.rms_error(&mesh.positions, |v| Some(store.get(v, slot)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), margin)
 }
+
+/// The ends of the edges with one face (the rims of holes and open sheets), two per edge.
+pub fn rim_vertices(mesh: &Mesh) -> Vec<glam::DVec3> {
+    let mut keys: Vec<(u32, u32)> =
+        mesh.triangles.iter().flat_map(|t| (0..3).map(move |k| (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))).collect();
+    keys.sort_unstable();
+    keys.chunk_by(|x, y| x == y)
+        .filter(|run| run.len() == 1)
+        .flat_map(|run| [mesh.positions[run[0].0 as usize], mesh.positions[run[0].1 as usize]])
+        .collect()
+}
