@@ -6,9 +6,10 @@
 use crate::error::{Error, with_threads};
 use crate::estimate::Estimator;
 use crate::integrate::Integrator;
-use crate::job::params::{Params, Radius};
+use crate::job::params::{ParamError, Params, Radius};
 use crate::job::{self, JobConfig, ScaleReport};
 use crate::mesh::Mesh;
+use crate::mesh::topology::Topology;
 use crate::progress::{NoProgress, Progress, Stage};
 use crate::store::{Records, ResultStore};
 use glam::DVec3;
@@ -91,6 +92,16 @@ impl<'m> Curvature<'m> {
     /// Runs the computation, reporting finished tiles to `progress` ([`Stage::Tiles`]).
     pub fn run_with(&self, progress: &dyn Progress) -> Result<CurvatureField, Error> {
         let cfg = self.params.resolve(self.mesh.bbox_diagonal(), JobConfig::DEFAULT_TILE_COLS)?;
+        if cfg.integrator == Integrator::Fft {
+            let t = Topology::of(&self.mesh.triangles, self.mesh.positions.len(), usize::MAX);
+            if !t.closed() {
+                return Err(ParamError::Invalid(format!(
+                    "the FFT integrator reads the solid by even-odd parity, which needs a closed surface; this one has {} boundary edges in {} loops (use the columns integrator)",
+                    t.boundary_edges, t.boundary_loops
+                ))
+                .into());
+            }
+        }
         let (store, scales) = with_threads(self.threads, || {
             job::run(self.mesh, &cfg, &|_, done, total| progress.report(Stage::Tiles, done as u64, total as u64))
         })?;

@@ -118,6 +118,19 @@ pub enum JobError {
         /// The diagonal.
         diagonal: f64,
     },
+    /// The FFT integrator convolves one even-odd occupancy grid, which only a closed surface
+    /// bounds: on any other its values would be wrong, so it is refused.
+    #[error(
+        "{path}: the surface is not closed ({boundary_edges} boundary edges in {boundary_loops} loops), and --integrator fft reads the solid by even-odd parity, which needs a closed one; use --integrator columns (the default), which reads an open surface one-sided"
+    )]
+    FftOpen {
+        /// The input.
+        path: PathBuf,
+        /// Its boundary edges.
+        boundary_edges: usize,
+        /// Their loops.
+        boundary_loops: usize,
+    },
     /// The memory budget is too small for what was asked.
     #[error("{what}")]
     Memory {
@@ -696,6 +709,13 @@ impl Job {
         m.units.get_or_insert(Units::of_diagonal(diag));
         if m.topology.is_none() {
             m.topology = Some(Topology::of(mesh.triangles, mesh.positions.len(), self.memory as usize));
+        }
+        if let Some(t) = m.topology.filter(|t| !t.closed() && m.params.integrator == crate::integrate::Integrator::Fft) {
+            return Err(JobError::FftOpen {
+                path: m.input.path.clone(),
+                boundary_edges: t.boundary_edges,
+                boundary_loops: t.boundary_loops,
+            });
         }
         // The tile width is fixed when the job is planned and kept on resume: it does not
         // change results, but the binning and the journal refer to it.

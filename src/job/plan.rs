@@ -205,6 +205,9 @@ impl std::fmt::Display for Plan {
             c.integrator,
             c.voxels_per_radius
         )?;
+        if c.integrator == Integrator::Fft && self.topology.is_some_and(|t| !t.closed()) {
+            writeln!(f, "  the run will refuse --integrator fft: it needs a closed surface; use --integrator columns")?;
+        }
         for (s, l) in self.scales.iter().enumerate() {
             writeln!(
                 f,

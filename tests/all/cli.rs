@@ -116,8 +116,8 @@ fn ball_and_sphere_estimators_in_one_run() {
 }
 
 /// `--max-nan`: the output is written, and the run fails when a scale has more vertices without
-/// a value than allowed; an open surface is described in the summary; files without faces
-/// are refused by name.
+/// a value than allowed; an open surface is described in the summary, and refused by the FFT
+/// integrator; files without faces are refused by name.
 #[test]
 fn max_nan_fails_the_run() {
     let dir = tempfile::tempdir().unwrap();
@@ -140,6 +140,22 @@ fn max_nan_fails_the_run() {
     assert!(err.contains("3 boundary edges in 1 loops") && err.contains("1 pieces") && err.contains("flagged"), "{err}");
     let o = run("10");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The FFT integrator reads parity, so it refuses a surface that is not closed, and leaves
+    // no output and no temporary behind.
+    std::fs::remove_file(&out).unwrap();
+    let o = Command::new(bin())
+        .arg("curvature")
+        .arg(&input)
+        .arg("-o")
+        .arg(&out)
+        .args(["--radius", "0.3", "--integrator", "fft"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("holed.ply") && err.contains("not closed") && err.contains("--integrator columns"), "{err}");
+    let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(left, [std::ffi::OsString::from("holed.ply")], "{err}");
     for (name, body) in [("cloud.ply", ""), ("face0.ply", "element face 0\nproperty list uchar int vertex_indices\n")] {
         let p = dir.path().join(name);
         std::fs::write(&p, format!("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n{body}end_header\n0 0 0\n1 0 0\n0 1 0\n")).unwrap();

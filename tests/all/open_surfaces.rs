@@ -214,3 +214,70 @@ fn open_surfaces_are_tiling_independent() {
     }
     assert!(n > 100, "the holes flag vertices ({n})");
 }
+
+/// The lower half of a cylinder of radius 1 (axis along y, 171° of arc), faces towards the axis:
+/// an open concave trough, k1 = 0 and k2 = −1, read at the radii `radii`. Interior vertices
+/// (farther than r from the rim) that are not flagged must be within 1.5% RMS and 5% worst.
+fn open_trough(radii: &[f64]) {
+    let (nt, ny) = (400usize, 200usize);
+    let arc = 0.95 * std::f64::consts::PI;
+    let th = |i: usize| -arc / 2.0 + arc * i as f64 / nt as f64;
+    let positions: Vec<DVec3> = (0..=ny)
+        .flat_map(|j| (0..=nt).map(move |i| (th(i), -1.0 + 2.0 * j as f64 / ny as f64)))
+        .map(|(t, y)| DVec3::new(t.sin(), y, 1.0 - t.cos()))
+        .collect();
+    let id = |i: usize, j: usize| (j * (nt + 1) + i) as u32;
+    let triangles = (0..ny)
+        .flat_map(|j| (0..nt).flat_map(move |i| [[id(i, j), id(i + 1, j), id(i + 1, j + 1)], [id(i, j), id(i + 1, j + 1), id(i, j + 1)]]))
+        .collect();
+    let mesh = Mesh::from_triangles(positions, triangles);
+    let dist = rim_distance(&mesh);
+    let eval = subset(&mesh, 0.3, 5);
+    for &r in radii {
+        let store = run(&mesh, &eval, r, 16.0, Integrator::Columns, 192);
+        let (mut vs, mut flagged) = (vec![], 0);
+        for v in (0..mesh.positions.len()).filter(|&v| eval[v] && dist[v] > r) {
+            let (k1, k2, cover) = value(&store, v).expect("a value");
+            if cover < COVERED {
+                flagged += 1;
+            } else {
+                vs.push((k1, k2, 0.0, -1.0));
+            }
+        }
+        let (e, worst) = (rms(&vs, 1.0), vs.iter().map(|&(k1, k2, _, _)| k1.abs().max((k2 + 1.0).abs())).fold(0.0, f64::max));
+        eprintln!(
+            "open trough, r = {r}: {} trusted interior vertices, RMS {:.2}%, worst {:.2}%; {flagged} flagged",
+            vs.len(),
+            100.0 * e,
+            100.0 * worst
+        );
+        assert!(vs.len() > 1000 && e <= 0.015 && worst <= 0.05, "r = {r}: RMS {e}, worst {worst}");
+    }
+}
+
+#[test]
+fn open_trough_reads_concave() {
+    open_trough(&[0.2]);
+}
+
+/// Not yet true at r ≥ 0.35 R: the balls of the steep sides reach below the trough's bottom,
+/// where columns along x cross no surface within the tile, so they read as outside (k2 −0.93
+/// at 40° from the bottom at r = 0.35 R, −0.29 at 50° at r = 0.5 R, unflagged). The state of
+/// such a column is known only from the complete z-columns (docs/method.md, "One-sided solid").
+#[test]
+#[ignore = "side columns with no crossing read as outside (issue 13 stays open on this)"]
+fn open_trough_reads_concave_at_large_radii() {
+    open_trough(&[0.35, 0.5]);
+}
+
+/// The FFT integrator reads parity, so the library refuses it on a surface that is not closed
+/// (the CLI does too, `cli::max_nan_fails_the_run`), and accepts it on a closed one.
+#[test]
+fn fft_refuses_an_open_surface() {
+    let closed = Shape::Sphere { radius: 1.0 }.mesh(0.05);
+    let open = punch(&closed, &holes(&closed, 0.2));
+    let run = |m: &Mesh| iicurv::Curvature::new(m).radii(&[iicurv::Radius::World(0.3)]).integrator(Integrator::Fft).run();
+    let err = run(&open).err().expect("refused").to_string();
+    assert!(err.contains("closed surface") && err.contains("boundary edges"), "{err}");
+    assert!(run(&closed).is_ok());
+}
