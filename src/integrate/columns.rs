@@ -197,6 +197,10 @@ pub struct Sheet {
     /// set by [`BallKernel::corrected_sheets`] for balls where they cover [`THIN_SHARE`] of the
     /// disc, so that the scattered folds of a noisy surface keep their even-odd solid.
     pub thin: bool,
+    /// Whether the ball's columns run along x or y of a surface read one-sided: they span only
+    /// their tile, so a column with no crossing within [`REACH`] of the ball (and no rim near)
+    /// takes its state from the complete z-columns where they know it ([`ZColumns`]).
+    pub partial: bool,
 }
 
 /// How far beyond the radius, along a column from p, the sheet is looked for (grid units): the
@@ -212,7 +216,29 @@ pub fn window(r: f64) -> f64 {
 
 impl Sheet {
     /// No sheet: the even-odd solid.
-    pub const NONE: Sheet = Sheet { gx: 0.0, gy: 0.0, window: 0.0, below: true, open: false, rim: false, thin: false };
+    pub const NONE: Sheet = Sheet { gx: 0.0, gy: 0.0, window: 0.0, below: true, open: false, rim: false, thin: false, partial: false };
+}
+
+/// A tile's complete z-columns, seen from its columns along `axis` (0 or 1, in the permuted
+/// frame of `occupancy::axes::SIGMA`): z-columns span the whole mesh, so the state they give a
+/// point is the same in every tiling.
+pub struct ZColumns<'a> {
+    /// The z-columns.
+    pub cols: &'a ColumnSet,
+    /// The axis the other columns run along.
+    pub axis: usize,
+}
+
+impl ZColumns<'_> {
+    /// Whether the grid point of column (i, j) (permuted frame) nearest `along` on it lies
+    /// inside (just above, as a column's perturbation sees it), when the z-column through it
+    /// has a crossing within `reach` of it (else its state could come through a hole far off).
+    fn state(&self, (i, j): (i64, i64), along: f64, reach: f64) -> Option<bool> {
+        let c = along.round() as i64;
+        // Permuted (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
+        let (x, y, h) = if self.axis == 0 { (c, i, j as f64) } else { (j, c, i as f64) };
+        self.cols.crossings(x, y).any(|(z, _)| (z - h).abs() < reach).then(|| self.cols.inside_above(x, y, h))
+    }
 }
 
 /// The share of a ball's inner disc (radius r/2, [`INNER`]) where other sheets must cross its
@@ -264,6 +290,7 @@ struct SheetLanes<S> {
     open: S,
     rim: S,
     thin: S,
+    partial: S,
     /// The half-chord beyond which a column lies in the inner disc ([`INNER`]·r).
     inner: S,
     /// How far from p along a column the sheet is looked for ([`REACH`]).
@@ -281,6 +308,7 @@ impl<S: F8> SheetLanes<S> {
             open: f(&|s| s.open as u8 as f32),
             rim: f(&|s| s.rim as u8 as f32),
             thin: f(&|s| s.thin as u8 as f32),
+            partial: f(&|s| s.partial as u8 as f32),
             inner: S::splat((INNER * r) as f32),
             reach: S::splat((r + REACH) as f32),
         }
@@ -294,13 +322,15 @@ impl<S: F8> SheetLanes<S> {
 /// left out). A column without the sheet keeps its interval (the sheet lies beyond the chord,
 /// or curves away from the plane) unless the sheet is missing: in an open ball (a mesh boundary
 /// meets its cylinder near the plane, so the sheet may have ended), or, with a boundary anywhere
-/// in the cylinder, where the plane crosses the chord but no end of the interval does (a hole). There the tangent plane stands in, counted where it
-/// crosses the chord; in a thin ball it stands in uncounted (the interval would bring the other
-/// wall back).
-/// Unflipped afterwards.
+/// in the cylinder, where the plane crosses the chord but no end of the interval does (a hole),
+/// or where no end lies within the reach (the surface ended before the column). There the
+/// tangent plane stands in, counted where it crosses the chord; in a thin ball it stands in
+/// uncounted (the interval would bring the other wall back). `far` marks the lanes of a
+/// partial column with no end within the reach otherwise: they take the z-columns' state, one
+/// by one ([`sheet_segments`]). Unflipped afterwards.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext: &mut S, other: &mut S) -> (S, S) {
+fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext: &mut S, other: &mut S, far: &mut S) -> (S, S) {
     let (zero, one) = (S::splat(0.0), S::splat(1.0));
     let (fa, fb) = (a.mul(sh.sgn), b.mul(sh.sgn));
     let (lo, hi) = (fa.min(fb), fa.max(fb));
@@ -312,10 +342,18 @@ fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext
     // Where the plane crosses the chord but no end of the column's interval lies in it, the
     // sheet is missing (a hole): the column's interval comes from other parts of the surface.
     let crosses = S::select_lt(z0.max(zero.sub(z0)), w, one, zero);
-    let nw = zero.sub(w);
-    let end_in = S::select_lt(nw, lo, S::select_lt(lo, w, one, zero), zero).max(S::select_lt(nw, hi, S::select_lt(hi, w, one, zero), zero));
-    let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(crosses).mul(one.sub(end_in))));
+    let within = |h: S| {
+        let nh = zero.sub(h);
+        S::select_lt(nh, lo, S::select_lt(lo, h, one, zero), zero).max(S::select_lt(nh, hi, S::select_lt(hi, h, one, zero), zero))
+    };
+    // Near a rim, a column with no crossing within the reach of p has lost its sheet too (the
+    // surface ended before it), wherever the plane lies.
+    let lost = crosses.mul(one.sub(within(w))).max(one.sub(within(sh.reach)));
+    let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(lost)));
     let plane = missing.max(one.sub(found).mul(sh.thin));
+    // A partial column with no crossing within the reach, where the plane does not stand in:
+    // it is read one by one, from the z-columns ([`sheet_segments`]).
+    *far = one.sub(plane).mul(one.sub(within(sh.reach))).mul(sh.partial);
     // Extrapolated where the plane crosses the chord (elsewhere it only says which side of the
     // sheet the whole chord lies on).
     *ext = ext.add(missing.mul(crosses));
@@ -393,28 +431,35 @@ impl BallKernel {
     /// errors of the accuracy tests by less than 0.02 percentage points at r/h ≥ 16, at twice
     /// the cost.)
     pub fn corrected(&self, cols: &ColumnSet, pts: &[DVec3]) -> Vec<Moments> {
-        self.corrected_any::<false>(cols, pts, &[]).into_iter().map(|(m, _)| m).collect()
+        self.corrected_any::<false>(cols, None, pts, &[]).into_iter().map(|(m, _)| m).collect()
     }
 
     /// [`BallKernel::corrected`] of each ball's one-sided solid: the solid bounded by the sheet
     /// through p only (`sheets`, one per point), with what each ball's disc covered.
-    pub fn corrected_sheets(&self, cols: &ColumnSet, pts: &[DVec3], sheets: &[Sheet]) -> Vec<(Moments, Cover)> {
-        self.corrected_any::<true>(cols, pts, sheets)
+    /// `z`: the tile's z-columns, for columns along x or y ([`Sheet::partial`]).
+    pub fn corrected_sheets(&self, cols: &ColumnSet, z: Option<&ZColumns>, pts: &[DVec3], sheets: &[Sheet]) -> Vec<(Moments, Cover)> {
+        self.corrected_any::<true>(cols, z, pts, sheets)
     }
 
-    fn corrected_any<const SHEET: bool>(&self, cols: &ColumnSet, pts: &[DVec3], sheets: &[Sheet]) -> Vec<(Moments, Cover)> {
+    fn corrected_any<const SHEET: bool>(
+        &self,
+        cols: &ColumnSet,
+        z: Option<&ZColumns>,
+        pts: &[DVec3],
+        sheets: &[Sheet],
+    ) -> Vec<(Moments, Cover)> {
         let r = self.pat.r;
         let mut out = Vec::with_capacity(pts.len());
         let none = Sheet::NONE;
         for (ci, chunk) in pts.chunks(LANES).enumerate() {
             let batch: [DVec3; LANES] = std::array::from_fn(|l| chunk[l.min(chunk.len() - 1)]);
             let sh: [Sheet; LANES] = std::array::from_fn(|l| if SHEET { sheets[ci * LANES + l.min(chunk.len() - 1)] } else { none });
-            let (mut raw, mut cover) = self.raw_any::<SHEET>(cols, &batch, &sh);
+            let (mut raw, mut cover) = self.raw_any::<SHEET>(cols, z, &batch, &sh);
             // Balls in a thin wall: again, with the other sheets left out.
             let thin: [bool; LANES] = std::array::from_fn(|l| SHEET && cover[l].thin(r, raw[l].v));
             if thin.iter().any(|&t| t) {
                 let thin: [Sheet; LANES] = std::array::from_fn(|l| Sheet { thin: thin[l], ..sh[l] });
-                let (raw2, cover2) = self.raw_any::<SHEET>(cols, &batch, &thin);
+                let (raw2, cover2) = self.raw_any::<SHEET>(cols, z, &batch, &thin);
                 for l in 0..LANES {
                     if thin[l].thin {
                         (raw[l], cover[l]) = (raw2[l], cover2[l]);
@@ -437,17 +482,24 @@ impl BallKernel {
     /// Raw discrete moments of B(r, p) ∩ D at eight points (grid units, centred on each p).
     pub fn raw(&self, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
         let none = [Sheet::NONE; LANES];
-        self.raw_any::<false>(cols, pts, &none).0
+        self.raw_any::<false>(cols, None, pts, &none).0
     }
 
     /// Raw discrete moments of each ball's one-sided solid at eight points, with their covers.
-    pub fn raw_sheets(&self, cols: &ColumnSet, pts: &[DVec3; LANES], sheets: &[Sheet; LANES]) -> ([Moments; LANES], [Cover; LANES]) {
-        self.raw_any::<true>(cols, pts, sheets)
+    pub fn raw_sheets(
+        &self,
+        cols: &ColumnSet,
+        z: Option<&ZColumns>,
+        pts: &[DVec3; LANES],
+        sheets: &[Sheet; LANES],
+    ) -> ([Moments; LANES], [Cover; LANES]) {
+        self.raw_any::<true>(cols, z, pts, sheets)
     }
 
     fn raw_any<const SHEET: bool>(
         &self,
         cols: &ColumnSet,
+        z: Option<&ZColumns>,
         pts: &[DVec3; LANES],
         sheets: &[Sheet; LANES],
     ) -> ([Moments; LANES], [Cover; LANES]) {
@@ -457,15 +509,16 @@ impl BallKernel {
             fn avx2<const SHEET: bool>(
                 pat: &DiscPattern,
                 cols: &ColumnSet,
+                z: Option<&ZColumns>,
                 pts: &[DVec3; LANES],
                 sheets: &[Sheet; LANES],
             ) -> ([Moments; LANES], [Cover; LANES]) {
-                raw_batch::<A8, SHEET>(pat, cols, pts, sheets)
+                raw_batch::<A8, SHEET>(pat, cols, z, pts, sheets)
             }
             // SAFETY: the feature was detected at run time.
-            return unsafe { avx2::<SHEET>(&self.pat, cols, pts, sheets) };
+            return unsafe { avx2::<SHEET>(&self.pat, cols, z, pts, sheets) };
         }
-        raw_batch::<P8, SHEET>(&self.pat, cols, pts, sheets)
+        raw_batch::<P8, SHEET>(&self.pat, cols, z, pts, sheets)
     }
 
     /// Discrete moments, with the same columns and chords as [`BallKernel::raw`], of the
@@ -503,6 +556,7 @@ impl BallKernel {
 fn raw_batch<S: F8, const SHEET: bool>(
     pat: &DiscPattern,
     cols: &ColumnSet,
+    z: Option<&ZColumns>,
     pts: &[DVec3; LANES],
     sheets: &[Sheet; LANES],
 ) -> ([Moments; LANES], [Cover; LANES]) {
@@ -517,6 +571,7 @@ fn raw_batch<S: F8, const SHEET: bool>(
     let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
     let pz = pts.map(|p| p.z);
     let sh = SheetLanes::<S>::new(sheets, pat.r);
+    let partial = sheets.iter().any(|s| s.partial);
     let (inner, reach) = ((INNER * pat.r) as f32, (pat.r + REACH) as f32);
     let (mut ext, mut other) = (S::splat(0.0), S::splat(0.0));
     let (far, nfar, big, nbig) = (S::splat(FAR), S::splat(-FAR), S::splat(BIG as f32), S::splat(-BIG as f32));
@@ -530,14 +585,18 @@ fn raw_batch<S: F8, const SHEET: bool>(
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let (a, b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
                 if !a.any_nan() {
-                    let (a, b) = if SHEET {
-                        sheet_interval(&sh, a, b, ch[0], dy, ch[2], &mut ext, &mut other)
-                    } else {
+                    if !SHEET {
                         // A single oriented crossing has no even-odd interval.
-                        (S::select_lt(a, nfar, big, a), S::select_ge(b, far, nbig, b))
-                    };
-                    clip_add(&mut acc, &ch, a, b);
-                    continue;
+                        clip_add(&mut acc, &ch, S::select_lt(a, nfar, big, a), S::select_ge(b, far, nbig, b));
+                        continue;
+                    }
+                    let (mut e, mut ot, mut lanes_far) = (ext, other, S::splat(0.0));
+                    let (a, b) = sheet_interval(&sh, a, b, ch[0], dy, ch[2], &mut e, &mut ot, &mut lanes_far);
+                    if !(partial && lanes_far.to_array().iter().any(|&f| f > 0.5)) {
+                        (ext, other) = (e, ot);
+                        clip_add(&mut acc, &ch, a, b);
+                        continue;
+                    }
                 }
             }
             if SHEET {
@@ -552,6 +611,7 @@ fn raw_batch<S: F8, const SHEET: bool>(
                         dys[l],
                         ws[l],
                         [inner, reach],
+                        z,
                     )
                 });
                 let (mut e, mut ot) = ([0.0f32; LANES], [0.0f32; LANES]);
@@ -614,6 +674,7 @@ fn sheet_segments(
     dy: f32,
     w: f32,
     [inner, reach]: [f32; 2],
+    z: Option<&ZColumns>,
 ) -> ([f32; 2], [f32; 2]) {
     // In `f32`, as [`sheet_interval`] computes, so that a column gives the same solid on either
     // path (which path a column takes depends on its neighbours, and so on the tiling).
@@ -629,10 +690,11 @@ fn sheet_segments(
     };
     let finite = |z: f32| z.abs() < far;
     // The sheet: the top nearest the plane within the window and the reach.
-    let (mut best, mut end_in) = (None::<(usize, f32)>, false);
+    let (mut best, mut end_in, mut near) = (None::<(usize, f32)>, false, false);
     for k in 0..iv.len() {
         let (lo, hi) = flipped(k);
         end_in |= (finite(lo) && lo.abs() < w) || (finite(hi) && hi.abs() < w);
+        near |= (finite(lo) && lo.abs() < reach) || (finite(hi) && hi.abs() < reach);
         let d = (hi - z0).abs();
         if finite(hi) && hi.abs() <= reach && d <= win && best.is_none_or(|(_, b)| d < (b - z0).abs()) {
             best = Some((k, hi));
@@ -654,8 +716,15 @@ fn sheet_segments(
             let other = (wall && w > inner) as u8 as f32;
             if sh.thin { (back(-BIG as f32, top), [other, 0.0]) } else { ([0.0; 2], [-1.0 - other, 0.0]) }
         }
-        None if sh.open || (sh.rim && crosses > 0.0 && !end_in) => (back(-BIG as f32, z0), [0.0, crosses]),
+        None if sh.open || (sh.rim && ((crosses > 0.0 && !end_in) || !near)) => (back(-BIG as f32, z0), [0.0, crosses]),
         None if sh.thin => (back(-BIG as f32, z0), [0.0; 2]),
+        // No crossing within the reach of a partial column: the chord lies wholly on one side,
+        // which the complete z-column through its centre tells where it has a crossing near.
+        None if sh.partial && !near => match z.and_then(|z| z.state((i, j), pz, reach as f64)) {
+            Some(true) => (back(-BIG as f32, BIG as f32), [0.0; 2]),
+            Some(false) => ([0.0; 2], [0.0; 2]),
+            None => ([0.0; 2], [-1.0, 0.0]),
+        },
         None => ([0.0; 2], [-1.0, 0.0]),
     }
 }
@@ -821,7 +890,7 @@ mod tests {
         #[target_feature(enable = "avx2")]
         fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [[Moments; LANES]; 3] {
             [
-                raw_batch::<A8, false>(pat, cols, pts, &NO_SHEETS).0,
+                raw_batch::<A8, false>(pat, cols, None, pts, &NO_SHEETS).0,
                 control_batch::<A8, false>(pat, pts, ctl),
                 control_batch::<A8, true>(pat, pts, ctl),
             ]
@@ -837,7 +906,7 @@ mod tests {
             let ctl =
                 std::array::from_fn(|_| (DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize(), rng.normal() * 0.05));
             let portable = [
-                raw_batch::<P8, false>(&pat, &cols, &b, &NO_SHEETS).0,
+                raw_batch::<P8, false>(&pat, &cols, None, &b, &NO_SHEETS).0,
                 control_batch::<P8, false>(&pat, &b, &ctl),
                 control_batch::<P8, true>(&pat, &b, &ctl),
             ];

@@ -193,7 +193,7 @@ fn sheet(cols: &ColumnSet, axis: usize, g: DVec3, n: DVec3, [rim, open]: [bool; 
         });
     }
     let (gx, gy) = if np.z.abs() > 1e-12 { (-np.x / np.z, -np.y / np.z) } else { (0.0, 0.0) };
-    Sheet { gx, gy, window, below, open, rim, thin: false }
+    Sheet { gx, gy, window, below, open, rim, thin: false, partial: axis != 2 && cols.is_delta(i, j) }
 }
 
 /// `tris` without the faces whose three vertices (in any order) an earlier face already has,
@@ -405,7 +405,8 @@ pub fn evaluate(
                 .zip(sheets[axis].par_chunks(256))
                 .flat_map_iter(|(c, sh)| {
                     let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
-                    kernel.corrected_sheets(cols, &pts, sh).into_iter().map(move |(m, cv)| (m.unpermute(axis), cv))
+                    let z = (axis != 2).then(|| columns::ZColumns { cols: p.cols[2].as_ref().expect("z-columns"), axis });
+                    kernel.corrected_sheets(cols, z.as_ref(), &pts, sh).into_iter().map(move |(m, cv)| (m.unpermute(axis), cv))
                 })
                 .collect();
             all.extend(part);

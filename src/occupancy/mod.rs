@@ -423,6 +423,13 @@ impl ColumnSet {
         }
     }
 
+    /// The crossings of column (i, j) in z order, `(z, top)`, `top` meaning that the solid lies
+    /// below z by the crossing's orientation.
+    pub fn crossings(&self, i: i64, j: i64) -> impl Iterator<Item = (f64, bool)> + '_ {
+        let x = self.index(i, j).map_or(0..0, |k| self.xstart[k] as usize..self.xstart[k + 1] as usize);
+        self.xz[x.clone()].iter().zip(&self.xd[x]).map(|(&z, &d)| (z, d * self.orient < 0))
+    }
+
     /// Whether column (i, j) reads its crossings' roles from their orientation ([`DELTA`]).
     #[inline]
     pub fn is_delta(&self, i: i64, j: i64) -> bool {

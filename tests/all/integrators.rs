@@ -113,7 +113,7 @@ fn one_sided_equals_parity_on_a_closed_surface() {
         .collect();
     let kernel = columns::BallKernel::new(8.0);
     let parity = kernel.corrected(&cols, &pts);
-    let one_sided = kernel.corrected_sheets(&cols, &pts, &sheets);
+    let one_sided = kernel.corrected_sheets(&cols, None, &pts, &sheets);
     for (k, (m, (s, cover))) in parity.iter().zip(&one_sided).enumerate() {
         assert_eq!(format!("{m:?}"), format!("{s:?}"), "ball {k} at {}", pts[k]);
         assert_eq!(cover.extrapolated, 0.0, "ball {k}");

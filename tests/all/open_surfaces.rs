@@ -193,30 +193,52 @@ fn thin_shell_reads_each_wall() {
     }
 }
 
-/// The one-sided solid does not depend on the tiling: a sphere with holes gives the same records
-/// bit for bit with tiles of 192 and of 12 columns (the halo then holds most of each tile).
-/// Not yet true: with tiles of 48 columns or fewer one vertex in 5,000 differs (k2 by 1.2%).
-/// Columns along x and y span only their tile, and a column through a hole is read from the
-/// crossings it holds, so a far wall seen in one tiling and not in another changes it where no
-/// boundary is near enough to call it a hole. Closed meshes are tiling independent
-/// (`invariance`).
-#[test]
-#[ignore = "open surfaces are not yet tiling independent (issue 13 stays open on this)"]
-fn open_surfaces_are_tiling_independent() {
-    let closed = Shape::Sphere { radius: 1.0 }.mesh(0.03);
-    let open = punch(&closed, &holes(&closed, 0.2));
+/// Records of `shape` with holes (radius r), with one tile and with tiles of 96 down to 12
+/// columns (the halo then holds most of each tile), compared bit for bit: `(tile, differing
+/// vertices)` for each tiling, after checking that the holes flag vertices.
+fn tiling_differences(shape: Shape, h: f64, r: f64) -> Vec<(i64, usize)> {
+    let closed = shape.mesh(h);
+    let open = punch(&closed, &holes(&closed, r));
     let eval = subset(&open, 0.5, 4);
-    let (a, b) = (run(&open, &eval, 0.2, 8.0, Integrator::Columns, 192), run(&open, &eval, 0.2, 8.0, Integrator::Columns, 12));
-    let mut n = 0;
-    for v in (0..open.positions.len()).filter(|&v| eval[v]) {
-        assert_eq!(format!("{:?}", a.get(v, 0)), format!("{:?}", b.get(v, 0)), "vertex {v}");
-        n += value(&a, v).is_some_and(|x| x.2 < COVERED) as usize;
-    }
-    assert!(n > 100, "the holes flag vertices ({n})");
+    let one = run(&open, &eval, r, 8.0, Integrator::Columns, 192);
+    let flagged = (0..open.positions.len()).filter(|&v| eval[v] && value(&one, v).is_some_and(|x| x.2 < COVERED)).count();
+    assert!(flagged > 100, "{shape:?}: the holes flag vertices ({flagged})");
+    [96, 48, 24, 12]
+        .into_iter()
+        .map(|tile| {
+            let other = run(&open, &eval, r, 8.0, Integrator::Columns, tile);
+            (
+                tile,
+                (0..open.positions.len())
+                    .filter(|&v| eval[v] && format!("{:?}", one.get(v, 0)) != format!("{:?}", other.get(v, 0)))
+                    .count(),
+            )
+        })
+        .collect()
 }
 
-/// The lower half of a cylinder of radius 1 (axis along y, 171° of arc), faces towards the axis:
-/// an open concave trough, k1 = 0 and k2 = −1, read at the radii `radii`. Interior vertices
+/// The one-sided solid of a sphere with holes does not depend on the tiling. A column along x
+/// or y spans only its tile; one with no crossing near the ball takes its state from the
+/// complete z-columns (`integrate::columns::ZColumns`), not from crossings the tile may lack.
+#[test]
+fn open_sphere_is_tiling_independent() {
+    let d = tiling_differences(Shape::Sphere { radius: 1.0 }, 0.03, 0.2);
+    assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
+}
+
+/// Not yet true of a torus with holes: 698 to 908 of its 27,586 vertices (tiles of 96 to 12)
+/// differ from one tile, by up to 1.3 in k (max |k| is 2.5), most of them unflagged. A column
+/// along x or y is read from all the crossings its tile holds, so which crossings lie below a
+/// ball (the torus's other wall, a hole in it) depends on the tile.
+#[test]
+#[ignore = "open surfaces are not yet tiling independent (issue 13 stays open on this)"]
+fn open_torus_is_tiling_independent() {
+    let d = tiling_differences(Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, 0.12);
+    assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
+}
+
+/// The lower half of a cylinder of radius R = 1 (axis along y, 171° of arc), faces towards the
+/// axis: an open concave trough, k1 = 0 and k2 = −1, read at the radii `radii`. Interior vertices
 /// (farther than r from the rim) that are not flagged must be within 1.5% RMS and 5% worst.
 fn open_trough(radii: &[f64]) {
     let (nt, ny) = (400usize, 200usize);
@@ -255,19 +277,12 @@ fn open_trough(radii: &[f64]) {
     }
 }
 
+/// Up to r = 0.5 R. The balls of the steep sides reach below the trough's bottom, where columns
+/// along x cross no surface: the z-columns say they lie inside. (Read from the columns alone,
+/// they were outside: worst 33% at r = 0.35 R and k2 = −0.29 at r = 0.5 R, unflagged.)
 #[test]
 fn open_trough_reads_concave() {
-    open_trough(&[0.2]);
-}
-
-/// Not yet true at r ≥ 0.35 R: the balls of the steep sides reach below the trough's bottom,
-/// where columns along x cross no surface within the tile, so they read as outside (k2 −0.93
-/// at 40° from the bottom at r = 0.35 R, −0.29 at 50° at r = 0.5 R, unflagged). The state of
-/// such a column is known only from the complete z-columns (docs/method.md, "One-sided solid").
-#[test]
-#[ignore = "side columns with no crossing read as outside (issue 13 stays open on this)"]
-fn open_trough_reads_concave_at_large_radii() {
-    open_trough(&[0.35, 0.5]);
+    open_trough(&[0.2, 0.35, 0.5]);
 }
 
 /// The FFT integrator reads parity, so the library refuses it on a surface that is not closed
