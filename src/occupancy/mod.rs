@@ -63,32 +63,29 @@ pub const DELTA: u8 = 4;
 pub const BIG: f64 = 1e30;
 
 /// The inside intervals of a column read from its crossings' orientations alone (sorted by z,
-/// `top` meaning the solid lies below): inside below a first crossing that is a top (from
-/// −[`BIG`]), from each bottom to the top that brings the count of open bottoms back to zero,
-/// and above a last bottom (to [`BIG`]). On a closed, consistently oriented surface these are the
-/// even-odd intervals; through a hole they keep the side each crossing faces.
+/// `top` meaning the solid lies below), each stretch between two crossings decided by those two
+/// only: inside when the crossing below it is a bottom or the one above it a top (below the
+/// first crossing, from −[`BIG`], when it is a top; above the last, to [`BIG`], when it is a
+/// bottom). On a closed, consistently oriented surface these are the even-odd intervals. Where
+/// two neighbours disagree (a wall missing between them, as where a column passes through a
+/// hole, or overlapping pieces) the stretch is inside, as each crossing keeps the side it faces;
+/// a count of open bottoms would instead carry a missing wall along the whole column. Touching
+/// intervals are merged.
 fn orientation_intervals(crossings: impl Iterator<Item = (f64, bool)>, out: &mut Vec<[f64; 2]>) {
-    let (mut depth, mut from) = (0usize, -BIG);
-    let mut first = true;
+    let push = |a: f64, b: f64, out: &mut Vec<[f64; 2]>| match out.last_mut() {
+        Some(last) if last[1] == a => last[1] = b,
+        _ => out.push([a, b]),
+    };
+    let mut prev: Option<(f64, bool)> = None;
     for (z, top) in crossings {
-        if first && top {
-            depth = 1;
+        let (from, after_bottom) = prev.map_or((-BIG, false), |(p, t)| (p, !t));
+        if after_bottom || top {
+            push(from, z, out);
         }
-        first = false;
-        if top {
-            if depth == 1 {
-                out.push([from, z]);
-            }
-            depth = depth.saturating_sub(1);
-        } else {
-            if depth == 0 {
-                from = z;
-            }
-            depth += 1;
-        }
+        prev = Some((z, top));
     }
-    if depth > 0 {
-        out.push([from, BIG]);
+    if let Some((z, false)) = prev {
+        push(z, BIG, out);
     }
 }
 

@@ -226,10 +226,10 @@ fn open_sphere_is_tiling_independent() {
     assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
 }
 
-/// Not yet true of a torus with holes: 698 to 908 of its 27,586 vertices (tiles of 96 to 12)
-/// differ from one tile, by up to 1.3 in k (max |k| is 2.5), most of them unflagged. A column
-/// along x or y is read from all the crossings its tile holds, so which crossings lie below a
-/// ball (the torus's other wall, a hole in it) depends on the tile.
+/// Not yet true of a torus with holes: 338 to 548 of its 27,586 vertices (tiles of 96 to 12)
+/// differ from one tile, some unflagged and wrong (`docs/method.md`). A column along x or y is
+/// read from all the crossings its tile holds, so what lies below a ball along it (the torus's
+/// other wall, a hole in it) depends on the tile.
 #[test]
 #[ignore = "open surfaces are not yet tiling independent (issue 13 stays open on this)"]
 fn open_torus_is_tiling_independent() {
