@@ -348,12 +348,13 @@ fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext
     };
     // Near a rim, a column with no crossing within the reach of p has lost its sheet too (the
     // surface ended before it), wherever the plane lies.
-    let lost = crosses.mul(one.sub(within(w))).max(one.sub(within(sh.reach)));
+    let beyond = one.sub(within(sh.reach));
+    let lost = crosses.mul(one.sub(within(w))).max(beyond);
     let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(lost)));
     let plane = missing.max(one.sub(found).mul(sh.thin));
     // A partial column with no crossing within the reach, where the plane does not stand in:
     // it is read one by one, from the z-columns ([`sheet_segments`]).
-    *far = one.sub(plane).mul(one.sub(within(sh.reach))).mul(sh.partial);
+    *far = one.sub(plane).mul(beyond).mul(sh.partial);
     // Extrapolated where the plane crosses the chord (elsewhere it only says which side of the
     // sheet the whole chord lies on).
     *ext = ext.add(missing.mul(crosses));
@@ -483,17 +484,6 @@ impl BallKernel {
     pub fn raw(&self, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
         let none = [Sheet::NONE; LANES];
         self.raw_any::<false>(cols, None, pts, &none).0
-    }
-
-    /// Raw discrete moments of each ball's one-sided solid at eight points, with their covers.
-    pub fn raw_sheets(
-        &self,
-        cols: &ColumnSet,
-        z: Option<&ZColumns>,
-        pts: &[DVec3; LANES],
-        sheets: &[Sheet; LANES],
-    ) -> ([Moments; LANES], [Cover; LANES]) {
-        self.raw_any::<true>(cols, z, pts, sheets)
     }
 
     fn raw_any<const SHEET: bool>(

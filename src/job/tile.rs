@@ -400,12 +400,12 @@ pub fn evaluate(
         let mut all = Vec::with_capacity(points.len());
         for axis in 0..3 {
             let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
+            let z = (axis != 2).then(|| columns::ZColumns { cols: p.cols[2].as_ref().expect("z-columns"), axis });
             let part: Vec<(Moments, Cover)> = p.order[axis]
                 .par_chunks(256)
                 .zip(sheets[axis].par_chunks(256))
                 .flat_map_iter(|(c, sh)| {
                     let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
-                    let z = (axis != 2).then(|| columns::ZColumns { cols: p.cols[2].as_ref().expect("z-columns"), axis });
                     kernel.corrected_sheets(cols, z.as_ref(), &pts, sh).into_iter().map(move |(m, cv)| (m.unpermute(axis), cv))
                 })
                 .collect();

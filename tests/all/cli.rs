@@ -130,27 +130,20 @@ fn max_nan_fails_the_run() {
     let input = dir.path().join("holed.ply");
     write_mesh(&m, &input, false);
     let out = dir.path().join("o.ply");
-    let run = |p: &str| {
-        Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3", "--max-nan", p]).output().unwrap()
+    let run = |extra: &[&str]| {
+        Command::new(bin()).arg("curvature").arg(&input).arg("-o").arg(&out).args(["--radius", "0.3"]).args(extra).output().unwrap()
     };
-    let o = run("5");
+    let o = run(&["--max-nan", "5"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("more than --max-nan 5%") && out.exists(), "{err}");
     assert!(err.contains("3 boundary edges in 1 loops") && err.contains("1 pieces") && err.contains("flagged"), "{err}");
-    let o = run("10");
+    let o = run(&["--max-nan", "10"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // The FFT integrator reads parity, so it refuses a surface that is not closed, and leaves
     // no output and no temporary behind.
     std::fs::remove_file(&out).unwrap();
-    let o = Command::new(bin())
-        .arg("curvature")
-        .arg(&input)
-        .arg("-o")
-        .arg(&out)
-        .args(["--radius", "0.3", "--integrator", "fft"])
-        .output()
-        .unwrap();
+    let o = run(&["--integrator", "fft"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("holed.ply") && err.contains("not closed") && err.contains("--integrator columns"), "{err}");

@@ -238,9 +238,13 @@ fn open_torus_is_tiling_independent() {
 }
 
 /// The lower half of a cylinder of radius R = 1 (axis along y, 171° of arc), faces towards the
-/// axis: an open concave trough, k1 = 0 and k2 = −1, read at the radii `radii`. Interior vertices
-/// (farther than r from the rim) that are not flagged must be within 1.5% RMS and 5% worst.
-fn open_trough(radii: &[f64]) {
+/// axis: an open concave trough, k1 = 0 and k2 = −1. Interior vertices (farther than r from the
+/// rim) that are not flagged are within 1.5% RMS and 5% worst, up to r = 0.5 R. The balls of
+/// the steep sides reach below the trough's bottom, where columns along x cross no surface: the
+/// z-columns say they lie inside. (Read from the columns alone, they were outside: worst 33% at
+/// r = 0.35 R and k2 = −0.29 at r = 0.5 R, unflagged.)
+#[test]
+fn open_trough_reads_concave() {
     let (nt, ny) = (400usize, 200usize);
     let arc = 0.95 * std::f64::consts::PI;
     let th = |i: usize| -arc / 2.0 + arc * i as f64 / nt as f64;
@@ -255,7 +259,7 @@ fn open_trough(radii: &[f64]) {
     let mesh = Mesh::from_triangles(positions, triangles);
     let dist = rim_distance(&mesh);
     let eval = subset(&mesh, 0.3, 5);
-    for &r in radii {
+    for r in [0.2, 0.35, 0.5] {
         let store = run(&mesh, &eval, r, 16.0, Integrator::Columns, 192);
         let (mut vs, mut flagged) = (vec![], 0);
         for v in (0..mesh.positions.len()).filter(|&v| eval[v] && dist[v] > r) {
@@ -275,14 +279,6 @@ fn open_trough(radii: &[f64]) {
         );
         assert!(vs.len() > 1000 && e <= 0.015 && worst <= 0.05, "r = {r}: RMS {e}, worst {worst}");
     }
-}
-
-/// Up to r = 0.5 R. The balls of the steep sides reach below the trough's bottom, where columns
-/// along x cross no surface: the z-columns say they lie inside. (Read from the columns alone,
-/// they were outside: worst 33% at r = 0.35 R and k2 = −0.29 at r = 0.5 R, unflagged.)
-#[test]
-fn open_trough_reads_concave() {
-    open_trough(&[0.2, 0.35, 0.5]);
 }
 
 /// The FFT integrator reads parity, so the library refuses it on a surface that is not closed
