@@ -56,8 +56,18 @@ fn remove(p: &Path) {
 
 /// Removes every live temporary of this process (for a signal handler that is about to exit).
 pub fn remove_all() {
-    let live = std::mem::take(&mut *LIVE.lock().unwrap_or_else(|e| e.into_inner()));
-    for p in live {
+    remove_live(|_| true);
+}
+
+/// Removes the live temporaries of this process that `which` selects.
+fn remove_live(which: impl Fn(&Path) -> bool) {
+    let picked: Vec<PathBuf> = {
+        let mut live = LIVE.lock().unwrap_or_else(|e| e.into_inner());
+        let (picked, kept) = std::mem::take(&mut *live).into_iter().partition(|p| which(p));
+        *live = kept;
+        picked
+    };
+    for p in picked {
         remove(&p);
     }
 }
@@ -190,7 +200,8 @@ mod tests {
         let dir = TempPath::dir_for(&target).unwrap();
         std::fs::write(dir.path().join("x"), b"1").unwrap();
         let dp = dir.path().to_owned();
-        remove_all();
+        // Only this test's: other tests of this process have live temporaries too.
+        remove_live(|p| p.starts_with(d.path()));
         assert!(!dp.exists(), "remove_all removes live temporaries");
         drop(dir);
         assert_eq!(std::fs::read_dir(d.path()).unwrap().count(), 1);
