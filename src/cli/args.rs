@@ -89,8 +89,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
     /// Tile width in grid columns (columns integrator; default: the widest up to 192 that fits
-    /// --memory). On a closed surface results do not depend on it; on an open one a few
-    /// vertices near holes can (docs/method.md).
+    /// --memory). Results do not depend on it.
     #[arg(long, value_parser = clap::value_parser!(i64).range(1..=1 << 20))]
     pub tile_columns: Option<i64>,
 }

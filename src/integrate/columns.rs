@@ -16,6 +16,11 @@
 //! deviation of D from C. A half-space control (κ = 0) leaves the rim jump κr²/2 of the lens
 //! between plane and surface, which is why C is curved.
 //!
+//! **One-sided solid.** On a surface that is not closed, each ball integrates the solid bounded
+//! by the sheet through p alone ([`Sheet`]), read from the crossings within r + h of p
+//! ([`ColumnSet::near_intervals`]), which every tile holds; `docs/method.md` gives the rules
+//! for columns without the sheet, near a rim and in thin walls.
+//!
 //! **Kernels.** Eight balls at a time, one per lane (`integrate::lanes`): every lane walks the same
 //! list of column offsets from its cell, the [`DiscPattern`], so there is no per-ball row loop,
 //! no ragged row end and no sum across lanes. A lane's result therefore does not depend on which
@@ -232,12 +237,22 @@ pub struct ZColumns<'a> {
 impl ZColumns<'_> {
     /// Whether the grid point of column (i, j) (permuted frame) nearest `along` on it lies
     /// inside (just above, as a column's perturbation sees it), when the z-column through it
-    /// has a crossing within `reach` of it (else its state could come through a hole far off).
+    /// has a crossing within `reach` of it or is balanced ([`ColumnSet::balanced`]); else its
+    /// state could come through a hole far off.
     fn state(&self, (i, j): (i64, i64), along: f64, reach: f64) -> Option<bool> {
         let c = along.round() as i64;
         // Permuted (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
         let (x, y, h) = if self.axis == 0 { (c, i, j as f64) } else { (j, c, i as f64) };
-        self.cols.crossings(x, y).any(|(z, _)| (z - h).abs() < reach).then(|| self.cols.inside_above(x, y, h))
+        (self.cols.balanced(x, y) || self.cols.crossings(x, y).any(|(z, _)| (z - h).abs() < reach)).then(|| self.cols.inside_above(x, y, h))
+    }
+
+    /// [`ZColumns::state`] at the first grid point of the chord `along` ± `w` that has one,
+    /// from its centre outwards: the chord crosses no surface, so every point of it has the
+    /// same state.
+    fn chord_state(&self, col: (i64, i64), along: f64, w: f64, reach: f64) -> Option<bool> {
+        let n = w.floor() as i64;
+        let c = along.round();
+        std::iter::once(0).chain((1..=n).flat_map(|k| [-k, k])).find_map(|k| self.state(col, c + k as f64, reach))
     }
 }
 
@@ -566,6 +581,8 @@ fn raw_batch<S: F8, const SHEET: bool>(
     let (mut ext, mut other) = (S::splat(0.0), S::splat(0.0));
     let (far, nfar, big, nbig) = (S::splat(FAR), S::splat(-FAR), S::splat(BIG as f32), S::splat(-BIG as f32));
     let mut sums = Sums::<S::W>::new();
+    // Each lane's intervals of a column read one by one.
+    let mut bufs: [Vec<[f64; 2]>; LANES] = Default::default();
     for run in &pat.runs {
         let mut acc = [S::splat(0.0); 6];
         let (dy, row) = run_row(&c, run);
@@ -573,7 +590,36 @@ fn raw_batch<S: F8, const SHEET: bool>(
             let ch = chord(&c, row, o);
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
-                let (a, b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
+                let (mut a, mut b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
+                if SHEET && a.any_nan() {
+                    // Lanes of several intervals: gathered all the same where what the ball
+                    // reads of them is one interval or none.
+                    let (mut aa, mut bb) = (a.to_array(), b.to_array());
+                    let one = (0..LANES).all(|l| {
+                        if !aa[l].is_nan() {
+                            return true;
+                        }
+                        let buf = &mut bufs[l];
+                        cols.near_intervals(
+                            c.cx[l] + o.di as i64,
+                            c.cy[l] + run.dj as i64,
+                            |z| (z - pz[l]) as f32,
+                            reach,
+                            !sheets[l].partial,
+                            buf,
+                        );
+                        let [x, y] = match buf.len() {
+                            0 => [BIG; 2],
+                            1 => buf[0],
+                            _ => return false,
+                        };
+                        (aa[l], bb[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
+                        true
+                    });
+                    if one {
+                        (a, b) = (S::from_array(aa), S::from_array(bb));
+                    }
+                }
                 if !a.any_nan() {
                     if !SHEET {
                         // A single oriented crossing has no even-odd interval.
@@ -592,6 +638,7 @@ fn raw_batch<S: F8, const SHEET: bool>(
             if SHEET {
                 let (dxs, dys, ws) = (ch[0].to_array(), dy.to_array(), ch[2].to_array());
                 let segs: [([f32; 2], [f32; 2]); LANES] = std::array::from_fn(|l| {
+                    let buf = &mut bufs[l];
                     sheet_segments(
                         cols,
                         (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64),
@@ -602,13 +649,12 @@ fn raw_batch<S: F8, const SHEET: bool>(
                         ws[l],
                         [inner, reach],
                         z,
+                        buf,
                     )
                 });
                 let (mut e, mut ot) = ([0.0f32; LANES], [0.0f32; LANES]);
                 // Each lane's one-sided solid is at most one segment, or its even-odd intervals.
-                let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| {
-                    if segs[l].1[0] < 0.0 { cols.intervals(c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64) } else { &[] }
-                });
+                let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| if segs[l].1[0] < 0.0 { &bufs[l][..] } else { &[] });
                 for l in 0..LANES {
                     e[l] = segs[l].1[1];
                     ot[l] = if segs[l].1[0] < 0.0 { -1.0 - segs[l].1[0] } else { segs[l].1[0] };
@@ -648,12 +694,13 @@ fn raw_batch<S: F8, const SHEET: bool>(
 }
 
 /// The one-sided solid of column `col` for one ball (centre height `pz`, its [`Sheet`], offsets
-/// dx, dy and half-chord w), the column read one by one: of its intervals, the top nearest the
-/// tangent plane within the window as the sheet (in the frame where the solid lies below). Returns the segment relative to p and
-/// (other, extrapolated): `other` is negative when the column's even-odd intervals are to be
-/// used instead (a parity column without the sheet, or not thin), −1 − the number of other sheets
-/// in the chord of an inner-disc column (half-chord beyond `inner`), else that number;
-/// `extrapolated` is 1 when the tangent plane stood in.
+/// dx, dy and half-chord w), the column read one by one: the intervals the ball reads of it
+/// ([`ColumnSet::near_intervals`], in `f32` relative to p as the gathered path compares) in
+/// `iv`, and of these the top nearest the tangent plane within the window as the sheet (in the
+/// frame where the solid lies below). Returns the segment relative to p and (other, extrapolated): `other`
+/// is negative when the intervals `iv` are to be used instead (a column without the sheet, or
+/// not thin), −1 − the number of other sheets in the chord of an inner-disc column (half-chord
+/// beyond `inner`), else that number; `extrapolated` is 1 when the tangent plane stood in.
 #[allow(clippy::too_many_arguments)]
 fn sheet_segments(
     cols: &ColumnSet,
@@ -665,13 +712,15 @@ fn sheet_segments(
     w: f32,
     [inner, reach]: [f32; 2],
     z: Option<&ZColumns>,
+    iv: &mut Vec<[f64; 2]>,
 ) -> ([f32; 2], [f32; 2]) {
     // In `f32`, as [`sheet_interval`] computes, so that a column gives the same solid on either
     // path (which path a column takes depends on its neighbours, and so on the tiling).
     let sgn: f32 = if sh.below { 1.0 } else { -1.0 };
     let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) * sgn;
     let (win, far) = (sh.window as f32, FAR);
-    let iv = cols.intervals(i, j);
+    cols.near_intervals(i, j, |z| (z - pz) as f32, reach, !sh.partial, iv);
+    let iv = &*iv;
     // Each interval relative to p in the frame where the solid lies below: (bottom, top).
     let flipped = |k: usize| {
         let [a, b] = iv[k];
@@ -709,11 +758,12 @@ fn sheet_segments(
         None if sh.open || (sh.rim && ((crosses > 0.0 && !end_in) || !near)) => (back(-BIG as f32, z0), [0.0, crosses]),
         None if sh.thin => (back(-BIG as f32, z0), [0.0; 2]),
         // No crossing within the reach of a partial column: the chord lies wholly on one side,
-        // which the complete z-column through its centre tells where it has a crossing near.
-        None if sh.partial && !near => match z.and_then(|z| z.state((i, j), pz, reach as f64)) {
+        // which the complete z-columns through it tell where one is trusted there; else the
+        // tangent plane tells it (counted where it crosses the chord).
+        None if sh.partial && !near => match z.and_then(|z| z.chord_state((i, j), pz, w as f64, reach as f64)) {
             Some(true) => (back(-BIG as f32, BIG as f32), [0.0; 2]),
             Some(false) => ([0.0; 2], [0.0; 2]),
-            None => ([0.0; 2], [-1.0, 0.0]),
+            None => (back(-BIG as f32, z0), [0.0, crosses]),
         },
         None => ([0.0; 2], [-1.0, 0.0]),
     }

@@ -369,8 +369,16 @@ impl ColumnSet {
             }
             (self.start, self.iv) = (start, iv);
         }
+        // A one-sided column whose crossings do not alternate between bottoms and tops has a
+        // stretch decided by one crossing alone, which may lie far from a ball: read one by one
+        // ([`ColumnSet::near_intervals`]).
+        let alternating = |k: usize| {
+            let d = &self.xd[self.xstart[k] as usize..self.xstart[k + 1] as usize];
+            d.windows(2).all(|w| w[0] != w[1])
+        };
         self.single = (0..n)
             .map(|k| match self.start[k + 1] - self.start[k] {
+                _ if self.flags[k] & DELTA != 0 && !alternating(k) => [f64::NAN; 2],
                 0 => [BIG, BIG],
                 1 => self.iv[self.start[k] as usize],
                 _ => [f64::NAN; 2],
@@ -427,6 +435,45 @@ impl ColumnSet {
         self.xz[x.clone()].iter().zip(&self.xd[x]).map(|(&z, &d)| (z, d * self.orient < 0))
     }
 
+    /// The intervals of column (i, j) that a ball reads, in `out`, with `rel(z)` the height z
+    /// relative to the ball's centre: a one-sided ([`DELTA`]) column read from its crossings
+    /// within ±`reach` alone (each stretch decided by its two crossings, as in
+    /// [`ColumnSet::one_sided`]), so that a ball reads only crossings
+    /// that every tile holds, and not a far one that would decide a stretch through a missing
+    /// wall (on a column whose crossings alternate between bottoms and tops these are its
+    /// intervals there); where it has none there, nothing, or with `whole` its intervals.
+    /// Otherwise (and then) the column's intervals less those wholly beyond ±`reach`.
+    pub fn near_intervals(&self, i: i64, j: i64, rel: impl Fn(f64) -> f32, reach: f32, whole: bool, out: &mut Vec<[f64; 2]>) {
+        out.clear();
+        let Some(k) = self.index(i, j) else { return };
+        if self.flags[k] & DELTA != 0 {
+            let x = self.xstart[k] as usize..self.xstart[k + 1] as usize;
+            let (z, d) = (&self.xz[x.clone()], &self.xd[x]);
+            let first = z.iter().position(|&z| rel(z) >= -reach).unwrap_or(z.len());
+            let n = z[first..].iter().take_while(|&&z| rel(z) <= reach).count();
+            orientation_intervals((first..first + n).map(|m| (z[m], d[m] * self.orient < 0)), out);
+            if n > 0 || !whole {
+                return;
+            }
+        }
+        let iv = &self.iv[self.start[k] as usize..self.start[k + 1] as usize];
+        out.extend(iv.iter().filter(|&&[a, b]| rel(b) >= -reach && rel(a) <= reach));
+    }
+
+    /// Whether the crossings of column (i, j) alternate from a bottom to a top, as a column
+    /// through a closed surface's solid does (also when it has none): its intervals hold
+    /// whatever the surface does elsewhere.
+    pub fn balanced(&self, i: i64, j: i64) -> bool {
+        let mut want_top = false;
+        for (_, top) in self.crossings(i, j) {
+            if top != want_top {
+                return false;
+            }
+            want_top = !want_top;
+        }
+        !want_top
+    }
+
     /// Whether column (i, j) reads its crossings' roles from their orientation ([`DELTA`]).
     #[inline]
     pub fn is_delta(&self, i: i64, j: i64) -> bool {
@@ -463,9 +510,9 @@ impl ColumnSet {
     }
 
     /// Each column as one interval where it can be (one parity interval; an empty column as
-    /// [`BIG`, `BIG`]; one oriented crossing as [−`BIG`, z] or [z, `BIG`]), NaN otherwise, row-major over the
-    /// rectangle: hot loops gather these and fall back to [`ColumnSet::intervals`] and
-    /// [`ColumnSet::roles`].
+    /// [`BIG`, `BIG`]; one oriented crossing as [−`BIG`, z] or [z, `BIG`]), NaN otherwise and
+    /// on a one-sided column whose crossings do not alternate, row-major over the rectangle:
+    /// hot loops gather these and fall back to [`ColumnSet::near_intervals`].
     pub fn single(&self) -> &[[f64; 2]] {
         &self.single
     }
@@ -551,6 +598,47 @@ mod tests {
         let d = cs.defects_in(rect);
         assert!(d.overlapping > 150 && d.odd == 0, "{d:?}");
         assert_eq!(cs.defects_in(ColumnRect { i0: -12, j0: -12, i1: -5, j1: 12 }).overlapping, 0, "left of the lens");
+    }
+
+    /// Horizontal squares over column (0, 0) at the heights `z`, each facing up (`true`: a top,
+    /// the solid below) or down, read one-sided.
+    fn stacked(layers: &[(f64, bool)]) -> ColumnSet {
+        let (mut pos, mut tris) = (Vec::new(), Vec::new());
+        for &(z, up) in layers {
+            let n = pos.len() as u32;
+            pos.extend([(-2.0, -2.0), (2.0, -2.0), (2.0, 2.0), (-2.0, 2.0)].map(|(x, y)| DVec3::new(x + 0.3, y + 0.1, z)));
+            let q = if up { [[0, 1, 2], [0, 2, 3]] } else { [[0, 2, 1], [0, 3, 2]] };
+            tris.extend(q.map(|t| t.map(|v| v + n)));
+        }
+        let all: Vec<u32> = (0..tris.len() as u32).collect();
+        ColumnSet::build(&pos, &tris, &all, ColumnRect { i0: -1, j0: -1, i1: 2, j1: 2 }).one_sided()
+    }
+
+    /// A ball reads a one-sided column from the crossings within its reach alone: two bottoms
+    /// in a row (a missing wall between them) no longer make the stretch between them inside
+    /// when the lower one lies beyond the reach, and a column of alternating crossings reads
+    /// as its intervals there.
+    #[test]
+    fn near_intervals_read_the_crossings_near_the_ball() {
+        let near = |cs: &ColumnSet, pz: f64, whole: bool| {
+            let mut out = Vec::new();
+            cs.near_intervals(0, 0, |z| (z - pz) as f32, 3.0, whole, &mut out);
+            out
+        };
+        let missing = stacked(&[(0.0, false), (10.0, false), (20.0, true)]);
+        assert_eq!(missing.intervals(0, 0), &[[0.0, 20.0]]);
+        assert!(!missing.balanced(0, 0) && missing.single()[4][0].is_nan(), "read one by one");
+        assert_eq!(near(&missing, 12.0, true), vec![[10.0, BIG]]);
+        assert_eq!(near(&missing, 8.0, true), vec![[10.0, BIG]]);
+        assert_eq!(near(&missing, 1.0, true), vec![[0.0, BIG]]);
+        // No crossing within the reach: nothing, or the column's intervals that reach it.
+        assert!(near(&missing, 5.0, false).is_empty());
+        assert_eq!(near(&missing, 5.0, true), vec![[0.0, 20.0]]);
+        let closed = stacked(&[(0.0, false), (5.0, true), (10.0, false), (20.0, true)]);
+        assert!(closed.balanced(0, 0));
+        assert_eq!(near(&closed, 12.0, true), vec![[10.0, BIG]]);
+        assert_eq!(near(&closed, 7.5, true), vec![[-BIG, 5.0], [10.0, BIG]]);
+        assert_eq!(near(&closed, 15.0, true), vec![[10.0, 20.0]]);
     }
 
     #[test]

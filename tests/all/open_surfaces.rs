@@ -53,13 +53,17 @@ fn rim_distance(mesh: &Mesh) -> Vec<f64> {
 
 /// Holes punched in a closed shape: far from the holes the values are the closed mesh's (within
 /// its own error against the truth), near them every value is either flagged or close to the
-/// truth.
+/// truth, and none depends on the tiling.
 fn holed(shape: Shape, r: f64) {
     let closed = shape.mesh(0.01);
     let hs = holes(&closed, r);
     let open = punch(&closed, &hs);
     let eval = subset(&closed, 0.3, 3);
     let (a, b) = (run(&closed, &eval, r, 16.0, Integrator::Columns, 192), run(&open, &eval, r, 16.0, Integrator::Columns, 192));
+    // Tiles of 24 columns (the halo then holds most of each tile) give the same records.
+    let fine = run(&open, &eval, r, 16.0, Integrator::Columns, 24);
+    let differ = (0..open.positions.len()).filter(|&v| eval[v] && format!("{:?}", b.get(v, 0)) != format!("{:?}", fine.get(v, 0))).count();
+    assert_eq!(differ, 0, "{shape:?}: vertices that differ with tiles of 24 columns");
     let used = open.referenced();
     let dist = rim_distance(&open);
     let (mut far_closed, mut far_open, mut near, mut flagged, mut far_flagged, mut kmax) = (vec![], vec![], vec![], 0, 0, 0.0f64);
@@ -226,12 +230,11 @@ fn open_sphere_is_tiling_independent() {
     assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
 }
 
-/// Not yet true of a torus with holes: 338 to 548 of its 27,586 vertices (tiles of 96 to 12)
-/// differ from one tile, some unflagged and wrong (`docs/method.md`). A column along x or y is
-/// read from all the crossings its tile holds, so what lies below a ball along it (the torus's
-/// other wall, a hole in it) depends on the tile.
+/// Nor that of a torus with holes, where a column along x or y through the inner ring passes
+/// the torus's other wall, and holes in it, beyond its tile: each ball reads the crossings near
+/// it alone (`occupancy::ColumnSet::near_intervals`). (Read from all the crossings its tile held,
+/// 338 to 548 of its 27,586 vertices differed from one tile, some unflagged and wrong.)
 #[test]
-#[ignore = "open surfaces are not yet tiling independent (issue 13 stays open on this)"]
 fn open_torus_is_tiling_independent() {
     let d = tiling_differences(Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, 0.12);
     assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
