@@ -120,6 +120,14 @@ impl TilePlan {
         TileId((ty * self.ntx + tx) as u32)
     }
 
+    /// The plan with a halo wider by `cols` columns, its grid frame and tiles unchanged: the
+    /// columns integrator's one-sided balls read crossings along x and y up to
+    /// `integrate::columns::REACH` beyond the radius, which must lie before a tile's last column.
+    pub fn widened(mut self, cols: i64) -> TilePlan {
+        self.halo_cols += cols;
+        self
+    }
+
     /// Columns owned by a tile (its core).
     pub fn core(&self, t: TileId) -> ColumnRect {
         let (tx, ty) = (t.0 as i64 % self.ntx, t.0 as i64 / self.ntx);

@@ -89,7 +89,8 @@ pub struct RunArgs {
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
     /// Tile width in grid columns (columns integrator; default: the widest up to 192 that fits
-    /// --memory). Results do not depend on it.
+    /// --memory). Results do not depend on it, except on flat faces lying on grid planes (CAD
+    /// parts) and unoriented soups (docs/method.md).
     #[arg(long, value_parser = clap::value_parser!(i64).range(1..=1 << 20))]
     pub tile_columns: Option<i64>,
 }

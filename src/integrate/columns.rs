@@ -194,7 +194,8 @@ pub struct Sheet {
     /// Whether a mesh boundary meets the cylinder of the ball's columns: the sheet may end
     /// inside the disc, so columns without it take the tangent plane instead of being trusted.
     pub open: bool,
-    /// Whether a mesh boundary meets the cylinder of the ball's columns at any height: a column
+    /// Whether a mesh boundary meets the cylinder of the ball's columns (at any height along z,
+    /// within [`REACH`] of the radius along x or y, as far as every tile holds them): a column
     /// where the plane crosses the chord but no crossing does may then pass through a hole, and
     /// has lost its sheet. (Without a boundary near, such a column is a surface curving away.)
     pub rim: bool,

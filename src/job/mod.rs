@@ -86,9 +86,12 @@ impl ScalePlan {
     pub fn new(bbox: (DVec3, DVec3), r: f64, cfg: &JobConfig) -> ScalePlan {
         let h = r / cfg.voxels_per_radius;
         match cfg.integrator {
-            // The columns kernel reads one column beyond its radius, and estimators may request
-            // balls of larger radii (the sphere's r + ½ for eq. 22).
-            Integrator::Columns => ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 1 + cfg.request_halo()), kernels: None },
+            // The columns kernel reads one column beyond its radius, estimators may request
+            // balls of larger radii (the sphere's r + ½ for eq. 22), and one-sided balls read
+            // one column further along x and y (`TilePlan::widened`).
+            Integrator::Columns => {
+                ScalePlan { plan: TilePlan::new(bbox, r, h, cfg.tile_cols, 1 + cfg.request_halo()).widened(1), kernels: None }
+            }
             Integrator::Fft => {
                 let k = fft::FftKernels::new(r / h);
                 let tile = (k.fft.n - 2 * k.halo()) as i64;

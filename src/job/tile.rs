@@ -111,7 +111,8 @@ fn boundary_edges(tris: &[[u32; 3]], inside: impl Fn(u32) -> bool) -> Vec<[u32; 
 /// it does so within `window` of the point's tangent plane (normal `normal`) along the axis:
 /// where the columns of its ball may pass through a hole, and where the sheet through the point
 /// may end inside the disc, also when the ball itself does not reach the rim (a tilted sheet
-/// ending above or below it). A hash grid of cells of size r across the axis.
+/// ending above or below it). Along x or y only edges within r + [`columns::REACH`] of the point
+/// count, as every tile holds them. A hash grid of cells of size r across the axis.
 fn near_boundary(
     grid: &[DVec3],
     normal: &[DVec3],
@@ -124,6 +125,7 @@ fn near_boundary(
     if boundary.is_empty() {
         return;
     }
+    let reach = r + columns::REACH;
     for (axis, points) in order.iter().enumerate().filter(|(_, o)| !o.is_empty()) {
         let [u, v, w] = SIGMA[axis];
         let flat = |p: DVec3| glam::DVec2::new(p[u], p[v]);
@@ -149,7 +151,9 @@ fn near_boundary(
                     let (fa, fb) = (flat(a), flat(b));
                     let t = ((p - fa).dot(fb - fa) / (fb - fa).length_squared().max(f64::MIN_POSITIVE)).clamp(0.0, 1.0);
                     let q = a + (b - a) * t - p3;
-                    if glam::DVec2::new(q[u], q[v]).length_squared() < r * r {
+                    // Along x or y, only as far from p as every tile holds (the columns of a
+                    // tile end at its halo); along z the whole column, which every tile holds.
+                    if glam::DVec2::new(q[u], q[v]).length_squared() < r * r && (axis == 2 || q[w].abs() <= reach) {
                         // Height above the tangent plane along the axis (the axis is the
                         // normal's largest component, so n[w] is not small).
                         hit = [true, hit[1] || (q.dot(n) / n[w]).abs() <= window];

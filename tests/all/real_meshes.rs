@@ -33,6 +33,38 @@ fn real_meshes_run_end_to_end_with_finite_output() {
     }
 }
 
+/// Open scans (a range map, statues with holes, a non-manifold part) and a closed statue give
+/// the same output file, byte for byte, with tiles of 192 and of 24 columns: a ball reads only
+/// crossings and rims that every tile holds. (Before, 579 of bunny's 35,947 vertices differed,
+/// and 14 of armadillo's 43,243.) CAD parts whose faces lie on grid planes are not yet
+/// (`docs/method.md`, "Tiles").
+#[test]
+fn shared_meshes_do_not_depend_on_the_tiling() {
+    let open = ["rangescan-face000.ply", "bunny.ply", "mannequin-devil.ply", "pig-nonmanifold.ply", "elephant-with-holes.ply"];
+    for name in open.into_iter().chain(["armadillo.ply"]) {
+        let Some(input) = shared_mesh(name) else { continue };
+        let dir = tempfile::tempdir().unwrap();
+        let outs: Vec<Vec<u8>> = ["192", "24"]
+            .iter()
+            .map(|t| {
+                let out = dir.path().join(format!("out{t}.ply"));
+                let o = Command::new(bin())
+                    .arg("curvature")
+                    .arg(&input)
+                    .arg("-o")
+                    .arg(&out)
+                    .args(["--radius", "1%,3%", "--tile-columns", t, "--progress", "none"])
+                    .output()
+                    .unwrap();
+                assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+                std::fs::read(&out).unwrap()
+            })
+            .collect();
+        assert!(outs[0] == outs[1], "{name}: tiles of 192 and 24 columns give different output");
+        eprintln!("{name}: tiles of 192 and 24 columns give the same {} bytes", outs[0].len());
+    }
+}
+
 /// Vertices on the convex hull: each extreme in one of `n` directions spread over the sphere.
 fn hull_vertices(mesh: &iicurv::mesh::Mesh, used: &[bool], n: usize) -> Vec<usize> {
     let mut hull: Vec<usize> = (0..n)
