@@ -582,13 +582,19 @@ fn raw_batch<S: F8, const SHEET: bool>(
     let (mut ext, mut other) = (S::splat(0.0), S::splat(0.0));
     let (far, nfar, big, nbig) = (S::splat(FAR), S::splat(-FAR), S::splat(BIG as f32), S::splat(-BIG as f32));
     let mut sums = Sums::<S::W>::new();
-    // Each lane's intervals of a column read one by one.
+    // Each lane's intervals of a column read one by one ([`ColumnSet::near_intervals`]), read
+    // at most once per column: `read[l]` once lane l's are in `bufs[l]`.
     let mut bufs: [Vec<[f64; 2]>; LANES] = Default::default();
+    let near = |l: usize, (i, j): (i64, i64), buf: &mut Vec<[f64; 2]>| {
+        cols.near_intervals(i, j, |z| (z - pz[l]) as f32, reach, !sheets[l].partial, buf)
+    };
     for run in &pat.runs {
         let mut acc = [S::splat(0.0); 6];
         let (dy, row) = run_row(&c, run);
         for o in &pat.offs[run.offs.clone()] {
             let ch = chord(&c, row, o);
+            let col = |l: usize| (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64);
+            let mut read = [false; LANES];
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let (mut a, mut b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
@@ -600,18 +606,11 @@ fn raw_batch<S: F8, const SHEET: bool>(
                         if !aa[l].is_nan() {
                             return true;
                         }
-                        let buf = &mut bufs[l];
-                        cols.near_intervals(
-                            c.cx[l] + o.di as i64,
-                            c.cy[l] + run.dj as i64,
-                            |z| (z - pz[l]) as f32,
-                            reach,
-                            !sheets[l].partial,
-                            buf,
-                        );
-                        let [x, y] = match buf.len() {
+                        near(l, col(l), &mut bufs[l]);
+                        read[l] = true;
+                        let [x, y] = match bufs[l].len() {
                             0 => [BIG; 2],
-                            1 => buf[0],
+                            1 => bufs[l][0],
                             _ => return false,
                         };
                         (aa[l], bb[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
@@ -638,21 +637,11 @@ fn raw_batch<S: F8, const SHEET: bool>(
             }
             if SHEET {
                 let (dxs, dys, ws) = (ch[0].to_array(), dy.to_array(), ch[2].to_array());
-                let segs: [([f32; 2], [f32; 2]); LANES] = std::array::from_fn(|l| {
-                    let buf = &mut bufs[l];
-                    sheet_segments(
-                        cols,
-                        (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64),
-                        pz[l],
-                        &sheets[l],
-                        dxs[l],
-                        dys[l],
-                        ws[l],
-                        [inner, reach],
-                        z,
-                        buf,
-                    )
-                });
+                for l in (0..LANES).filter(|&l| !read[l]) {
+                    near(l, col(l), &mut bufs[l]);
+                }
+                let segs: [([f32; 2], [f32; 2]); LANES] =
+                    std::array::from_fn(|l| sheet_segments(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], [inner, reach], z, &bufs[l]));
                 let (mut e, mut ot) = ([0.0f32; LANES], [0.0f32; LANES]);
                 // Each lane's one-sided solid is at most one segment, or its even-odd intervals.
                 let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| if segs[l].1[0] < 0.0 { &bufs[l][..] } else { &[] });
@@ -695,16 +684,15 @@ fn raw_batch<S: F8, const SHEET: bool>(
 }
 
 /// The one-sided solid of column `col` for one ball (centre height `pz`, its [`Sheet`], offsets
-/// dx, dy and half-chord w), the column read one by one: the intervals the ball reads of it
-/// ([`ColumnSet::near_intervals`], in `f32` relative to p as the gathered path compares) in
-/// `iv`, and of these the top nearest the tangent plane within the window as the sheet (in the
-/// frame where the solid lies below). Returns the segment relative to p and (other, extrapolated): `other`
+/// dx, dy and half-chord w), the column read one by one: `iv`, the intervals the ball reads of
+/// it ([`ColumnSet::near_intervals`], in `f32` relative to p as the gathered path compares), and
+/// of these the top nearest the tangent plane within the window as the sheet (in the frame
+/// where the solid lies below). Returns the segment relative to p and (other, extrapolated): `other`
 /// is negative when the intervals `iv` are to be used instead (a column without the sheet, or
 /// not thin), −1 − the number of other sheets in the chord of an inner-disc column (half-chord
 /// beyond `inner`), else that number; `extrapolated` is 1 when the tangent plane stood in.
 #[allow(clippy::too_many_arguments)]
 fn sheet_segments(
-    cols: &ColumnSet,
     (i, j): (i64, i64),
     pz: f64,
     sh: &Sheet,
@@ -713,15 +701,13 @@ fn sheet_segments(
     w: f32,
     [inner, reach]: [f32; 2],
     z: Option<&ZColumns>,
-    iv: &mut Vec<[f64; 2]>,
+    iv: &[[f64; 2]],
 ) -> ([f32; 2], [f32; 2]) {
     // In `f32`, as [`sheet_interval`] computes, so that a column gives the same solid on either
     // path (which path a column takes depends on its neighbours, and so on the tiling).
     let sgn: f32 = if sh.below { 1.0 } else { -1.0 };
     let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) * sgn;
     let (win, far) = (sh.window as f32, FAR);
-    cols.near_intervals(i, j, |z| (z - pz) as f32, reach, !sh.partial, iv);
-    let iv = &*iv;
     // Each interval relative to p in the frame where the solid lies below: (bottom, top).
     let flipped = |k: usize| {
         let [a, b] = iv[k];

@@ -360,8 +360,7 @@ impl ColumnSet {
             start.push(0u32);
             for k in 0..n {
                 if self.flags[k] & DELTA != 0 {
-                    let x = self.xstart[k] as usize..self.xstart[k + 1] as usize;
-                    orientation_intervals(self.xz[x.clone()].iter().zip(&self.xd[x]).map(|(&z, &d)| (z, d * orient < 0)), &mut iv);
+                    orientation_intervals(self.crossings_at(k), &mut iv);
                 } else {
                     iv.extend_from_slice(&self.iv[self.start[k] as usize..self.start[k + 1] as usize]);
                 }
@@ -372,10 +371,7 @@ impl ColumnSet {
         // A one-sided column whose crossings do not alternate between bottoms and tops has a
         // stretch decided by one crossing alone, which may lie far from a ball: read one by one
         // ([`ColumnSet::near_intervals`]).
-        let alternating = |k: usize| {
-            let d = &self.xd[self.xstart[k] as usize..self.xstart[k + 1] as usize];
-            d.windows(2).all(|w| w[0] != w[1])
-        };
+        let alternating = |k: usize| self.xd[self.xrange(k)].windows(2).all(|w| w[0] != w[1]);
         self.single = (0..n)
             .map(|k| match self.start[k + 1] - self.start[k] {
                 _ if self.flags[k] & DELTA != 0 && !alternating(k) => [f64::NAN; 2],
@@ -431,8 +427,18 @@ impl ColumnSet {
     /// The crossings of column (i, j) in z order, `(z, top)`, `top` meaning that the solid lies
     /// below z by the crossing's orientation.
     pub fn crossings(&self, i: i64, j: i64) -> impl Iterator<Item = (f64, bool)> + '_ {
-        let x = self.index(i, j).map_or(0..0, |k| self.xstart[k] as usize..self.xstart[k + 1] as usize);
+        self.index(i, j).into_iter().flat_map(|k| self.crossings_at(k))
+    }
+
+    /// The crossings of the column of row-major index `k`, as [`ColumnSet::crossings`].
+    fn crossings_at(&self, k: usize) -> impl Iterator<Item = (f64, bool)> + '_ {
+        let x = self.xrange(k);
         self.xz[x.clone()].iter().zip(&self.xd[x]).map(|(&z, &d)| (z, d * self.orient < 0))
+    }
+
+    /// Where the crossings of the column of row-major index `k` lie in `xz` and `xd`.
+    fn xrange(&self, k: usize) -> std::ops::Range<usize> {
+        self.xstart[k] as usize..self.xstart[k + 1] as usize
     }
 
     /// The intervals of column (i, j) that a ball reads, in `out`, with `rel(z)` the height z
@@ -447,12 +453,10 @@ impl ColumnSet {
         out.clear();
         let Some(k) = self.index(i, j) else { return };
         if self.flags[k] & DELTA != 0 {
-            let x = self.xstart[k] as usize..self.xstart[k + 1] as usize;
-            let (z, d) = (&self.xz[x.clone()], &self.xd[x]);
-            let first = z.iter().position(|&z| rel(z) >= -reach).unwrap_or(z.len());
-            let n = z[first..].iter().take_while(|&&z| rel(z) <= reach).count();
-            orientation_intervals((first..first + n).map(|m| (z[m], d[m] * self.orient < 0)), out);
-            if n > 0 || !whole {
+            let window = self.crossings_at(k).skip_while(|&(z, _)| rel(z) < -reach).take_while(|&(z, _)| rel(z) <= reach);
+            orientation_intervals(window, out);
+            // (Any crossing there gives at least one interval.)
+            if !out.is_empty() || !whole {
                 return;
             }
         }

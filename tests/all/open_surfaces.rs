@@ -45,6 +45,11 @@ fn rms(vs: &[(f64, f64, f64, f64)], kmax: f64) -> f64 {
     (s / (2 * vs.len().max(1)) as f64).sqrt() / kmax
 }
 
+/// Vertices among `eval` whose records (slot 0) differ between two stores, bit for bit.
+fn differing(a: &ResultStore, b: &ResultStore, eval: &[bool]) -> usize {
+    (0..eval.len()).filter(|&v| eval[v] && a.get(v, 0).map(f32::to_bits) != b.get(v, 0).map(f32::to_bits)).count()
+}
+
 /// Distance from each vertex to the nearest vertex of a boundary edge (brute force over the rim).
 fn rim_distance(mesh: &Mesh) -> Vec<f64> {
     let rim = super::util::rim_vertices(mesh);
@@ -62,8 +67,7 @@ fn holed(shape: Shape, r: f64) {
     let (a, b) = (run(&closed, &eval, r, 16.0, Integrator::Columns, 192), run(&open, &eval, r, 16.0, Integrator::Columns, 192));
     // Tiles of 24 columns (the halo then holds most of each tile) give the same records.
     let fine = run(&open, &eval, r, 16.0, Integrator::Columns, 24);
-    let differ = (0..open.positions.len()).filter(|&v| eval[v] && format!("{:?}", b.get(v, 0)) != format!("{:?}", fine.get(v, 0))).count();
-    assert_eq!(differ, 0, "{shape:?}: vertices that differ with tiles of 24 columns");
+    assert_eq!(differing(&b, &fine, &eval), 0, "{shape:?}: vertices that differ with tiles of 24 columns");
     let used = open.referenced();
     let dist = rim_distance(&open);
     let (mut far_closed, mut far_open, mut near, mut flagged, mut far_flagged, mut kmax) = (vec![], vec![], vec![], 0, 0, 0.0f64);
@@ -207,18 +211,7 @@ fn tiling_differences(shape: Shape, h: f64, r: f64) -> Vec<(i64, usize)> {
     let one = run(&open, &eval, r, 8.0, Integrator::Columns, 192);
     let flagged = (0..open.positions.len()).filter(|&v| eval[v] && value(&one, v).is_some_and(|x| x.2 < COVERED)).count();
     assert!(flagged > 100, "{shape:?}: the holes flag vertices ({flagged})");
-    [96, 48, 24, 12]
-        .into_iter()
-        .map(|tile| {
-            let other = run(&open, &eval, r, 8.0, Integrator::Columns, tile);
-            (
-                tile,
-                (0..open.positions.len())
-                    .filter(|&v| eval[v] && format!("{:?}", one.get(v, 0)) != format!("{:?}", other.get(v, 0)))
-                    .count(),
-            )
-        })
-        .collect()
+    [96, 48, 24, 12].into_iter().map(|tile| (tile, differing(&one, &run(&open, &eval, r, 8.0, Integrator::Columns, tile), &eval))).collect()
 }
 
 /// The one-sided solid of a sphere with holes does not depend on the tiling. A column along x
