@@ -43,7 +43,7 @@ fn main() {
         };
         let tris: Vec<[u32; 3]> = mesh.triangles.clone();
         let all: Vec<u32> = (0..tris.len() as u32).collect();
-        let cols = ColumnSet::build(&grid, &tris, &all, rect);
+        let cols = ColumnSet::build(&grid, &tris, &all, rect, 1);
         let mut pts: Vec<DVec3> =
             grid.iter().copied().filter(|g| (g.x - cx).abs() < half && (g.y - cy).abs() < half && g.z > 1.2 / h).collect();
         pts.sort_by_key(|g| ((g.y as i64 / 4) << 20) + g.x as i64 / 4);

@@ -892,7 +892,7 @@ mod tests {
         let mesh = torus(1.0, 0.4, 96, 48);
         let grid: Vec<DVec3> = mesh.positions.iter().map(|p| (DVec3::new(p.x, p.z, p.y) + DVec3::splat(1.6)) / 0.025).collect();
         let tris: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
-        let cols = ColumnSet::build(&grid, &mesh.triangles, &tris, ColumnRect { i0: 0, j0: 0, i1: 128, j1: 128 });
+        let cols = ColumnSet::build(&grid, &mesh.triangles, &tris, ColumnRect { i0: 0, j0: 0, i1: 128, j1: 128 }, 1);
         let mut rng = SplitMix(4);
         let pts = (0..400)
             .map(|k| {

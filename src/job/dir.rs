@@ -29,6 +29,8 @@ use super::store::{JobRecords, ShardStore, block_hash};
 use super::{JobConfig, ScalePlan, TileResult, run_tiles};
 use crate::brick::{BIN_PARTS, Binning, Buf, TilePlan};
 use crate::mesh::topology::Topology;
+use crate::occupancy::Solid;
+use crate::occupancy::orientation::orientation;
 use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
 use crate::store::schema::{ResultHeader, ScaleHeader};
@@ -494,6 +496,7 @@ impl Job {
             bbox: None,
             units: None,
             topology: None,
+            orientation: None,
             config: None,
             scales: Vec::new(),
         };
@@ -710,6 +713,9 @@ impl Job {
         if m.topology.is_none() {
             m.topology = Some(Topology::of(mesh.triangles, mesh.positions.len(), self.memory as usize));
         }
+        if m.orientation.is_none() {
+            m.orientation = Some(orientation(mesh.positions, mesh.triangles));
+        }
         if let Some(t) = m.topology.filter(|t| !t.closed() && m.params.integrator == crate::integrate::Integrator::Fft) {
             return Err(JobError::FftOpen {
                 path: m.input.path.clone(),
@@ -889,7 +895,7 @@ impl Job {
         progress: &dyn Progress,
     ) -> Result<usize, JobError> {
         let units = m.units.unwrap_or_default();
-        let closed = m.topology.is_some_and(|t| t.closed());
+        let solid = Solid { closed: m.topology.is_some_and(|t| t.closed()), orient: m.orientation.unwrap_or(1) };
         let (jpath, spath) = (self.path(journal_name), self.path(store_name));
         let mut journal = journal::Writer::open(&jpath).map_err(io_at(&jpath))?;
         let own = journal::read(&jpath).map_err(io_at(&jpath))?;
@@ -905,7 +911,7 @@ impl Job {
         };
         for (s, ((sp, b), todo)) in plans.iter().zip(bins).zip(todo).enumerate() {
             progress.report(Stage::Tiles, finished, total as u64);
-            run_tiles(sp, mapped.view(), closed, b, todo, cfg, units, |t: TileResult| -> Result<(), JobError> {
+            run_tiles(sp, mapped.view(), solid, b, todo, cfg, units, |t: TileResult| -> Result<(), JobError> {
                 let offset = store.append(&t.block).map_err(io_at(&spath))?;
                 journal.push(&Entry {
                     scale: s,

@@ -177,6 +177,9 @@ pub struct Manifest {
     /// The surface's topology, which decides how the solid is read.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub topology: Option<crate::mesh::topology::Topology>,
+    /// The faces' orientation (+1 outward, −1 inward), voted once for the whole mesh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<i8>,
     /// The resolved configuration, fixed when the job is planned.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub config: Option<JobConfig>,
@@ -257,6 +260,7 @@ mod tests {
             bbox: Some([[-1.0, -0.123_456_789_012_345_68, 1e-300], [1.0, 2.0 / 3.0, 1e300]]),
             units: Some(Units { exp: -3 }),
             topology: None,
+            orientation: None,
             config: None,
             scales: vec![],
         }

@@ -30,6 +30,8 @@ use crate::estimate::Estimator;
 use crate::integrate::{Integrator, fft};
 use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, MeshView};
+use crate::occupancy::Solid;
+use crate::occupancy::orientation::orientation;
 use crate::store::{RECORD, ResultStore, Units};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -140,12 +142,12 @@ pub type TileProgress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 /// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
 /// so that the cores never wait for a serial stage. Tiles alive at once: a batch (one tile per
 /// thread) evaluating, one being prepared, one in the channel, and the loader's: see `budget`.
-/// `closed` says how the solid is read ([`crate::mesh::topology::Topology::closed`]).
+/// `solid` says how the solid is read.
 #[allow(clippy::too_many_arguments)]
 pub fn run_tiles<E: Send>(
     sp: &ScalePlan,
     mesh: MeshView,
-    closed: bool,
+    solid: Solid,
     bin: &Binning,
     todo: &[usize],
     cfg: &JobConfig,
@@ -172,7 +174,7 @@ pub fn run_tiles<E: Send>(
         let (rtx, rrx) = crossbeam_channel::bounded::<TileResult>(batch);
         sc.spawn(move || {
             for &k in todo {
-                if gtx.send(tile::gather(plan, mesh, bin, k, integ, closed)).is_err() {
+                if gtx.send(tile::gather(plan, mesh, bin, k, integ, solid)).is_err() {
                     break;
                 }
             }
@@ -227,7 +229,10 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     let ne = cfg.estimators.len();
     let mut reports = Vec::new();
     let bbox = mesh.bbox();
-    let closed = Topology::of(&mesh.triangles, mesh.positions.len(), usize::MAX).closed();
+    let solid = Solid {
+        closed: Topology::of(&mesh.triangles, mesh.positions.len(), usize::MAX).closed(),
+        orient: orientation(&mesh.positions, &mesh.triangles),
+    };
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let t0 = Instant::now();
         let sp = ScalePlan::new(bbox, r, cfg);
@@ -242,7 +247,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
         };
         let todo: Vec<usize> = (0..bin.len()).collect();
         let mut done = 0;
-        let _ = run_tiles(&sp, mesh.view(), closed, &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
+        let _ = run_tiles(&sp, mesh.view(), solid, &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
             for (rank, &v) in bin.vertices(t.k).iter().enumerate() {
                 for e in 0..ne {
                     let o = (rank * ne + e) * RECORD;

@@ -14,8 +14,8 @@ use crate::estimate::{Estimator, Inputs, Request};
 use crate::integrate::columns::{Cover, Sheet};
 use crate::integrate::{Integrator, Moments, columns, fft, surface::SurfaceIndex};
 use crate::mesh::MeshView;
-use crate::occupancy::ColumnSet;
 use crate::occupancy::axes::{self, SIGMA};
+use crate::occupancy::{ColumnSet, Solid};
 use crate::store::schema::COVERED;
 use crate::store::{RECORD, Units};
 use glam::DVec3;
@@ -27,8 +27,8 @@ pub struct Gathered {
     owned: usize,
     ext: ColumnRect,
     core: ColumnRect,
-    /// Whether the mesh is closed ([`crate::mesh::topology::Topology::closed`]).
-    closed: bool,
+    /// How the mesh's solid is read.
+    solid: Solid,
     counts: TileCounts,
     /// Area-weighted normal of each local vertex (grid frame, not normalized).
     normal: Vec<DVec3>,
@@ -181,7 +181,7 @@ pub struct TileResult {
 /// The sheet of the ball at `g` (its axis' permuted grid frame) on the columns `cols` of `axis`:
 /// the tangent plane of the vertex's normal `n` (grid frame), the side of the solid, and whether
 /// the ball is open. The side comes from the parity of the nearest column when it has a crossing
-/// near g (robust to the faces' orientation), else from the normal and the tile's orientation.
+/// near g (robust to the faces' orientation), else from the normal and the mesh's orientation.
 fn sheet(cols: &ColumnSet, axis: usize, g: DVec3, n: DVec3, [rim, open]: [bool; 2], r: f64) -> Sheet {
     let s = SIGMA[axis];
     let np = DVec3::new(n[s[0]], n[s[1]], n[s[2]]);
@@ -287,7 +287,7 @@ fn compact(ids: &[u32]) -> (Vec<u32>, Vec<u32>) {
 
 /// Gathers tile `k`: its local mesh, and its owned vertices grouped by column axis. This is the
 /// part that reads the (possibly memory-mapped) mesh; the pipeline's loader thread runs it.
-pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator, closed: bool) -> Gathered {
+pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: Integrator, solid: Solid) -> Gathered {
     let gtris = bin.triangles(k);
     let owned = bin.vertices(k);
     // Local vertex ids: the sorted distinct vertices of the tile's triangles and owned vertices.
@@ -308,7 +308,7 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
         g.x >= ext.i0 as f64 && g.x < ext.i1 as f64 && g.y >= ext.j0 as f64 && g.y < ext.j1 as f64
     };
     // Only a surface that is not closed has rims (none on the hot path of a closed one).
-    let boundary = if closed { Vec::new() } else { boundary_edges(&tris, in_ext) };
+    let boundary = if solid.closed { Vec::new() } else { boundary_edges(&tris, in_ext) };
     // Area-weighted normals, summed in global triangle order, choose each vertex's column axis:
     // the one closest to the normal, so that columns are never nearly tangent to the surface.
     let mut normal = vec![DVec3::ZERO; grid.len()];
@@ -344,17 +344,17 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     let mut open = vec![[false; 2]; grid.len()];
     near_boundary(&grid, &normal, &boundary, &order, plan.radius_vox, columns::window(plan.radius_vox), &mut open);
     let counts = TileCounts { duplicate_faces: duplicates, ..Default::default() };
-    Gathered { k, owned: owned.len(), ext, core: plan.core(bin.tile(k)), closed, counts, normal, open, grid, tris, order }
+    Gathered { k, owned: owned.len(), ext, core: plan.core(bin.tile(k)), solid, counts, normal, open, grid, tris, order }
 }
 
 /// Builds the occupancy a gathered tile needs: z-columns over its extended rectangle, and
 /// columns along x and y for the vertices that integrate along them.
 pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
-    let Gathered { k, owned, ext, core, closed, mut counts, normal, open, grid, tris, order } = g;
+    let Gathered { k, owned, ext, core, solid, mut counts, normal, open, grid, tris, order } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
-    let zcols = ColumnSet::build(&grid, &tris, &all, ext);
+    let zcols = ColumnSet::build(&grid, &tris, &all, ext, solid.orient);
     // Parity holds on a closed surface only; any other is read one-sided.
-    let zcols = if closed { zcols } else { zcols.one_sided() };
+    let zcols = if solid.closed { zcols } else { zcols.one_sided() };
     let defects = zcols.defects_in(core);
     (counts.unbalanced, counts.overlapping) = (defects.odd, defects.overlapping);
     // The two side frames are independent: built in parallel.

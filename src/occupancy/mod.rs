@@ -24,11 +24,22 @@
 //! count those of its own core, the same whatever the tiling.
 
 pub mod axes;
+pub mod orientation;
 
 use glam::DVec3;
 use robust::{Coord, orient2d};
 
 use crate::brick::{ColumnRect, ceil_i, floor_i};
+
+/// How a whole mesh's solid is read, decided once for it so that no tile decides alone.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Solid {
+    /// Closed, read by even-odd parity, or read one-sided
+    /// ([`crate::mesh::topology::Topology::closed`]).
+    pub closed: bool,
+    /// The faces' orientation: +1 outward, −1 inward ([`orientation::orientation`]).
+    pub orient: i8,
+}
 
 /// Inside intervals of D for a rectangle of columns, in grid units.
 #[derive(Clone, Debug)]
@@ -139,6 +150,22 @@ fn orient_perturbed(a: DVec3, b: DVec3, q: Coord<f64>) -> (f64, f64) {
     ((b.x - a.x).signum(), 0.0)
 }
 
+/// The height of a crossing from its barycentric weights (which sum to `area`). Where the
+/// crossing lies on a horizontal facet or edge, or at a vertex, it is exactly the corners'
+/// height: such facets often lie on grid planes (a CAD part's faces on its bounding box), and
+/// a column along x or y running in that plane takes its start state from the z-columns there,
+/// comparing its own height with these ([`ColumnSet::inside_above`]). Interpolated, the height
+/// of a facet at z lies a few ulps above or below z, and so would the state.
+#[inline]
+fn height(w: [(f64, f64); 3], area: f64) -> f64 {
+    let mut on = w.iter().filter(|(wk, _)| *wk != 0.0);
+    let first = on.next().map_or(0.0, |&(_, z)| z);
+    if on.all(|&(_, z)| z == first) {
+        return first;
+    }
+    (w[0].0 * w[0].1 + w[1].0 * w[1].1 + w[2].0 * w[2].1) / area
+}
+
 /// Calls `f(i, j, z, delta)` for every column (i, j) that the triangle (grid coordinates) crosses,
 /// with `delta` = +1 entering, −1 leaving (bottom-up).
 #[inline]
@@ -182,7 +209,7 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
             if sc != s {
                 continue;
             }
-            let z = (wa * a.z + wb * b.z + wc * cc.z) / area;
+            let z = height([(wa, a.z), (wb, b.z), (wc, cc.z)], area);
             f(i, j, z, delta);
         }
     }
@@ -224,30 +251,18 @@ fn parity_intervals(cr: &mut [(f64, i8)], w0: i32, total: i32, range: (f64, f64)
 
 impl ColumnSet {
     /// Builds the intervals of every column in `rect` from the triangles `tris` (indices into
-    /// `grid`, the vertices' grid coordinates).
-    pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect) -> ColumnSet {
+    /// `grid`, the vertices' grid coordinates), whose faces have the orientation `orient` (+1
+    /// outward, −1 inward: [`orientation::orientation`] of the whole mesh).
+    pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, orient: i8) -> ColumnSet {
         let mut unbalanced = 0;
-        // Orientation votes: each interval whose bottom enters and top leaves (+1) or the
-        // reverse (−1).
-        let mut votes = 0i64;
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
             let even = crossings_to_intervals(cr, iv);
-            if !even {
-                unbalanced += 1;
-            } else {
-                for pair in cr.chunks_exact(2) {
-                    votes += match (pair[0].1, pair[1].1) {
-                        (1, -1) => 1,
-                        (-1, 1) => -1,
-                        _ => 0,
-                    };
-                }
-            }
+            unbalanced += !even as usize;
             // Sorted by z, so the orientations give the winding.
             column_flags(cr) | if even { 0 } else { DELTA }
         });
         cs.unbalanced = unbalanced;
-        cs.finish(if votes >= 0 { 1 } else { -1 });
+        cs.finish(orient);
         cs
     }
 
@@ -564,7 +579,7 @@ mod tests {
         let m = icosphere(10.0, 5);
         let rect = ColumnRect { i0: -11, j0: -11, i1: 12, j1: 12 };
         let tris: Vec<u32> = (0..m.triangles.len() as u32).collect();
-        let cs = ColumnSet::build(&m.positions, &m.triangles, &tris, rect);
+        let cs = ColumnSet::build(&m.positions, &m.triangles, &tris, rect, 1);
         assert_eq!(cs.unbalanced, 0);
         for j in -11..12 {
             for i in -11..12 {
@@ -598,7 +613,7 @@ mod tests {
         m.triangles.extend(t2);
         let tris: Vec<u32> = (0..m.triangles.len() as u32).collect();
         let rect = ColumnRect { i0: -12, j0: -12, i1: 18, j1: 12 };
-        let cs = ColumnSet::build(&m.positions, &m.triangles, &tris, rect);
+        let cs = ColumnSet::build(&m.positions, &m.triangles, &tris, rect, 1);
         let d = cs.defects_in(rect);
         assert!(d.overlapping > 150 && d.odd == 0, "{d:?}");
         assert_eq!(cs.defects_in(ColumnRect { i0: -12, j0: -12, i1: -5, j1: 12 }).overlapping, 0, "left of the lens");
@@ -615,7 +630,7 @@ mod tests {
             tris.extend(q.map(|t| t.map(|v| v + n)));
         }
         let all: Vec<u32> = (0..tris.len() as u32).collect();
-        ColumnSet::build(&pos, &tris, &all, ColumnRect { i0: -1, j0: -1, i1: 2, j1: 2 }).one_sided()
+        ColumnSet::build(&pos, &tris, &all, ColumnRect { i0: -1, j0: -1, i1: 2, j1: 2 }, 1).one_sided()
     }
 
     /// A ball reads a one-sided column from the crossings within its reach alone: two bottoms

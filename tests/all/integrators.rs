@@ -10,7 +10,7 @@ fn setup() -> (Vec<DVec3>, Vec<[u32; 3]>, ColumnSet) {
     let mesh = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.04);
     let grid: Vec<DVec3> = mesh.positions.iter().map(|p| (*p + DVec3::splat(1.3)) / 0.025).collect();
     let tris: Vec<u32> = (0..mesh.triangles.len() as u32).collect();
-    let cols = ColumnSet::build(&grid, &mesh.triangles, &tris, ColumnRect { i0: 0, j0: 0, i1: 104, j1: 104 });
+    let cols = ColumnSet::build(&grid, &mesh.triangles, &tris, ColumnRect { i0: 0, j0: 0, i1: 104, j1: 104 }, 1);
     assert_eq!(cols.unbalanced, 0);
     (grid, mesh.triangles, cols)
 }
@@ -44,7 +44,7 @@ fn fft_brick(grid: &[DVec3], tris: &[[u32; 3]]) -> (fft::FftKernels, ColumnSet) 
     let kern = fft::FftKernels::new(8.0);
     let n = kern.fft.n as i64;
     let (i0, j0) = (52 - n / 2, 52 - n / 2);
-    let cols = ColumnSet::build(grid, tris, &(0..tris.len() as u32).collect::<Vec<_>>(), ColumnRect { i0, j0, i1: i0 + n, j1: j0 + n });
+    let cols = ColumnSet::build(grid, tris, &(0..tris.len() as u32).collect::<Vec<_>>(), ColumnRect { i0, j0, i1: i0 + n, j1: j0 + n }, 1);
     (kern, cols)
 }
 

@@ -91,6 +91,28 @@ fn regression_side_column_start_on_a_horizontal_facet() {
     }
 }
 
+/// Flat faces on grid planes: the faces of a part that bound its bounding box always lie on
+/// grid planes (the grid starts a whole number of steps below the box), and a column along x or
+/// y then runs in a face's plane. Its start state, read from the z-columns at a point on the
+/// face, must be the one just above the face (the column's own perturbation), although the
+/// face's crossings there lie a few ulps above or below it. (Read by `z >= a`, the shared
+/// `featuretype` differed at 178 of 1,722 vertices between tiles of 192 and 24 columns.)
+#[test]
+fn flat_faces_on_grid_planes_do_not_depend_on_the_tiling() {
+    for shape in [Shape::RoundedCube { half: 0.5, radius: 0.2 }, Shape::Cylinder { radius: 0.5, length: 1.5 }] {
+        let mesh = shape.mesh(0.03);
+        let eval = subset(&mesh, 0.5, 2);
+        let one = run(&mesh, &eval, 0.1, 12.0, Integrator::Columns, 1000);
+        for tile in [48, 24] {
+            let many = run(&mesh, &eval, 0.1, 12.0, Integrator::Columns, tile);
+            let differ = (0..mesh.positions.len())
+                .filter(|&v| one.get(v, 0).iter().zip(many.get(v, 0)).any(|(x, y)| x.to_bits() != y.to_bits()))
+                .count();
+            assert_eq!(differ, 0, "{shape:?}, tiles of {tile} columns: {differ} vertices differ from one tile");
+        }
+    }
+}
+
 /// Face orientation does not matter (even-odd occupancy): a mesh with every face inward, like
 /// the shared `horse.ply`, gives the same results as the outward one (to the rounding of the
 /// crossing heights, whose sum runs over the corners in another order), normals still outward.

@@ -33,16 +33,21 @@ fn real_meshes_run_end_to_end_with_finite_output() {
     }
 }
 
-/// Open scans (a range map, statues with holes, a non-manifold part) and a closed statue give
-/// the same output file, byte for byte, with tiles of 192 and of 24 columns: a ball reads only
-/// crossings and rims that every tile holds. (Before, 579 of bunny's 35,947 vertices differed,
-/// and 14 of armadillo's 43,243.) CAD parts whose faces lie on grid planes are not yet
-/// (`docs/method.md`, "Tiles").
+/// Every shared mesh gives the same output file, byte for byte, with tiles of 192 and of 24
+/// columns: a ball reads only crossings and rims that every tile holds, a horizontal facet's
+/// crossings lie exactly at its height, and the faces' orientation is voted once for the whole
+/// mesh. (Before, 579 of bunny's 35,947 vertices differed, 14 of armadillo's, 178 of
+/// featuretype's 1,722 on its faces on grid planes, and soup-100's, whose faces are not
+/// consistently oriented, with each tile's own vote.)
 #[test]
 fn shared_meshes_do_not_depend_on_the_tiling() {
-    let open = ["rangescan-face000.ply", "bunny.ply", "mannequin-devil.ply", "pig-nonmanifold.ply", "elephant-with-holes.ply"];
-    for name in open.into_iter().chain(["armadillo.ply"]) {
-        let Some(input) = shared_mesh(name) else { continue };
+    let Some(dir) = super::util::shared_dir() else { return };
+    let mut names: Vec<String> =
+        std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).filter(|n| n.ends_with(".ply")).collect();
+    names.sort();
+    assert!(names.len() >= 20, "{names:?}");
+    for name in &names {
+        let input = dir.join(name);
         let dir = tempfile::tempdir().unwrap();
         let outs: Vec<Vec<u8>> = ["192", "24"]
             .iter()
