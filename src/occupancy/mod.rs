@@ -150,20 +150,25 @@ fn orient_perturbed(a: DVec3, b: DVec3, q: Coord<f64>) -> (f64, f64) {
     ((b.x - a.x).signum(), 0.0)
 }
 
-/// The height of a crossing from its barycentric weights (which sum to `area`). Where the
-/// crossing lies on a horizontal facet or edge, or at a vertex, it is exactly the corners'
-/// height: such facets often lie on grid planes (a CAD part's faces on its bounding box), and
-/// a column along x or y running in that plane takes its start state from the z-columns there,
-/// comparing its own height with these ([`ColumnSet::inside_above`]). Interpolated, the height
-/// of a facet at z lies a few ulps above or below z, and so would the state.
-#[inline]
-fn height(w: [(f64, f64); 3], area: f64) -> f64 {
-    let mut on = w.iter().filter(|(wk, _)| *wk != 0.0);
-    let first = on.next().map_or(0.0, |&(_, z)| z);
-    if on.all(|&(_, z)| z == first) {
-        return first;
+/// The height of a crossing from its barycentric weights `w` (which sum to `area`) and the
+/// corners' heights `z`. Where the crossing lies on a horizontal edge or at a vertex (a weight
+/// is zero and the other corners share a height) it is exactly that height, as it is on a
+/// horizontal facet (the caller's `flat`): such facets often lie on grid planes (a CAD part's
+/// faces on its bounding box), and a column along x or y running in that plane takes its start
+/// state from the z-columns there, comparing its own height with these
+/// ([`ColumnSet::inside_above`]). Interpolated, the height of a facet at z lies a few ulps above
+/// or below z, and so would the state.
+#[inline(always)]
+fn height([wa, wb, wc]: [f64; 3], [za, zb, zc]: [f64; 3], area: f64) -> f64 {
+    match (wa == 0.0, wb == 0.0, wc == 0.0) {
+        (true, false, false) if zb == zc => zb,
+        (false, true, false) if za == zc => za,
+        (false, false, true) if za == zb => za,
+        (false, true, true) => za,
+        (true, false, true) => zb,
+        (true, true, false) => zc,
+        _ => (wa * za + wb * zb + wc * zc) / area,
     }
-    (w[0].0 * w[0].1 + w[1].0 * w[1].1 + w[2].0 * w[2].1) / area
 }
 
 /// Calls `f(i, j, z, delta)` for every column (i, j) that the triangle (grid coordinates) crosses,
@@ -175,6 +180,7 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
         return;
     }
     let s = area.signum();
+    let flat = a.z == b.z && b.z == cc.z;
     let (i0, i1) = (ceil_i(a.x.min(b.x).min(cc.x)), floor_i(a.x.max(b.x).max(cc.x)));
     let (j0, j1) = (ceil_i(a.y.min(b.y).min(cc.y)), floor_i(a.y.max(b.y).max(cc.y)));
     // Counter-clockwise from above means an upward normal: leaving the solid going up.
@@ -209,7 +215,7 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
             if sc != s {
                 continue;
             }
-            let z = height([(wa, a.z), (wb, b.z), (wc, cc.z)], area);
+            let z = if flat { a.z } else { height([wa, wb, wc], [a.z, b.z, cc.z], area) };
             f(i, j, z, delta);
         }
     }
