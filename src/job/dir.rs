@@ -298,14 +298,14 @@ impl OutputSummary {
             }
             if let Some(&f) = self.flagged.get(s).filter(|&&f| f > 0) {
                 w.push(format!(
-                    "scale {s}: {f} vertices ({:.1}%) are flagged: their ball reaches past a rim of the surface, where the tangent plane stood in (field cover < {}); mask them out for exact values",
+                    "scale {s}: {f} vertices ({:.1}%) are flagged (field cover < {}): their ball reaches past a rim of the surface, where the tangent plane stood in, or they lie inside another piece of it; mask them out for exact values",
                     100.0 * f as f64 / self.vertices.max(1) as f64,
                     crate::store::schema::COVERED
                 ));
             }
             // An open surface is read one-sided, which leaves overlaps alone.
             if let Some(&ov) = self.overlapping.get(s).filter(|&&ov| ov > 0 && t.closed()) {
-                w.push(format!("scale {s}: {ov} grid columns pass through overlapping or nested pieces of the surface; the overlap is taken as outside, so values near it are wrong"));
+                w.push(format!("scale {s}: {ov} grid columns pass through overlapping or nested pieces of the surface, read as their union (winding number at least 1); vertices inside another piece are flagged, or have no value where their ball lies wholly inside"));
             }
         }
         if self.duplicate_faces > 0 {

@@ -125,6 +125,8 @@ pub struct ScaleReport {
     pub nan: usize,
     /// Tile-core columns that cross an open surface (holes).
     pub unbalanced_columns: usize,
+    /// Tile-core columns through overlapping or nested pieces (read as their union).
+    pub overlapping_columns: usize,
     /// Wall time of the scale, seconds.
     pub seconds: f64,
     /// Wall time of its serial set-up (plan and binning), seconds.
@@ -256,6 +258,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
             }
             rep.evaluated += t.evaluated;
             rep.unbalanced_columns += t.counts.unbalanced;
+            rep.overlapping_columns += t.counts.overlapping;
             done += 1;
             progress(s, done, todo.len());
             Ok(())

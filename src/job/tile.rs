@@ -62,7 +62,34 @@ pub struct Prepared {
     /// The local triangles (in global order, duplicates dropped), for the patch and curve
     /// estimators.
     tris: Vec<[u32; 3]>,
+    /// Local vertices that lie inside another piece of a closed surface ([`buried`]); empty
+    /// where no column passes through overlapping pieces.
+    buried: Vec<bool>,
     counts: TileCounts,
+}
+
+/// Which owned vertices (of `order`, local ids) lie inside another piece of the surface, where
+/// pieces overlap: along each of the four columns around the vertex, the winding number 1.5
+/// columns below and above it is at least 1, and along one of them 2 (inside both pieces), so
+/// the vertex is not on the boundary of the solid (their union). Their balls see the solid all
+/// around; they are flagged. (On a surface without overlaps the winding number never reaches 2;
+/// four columns, because the nearest one may pass beside a sharp edge's sheet.)
+fn buried(order: &[Vec<(u32, u32)>; 3], grids: &[Vec<DVec3>; 3], cols: &[Option<ColumnSet>; 3], n: usize) -> Vec<bool> {
+    let mut out = vec![false; n];
+    for (axis, o) in order.iter().enumerate() {
+        let Some(c) = cols[axis].as_ref() else { continue };
+        for &(_, l) in o {
+            let g = grids[axis][l as usize];
+            let (i, j) = (g.x.floor() as i64, g.y.floor() as i64);
+            let w: [[i32; 2]; 4] = std::array::from_fn(|k| {
+                let (ci, cj) = (i + (k & 1) as i64, j + (k >> 1) as i64);
+                let (a, b) = (c.winding_above(ci, cj, g.z - 1.5), c.winding_above(ci, cj, g.z + 1.5));
+                [a.min(b), a.max(b)]
+            });
+            out[l as usize] = w.iter().all(|w| w[0] >= 1) && w.iter().any(|w| w[1] >= 2);
+        }
+    }
+    out
 }
 
 /// What a tile found wrong with the surface, counted where the tile owns it (its core columns,
@@ -373,7 +400,16 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     let mut cols = [c0, c1, None];
     grids[2] = grid;
     cols[2] = Some(zcols);
-    Prepared { k, owned, order, normal, open, grids, cols, tris, counts }
+    // Overlaps are read as the union on a closed surface only (one-sided, each sheet is read
+    // alone).
+    // (A point inside two pieces lies on a z-column of the tile through both: the test needs
+    // no tile without such a column.)
+    let buried = if solid.closed && cols[2].as_ref().is_some_and(ColumnSet::overlaps) {
+        buried(&order, &grids, &cols, normal.len())
+    } else {
+        Vec::new()
+    };
+    Prepared { k, owned, order, normal, open, grids, cols, tris, buried, counts }
 }
 
 /// Evaluates a prepared tile: the ball moments, the moment sets the estimators `est` request,
@@ -426,6 +462,13 @@ pub fn evaluate(
             )
         }
         _ => (columns_moments(&columns::BallKernel::new(r)).into_iter().map(|(m, cv)| (m, cv.shares(r))).collect(), r),
+    };
+    // A vertex inside another piece is not on the solid's boundary: no part of its disc is
+    // covered by the surface of the solid.
+    let ball: Vec<(Moments, [f64; 2])> = if p.buried.is_empty() {
+        ball
+    } else {
+        ball.into_iter().zip(&points).map(|((m, rel), &(_, _, l))| (m, if p.buried[l as usize] { [0.0, rel[1]] } else { rel })).collect()
     };
     // The distinct requests of the chosen estimators, each computed once.
     let mut requests: Vec<Request> = Vec::new();

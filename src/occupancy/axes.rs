@@ -5,7 +5,7 @@
 //! box of the vertices that use them, with their state at the box's start taken from the
 //! complete z-columns ([`side_columns`]).
 
-use super::ColumnSet;
+use super::{ColumnSet, Start};
 use crate::brick::ColumnRect;
 use glam::DVec3;
 
@@ -53,9 +53,9 @@ pub fn side_columns(
         });
         let c = c.unwrap_or(z0 + 1);
         let (x, y, z) = point(c);
-        (c as f64, zcols.inside_above(x, y, z), !zcols.is_delta(x, y))
+        Start { at: c as f64, inside: zcols.inside_above(x, y, z), winding: zcols.winding_above(x, y, z), trusted: !zcols.is_delta(x, y) }
     };
-    let start: Box<dyn Fn(i64, i64) -> (f64, bool, bool)> =
+    let start: Box<dyn Fn(i64, i64) -> Start> =
         if axis == 0 { Box::new(move |y, z| pick(&|c| (c, y, z as f64))) } else { Box::new(move |z, x| pick(&|c| (x, c, z as f64))) };
     ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), &*start)
 }

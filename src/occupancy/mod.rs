@@ -41,6 +41,19 @@ pub struct Solid {
     pub orient: i8,
 }
 
+/// Where a column along x or y starts, read from the z-columns there ([`ColumnSet::build_clipped`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Start {
+    /// The start coordinate along the column.
+    pub at: f64,
+    /// The even-odd state there.
+    pub inside: bool,
+    /// The winding number there ([`ColumnSet::winding_above`]).
+    pub winding: i32,
+    /// Whether the state came from a z-column of even parity.
+    pub trusted: bool,
+}
+
 /// Inside intervals of D for a rectangle of columns, in grid units.
 #[derive(Clone, Debug)]
 pub struct ColumnSet {
@@ -60,6 +73,10 @@ pub struct ColumnSet {
     /// +1 when the crossings' orientations agree with parity (faces point out), −1 when they
     /// are reversed (faces point in).
     orient: i8,
+    /// Columns along x or y: each column's start and the winding number there (from the
+    /// z-columns); crossings at or below the start are not counted. Empty for z-columns, which
+    /// start at −∞ with winding 0.
+    wstart: Vec<(f64, i32)>,
     /// Columns whose crossings did not balance (open surface there).
     pub unbalanced: usize,
 }
@@ -255,6 +272,30 @@ fn parity_intervals(cr: &mut [(f64, i8)], w0: i32, total: i32, range: (f64, f64)
     }
 }
 
+/// Appends the intervals of `range` where the winding number w (the crossings' orientations
+/// `orient`·d summed from `w0` at `range.0`; `cr` sorted by z) is at least 1: the union of
+/// overlapping pieces, as the generalized winding number reads them (w > ½).
+fn winding_intervals(cr: &[(f64, i8)], w0: i32, orient: i8, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
+    let mut w = w0;
+    let mut open = (w >= 1).then_some(range.0);
+    for &(z, d) in cr {
+        w += (d * orient) as i32;
+        match (open, w >= 1) {
+            (None, true) => open = Some(z),
+            (Some(z0), false) => {
+                if z > z0 {
+                    out.push([z0, z]);
+                }
+                open = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(z0) = open {
+        out.push([z0, range.1]);
+    }
+}
+
 impl ColumnSet {
     /// Builds the intervals of every column in `rect` from the triangles `tris` (indices into
     /// `grid`, the vertices' grid coordinates), whose faces have the orientation `orient` (+1
@@ -262,10 +303,17 @@ impl ColumnSet {
     pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, orient: i8) -> ColumnSet {
         let mut unbalanced = 0;
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
+            let n0 = iv.len();
             let even = crossings_to_intervals(cr, iv);
             unbalanced += !even as usize;
             // Sorted by z, so the orientations give the winding.
-            column_flags(cr) | if even { 0 } else { DELTA }
+            let flags = column_flags(cr);
+            // Overlapping pieces: their union, not the even-odd lens between them.
+            if flags & OVERLAP != 0 {
+                iv.truncate(n0);
+                winding_intervals(cr, 0, orient, (f64::NEG_INFINITY, f64::INFINITY), iv);
+            }
+            flags | if even { 0 } else { DELTA }
         });
         cs.unbalanced = unbalanced;
         cs.finish(orient);
@@ -290,12 +338,12 @@ impl ColumnSet {
     }
 
     /// Intervals of columns along one axis restricted to the range `z_range` (in the permuted
-    /// frame whose third coordinate runs along the columns). `start(i, j)` gives, for each
-    /// column, a start coordinate s ≥ `z_range.0`, the inside state there, and whether that state
-    /// is to be trusted (it came from a column of even parity); crossings at or below s are
-    /// ignored. Used for columns along x and y, whose state at the start comes from the complete
-    /// z-columns, whose crossing orientation `orient` they share. `grid` holds permuted grid
-    /// coordinates.
+    /// frame whose third coordinate runs along the columns). `start(i, j)` gives each column's
+    /// [`Start`]; crossings at or below it are ignored. The column is read by parity from the
+    /// start's state, or, where its winding number reaches 2 (overlapping pieces) and never
+    /// falls below 0, as the union (w ≥ 1), like a z-column through the same pieces. Used for
+    /// columns along x and y, whose state at the start comes from the complete z-columns, whose
+    /// crossing orientation `orient` they share. `grid` holds permuted grid coordinates.
     pub fn build_clipped(
         grid: &[DVec3],
         triangles: &[[u32; 3]],
@@ -303,15 +351,27 @@ impl ColumnSet {
         rect: ColumnRect,
         z_range: (f64, f64),
         orient: i8,
-        start: &dyn Fn(i64, i64) -> (f64, bool, bool),
+        start: &dyn Fn(i64, i64) -> Start,
     ) -> ColumnSet {
+        let mut wstart = Vec::with_capacity(rect.nx() * rect.ny());
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
-            let (s, inside, trusted) = start(i, j);
-            let first = cr.partition_point(|c| c.0 <= s);
+            let st = start(i, j);
+            wstart.push((st.at, st.winding));
+            let first = cr.partition_point(|c| c.0 <= st.at);
             let mut kept = cr[first..].to_vec();
-            parity_intervals(&mut kept, inside as i32, 0, (s, z_range.1), iv);
-            if trusted { 0 } else { DELTA }
+            let (mut w, mut lo, mut hi) = (st.winding, st.winding, st.winding);
+            for &(_, d) in &kept {
+                w += (d * orient) as i32;
+                (lo, hi) = (lo.min(w), hi.max(w));
+            }
+            if st.trusted && hi >= 2 && lo >= 0 {
+                winding_intervals(&kept, st.winding, orient, (st.at, z_range.1), iv);
+            } else {
+                parity_intervals(&mut kept, st.inside as i32, 0, (st.at, z_range.1), iv);
+            }
+            if st.trusted { 0 } else { DELTA }
         });
+        cs.wstart = wstart;
         cs.finish(orient);
         cs
     }
@@ -366,7 +426,7 @@ impl ColumnSet {
             start.push(iv.len() as u32);
         }
         let (xz, xd) = sorted.into_iter().unzip();
-        ColumnSet { rect, start, iv, single: Vec::new(), flags, xstart: cstart, xz, xd, orient: 1, unbalanced: 0 }
+        ColumnSet { rect, start, iv, single: Vec::new(), flags, xstart: cstart, xz, xd, orient: 1, wstart: Vec::new(), unbalanced: 0 }
     }
 
     /// Records the orientation, replaces the intervals of [`DELTA`] columns by those their
@@ -515,6 +575,25 @@ impl ColumnSet {
     /// perturbation, sees it when it runs along a horizontal facet.
     pub fn inside_above(&self, i: i64, j: i64, z: f64) -> bool {
         self.intervals(i, j).iter().any(|&[a, b]| z >= a && z < b)
+    }
+
+    /// The winding number just above (i, j, z), in the faces' orientation (so 1 inside one
+    /// piece, 2 where two overlap): the crossings' orientations summed from the column's start.
+    pub fn winding_above(&self, i: i64, j: i64, z: f64) -> i32 {
+        let Some(k) = self.index(i, j) else { return 0 };
+        let (s, w0) = self.wstart.get(k).copied().unwrap_or((f64::NEG_INFINITY, 0));
+        let x = self.xrange(k);
+        w0 + self.xz[x.clone()]
+            .iter()
+            .zip(&self.xd[x])
+            .filter(|&(&c, _)| c > s && c <= z)
+            .map(|(_, &d)| (d * self.orient) as i32)
+            .sum::<i32>()
+    }
+
+    /// Whether some column is flagged [`OVERLAP`].
+    pub fn overlaps(&self) -> bool {
+        self.flags.iter().any(|f| f & OVERLAP != 0)
     }
 
     /// Whether the point (i, j, z) is within `tol` of the surface along column (i, j), where

@@ -288,3 +288,71 @@ fn fft_refuses_an_open_surface() {
     assert!(err.contains("closed surface") && err.contains("boundary edges"), "{err}");
     assert!(run(&closed).is_ok());
 }
+
+/// Two closed unit spheres overlapping (centres 0.8 apart), read as their union, as the
+/// generalized winding number reads them (w ≥ 1), not the even-odd lens between them:
+/// - every vertex inside the other sphere (by more than 2h) is flagged: it is not on the
+///   solid's boundary;
+/// - every other vertex's H* (eq. 28, from the ball's volume) is that of the union's exact
+///   volume in its ball (a 48³ quadrature), within 0.03/r, also where the ball reaches the
+///   crease between the spheres. (By parity the lens was outside: off by up to 1.43/r there.)
+#[test]
+fn overlapping_spheres_read_as_their_union() {
+    let (r, n) = (0.15, 16.0);
+    let one = Shape::Sphere { radius: 1.0 }.mesh(0.03);
+    let c2 = DVec3::new(0.8, 0.0, 0.0);
+    let k = one.positions.len();
+    let mut pos = one.positions.clone();
+    pos.extend(one.positions.iter().map(|&p| p + c2));
+    let mut tris = one.triangles.clone();
+    tris.extend(one.triangles.iter().map(|t| t.map(|v| v + k as u32)));
+    let mesh = Mesh::from_triangles(pos, tris);
+    let eval = subset(&mesh, 0.25, 7);
+    let store = run(&mesh, &eval, r, n, Integrator::Columns, 192);
+    let inside = |q: DVec3| q.length() <= 1.0 || q.distance(c2) <= 1.0;
+    let m = 48;
+    let cell = 2.0 * r / m as f64;
+    let (mut buried, mut crease, mut worst, mut far) = (0, 0, 0.0f64, Vec::new());
+    for v in (0..mesh.positions.len()).filter(|&v| eval[v]) {
+        let p = mesh.positions[v];
+        // Signed distance to the other sphere (negative inside it).
+        let other = if v < k { p.distance(c2) - 1.0 } else { p.length() - 1.0 };
+        let rec = store.get(v, 0);
+        let flagged = rec[0].is_nan() || (rec[11] as f64) < COVERED;
+        if other < -2.0 * r / n {
+            assert!(flagged, "vertex {v} at {p} lies inside the other sphere ({other}) but is not flagged: {rec:?}");
+            buried += 1;
+            continue;
+        }
+        if other < 0.0 || flagged {
+            continue;
+        }
+        if other > r {
+            far.push((rec[0] as f64, rec[1] as f64, 1.0, 1.0));
+            continue;
+        }
+        let mut vol = 0.0;
+        for a in 0..m {
+            for b in 0..m {
+                for c in 0..m {
+                    let d = DVec3::new(a as f64 + 0.5, b as f64 + 0.5, c as f64 + 0.5) * cell - DVec3::splat(r);
+                    if d.length_squared() <= r * r && inside(p + d) {
+                        vol += cell.powi(3);
+                    }
+                }
+            }
+        }
+        let pi = std::f64::consts::PI;
+        let truth = 4.0 / (pi * r.powi(4)) * (2.0 * pi / 3.0 * r.powi(3) - vol);
+        let e = (rec[4] as f64 - truth).abs() * r;
+        worst = worst.max(e);
+        crease += 1;
+    }
+    let rms_far = rms(&far, 1.0);
+    eprintln!(
+        "two spheres: {buried} buried vertices flagged; {crease} near the crease, worst |H* - truth|·r {worst:.4}; far from it RMS {rms_far:.4}"
+    );
+    assert!(buried > 500 && crease > 300 && far.len() > 2000, "{buried} {crease} {}", far.len());
+    assert!(worst <= 0.03, "worst {worst}");
+    assert!(rms_far <= 0.01, "far RMS {rms_far}");
+}

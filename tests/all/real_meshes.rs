@@ -110,6 +110,8 @@ struct Row {
     interior: f64,
     /// Whether the mesh has no boundary edge.
     closed: bool,
+    /// Whether some column passes through overlapping or nested pieces.
+    overlaps: bool,
 }
 
 fn measure(input: &std::path::Path) -> Row {
@@ -138,7 +140,16 @@ fn measure(input: &std::path::Path) -> Row {
             })
         })
         .collect();
-    let mut row = Row { nan: [0.0; 2], flagged: [0.0; 2], hull_concave: 0.0, near: 0.0, near_n: 0, interior: 0.0, closed: rim.is_empty() };
+    let mut row = Row {
+        nan: [0.0; 2],
+        flagged: [0.0; 2],
+        hull_concave: 0.0,
+        near: 0.0,
+        near_n: 0,
+        interior: 0.0,
+        closed: rim.is_empty(),
+        overlaps: false,
+    };
     for s in 0..2 {
         let r = field.scales()[s].radius_world;
         let (mut nan, mut flagged, mut kn, mut ki) = (0, 0, Vec::new(), Vec::new());
@@ -153,6 +164,7 @@ fn measure(input: &std::path::Path) -> Row {
             }
         }
         row.nan[s] = nan as f64 / n_used;
+        row.overlaps |= field.scales()[s].overlapping_columns > 0;
         row.flagged[s] = flagged as f64 / n_used;
         if s == 1 {
             (row.near_n, row.near, row.interior) = (kn.len(), median(kn), median(ki));
@@ -168,7 +180,9 @@ fn measure(input: &std::path::Path) -> Row {
 /// The table, asserted: every shared mesh has a value at (nearly) every vertex, no
 /// trusted (unflagged) convex-hull vertex reads concave at 3% of the diagonal, and trusted values
 /// within 3% of the diagonal of a boundary are not inflated against the rest (the ball sees the
-/// boundary there; untrusted ones are flagged, which closed meshes never are).
+/// boundary there; untrusted ones are flagged, which closed meshes never are, but for vertices
+/// inside another piece where pieces overlap: those have no value where their ball lies wholly
+/// inside the union, so NaN is bounded by 0.5% there).
 #[test]
 fn shared_meshes_have_values_or_flags() {
     let Some(dir) = super::util::shared_dir() else { return };
@@ -194,15 +208,19 @@ fn shared_meshes_have_values_or_flags() {
             r.near_n,
             r.interior
         );
-        assert!(r.nan.iter().all(|&x| x <= 0.001), "{name}: NaN share {:?}", r.nan);
+        let nan_bound = if r.overlaps { 0.005 } else { 0.001 };
+        assert!(r.nan.iter().all(|&x| x <= nan_bound), "{name}: NaN share {:?}", r.nan);
         assert!(r.hull_concave <= 0.02, "{name}: {} of the trusted convex-hull vertices have H < 0", pc(r.hull_concave));
         // A median of fewer than 50 trusted vertices near a boundary (where nearly all are
         // flagged) says nothing; NaN where a mesh has no boundary or nothing else.
         if r.near_n >= 50 && !r.interior.is_nan() {
             assert!(r.near <= 1.3 * r.interior, "{name}: near a boundary {:.2}, elsewhere {:.2}", r.near, r.interior);
         }
-        if r.closed {
+        if r.closed && !r.overlaps {
             assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
+        }
+        if r.closed {
+            assert!(r.flagged.iter().all(|&f| f <= 0.05), "{name}: flagged {:?}", r.flagged);
         }
     }
 }
