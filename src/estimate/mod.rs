@@ -155,6 +155,19 @@ pub struct Inputs<'a> {
     pub radius_vox: f64,
     /// The moments of [`Estimate::requests`], in that order.
     pub extra: &'a [&'a Moments],
+    /// The outward side of the surface at p, from its own faces (their area-weighted normal, in
+    /// the solid's orientation), on a surface that is not closed; zero on a closed one, whose
+    /// side the ball's parity solid tells more robustly, or where the faces cancel.
+    pub surface_out: DVec3,
+}
+
+impl Inputs<'_> {
+    /// The outward reference of the surface estimators (`patch`, `curve`): the surface's own
+    /// side where it is read one-sided ([`Inputs::surface_out`]), else the ball's (its
+    /// barycenter lies inside D whatever the curvature's sign, so p − s points out).
+    pub fn outward(&self) -> DVec3 {
+        if self.surface_out != DVec3::ZERO { self.surface_out } else { -self.ball.first() }
+    }
 }
 
 /// The record's fifth field: a name and its unit, a power of world length.

@@ -25,9 +25,10 @@
 //!
 //! and d1 is the tangential eigenvector of the smaller eigenvalue when S ≥ 0, of the larger when
 //! S < 0 (the sign of the difference above). On a sphere both are exact. The normal is the
-//! eigenvector most aligned with an outward reference, the ball neighbourhood's (the barycenter
-//! of B(r, p) ∩ D lies inside D whatever the curvature's sign), since the barycenter of a patch or
-//! curve lies outside D where κ1 + κ2 < 0. The record's fifth field (`Hbary`) is S/2.
+//! eigenvector most aligned with an outward reference ([`super::Inputs::outward`]): on a surface
+//! read one-sided, the surface's own faces' normal, so that these estimators need no ball; on a
+//! closed one the ball neighbourhood's (the barycenter of B(r, p) ∩ D lies inside D whatever the
+//! curvature's sign), since the barycenter of a patch or curve lies outside D where κ1 + κ2 < 0. The record's fifth field (`Hbary`) is S/2.
 
 use super::pca::Pca;
 use super::{BallCurvature, Estimate, FifthField, Inputs, Request};
@@ -54,8 +55,7 @@ impl Estimate for Patch {
         14.0
     }
     fn estimate(&self, inputs: &Inputs, h_world: f64) -> Option<BallCurvature> {
-        // The ball's barycenter lies inside D: p − s points out whatever the curvature.
-        surface_curvature(SurfaceKind::Patch, inputs.extra.first()?, -inputs.ball.first(), inputs.radius_vox, h_world)
+        surface_curvature(SurfaceKind::Patch, inputs.extra.first()?, inputs.outward(), inputs.radius_vox, h_world)
     }
 }
 
@@ -76,7 +76,7 @@ impl Estimate for Curve {
         11.0
     }
     fn estimate(&self, inputs: &Inputs, h_world: f64) -> Option<BallCurvature> {
-        surface_curvature(SurfaceKind::Curve, inputs.extra.first()?, -inputs.ball.first(), inputs.radius_vox, h_world)
+        surface_curvature(SurfaceKind::Curve, inputs.extra.first()?, inputs.outward(), inputs.radius_vox, h_world)
     }
 }
 

@@ -263,6 +263,8 @@ pub struct OutputSummary {
     pub flagged: Vec<usize>,
     /// The surface's topology.
     pub topology: Topology,
+    /// The scanner's viewpoint from the input's `camera` element.
+    pub viewpoint: Option<[f64; 3]>,
     /// Columns through overlapping or nested pieces, per scale.
     pub overlapping: Vec<usize>,
     /// Faces with the same three vertices as an earlier face (ignored).
@@ -283,8 +285,14 @@ impl OutputSummary {
         let mut w = Vec::new();
         let t = &self.topology;
         if !t.closed() {
+            let side = match self.viewpoint {
+                Some([x, y, z]) => {
+                    format!("from the scanner's viewpoint ({x}, {y}, {z}) of the camera element, each face turned to face it")
+                }
+                None => "from the faces' orientation".into(),
+            };
             w.push(format!(
-                "the surface is not closed: {} boundary edges in {} loops (holes, open rims), {} non-manifold edges, {} pieces; the solid is read one-sided, from the faces' orientation",
+                "the surface is not closed: {} boundary edges in {} loops (holes, open rims), {} non-manifold edges, {} pieces; the solid is read one-sided, {side}",
                 t.boundary_edges, t.boundary_loops, t.nonmanifold_edges, t.pieces
             ));
         }
@@ -895,7 +903,8 @@ impl Job {
         progress: &dyn Progress,
     ) -> Result<usize, JobError> {
         let units = m.units.unwrap_or_default();
-        let solid = Solid { closed: m.topology.is_some_and(|t| t.closed()), orient: m.orientation.unwrap_or(1) };
+        let viewpoint = m.mesh.as_ref().and_then(|r| r.info.viewpoint).map(DVec3::from);
+        let solid = Solid::new(m.topology.is_some_and(|t| t.closed()), m.orientation.unwrap_or(1), viewpoint);
         let (jpath, spath) = (self.path(journal_name), self.path(store_name));
         let mut journal = journal::Writer::open(&jpath).map_err(io_at(&jpath))?;
         let own = journal::read(&jpath).map_err(io_at(&jpath))?;
@@ -1003,6 +1012,7 @@ impl Job {
         summary.unbalanced = per_scale(|e| e.counts.unbalanced);
         summary.flagged = per_scale(|e| e.counts.flagged);
         summary.topology = m.topology.unwrap_or_default();
+        summary.viewpoint = m.mesh.as_ref().and_then(|r| r.info.viewpoint);
         summary.overlapping = per_scale(|e| e.counts.overlapping);
         summary.duplicate_faces = per_scale(|e| e.counts.duplicate_faces).first().copied().unwrap_or(0);
         Ok((records, mapped, summary))

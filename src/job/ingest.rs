@@ -41,6 +41,9 @@ pub struct MeshInfo {
     pub unreferenced: usize,
     /// Whether the input stored coordinates as `double`.
     pub double_precision: bool,
+    /// The scanner's viewpoint (world units), from the input's `camera` element.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viewpoint: Option<[f64; 3]>,
 }
 
 /// A buffered file writer that hashes what it writes.
@@ -125,6 +128,9 @@ impl MeshSink for Writers<'_> {
         }
         self.info.triangles += n;
         self.keep(TRIANGLES, r);
+    }
+    fn viewpoint(&mut self, p: DVec3) {
+        self.info.viewpoint = Some(p.to_array());
     }
 }
 

@@ -231,10 +231,11 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     let ne = cfg.estimators.len();
     let mut reports = Vec::new();
     let bbox = mesh.bbox();
-    let solid = Solid {
-        closed: Topology::of(&mesh.triangles, mesh.positions.len(), usize::MAX).closed(),
-        orient: orientation(&mesh.positions, &mesh.triangles),
-    };
+    let solid = Solid::new(
+        Topology::of(&mesh.triangles, mesh.positions.len(), usize::MAX).closed(),
+        orientation(&mesh.positions, &mesh.triangles),
+        mesh.viewpoint,
+    );
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let t0 = Instant::now();
         let sp = ScalePlan::new(bbox, r, cfg);

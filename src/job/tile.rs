@@ -62,6 +62,8 @@ pub struct Prepared {
     /// The local triangles (in global order, duplicates dropped), for the patch and curve
     /// estimators.
     tris: Vec<[u32; 3]>,
+    /// How the mesh's solid is read.
+    solid: Solid,
     /// Local vertices that lie inside another piece of a closed surface ([`buried`]); empty
     /// where no column passes through overlapping pieces.
     buried: Vec<bool>,
@@ -329,6 +331,14 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     let tris: Vec<[u32; 3]> = local_of[..3 * gtris.len()].chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect();
     let owned_local = &local_of[3 * gtris.len()..];
     let (tris, duplicates) = drop_duplicates(tris, |l| ids[l as usize], owned);
+    // A range map's faces turned to face its scanner.
+    let tris = match solid.viewpoint {
+        Some(v) => {
+            let eye = plan.frame.to_grid(v);
+            tris.into_iter().map(|t| Solid::facing(t, &grid, eye)).collect()
+        }
+        None => tris,
+    };
     let ext = plan.extended(bin.tile(k));
     let in_ext = |l: u32| {
         let g = grid[l as usize];
@@ -409,7 +419,7 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     } else {
         Vec::new()
     };
-    Prepared { k, owned, order, normal, open, grids, cols, tris, buried, counts }
+    Prepared { k, owned, order, normal, open, grids, cols, tris, solid, buried, counts }
 }
 
 /// Evaluates a prepared tile: the ball moments, the moment sets the estimators `est` request,
@@ -516,12 +526,17 @@ pub fn evaluate(
     let mut evaluated = 0;
     let mut ex: Vec<&Moments> = Vec::with_capacity(4);
     let mut counts = p.counts;
+    // The surface's own outward side where it is read one-sided (unit, grid frame = world axes).
+    let surface_out = |i: usize| match p.solid.closed {
+        true => DVec3::ZERO,
+        false => (p.normal[points[i].2 as usize] * p.solid.orient as f64).normalize_or_zero(),
+    };
     for (i, (&(_, rank, _), (m, reliability))) in points.iter().zip(&ball).enumerate() {
         counts.flagged += (reliability[0] < COVERED) as usize;
         for (e, &kind) in est.iter().enumerate() {
             ex.clear();
             ex.extend(reads[e].iter().map(|&q| &extra[q][i]));
-            let inputs = Inputs { ball: m, ball_radius_vox: r_used, radius_vox: r, extra: &ex };
+            let inputs = Inputs { ball: m, ball_radius_vox: r_used, radius_vox: r, extra: &ex, surface_out: surface_out(i) };
             if let Some(c) = kind.imp().estimate(&inputs, plan.frame.h) {
                 evaluated += (e == 0) as usize;
                 let o = (rank as usize * ne + e) * RECORD;

@@ -105,6 +105,8 @@ pub struct Mesh {
     pub poly_indices: Vec<u32>,
     /// Whether the source stored coordinates as `double`.
     pub double_precision: bool,
+    /// The scanner's viewpoint of a range map (world units), from a PLY `camera` element.
+    pub viewpoint: Option<DVec3>,
 }
 
 impl Mesh {
@@ -112,7 +114,7 @@ impl Mesh {
     pub fn from_triangles(positions: Vec<DVec3>, triangles: Vec<[u32; 3]>) -> Mesh {
         let poly_start = (0..=triangles.len() as u32).map(|f| 3 * f).collect();
         let poly_indices = triangles.iter().flatten().copied().collect();
-        Mesh { positions, triangles, poly_start, poly_indices, double_precision: false }
+        Mesh { positions, triangles, poly_start, poly_indices, double_precision: false, viewpoint: None }
     }
 
     /// Number of original polygons.

@@ -416,6 +416,30 @@ pub trait MeshSink {
     fn vertex(&mut self, p: DVec3);
     /// A polygon whose indices are all below the vertex count; it may have fewer than 3 corners.
     fn polygon(&mut self, idx: &[u32]);
+    /// The scanner's viewpoint, world units, when the file has one ([`VIEW`]).
+    fn viewpoint(&mut self, _p: DVec3) {}
+}
+
+/// The properties of a `camera` element that give the scanner's viewpoint of a range map (as
+/// Stanford's range scans and MeshLab's range maps carry it); its first record is read.
+pub const VIEW: [&str; 3] = ["view_px", "view_py", "view_pz"];
+
+/// Whether element `e` is a camera with a viewpoint.
+fn is_camera(e: &ElemDef) -> bool {
+    e.name == "camera" && e.count > 0 && VIEW.iter().all(|n| e.props.iter().any(|p| p.name == *n && p.list.is_none()))
+}
+
+/// The viewpoint read from a camera's first record, or an error naming it if not finite.
+fn checked_view(path: &Path, v: [f64; 3], location: String) -> Result<DVec3, MeshError> {
+    let v = DVec3::from(v);
+    if v.is_finite() {
+        return Ok(v);
+    }
+    Err(MeshError::Parse {
+        path: path.to_owned(),
+        element: "camera".into(),
+        msg: format!("record 0 at {location}: the viewpoint {v} is not finite"),
+    })
 }
 
 /// Streams a PLY file into `sink` without building a mesh: binary files are walked in place
@@ -474,6 +498,9 @@ impl<S: MeshSink> MeshSink for SkipCounter<'_, S> {
         self.skipped += (idx.len() < 3) as usize;
         self.inner.polygon(idx)
     }
+    fn viewpoint(&mut self, p: DVec3) {
+        self.inner.viewpoint(p)
+    }
 }
 
 /// Accumulates vertices and polygons and fan-triangulates them.
@@ -503,6 +530,9 @@ impl MeshSink for Builder {
         m.poly_indices.extend_from_slice(idx);
         m.poly_start.push(m.poly_indices.len() as u32);
         fan(idx, |t| m.triangles.push(t));
+    }
+    fn viewpoint(&mut self, p: DVec3) {
+        self.mesh.viewpoint = Some(p);
     }
 }
 
@@ -701,6 +731,17 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
                 }
                 emit(strip, &idx, bld);
             }
+        } else if is_camera(e) {
+            let (start, mut v) = (pos, [0.0; 3]);
+            for i in 0..e.count {
+                for pd in &e.props {
+                    let x = step_property(b, &mut pos, pd, be).ok_or_else(|| truncated(i, b.len()))?;
+                    if let Some(k) = VIEW.iter().position(|n| *n == pd.name).filter(|_| i == 0) {
+                        v[k] = x;
+                    }
+                }
+            }
+            bld.viewpoint(checked_view(path, v, format!("byte {start}"))?);
         } else if let Some(stride) = fixed {
             match stride.checked_mul(e.count).and_then(|n| pos.checked_add(n)).filter(|&end| end <= b.len()) {
                 Some(end) => pos = end,
@@ -759,17 +800,45 @@ impl PropertyAccess for VertexRec {
             "z" => 2,
             _ => return PropertyAccessResult::Ignored,
         };
-        self.p[k] = match prop {
-            Property::Char(v) => v as f64,
-            Property::UChar(v) => v as f64,
-            Property::Short(v) => v as f64,
-            Property::UShort(v) => v as f64,
-            Property::Int(v) => v as f64,
-            Property::UInt(v) => v as f64,
-            Property::Float(v) => v as f64,
-            Property::Double(v) => v,
-            _ => return PropertyAccessResult::UnsupportedType,
-        };
+        match scalar(prop) {
+            Some(v) => self.p[k] = v,
+            None => return PropertyAccessResult::UnsupportedType,
+        }
+        PropertyAccessResult::Set
+    }
+}
+
+/// A scalar property's value; `None` for a list.
+fn scalar(prop: Property) -> Option<f64> {
+    Some(match prop {
+        Property::Char(v) => v as f64,
+        Property::UChar(v) => v as f64,
+        Property::Short(v) => v as f64,
+        Property::UShort(v) => v as f64,
+        Property::Int(v) => v as f64,
+        Property::UInt(v) => v as f64,
+        Property::Float(v) => v as f64,
+        Property::Double(v) => v,
+        _ => return None,
+    })
+}
+
+/// A camera record's viewpoint ([`VIEW`]).
+#[derive(Default)]
+struct CameraRec {
+    p: [f64; 3],
+}
+
+impl PropertyAccess for CameraRec {
+    fn new() -> Self {
+        Self::default()
+    }
+    fn set_property(&mut self, name: &str, prop: Property) -> PropertyAccessResult {
+        let Some(k) = VIEW.iter().position(|n| *n == name) else { return PropertyAccessResult::Ignored };
+        match scalar(prop) {
+            Some(v) => self.p[k] = v,
+            None => return PropertyAccessResult::UnsupportedType,
+        }
         PropertyAccessResult::Set
     }
 }
@@ -869,6 +938,12 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
                     emit(strip, &idx, bld);
                 }
             }
+            "camera" if h.elements.iter().any(|e| e.name == "camera" && is_camera(e)) => {
+                let recs = Parser::<CameraRec>::new().read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
+                if let Some(r) = recs.first() {
+                    bld.viewpoint(checked_view(path, r.p, record_location(first_line, 0))?);
+                }
+            }
             _ => {
                 Parser::<Skip>::new().read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
             }
@@ -930,6 +1005,50 @@ mod tests {
                 assert!((b - a).cross(c - a).z > 0.0, "triangle {t:?} is reversed");
             }
         }
+    }
+
+    /// A range map's `camera` element gives the scanner's viewpoint (its first record; other
+    /// properties, such as Stanford's axes and scales, stepped over), in ASCII and binary files,
+    /// before or after the faces; a camera without the three view_p properties is ignored, and a
+    /// non-finite viewpoint is an error naming the element.
+    #[test]
+    fn camera_element_gives_the_viewpoint() {
+        let head = |fmt: &str, cam: &str| {
+            format!(
+                "ply\nformat {fmt} 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n{cam}element face 1\nproperty list uchar int vertex_indices\nend_header\n"
+            )
+        };
+        let cam = "element camera 2\nproperty float view_px\nproperty float view_py\nproperty list uchar float extra\nproperty double view_pz\nproperty float scale\n";
+        let ascii = format!("{}0 0 0\n1 0 0\n0 1 0\n1.5 -2 2 7 8 3.25 1\n9 9 0 9 9\n3 0 1 2\n", head("ascii", cam));
+        let mut bin = head("binary_little_endian", cam).into_bytes();
+        for x in [0f32, 0., 0., 1., 0., 0., 0., 1., 0.] {
+            bin.extend(x.to_le_bytes());
+        }
+        for (p, q, z) in [(1.5f32, -2f32, 3.25f64), (9., 9., 9.)] {
+            bin.extend(p.to_le_bytes());
+            bin.extend(q.to_le_bytes());
+            bin.extend([2u8]);
+            bin.extend(7f32.to_le_bytes());
+            bin.extend(8f32.to_le_bytes());
+            bin.extend(z.to_le_bytes());
+            bin.extend(1f32.to_le_bytes());
+        }
+        bin.push(3);
+        for v in [0i32, 1, 2] {
+            bin.extend(v.to_le_bytes());
+        }
+        let mut bad = bin.clone();
+        let at = head("binary_little_endian", cam).len() + 36;
+        bad[at..at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+        for bytes in [ascii.into_bytes(), bin] {
+            let m = read_ply_bytes(Path::new("cam.ply"), &bytes).unwrap();
+            assert_eq!(m.viewpoint, Some(DVec3::new(1.5, -2.0, 3.25)));
+            assert_eq!(m.triangles, vec![[0, 1, 2]]);
+        }
+        let m = read_ply_bytes(Path::new("t.ply"), TETRA_ASCII.as_bytes()).unwrap();
+        assert_eq!(m.viewpoint, None, "a camera with view_px alone");
+        let e = read_ply_bytes(Path::new("bad.ply"), &bad).unwrap_err().to_string();
+        assert!(e.contains("bad.ply") && e.contains("camera") && e.contains("byte") && e.contains("not finite"), "{e}");
     }
 
     #[test]

@@ -32,13 +32,35 @@ use robust::{Coord, orient2d};
 use crate::brick::{ColumnRect, ceil_i, floor_i};
 
 /// How a whole mesh's solid is read, decided once for it so that no tile decides alone.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Solid {
     /// Closed, read by even-odd parity, or read one-sided
     /// ([`crate::mesh::topology::Topology::closed`]).
     pub closed: bool,
     /// The faces' orientation: +1 outward, −1 inward ([`orientation::orientation`]).
     pub orient: i8,
+    /// The scanner's viewpoint (world units) of a surface that is not closed: each face is
+    /// turned to face it ([`Solid::facing`]), as a scanner sees the outside of what it scans.
+    pub viewpoint: Option<DVec3>,
+}
+
+impl Solid {
+    /// The reading of a mesh from its topology, its faces' orientation vote and its scanner's
+    /// viewpoint (a range map's `camera` element), which decides each face's side instead of the
+    /// vote on a surface that is not closed (a closed one keeps its faces).
+    pub fn new(closed: bool, orient: i8, viewpoint: Option<DVec3>) -> Solid {
+        match viewpoint {
+            Some(v) if !closed => Solid { closed, orient: 1, viewpoint: Some(v) },
+            _ => Solid { closed, orient, viewpoint: None },
+        }
+    }
+
+    /// Triangle `t` (corners in `grid`, the viewpoint there `eye`) turned to face the viewpoint
+    /// where it faces away; kept where the viewpoint lies in its plane.
+    pub fn facing(t: [u32; 3], grid: &[DVec3], eye: DVec3) -> [u32; 3] {
+        let [a, b, c] = t.map(|v| grid[v as usize]);
+        if (b - a).cross(c - a).dot(eye - a) < 0.0 { [t[0], t[2], t[1]] } else { t }
+    }
 }
 
 /// Where a column along x or y starts, read from the z-columns there ([`ColumnSet::build_clipped`]).

@@ -151,11 +151,8 @@ fn open_hemisphere_interior_is_accurate() {
     interior_accuracy("open hemisphere", &upper, 0.1, |_| (1.0, 1.0));
 }
 
-/// The height field z = (a x² + b y²)/2 over [−1, 1]², faces facing up: seen from above it is
-/// concave, so with the solid below k = −(principal curvatures of the graph).
-#[test]
-fn open_paraboloid_interior_is_accurate() {
-    let (a, b, n) = (1.0, 0.4, 200usize);
+/// The height field z = (a x² + b y²)/2 over [−1, 1]² on an n × n grid, faces facing up.
+fn paraboloid(a: f64, b: f64, n: usize) -> Mesh {
     let at = |i: usize| -1.0 + 2.0 * i as f64 / n as f64;
     let positions: Vec<DVec3> =
         (0..=n).flat_map(|j| (0..=n).map(move |i| (at(i), at(j)))).map(|(x, y)| DVec3::new(x, y, (a * x * x + b * y * y) / 2.0)).collect();
@@ -163,16 +160,129 @@ fn open_paraboloid_interior_is_accurate() {
     let triangles = (0..n)
         .flat_map(|j| (0..n).flat_map(move |i| [[id(i, j), id(i + 1, j), id(i + 1, j + 1)], [id(i, j), id(i + 1, j + 1), id(i, j + 1)]]))
         .collect();
-    let mesh = Mesh::from_triangles(positions, triangles);
-    interior_accuracy("open paraboloid", &mesh, 0.1, |p| {
-        // Principal curvatures of a graph: H and K from the first and second fundamental forms.
-        let (fx, fy) = (a * p.x, b * p.y);
-        let w = 1.0 + fx * fx + fy * fy;
-        let k = a * b / (w * w);
-        let h = ((1.0 + fy * fy) * a + (1.0 + fx * fx) * b) / (2.0 * w.powf(1.5));
-        let d = (h * h - k).max(0.0).sqrt();
-        (-(h - d), -(h + d))
-    });
+    Mesh::from_triangles(positions, triangles)
+}
+
+/// A range map whose faces are not consistently oriented (a third flipped at random), or all
+/// facing away from the scanner, with the scanner's viewpoint (a PLY `camera` element): each face
+/// is turned to face it, and the values are those of the consistently oriented map, bit for bit.
+/// Without the viewpoint, the randomly flipped map reads most of its vertices wrong.
+#[test]
+fn a_range_maps_viewpoint_orients_its_faces() {
+    let good = paraboloid(1.0, 0.4, 120);
+    let eval = subset(&good, 0.3, 9);
+    let r = 0.1;
+    let want = run(&good, &eval, r, 16.0, Integrator::Columns, 192);
+    let mixed = a_third_flipped(&good);
+    let away = Mesh::from_triangles(good.positions.clone(), good.triangles.iter().map(|&t| [t[0], t[2], t[1]]).collect());
+    let without = differing(&want, &run(&mixed, &eval, r, 16.0, Integrator::Columns, 192), &eval);
+    for (name, mut m) in [("a third flipped", mixed), ("all facing away", away)] {
+        m.viewpoint = Some(DVec3::new(0.2, -0.1, 10.0));
+        let got = run(&m, &eval, r, 16.0, Integrator::Columns, 192);
+        assert_eq!(differing(&want, &got, &eval), 0, "{name}, seen from the scanner");
+    }
+    let n = eval.iter().filter(|&&e| e).count();
+    eprintln!("range map, a third of its faces flipped: without the viewpoint {without} of {n} vertices differ");
+    assert!(without > n / 2, "{without} of {n}");
+    // The same through a PLY file and a job directory: the camera element is read, kept in the
+    // job and reported.
+    let d = tempfile::tempdir().unwrap();
+    let ply = |m: &Mesh, camera: bool| {
+        let mut t = format!(
+            "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\n",
+            m.positions.len()
+        );
+        if camera {
+            t += "element camera 1\nproperty float view_px\nproperty float view_py\nproperty float view_pz\n";
+        }
+        t += &format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", m.triangles.len());
+        for p in &m.positions {
+            t += &format!("{} {} {}\n", p.x, p.y, p.z);
+        }
+        if camera {
+            t += "0.2 -0.1 10\n";
+        }
+        for f in &m.triangles {
+            t += &format!("3 {} {} {}\n", f[0], f[1], f[2]);
+        }
+        t
+    };
+    let outs: Vec<(Vec<u8>, String)> = [(ply(&good, false), "good"), (ply(&a_third_flipped(&good), true), "mixed")]
+        .into_iter()
+        .map(|(text, name)| {
+            let (input, out) = (d.path().join(format!("{name}.ply")), d.path().join(format!("{name}.csv")));
+            std::fs::write(&input, text).unwrap();
+            let o = std::process::Command::new(super::util::bin())
+                .arg("curvature")
+                .arg(&input)
+                .arg("-o")
+                .arg(&out)
+                .args(["--radius", "0.1", "--format", "csv", "--progress", "none"])
+                .output()
+                .unwrap();
+            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+            (std::fs::read(&out).unwrap(), String::from_utf8_lossy(&o.stderr).into_owned())
+        })
+        .collect();
+    assert!(outs[1].1.contains("scanner's viewpoint (0.2"), "{}", outs[1].1);
+    assert!(outs[0].0 == outs[1].0, "the viewpoint turns the flipped faces back");
+}
+
+/// `good` with a third of its faces flipped at random (seeded).
+fn a_third_flipped(good: &Mesh) -> Mesh {
+    let mut rng = iicurv::mesh::shapes::SplitMix(3);
+    Mesh::from_triangles(
+        good.positions.clone(),
+        good.triangles.iter().map(|&t| if rng.uniform() < 1.0 / 3.0 { [t[0], t[2], t[1]] } else { t }).collect(),
+    )
+}
+
+/// The height field z = (a x² + b y²)/2 over [−1, 1]², faces facing up: seen from above it is
+/// concave, so with the solid below k = −(principal curvatures of the graph).
+#[test]
+fn open_paraboloid_interior_is_accurate() {
+    let (a, b) = (1.0, 0.4);
+    let mesh = paraboloid(a, b, 200);
+    interior_accuracy("open paraboloid", &mesh, 0.1, |p| paraboloid_exact(a, b, p));
+}
+
+/// The exact curvatures of [`paraboloid`] at p with the solid below: −(the graph's principal
+/// curvatures, from H and K of its first and second fundamental forms).
+fn paraboloid_exact(a: f64, b: f64, p: DVec3) -> (f64, f64) {
+    let (fx, fy) = (a * p.x, b * p.y);
+    let w = 1.0 + fx * fx + fy * fy;
+    let k = a * b / (w * w);
+    let h = ((1.0 + fy * fy) * a + (1.0 + fx * fx) * b) / (2.0 * w.powf(1.5));
+    let d = (h * h - k).max(0.0).sqrt();
+    (-(h - d), -(h + d))
+}
+
+/// `patch` and `curve` on an open sheet take its side from its own faces, not from the ball:
+/// on the open paraboloid every interior vertex (farther than r from the rim) has a value, within
+/// the closed shapes' bound at r = 0.1 and edge r/10 (1% RMS, `accuracy::patch_and_curve_converge`).
+#[test]
+fn patch_and_curve_on_an_open_sheet() {
+    use iicurv::estimate::Estimator;
+    let (a, b, r) = (1.0, 0.4, 0.1);
+    let mesh = paraboloid(a, b, 200);
+    let eval = subset(&mesh, 0.2, 6);
+    let mut cfg = iicurv::job::JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
+    cfg.estimators = vec![Estimator::Patch, Estimator::Curve];
+    let store = iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
+    let dist = rim_distance(&mesh);
+    for (slot, name) in ["patch", "curve"].into_iter().enumerate() {
+        let (mut vs, mut kmax) = (Vec::new(), 0.0f64);
+        for v in (0..mesh.positions.len()).filter(|&v| eval[v] && dist[v] > r) {
+            let rec = store.get(v, slot);
+            assert!(!rec[0].is_nan(), "{name}: interior vertex {v} has no value");
+            let (e1, e2) = paraboloid_exact(a, b, mesh.positions[v]);
+            kmax = kmax.max(e1.abs()).max(e2.abs());
+            vs.push((rec[0] as f64, rec[1] as f64, e1, e2));
+        }
+        let e = rms(&vs, kmax);
+        eprintln!("open paraboloid, {name}, r = {r}: {} interior vertices, RMS {:.3}%", vs.len(), 100.0 * e);
+        assert!(vs.len() > 3000 && e <= 0.01, "{name}: RMS {e}");
+    }
 }
 
 /// A closed spherical shell thinner than the ball (0.2 r): the outer surface reads as the sphere
