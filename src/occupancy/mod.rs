@@ -604,13 +604,10 @@ impl ColumnSet {
     pub fn winding_above(&self, i: i64, j: i64, z: f64) -> i32 {
         let Some(k) = self.index(i, j) else { return 0 };
         let (s, w0) = self.wstart.get(k).copied().unwrap_or((f64::NEG_INFINITY, 0));
-        let x = self.xrange(k);
-        w0 + self.xz[x.clone()]
-            .iter()
-            .zip(&self.xd[x])
-            .filter(|&(&c, _)| c > s && c <= z)
-            .map(|(_, &d)| (d * self.orient) as i32)
-            .sum::<i32>()
+        // Sorted by z: the crossings in (s, z].
+        let (xz, xd) = (&self.xz[self.xrange(k)], &self.xd[self.xrange(k)]);
+        let (lo, hi) = (xz.partition_point(|&c| c <= s), xz.partition_point(|&c| c <= z));
+        w0 + xd[lo..hi.max(lo)].iter().map(|&d| (d * self.orient) as i32).sum::<i32>()
     }
 
     /// Whether some column is flagged [`OVERLAP`].
