@@ -28,7 +28,8 @@
 //! eigenvector most aligned with an outward reference ([`super::Inputs::outward`]): on a surface
 //! read one-sided, the surface's own faces' normal, so that these estimators need no ball; on a
 //! closed one the ball neighbourhood's (the barycenter of B(r, p) ∩ D lies inside D whatever the
-//! curvature's sign), since the barycenter of a patch or curve lies outside D where κ1 + κ2 < 0. The record's fifth field (`Hbary`) is S/2.
+//! curvature's sign), since the barycenter of a patch or curve lies outside D where κ1 + κ2 < 0.
+//! The record's fifth field (`Hbary`) is S/2.
 
 use super::pca::Pca;
 use super::{BallCurvature, Estimate, FifthField, Inputs, Request};
