@@ -404,8 +404,8 @@ fn fft_refuses_an_open_surface() {
 /// - every vertex inside the other sphere (by more than 2h) is flagged: it is not on the
 ///   solid's boundary;
 /// - every other vertex's H* (eq. 28, from the ball's volume) is that of the union's exact
-///   volume in its ball (a 48³ quadrature), within 0.03/r, also where the ball reaches the
-///   crease between the spheres. (By parity the lens was outside: off by up to 1.43/r there.)
+///   volume in its ball (a 48³ quadrature), within 0.015/r, also where the ball reaches the
+///   crease between the spheres. (By parity the lens was outside: off by up to 1.08/r there.)
 #[test]
 fn overlapping_spheres_read_as_their_union() {
     let (r, n) = (0.15, 16.0);
@@ -463,6 +463,6 @@ fn overlapping_spheres_read_as_their_union() {
         "two spheres: {buried} buried vertices flagged; {crease} near the crease, worst |H* - truth|·r {worst:.4}; far from it RMS {rms_far:.4}"
     );
     assert!(buried > 500 && crease > 300 && far.len() > 2000, "{buried} {crease} {}", far.len());
-    assert!(worst <= 0.03, "worst {worst}");
+    assert!(worst <= 0.015, "worst {worst}");
     assert!(rms_far <= 0.01, "far RMS {rms_far}");
 }
