@@ -40,6 +40,8 @@ pub struct Plan {
     /// The surface's topology (`None` when the mesh's triangles do not fit in half the budget:
     /// the run counts it).
     pub topology: Option<Topology>,
+    /// The scanner's viewpoint from the input's `camera` element.
+    pub viewpoint: Option<DVec3>,
     /// Diagonal of the vertices' bounding box, world units.
     pub diagonal: f64,
     /// Memory budget, bytes.
@@ -69,6 +71,7 @@ struct Scan {
     /// The fan triangles, kept while they fit in `keep` triangles (for the topology).
     triangles: Vec<[u32; 3]>,
     keep: usize,
+    viewpoint: Option<DVec3>,
 }
 
 impl MeshSink for Scan {
@@ -88,6 +91,9 @@ impl MeshSink for Scan {
         } else {
             self.triangles = Vec::new();
         }
+    }
+    fn viewpoint(&mut self, p: DVec3) {
+        self.viewpoint = Some(p);
     }
 }
 
@@ -171,6 +177,7 @@ impl Plan {
             input: input.to_owned(),
             counts: (sc.n, sc.tris, sc.polys),
             topology: (sc.tris <= sc.keep).then(|| Topology::of(&sc.triangles, sc.n, (opts.memory / 4) as usize)),
+            viewpoint: sc.viewpoint,
             diagonal,
             memory: opts.memory,
             threads,
@@ -196,6 +203,13 @@ impl std::fmt::Display for Plan {
         match &self.topology {
             Some(t) => writeln!(f, "  surface: {t}")?,
             None => writeln!(f, "  surface: not counted here (the triangles exceed half the memory budget); the run reports it")?,
+        }
+        if let Some(v) = self.viewpoint {
+            writeln!(
+                f,
+                "  scanner's viewpoint (camera element): ({}, {}, {}); on a surface that is not closed every face is turned to face it",
+                v.x, v.y, v.z
+            )?;
         }
         writeln!(
             f,

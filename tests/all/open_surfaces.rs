@@ -225,6 +225,16 @@ fn a_range_maps_viewpoint_orients_its_faces() {
         })
         .collect();
     assert!(outs[1].1.contains("scanner's viewpoint (0.2"), "{}", outs[1].1);
+    let plan = std::process::Command::new(super::util::bin())
+        .arg("curvature")
+        .arg(d.path().join("mixed.ply"))
+        .arg("-o")
+        .arg(d.path().join("plan.csv"))
+        .args(["--radius", "0.1", "--plan"])
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&plan.stdout);
+    assert!(plan.status.success() && text.contains("scanner's viewpoint (camera element): (0.2"), "{text}");
     assert!(outs[0].0 == outs[1].0, "the viewpoint turns the flipped faces back");
 }
 
