@@ -411,9 +411,8 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     grids[2] = grid;
     cols[2] = Some(zcols);
     // Overlaps are read as the union on a closed surface only (one-sided, each sheet is read
-    // alone).
-    // (A point inside two pieces lies on a z-column of the tile through both: the test needs
-    // no tile without such a column.)
+    // alone). A point inside two pieces lies on a z-column of the tile through both, so tiles
+    // without such a column need no test.
     let buried = if solid.closed && cols[2].as_ref().is_some_and(ColumnSet::overlaps) {
         buried(&order, &grids, &cols, normal.len())
     } else {
@@ -473,13 +472,6 @@ pub fn evaluate(
         }
         _ => (columns_moments(&columns::BallKernel::new(r)).into_iter().map(|(m, cv)| (m, cv.shares(r))).collect(), r),
     };
-    // A vertex inside another piece is not on the solid's boundary: no part of its disc is
-    // covered by the surface of the solid.
-    let ball: Vec<(Moments, [f64; 2])> = if p.buried.is_empty() {
-        ball
-    } else {
-        ball.into_iter().zip(&points).map(|((m, rel), &(_, _, l))| (m, if p.buried[l as usize] { [0.0, rel[1]] } else { rel })).collect()
-    };
     // The distinct requests of the chosen estimators, each computed once.
     let mut requests: Vec<Request> = Vec::new();
     for e in est {
@@ -526,21 +518,22 @@ pub fn evaluate(
     let mut evaluated = 0;
     let mut ex: Vec<&Moments> = Vec::with_capacity(4);
     let mut counts = p.counts;
-    // The surface's own outward side where it is read one-sided (unit, grid frame = world axes).
-    let surface_out = |i: usize| match p.solid.closed {
-        true => DVec3::ZERO,
-        false => (p.normal[points[i].2 as usize] * p.solid.orient as f64).normalize_or_zero(),
-    };
-    for (i, (&(_, rank, _), (m, reliability))) in points.iter().zip(&ball).enumerate() {
+    for (i, (&(_, rank, l), (m, rel))) in points.iter().zip(&ball).enumerate() {
+        // A vertex inside another piece is not on the solid's boundary: no part of its disc is
+        // covered by the surface of the solid.
+        let reliability = if p.buried.get(l as usize).is_some_and(|&b| b) { [0.0, rel[1]] } else { *rel };
         counts.flagged += (reliability[0] < COVERED) as usize;
+        // The surface's own outward side where it is read one-sided (unit, grid frame = world
+        // axes).
+        let surface_out = if p.solid.closed { DVec3::ZERO } else { (p.normal[l as usize] * p.solid.orient as f64).normalize_or_zero() };
         for (e, &kind) in est.iter().enumerate() {
             ex.clear();
             ex.extend(reads[e].iter().map(|&q| &extra[q][i]));
-            let inputs = Inputs { ball: m, ball_radius_vox: r_used, radius_vox: r, extra: &ex, surface_out: surface_out(i) };
+            let inputs = Inputs { ball: m, ball_radius_vox: r_used, radius_vox: r, extra: &ex, surface_out };
             if let Some(c) = kind.imp().estimate(&inputs, plan.frame.h) {
                 evaluated += (e == 0) as usize;
                 let o = (rank as usize * ne + e) * RECORD;
-                block[o..o + RECORD].copy_from_slice(&units.store(kind, &c, *reliability));
+                block[o..o + RECORD].copy_from_slice(&units.store(kind, &c, reliability));
             }
         }
     }

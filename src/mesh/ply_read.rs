@@ -420,6 +420,9 @@ pub trait MeshSink {
     fn viewpoint(&mut self, _p: DVec3) {}
 }
 
+/// The vertex position properties.
+const XYZ: [&str; 3] = ["x", "y", "z"];
+
 /// The properties of a `camera` element that give the scanner's viewpoint of a range map (as
 /// Stanford's range scans and MeshLab's range maps carry it); its first record is read.
 pub const VIEW: [&str; 3] = ["view_px", "view_py", "view_pz"];
@@ -551,7 +554,7 @@ fn xyz_props(path: &Path, e: &ElemDef) -> Result<[usize; 3], MeshError> {
             .position(|p| p.name == n && p.list.is_none())
             .ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: format!("element 'vertex' has no scalar property '{n}'") })
     };
-    Ok([find("x")?, find("y")?, find("z")?])
+    Ok([find(XYZ[0])?, find(XYZ[1])?, find(XYZ[2])?])
 }
 
 fn face_list_prop(e: &ElemDef) -> Option<usize> {
@@ -784,22 +787,19 @@ fn step_property(b: &[u8], pos: &mut usize, p: &PropDef, be: bool) -> Option<f64
 
 // --- The ply-rs-bw path (ASCII) -----------------------------------------------------------
 
-#[derive(Default)]
-struct VertexRec {
+/// Three scalar properties of a record, by name: a vertex's `x`, `y`, `z` ([`XYZ`]) or a
+/// camera's viewpoint ([`VIEW`]).
+struct Scalars3<const CAMERA: bool> {
     p: [f64; 3],
 }
 
-impl PropertyAccess for VertexRec {
+impl<const CAMERA: bool> PropertyAccess for Scalars3<CAMERA> {
     fn new() -> Self {
-        Self::default()
+        Scalars3 { p: [0.0; 3] }
     }
     fn set_property(&mut self, name: &str, prop: Property) -> PropertyAccessResult {
-        let k = match name {
-            "x" => 0,
-            "y" => 1,
-            "z" => 2,
-            _ => return PropertyAccessResult::Ignored,
-        };
+        let names = if CAMERA { VIEW } else { XYZ };
+        let Some(k) = names.iter().position(|n| *n == name) else { return PropertyAccessResult::Ignored };
         match scalar(prop) {
             Some(v) => self.p[k] = v,
             None => return PropertyAccessResult::UnsupportedType,
@@ -821,26 +821,6 @@ fn scalar(prop: Property) -> Option<f64> {
         Property::Double(v) => v,
         _ => return None,
     })
-}
-
-/// A camera record's viewpoint ([`VIEW`]).
-#[derive(Default)]
-struct CameraRec {
-    p: [f64; 3],
-}
-
-impl PropertyAccess for CameraRec {
-    fn new() -> Self {
-        Self::default()
-    }
-    fn set_property(&mut self, name: &str, prop: Property) -> PropertyAccessResult {
-        let Some(k) = VIEW.iter().position(|n| *n == name) else { return PropertyAccessResult::Ignored };
-        match scalar(prop) {
-            Some(v) => self.p[k] = v,
-            None => return PropertyAccessResult::UnsupportedType,
-        }
-        PropertyAccessResult::Set
-    }
 }
 
 #[derive(Default)]
@@ -883,9 +863,9 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
     use ply_rs_bw::parser::{Parser, Reader};
     let (ve, fe) = check_elements(path, h)?;
     xyz_props(path, ve)?;
-    let double = ve.props.iter().any(|p| ["x", "y", "z"].contains(&p.name.as_str()) && p.ty == Scalar::F64);
+    let double = ve.props.iter().any(|p| XYZ.contains(&p.name.as_str()) && p.ty == Scalar::F64);
     let mut reader = Reader::new(std::io::BufReader::new(b));
-    let vp = Parser::<VertexRec>::new();
+    let vp = Parser::<Scalars3<false>>::new();
     let header = vp.read_header(&mut reader).map_err(|e| MeshError::Header {
         path: path.to_owned(),
         line: e.line().unwrap_or(0),
@@ -938,8 +918,9 @@ fn read_with_crate(path: &Path, b: &[u8], h: &Header, bld: &mut impl MeshSink) -
                     emit(strip, &idx, bld);
                 }
             }
-            "camera" if h.elements.iter().any(|e| e.name == "camera" && is_camera(e)) => {
-                let recs = Parser::<CameraRec>::new().read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
+            "camera" if h.elements.iter().find(|e| e.name == "camera").is_some_and(is_camera) => {
+                let recs =
+                    Parser::<Scalars3<true>>::new().read_payload_for_element(&mut reader, def, &header).map_err(|e| perr(name, e))?;
                 if let Some(r) = recs.first() {
                     bld.viewpoint(checked_view(path, r.p, record_location(first_line, 0))?);
                 }

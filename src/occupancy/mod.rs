@@ -273,36 +273,24 @@ pub fn crossings_to_intervals(cr: &mut [(f64, i8)], out: &mut Vec<[f64; 2]>) -> 
 /// above (`total` = 0, even, for a column whose state at `range.0` is known).
 fn parity_intervals(cr: &mut [(f64, i8)], w0: i32, total: i32, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
     cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-    let inside = |w: i32| w % 2 != 0 && (total - w) % 2 != 0;
-    let mut w = w0;
-    let mut open = inside(w).then_some(range.0);
-    for &(z, _) in cr.iter() {
-        w += 1;
-        match (open, inside(w)) {
-            (None, true) => open = Some(z),
-            (Some(z0), false) => {
-                if z > z0 {
-                    out.push([z0, z]);
-                }
-                open = None;
-            }
-            _ => {}
-        }
-    }
-    if let Some(z0) = open {
-        out.push([z0, range.1]);
-    }
+    runs(cr, w0, |_| 1, |w| w % 2 != 0 && (total - w) % 2 != 0, range, out);
 }
 
 /// Appends the intervals of `range` where the winding number w (the crossings' orientations
 /// `orient`·d summed from `w0` at `range.0`; `cr` sorted by z) is at least 1: the union of
 /// overlapping pieces, as the generalized winding number reads them (w > ½).
 fn winding_intervals(cr: &[(f64, i8)], w0: i32, orient: i8, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
+    runs(cr, w0, |d| (d * orient) as i32, |w| w >= 1, range, out);
+}
+
+/// Appends the intervals of `range` where `inside(w)` holds, w counted from `w0` at `range.0`
+/// and moved by `step(d)` at each crossing of `cr` (sorted by z); empty intervals are dropped.
+fn runs(cr: &[(f64, i8)], w0: i32, step: impl Fn(i8) -> i32, inside: impl Fn(i32) -> bool, range: (f64, f64), out: &mut Vec<[f64; 2]>) {
     let mut w = w0;
-    let mut open = (w >= 1).then_some(range.0);
+    let mut open = inside(w).then_some(range.0);
     for &(z, d) in cr {
-        w += (d * orient) as i32;
-        match (open, w >= 1) {
+        w += step(d);
+        match (open, inside(w)) {
             (None, true) => open = Some(z),
             (Some(z0), false) => {
                 if z > z0 {

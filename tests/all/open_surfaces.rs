@@ -2,7 +2,7 @@
 //! punched, an open hemisphere, an open paraboloid height field, and a shell thinner than the
 //! ball. Holes are punched by removing the faces whose centroid is within the hole radius of a
 //! centre; "flagged" means a `cover` below [`COVERED`].
-use super::util::{run, subset};
+use super::util::{iicurv, run, subset};
 use glam::DVec3;
 use iicurv::integrate::Integrator;
 use iicurv::mesh::Mesh;
@@ -212,30 +212,14 @@ fn a_range_maps_viewpoint_orients_its_faces() {
         .map(|(text, name)| {
             let (input, out) = (d.path().join(format!("{name}.ply")), d.path().join(format!("{name}.csv")));
             std::fs::write(&input, text).unwrap();
-            let o = std::process::Command::new(super::util::bin())
-                .arg("curvature")
-                .arg(&input)
-                .arg("-o")
-                .arg(&out)
-                .args(["--radius", "0.1", "--format", "csv", "--progress", "none"])
-                .output()
-                .unwrap();
-            assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-            (std::fs::read(&out).unwrap(), String::from_utf8_lossy(&o.stderr).into_owned())
+            let (_, err) = iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"0.1", &"--format", &"csv", &"--progress", &"none"]);
+            (std::fs::read(&out).unwrap(), err)
         })
         .collect();
     assert!(outs[1].1.contains("scanner's viewpoint (0.2"), "{}", outs[1].1);
-    let plan = std::process::Command::new(super::util::bin())
-        .arg("curvature")
-        .arg(d.path().join("mixed.ply"))
-        .arg("-o")
-        .arg(d.path().join("plan.csv"))
-        .args(["--radius", "0.1", "--plan"])
-        .output()
-        .unwrap();
-    let text = String::from_utf8_lossy(&plan.stdout);
-    assert!(plan.status.success() && text.contains("scanner's viewpoint (camera element): (0.2"), "{text}");
     assert!(outs[0].0 == outs[1].0, "the viewpoint turns the flipped faces back");
+    let (text, _) = iicurv(&[&"curvature", &d.path().join("mixed.ply"), &"-o", &d.path().join("plan.csv"), &"--radius", &"0.1", &"--plan"]);
+    assert!(text.contains("scanner's viewpoint (camera element): (0.2"), "{text}");
 }
 
 /// `good` with a third of its faces flipped at random (seeded).

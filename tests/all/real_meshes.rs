@@ -1,6 +1,6 @@
 //! The shared real meshes end to end: finite output on every referenced vertex. Skipped, with
 //! a note on stderr, when `../shared/meshes` is absent.
-use super::util::{bin, shared_mesh};
+use super::util::{bin, iicurv, shared_mesh};
 use std::process::Command;
 
 #[test]
@@ -53,15 +53,7 @@ fn shared_meshes_do_not_depend_on_the_tiling() {
             .iter()
             .map(|t| {
                 let out = dir.path().join(format!("out{t}.ply"));
-                let o = Command::new(bin())
-                    .arg("curvature")
-                    .arg(&input)
-                    .arg("-o")
-                    .arg(&out)
-                    .args(["--radius", "1%,3%", "--tile-columns", t, "--progress", "none"])
-                    .output()
-                    .unwrap();
-                assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+                iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"1%,3%", &"--tile-columns", t, &"--progress", &"none"]);
                 std::fs::read(&out).unwrap()
             })
             .collect();

@@ -31,6 +31,15 @@ pub fn bin() -> std::path::PathBuf {
     env!("CARGO_BIN_EXE_iicurv").into()
 }
 
+/// Runs the built `iicurv` binary with `args`, asserts that it succeeded (showing its stderr
+/// otherwise), and returns its stdout and stderr.
+pub fn iicurv(args: &[&dyn AsRef<std::ffi::OsStr>]) -> (String, String) {
+    let o = std::process::Command::new(bin()).args(args.iter().map(|a| a.as_ref())).output().unwrap();
+    let (out, err) = (String::from_utf8_lossy(&o.stdout).into_owned(), String::from_utf8_lossy(&o.stderr).into_owned());
+    assert!(o.status.success(), "iicurv {:?}: {err}", args.iter().map(|a| a.as_ref()).collect::<Vec<_>>());
+    (out, err)
+}
+
 /// The directory of the shared real meshes, or `None` (with a loud note) when it is absent.
 pub fn shared_dir() -> Option<std::path::PathBuf> {
     let d = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes");
