@@ -557,7 +557,10 @@ impl BallKernel {
 /// With `SHEET`, each lane integrates its ball's one-sided solid instead ([`sheet_interval`],
 /// [`sheet_segments`] for the columns read one by one) and counts its [`Cover`]; without, the
 /// solid of the even-odd intervals (a column of one oriented crossing is then empty, as its
-/// parity intervals are).
+/// parity intervals are). The one-sided pass gathers every lane whose ball reaches one
+/// interval of its column or none ([`ColumnSet::pairs`], then [`ColumnSet::near_one`]) and
+/// reads only the other lanes one by one (thin walls: the columns there have several
+/// intervals, of which a ball mostly reaches one).
 #[inline(always)]
 fn raw_batch<S: F8, const SHEET: bool>(
     pat: &DiscPattern,
@@ -570,7 +573,8 @@ fn raw_batch<S: F8, const SHEET: bool>(
     let single = cols.single();
     let rect = cols.rect;
     let nx = rect.nx() as i64;
-    let inside = single.len() < i32::MAX as usize
+    let pairs = cols.pairs();
+    let inside = pairs.len() < i32::MAX as usize
         && (0..LANES).all(|l| {
             c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1
         });
@@ -581,9 +585,10 @@ fn raw_batch<S: F8, const SHEET: bool>(
     let (inner, reach) = ((INNER * pat.r) as f32, (pat.r + REACH) as f32);
     let (mut ext, mut other) = (S::splat(0.0), S::splat(0.0));
     let (far, nfar, big, nbig) = (S::splat(FAR), S::splat(-FAR), S::splat(BIG as f32), S::splat(-BIG as f32));
+    let (zero, one, half, nan) = (S::splat(0.0), S::splat(1.0), S::splat(0.5), S::splat(f32::NAN));
+    let (reach8, nreach) = (S::splat(reach), S::splat(-reach));
     let mut sums = Sums::<S::W>::new();
-    // Each lane's intervals of a column read one by one ([`ColumnSet::near_intervals`]), read
-    // at most once per column: `read[l]` once lane l's are in `bufs[l]`.
+    // Each lane's intervals of a column read one by one ([`ColumnSet::near_intervals`]).
     let mut bufs: [Vec<[f64; 2]>; LANES] = Default::default();
     let near = |l: usize, (i, j): (i64, i64), buf: &mut Vec<[f64; 2]>| {
         cols.near_intervals(i, j, |z| (z - pz[l]) as f32, reach, !sheets[l].partial, buf)
@@ -594,66 +599,105 @@ fn raw_batch<S: F8, const SHEET: bool>(
         for o in &pat.offs[run.offs.clone()] {
             let ch = chord(&c, row, o);
             let col = |l: usize| (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64);
-            let mut read = [false; LANES];
+            // Lanes whose column is read one by one: every lane outside the rectangle, else
+            // the lanes whose column the gathered values do not settle.
+            let (mut need, mut one_read) = ([true; LANES], [false; LANES]);
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
-                let (mut a, mut b) = unsafe { S::gather_ends(single, S::index_add(base, run.dj * nx as i32 + o.di), &pz) };
-                if SHEET && a.any_nan() {
-                    // Lanes of several intervals: gathered all the same where what the ball
-                    // reads of them is one interval or none.
-                    let (mut aa, mut bb) = (a.to_array(), b.to_array());
-                    let one = (0..LANES).all(|l| {
-                        if !aa[l].is_nan() {
-                            return true;
-                        }
-                        near(l, col(l), &mut bufs[l]);
-                        read[l] = true;
-                        let [x, y] = match bufs[l].len() {
-                            0 => [BIG; 2],
-                            1 => bufs[l][0],
-                            _ => return false,
-                        };
-                        (aa[l], bb[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
-                        true
-                    });
-                    if one {
-                        (a, b) = (S::from_array(aa), S::from_array(bb));
-                    }
-                }
-                if !a.any_nan() {
-                    if !SHEET {
+                let at = S::index_add(base, run.dj * nx as i32 + o.di);
+                let (mut a, mut b) = unsafe { S::gather_ends(single, at, &pz) };
+                if !SHEET {
+                    if !a.any_nan() {
                         // A single oriented crossing has no even-odd interval.
                         clip_add(&mut acc, &ch, S::select_lt(a, nfar, big, a), S::select_ge(b, far, nbig, b));
                         continue;
                     }
-                    let (mut e, mut ot, mut lanes_far) = (ext, other, S::splat(0.0));
+                } else {
+                    if a.any_nan() {
+                        // Lanes of two intervals: the one the ball reaches, or none where it
+                        // reaches neither ([`ColumnSet::pairs`]); NaN where it reaches both.
+                        // SAFETY: as above, `pairs` holding two entries per column.
+                        let twice = S::index_twice(at);
+                        let (a0, b0) = unsafe { S::gather_ends(pairs, twice, &pz) };
+                        let (a1, b1) = unsafe { S::gather_ends(pairs, S::index_add(twice, 1), &pz) };
+                        let hits = |a: S, b: S| S::select_ge(b, nreach, S::select_ge(reach8, a, one, zero), zero);
+                        let (h0, h1) = (hits(a0, b0), hits(a1, b1));
+                        // NaN where the column has no pair (and so a0 is NaN).
+                        let none = big.add(a0.sub(a0));
+                        let pick = |x0: S, x1: S| {
+                            S::select_ge(h0.mul(h1), half, nan, S::select_ge(h0, half, x0, S::select_ge(h1, half, x1, none)))
+                        };
+                        // `x >= x` fails on NaN alone.
+                        (a, b) = (S::select_ge(a, a, a, pick(a0, a1)), S::select_ge(a, a, b, pick(b0, b1)));
+                    }
+                    if a.any_nan() {
+                        // Lanes of more intervals: gathered all the same where the ball reaches
+                        // one of them or none.
+                        let (mut aa, mut bb) = (a.to_array(), b.to_array());
+                        for l in 0..LANES {
+                            let (i, j) = col(l);
+                            if let Some(v) = aa[l].is_nan().then(|| cols.near_one(i, j, |z| (z - pz[l]) as f32, reach)).flatten() {
+                                let [x, y] = v.unwrap_or([BIG; 2]);
+                                (aa[l], bb[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
+                            }
+                        }
+                        (a, b) = (S::from_array(aa), S::from_array(bb));
+                    }
+                    // Lanes still NaN, and partial lanes with no crossing within the reach
+                    // (`far`), are read one by one below, as an empty column here.
+                    let unset = a.any_nan();
+                    let set = S::select_ge(a, a, one, zero);
+                    if unset {
+                        (a, b) = (S::select_ge(a, a, a, big), S::select_ge(a, a, b, big));
+                    }
+                    let (mut e, mut ot, mut lanes_far) = (ext, other, zero);
                     let (a, b) = sheet_interval(&sh, a, b, ch[0], dy, ch[2], &mut e, &mut ot, &mut lanes_far);
-                    if !(partial && lanes_far.to_array().iter().any(|&f| f > 0.5)) {
+                    if !(unset || (partial && lanes_far.to_array().iter().any(|&f| f > 0.5))) {
                         (ext, other) = (e, ot);
                         clip_add(&mut acc, &ch, a, b);
+                        continue;
+                    }
+                    let keep = set.mul(one.sub(lanes_far));
+                    ext = S::select_ge(keep, half, e, ext);
+                    other = S::select_ge(keep, half, ot, other);
+                    clip_add(&mut acc, &ch, S::select_ge(keep, half, a, big), S::select_ge(keep, half, b, big));
+                    let (kept, set) = (keep.to_array(), set.to_array());
+                    need = std::array::from_fn(|l| kept[l] < 0.5);
+                    // A lane that read one interval or none, but no crossing within the reach,
+                    // reads that alone below (the same solid as all it reaches, as gathered).
+                    one_read = std::array::from_fn(|l| set[l] > 0.5);
+                    if !need.contains(&true) {
                         continue;
                     }
                 }
             }
             if SHEET {
                 let (dxs, dys, ws) = (ch[0].to_array(), dy.to_array(), ch[2].to_array());
-                for l in (0..LANES).filter(|&l| !read[l]) {
-                    near(l, col(l), &mut bufs[l]);
-                }
-                let segs: [([f32; 2], [f32; 2]); LANES] =
-                    std::array::from_fn(|l| sheet_segments(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], [inner, reach], z, &bufs[l]));
                 let (mut e, mut ot) = ([0.0f32; LANES], [0.0f32; LANES]);
+                let (mut seg_a, mut seg_b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
                 // Each lane's one-sided solid is at most one segment, or its even-odd intervals.
-                let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| if segs[l].1[0] < 0.0 { &bufs[l][..] } else { &[] });
-                for l in 0..LANES {
-                    e[l] = segs[l].1[1];
-                    ot[l] = if segs[l].1[0] < 0.0 { -1.0 - segs[l].1[0] } else { segs[l].1[0] };
+                let mut whole = [false; LANES];
+                for l in (0..LANES).filter(|&l| need[l]) {
+                    let (i, j) = col(l);
+                    match one_read[l].then(|| cols.near_one(i, j, |z| (z - pz[l]) as f32, reach)).flatten() {
+                        Some(v) => {
+                            bufs[l].clear();
+                            bufs[l].extend(v);
+                        }
+                        None => near(l, col(l), &mut bufs[l]),
+                    }
+                    let (seg, [o, x]) = sheet_segments(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], [inner, reach], z, &bufs[l]);
+                    whole[l] = o < 0.0;
+                    e[l] = x;
+                    ot[l] = if whole[l] { -1.0 - o } else { o };
+                    if !whole[l] {
+                        [seg_a[l], seg_b[l]] = seg;
+                    }
                 }
                 ext = ext.add(S::from_array(e));
                 other = other.add(S::from_array(ot));
-                let seg_a = S::from_array(std::array::from_fn(|l| if segs[l].1[0] < 0.0 { BIG as f32 } else { segs[l].0[0] }));
-                let seg_b = S::from_array(std::array::from_fn(|l| if segs[l].1[0] < 0.0 { BIG as f32 } else { segs[l].0[1] }));
-                clip_add(&mut acc, &ch, seg_a, seg_b);
+                clip_add(&mut acc, &ch, S::from_array(seg_a), S::from_array(seg_b));
+                let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| if whole[l] { &bufs[l][..] } else { &[] });
                 for k in 0..ivs.iter().map(|v| v.len()).max().unwrap_or(0) {
                     let (mut a, mut b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
                     for l in 0..LANES {

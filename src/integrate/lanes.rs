@@ -35,6 +35,8 @@ pub trait F8: Copy {
     fn index(a: [i32; 8]) -> Self::I;
     /// Adds `k` to every lane.
     fn index_add(i: Self::I, k: i32) -> Self::I;
+    /// Doubles every lane.
+    fn index_twice(i: Self::I) -> Self::I;
     /// `(x[l][0] − pz[l], x[l][1] − pz[l])` rounded to `f32` (to nearest, as `as f32` does), for
     /// x[l] = `cols[idx[l]]`.
     ///
@@ -133,6 +135,10 @@ impl F8 for P8 {
     #[inline(always)]
     fn index_add(i: [i32; 8], k: i32) -> [i32; 8] {
         i.map(|x| x + k)
+    }
+    #[inline(always)]
+    fn index_twice(i: [i32; 8]) -> [i32; 8] {
+        i.map(|x| 2 * x)
     }
     #[inline(always)]
     unsafe fn gather_ends(cols: &[[f64; 2]], idx: [i32; 8], pz: &[f64; 8]) -> (Self, Self) {
@@ -250,6 +256,10 @@ pub mod avx2 {
         #[inline(always)]
         fn index_add(i: __m256i, k: i32) -> __m256i {
             avx!(_mm256_add_epi32(i, _mm256_set1_epi32(k)))
+        }
+        #[inline(always)]
+        fn index_twice(i: __m256i) -> __m256i {
+            avx!(_mm256_add_epi32(i, i))
         }
         /// One 16-byte load of each lane's [a, b] pair, pairs of lanes joined, the subtraction in
         /// `f64`, rounding to `f32`, then a de-interleave (plain loads are faster here than four

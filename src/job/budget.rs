@@ -4,7 +4,8 @@
 //! Model of one tile's anonymous memory (columns integrator), fitted to measured peaks in
 //! `scripts/scale.sh` (see README): [`BYTES_PER_TRIANGLE`] per triangle binned to it (local
 //! mesh, crossings and intervals along three axes), [`BYTES_PER_COLUMN`] per column of its
-//! extended rectangle (including the 16-byte single-interval copy of each axis' columns),
+//! extended rectangle (including the 16-byte single-interval and 32-byte interval-pair copies
+//! of each axis' columns),
 //! [`BYTES_PER_VERTEX`] per vertex it owns (order, moments, records).
 //! Triangle counts per tile are taken as uniform over the xy footprint times
 //! [`DENSITY_SAFETY`]. At most [`tiles_in_flight`] tiles are alive at once (a batch of one
@@ -19,7 +20,7 @@ use glam::DVec3;
 /// Anonymous bytes per triangle binned to a tile.
 pub const BYTES_PER_TRIANGLE: f64 = 160.0;
 /// Anonymous bytes per column of a tile's extended rectangle.
-pub const BYTES_PER_COLUMN: f64 = 152.0;
+pub const BYTES_PER_COLUMN: f64 = 184.0;
 /// Anonymous bytes per vertex a tile owns.
 pub const BYTES_PER_VERTEX: f64 = 200.0;
 /// Factor over a uniform spread of triangles and vertices across the footprint.

@@ -85,6 +85,8 @@ pub struct ColumnSet {
     iv: Vec<[f64; 2]>,
     /// Row-major dense copy of each column as one interval where it can be ([`ColumnSet::single`]).
     single: Vec<[f64; 2]>,
+    /// Row-major dense copy of each column as two intervals where it can be ([`ColumnSet::pairs`]).
+    pairs: Vec<[f64; 2]>,
     /// Per column: [`ODD`], [`OVERLAP`] and [`DELTA`] flags.
     flags: Vec<u8>,
     /// Every column's crossings, sorted by z: CSR offsets, heights and orientations (+1 entering
@@ -121,23 +123,37 @@ pub const BIG: f64 = 1e30;
 /// hole, or overlapping pieces) the stretch is inside, as each crossing keeps the side it faces;
 /// a count of open bottoms would instead carry a missing wall along the whole column. Touching
 /// intervals are merged.
-fn orientation_intervals(crossings: impl Iterator<Item = (f64, bool)>, out: &mut Vec<[f64; 2]>) {
-    let push = |a: f64, b: f64, out: &mut Vec<[f64; 2]>| match out.last_mut() {
+fn orientation_intervals(crossings: impl Iterator<Item = (f64, bool)>, mut emit: impl FnMut([f64; 2])) {
+    // The last interval, held back until the next one shows whether it touches it.
+    let mut pending: Option<[f64; 2]> = None;
+    let mut push = |a: f64, b: f64| match &mut pending {
         Some(last) if last[1] == a => last[1] = b,
-        _ => out.push([a, b]),
+        _ => {
+            if let Some(done) = pending.replace([a, b]) {
+                emit(done);
+            }
+        }
     };
     let mut prev: Option<(f64, bool)> = None;
     for (z, top) in crossings {
         let (from, after_bottom) = prev.map_or((-BIG, false), |(p, t)| (p, !t));
         if after_bottom || top {
-            push(from, z, out);
+            push(from, z);
         }
         prev = Some((z, top));
     }
     if let Some((z, false)) = prev {
-        push(z, BIG, out);
+        push(z, BIG);
+    }
+    if let Some(done) = pending {
+        emit(done);
     }
 }
+
+/// Column flag: a [`DELTA`] column whose crossings do not alternate between bottoms and tops,
+/// so that a stretch of it may be decided by one crossing alone: read one by one
+/// ([`ColumnSet::near_intervals`]).
+pub const TANGLED: u8 = 8;
 
 /// Column flag: an odd number of crossings (the column passes through a hole).
 pub const ODD: u8 = 1;
@@ -368,16 +384,17 @@ impl ColumnSet {
             let st = start(i, j);
             wstart.push((st.at, st.winding));
             let first = cr.partition_point(|c| c.0 <= st.at);
-            let mut kept = cr[first..].to_vec();
+            // (Sorted already, so that parity_intervals' sort leaves it as it is.)
+            let kept = &mut cr[first..];
             let (mut w, mut lo, mut hi) = (st.winding, st.winding, st.winding);
-            for &(_, d) in &kept {
+            for &(_, d) in kept.iter() {
                 w += (d * orient) as i32;
                 (lo, hi) = (lo.min(w), hi.max(w));
             }
             if st.trusted && hi >= 2 && lo >= 0 {
-                winding_intervals(&kept, st.winding, orient, (st.at, z_range.1), iv);
+                winding_intervals(kept, st.winding, orient, (st.at, z_range.1), iv);
             } else {
-                parity_intervals(&mut kept, st.inside as i32, 0, (st.at, z_range.1), iv);
+                parity_intervals(kept, st.inside as i32, 0, (st.at, z_range.1), iv);
             }
             if st.trusted { 0 } else { DELTA }
         });
@@ -436,7 +453,20 @@ impl ColumnSet {
             start.push(iv.len() as u32);
         }
         let (xz, xd) = sorted.into_iter().unzip();
-        ColumnSet { rect, start, iv, single: Vec::new(), flags, xstart: cstart, xz, xd, orient: 1, wstart: Vec::new(), unbalanced: 0 }
+        ColumnSet {
+            rect,
+            start,
+            iv,
+            single: Vec::new(),
+            pairs: Vec::new(),
+            flags,
+            xstart: cstart,
+            xz,
+            xd,
+            orient: 1,
+            wstart: Vec::new(),
+            unbalanced: 0,
+        }
     }
 
     /// Records the orientation, replaces the intervals of [`DELTA`] columns by those their
@@ -451,7 +481,7 @@ impl ColumnSet {
             start.push(0u32);
             for k in 0..n {
                 if self.flags[k] & DELTA != 0 {
-                    orientation_intervals(self.crossings_at(k), &mut iv);
+                    orientation_intervals(self.crossings_at(k), |v| iv.push(v));
                 } else {
                     iv.extend_from_slice(&self.iv[self.start[k] as usize..self.start[k + 1] as usize]);
                 }
@@ -462,15 +492,28 @@ impl ColumnSet {
         // A one-sided column whose crossings do not alternate between bottoms and tops has a
         // stretch decided by one crossing alone, which may lie far from a ball: read one by one
         // ([`ColumnSet::near_intervals`]).
-        let alternating = |k: usize| self.xd[self.xrange(k)].windows(2).all(|w| w[0] != w[1]);
-        self.single = (0..n)
-            .map(|k| match self.start[k + 1] - self.start[k] {
-                _ if self.flags[k] & DELTA != 0 && !alternating(k) => [f64::NAN; 2],
+        for k in 0..n {
+            let alternating = self.xd[self.xrange(k)].windows(2).all(|w| w[0] != w[1]);
+            let tangled = self.flags[k] & DELTA != 0 && !alternating;
+            self.flags[k] = (self.flags[k] & !TANGLED) | if tangled { TANGLED } else { 0 };
+        }
+        let tangled = |k: usize| self.flags[k] & TANGLED != 0;
+        let count = |k: usize| self.start[k + 1] - self.start[k];
+        let single = (0..n)
+            .map(|k| match count(k) {
+                _ if tangled(k) => [f64::NAN; 2],
                 0 => [BIG, BIG],
                 1 => self.iv[self.start[k] as usize],
                 _ => [f64::NAN; 2],
             })
             .collect();
+        let pairs = (0..n)
+            .flat_map(|k| match count(k) {
+                2 if !tangled(k) => [self.iv[self.start[k] as usize], self.iv[self.start[k] as usize + 1]],
+                _ => [[f64::NAN; 2]; 2],
+            })
+            .collect();
+        (self.single, self.pairs) = (single, pairs);
     }
 
     /// The set with every column read one-sided ([`DELTA`]): for a surface that is not closed
@@ -545,7 +588,7 @@ impl ColumnSet {
         let Some(k) = self.index(i, j) else { return };
         if self.flags[k] & DELTA != 0 {
             let window = self.crossings_at(k).skip_while(|&(z, _)| rel(z) < -reach).take_while(|&(z, _)| rel(z) <= reach);
-            orientation_intervals(window, out);
+            orientation_intervals(window, |v| out.push(v));
             // (Any crossing there gives at least one interval.)
             if !out.is_empty() || !whole {
                 return;
@@ -553,6 +596,37 @@ impl ColumnSet {
         }
         let iv = &self.iv[self.start[k] as usize..self.start[k + 1] as usize];
         out.extend(iv.iter().filter(|&&[a, b]| rel(b) >= -reach && rel(a) <= reach));
+    }
+
+    /// [`ColumnSet::near_intervals`] where it gives one interval or none (the same solid up to
+    /// ends beyond the reach, as at [`ColumnSet::pairs`]): `Some(None)` for none, `None` where
+    /// the ball reads several.
+    pub fn near_one(&self, i: i64, j: i64, rel: impl Fn(f64) -> f32, reach: f32) -> Option<Option<[f64; 2]>> {
+        let Some(k) = self.index(i, j) else { return Some(None) };
+        if self.flags[k] & TANGLED != 0 {
+            // The crossings within the reach, as `near_intervals` reads them.
+            let xz = &self.xz[self.xrange(k)];
+            let lo = xz.iter().position(|&z| rel(z) >= -reach).unwrap_or(xz.len());
+            let n = xz[lo..].iter().position(|&z| rel(z) > reach).unwrap_or(xz.len() - lo);
+            if n > 0 {
+                let window = self.crossings_at(k).skip(lo).take(n);
+                let (mut first, mut count) = (None, 0);
+                orientation_intervals(window, |v| {
+                    first = first.or(Some(v));
+                    count += 1;
+                });
+                return (count <= 1).then_some(first);
+            }
+        }
+        let iv = &self.iv[self.start[k] as usize..self.start[k + 1] as usize];
+        // Sorted and disjoint: the first interval that ends within or above the reach, and
+        // the next, are the only ones it can meet alone.
+        let first = iv.iter().position(|&[_, b]| rel(b) >= -reach).unwrap_or(iv.len());
+        let hit = |n: usize| iv.get(n).filter(|&&[a, _]| rel(a) <= reach).copied();
+        match (hit(first), hit(first + 1)) {
+            (Some(_), Some(_)) => None,
+            (one, _) => Some(one),
+        }
     }
 
     /// Whether the crossings of column (i, j) alternate from a bottom to a top, as a column
@@ -626,6 +700,16 @@ impl ColumnSet {
     /// hot loops gather these and fall back to [`ColumnSet::near_intervals`].
     pub fn single(&self) -> &[[f64; 2]] {
         &self.single
+    }
+
+    /// Each column of two intervals (not one-sided with crossings that fail to alternate) as
+    /// those two, at 2k and 2k + 1 for the row-major index k, NaN otherwise. Where a ball's
+    /// reach meets one of them alone, [`ColumnSet::near_intervals`] reads that one (on a
+    /// one-sided column, with ends beyond the reach moved to ±[`BIG`]); where it meets neither,
+    /// none (or, on a one-sided column within an interval, possibly the interval): the same
+    /// solid for any test of the ends against the reach and any chord within it.
+    pub fn pairs(&self) -> &[[f64; 2]] {
+        &self.pairs
     }
 }
 
@@ -714,6 +798,11 @@ mod tests {
     /// Horizontal squares over column (0, 0) at the heights `z`, each facing up (`true`: a top,
     /// the solid below) or down, read one-sided.
     fn stacked(layers: &[(f64, bool)]) -> ColumnSet {
+        stacked_closed(layers).one_sided()
+    }
+
+    /// [`stacked`] read as a closed surface's columns would be.
+    fn stacked_closed(layers: &[(f64, bool)]) -> ColumnSet {
         let (mut pos, mut tris) = (Vec::new(), Vec::new());
         for &(z, up) in layers {
             let n = pos.len() as u32;
@@ -722,7 +811,7 @@ mod tests {
             tris.extend(q.map(|t| t.map(|v| v + n)));
         }
         let all: Vec<u32> = (0..tris.len() as u32).collect();
-        ColumnSet::build(&pos, &tris, &all, ColumnRect { i0: -1, j0: -1, i1: 2, j1: 2 }, 1).one_sided()
+        ColumnSet::build(&pos, &tris, &all, ColumnRect { i0: -1, j0: -1, i1: 2, j1: 2 }, 1)
     }
 
     /// A ball reads a one-sided column from the crossings within its reach alone: two bottoms
@@ -750,6 +839,46 @@ mod tests {
         assert_eq!(near(&closed, 12.0, true), vec![[10.0, BIG]]);
         assert_eq!(near(&closed, 7.5, true), vec![[-BIG, 5.0], [10.0, BIG]]);
         assert_eq!(near(&closed, 15.0, true), vec![[10.0, 20.0]]);
+    }
+
+    /// The shortcuts of the kernels read what [`ColumnSet::near_intervals`] reads: `near_one`
+    /// its one interval or none (ends beyond the reach on the same side), or nothing where it
+    /// reads several; `pairs` a column's two intervals.
+    #[test]
+    fn near_one_and_pairs_read_what_near_intervals_reads() {
+        let reach = 3.0f32;
+        let layers: [&[(f64, bool)]; 5] = [
+            &[(0.0, false), (5.0, true), (10.0, false), (20.0, true)],
+            &[(0.0, false), (2.0, true), (6.0, false), (8.0, true), (12.0, false), (13.0, true)],
+            &[(0.0, false), (10.0, false), (20.0, true)],
+            &[(0.0, true), (4.0, false), (5.0, false), (9.0, true), (15.0, true)],
+            &[(3.0, true), (11.0, false)],
+        ];
+        for l in layers {
+            for one_sided in [false, true] {
+                let cs = if one_sided { stacked(l) } else { stacked_closed(l) };
+                let iv = cs.intervals(0, 0).to_vec();
+                let pair = &cs.pairs()[8..10];
+                if iv.len() == 2 && cs.flags(0, 0) & TANGLED == 0 {
+                    assert_eq!(pair, &iv[..]);
+                } else {
+                    assert!(pair[0][0].is_nan());
+                }
+                for step in -20..140 {
+                    let pz = step as f64 * 0.25;
+                    let rel = |z: f64| (z - pz) as f32;
+                    let mut want = Vec::new();
+                    cs.near_intervals(0, 0, rel, reach, true, &mut want);
+                    let got = cs.near_one(0, 0, rel, reach);
+                    let ends = |v: [f64; 2]| v.map(|e| if rel(e).abs() <= reach { e } else { (e - pz).signum() * f64::INFINITY });
+                    match want.len() {
+                        0 => assert_eq!(got, Some(None), "{l:?} at {pz}"),
+                        1 => assert_eq!(got.flatten().map(ends), Some(ends(want[0])), "{l:?} at {pz}"),
+                        _ => assert_eq!(got, None, "{l:?} at {pz}"),
+                    }
+                }
+            }
+        }
     }
 
     #[test]
