@@ -207,6 +207,16 @@ pub enum FamilyArg {
     Both,
 }
 
+/// Where curve points are placed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum PlaceArg {
+    /// On the scanned mesh's triangles.
+    Scan,
+    /// On the surface seen at scale r (the mesh less each vertex's offset): smooth curves on a
+    /// noisy scan, up to about the noise off the mesh.
+    Smooth,
+}
+
 /// Output formats of curves.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum CurveFormat {
@@ -236,6 +246,14 @@ pub struct CurvesArgs {
     /// Longest curve (world units or %); default 4 × the bounding-box diagonal.
     #[arg(long)]
     pub max_length: Option<Radius>,
+    /// Curves stop at vertices whose ball covered less than this share of its disc with the
+    /// surface (the curvature output's flag, `cover`); lower it to trace on, with approximate
+    /// directions, near holes and rims.
+    #[arg(long, default_value_t = crate::store::schema::COVERED)]
+    pub min_cover: f64,
+    /// Where the curve points lie.
+    #[arg(long, value_enum, default_value_t = PlaceArg::Scan)]
+    pub on: PlaceArg,
     /// Output format.
     #[arg(long, value_enum, default_value_t = CurveFormat::Ply)]
     pub format: CurveFormat,

@@ -1,7 +1,7 @@
 //! One function per command: turn the arguments into library parameters, call the library, and
 //! print its summary and warnings.
 
-use super::args::{CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, ProgressMode};
+use super::args::{CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, PlaceArg, ProgressMode};
 use super::progress::Reporter;
 use crate::curves::{self, Adjacency, Family};
 use crate::error::with_threads;
@@ -147,6 +147,10 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         FamilyArg::Two => vec![Family::Two],
         FamilyArg::Both => vec![Family::One, Family::Two],
     };
+    let smooth = a.on == PlaceArg::Smooth;
+    if !(0.0..=1.0).contains(&a.min_cover) {
+        bail!("--min-cover must lie in [0, 1], got {}", a.min_cover);
+    }
     with_threads(a.threads.map(usize::from), || -> Result<()> {
         let trace = |out: OutputFile,
                      mesh: crate::mesh::MeshView,
@@ -161,11 +165,20 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 spacing: a.spacing.map_or(r, |s| s.world(diag)),
                 max_length: a.max_length.map_or(4.0 * diag, |s| s.world(diag)),
                 denoise,
+                min_cover: a.min_cover,
             };
             let adj = Adjacency::new(mesh);
             let t_trace = Instant::now();
             let (all, p) = curves::trace_all(mesh, &adj, records, 0, p, &families, memory, &rep)?;
             let trace_s = t_trace.elapsed().as_secs_f64();
+            let counts = curves::Stop::count(&all);
+            let stops = curves::Stop::ALL
+                .iter()
+                .zip(counts)
+                .filter(|&(_, n)| n > 0)
+                .map(|(s, n)| format!("{n} {}", s.name()))
+                .collect::<Vec<_>>()
+                .join(", ");
             let comments = vec![
                 format!(
                     "iicurv {} principal curves at scale r = {r}, spacing {}, max length {}, points {}",
@@ -175,20 +188,29 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                     if denoise { "on the surface at scale r" } else { "on the mesh" }
                 ),
                 format!(
-                    "stops: umbilic r*|k1-k2| < {}, corner directions > 60 deg apart, boundary, closed, within spacing/2 of another curve, max length",
-                    curves::UMBILIC
+                    "stops: umbilic r*|k1-k2| < {}, singular (corner directions > 60 deg apart), no value, flagged (cover < {}), boundary (a piece's longest rim), hole, non-manifold edge, closed, within spacing/2 of another curve, stalled, reversed, max length",
+                    curves::UMBILIC,
+                    a.min_cover
                 ),
+                format!("stops counted: {stops}"),
                 "vertex property straightness: the curve's largest distance from its chord / its length (NaN for closed curves)".to_owned(),
             ];
             out.write(|w| match a.format {
                 CurveFormat::Ply => crate::output::curves::write_ply(w, &all, r, &comments),
                 CurveFormat::Obj => crate::output::curves::write_obj(w, &all, &comments),
             })?;
+            let flagged = counts[curves::Stop::ALL.iter().position(|&s| s == curves::Stop::Flagged).expect("listed")];
+            if flagged > 0 {
+                say!(
+                    "iicurv: warning: {flagged} curve ends stopped at vertices whose ball covered less than {} of its disc (near holes and rims, where the values are approximate); a lower --min-cover traces on there",
+                    a.min_cover
+                );
+            }
             let count = |f: Family| all.iter().filter(|c| c.family == f).count();
             let length: f64 = all.iter().map(|c| c.length()).sum();
             let (peak, anon) = budget::memory_now();
             say!(
-                "iicurv: {} vertices, {} curves ({} of family 1, {} of family 2, {} closed), total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all, peak memory {} MiB resident, {} MiB anonymous now -> {}",
+                "iicurv: {} vertices, {} curves ({} of family 1, {} of family 2, {} closed), ends: {stops}; total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all, peak memory {} MiB resident, {} MiB anonymous now -> {}",
                 mesh.positions.len(),
                 all.len(),
                 count(Family::One),
@@ -204,14 +226,17 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         };
         if a.from_result {
             let f = crate::store::schema::read_result(&a.input, |d| a.radius.world(d))?;
-            return trace(out, f.mesh.view(), &f.store, f.radius_world, f.estimator == Estimator::BallRobust);
+            if smooth && f.estimator != Estimator::BallRobust {
+                bail!("{}: --on smooth needs the offsets of ballrobust records; these are {}'s", a.input.display(), f.estimator.name());
+            }
+            return trace(out, f.mesh.view(), &f.store, f.radius_world, smooth);
         }
         let (dir, _temp) = job_dir(&a.opts.job, &a.output)?;
         let job = Job::create(&dir, &a.input, &params, &JobOptions { tile_columns: None, memory, restart: a.opts.restart })?;
         job.run(Shard::ALL, &rep)?;
         let (records, mesh, _) = job.records(&rep)?;
         let r = job.config()?.radii_world[0];
-        trace(out, mesh.view(), &records, r, true)
+        trace(out, mesh.view(), &records, r, smooth)
     })?
 }
 

@@ -7,12 +7,22 @@
 //! - **Integration.** RK2 (midpoint) steps of length r/8 that stay inside the current triangle:
 //!   a step that would leave it is cut exactly where it crosses an edge, and the curve continues
 //!   from that point in the neighbour across the edge (edge adjacency from [`Adjacency`]).
-//! - **Stops.** At an umbilic, where the interpolated anisotropy r·|k1 − k2| falls below
-//!   [`UMBILIC`] (the directions are then undefined: spheres, planes, noise), or where a
-//!   triangle's corner directions differ by more than 60° ([`SINGULAR`]), at a vertex without
-//!   a value, at a boundary or non-manifold edge, when the curve closes on itself (it comes back
-//!   within a step of its seed after at least two spacings), when it comes within half the
-//!   spacing of another curve of its family (Jobard–Lefer's d_test), or at the maximum length.
+//! - **Points.** The path runs on the mesh; a point is kept every [`KEEP`] steps of it and
+//!   where it leaves the surface, so that no segment has zero length and the folds of a noisy
+//!   scan's facets, which the path follows, do not read as turns. A chord that turns back by
+//!   more than 90° along the surface (in the tangent plane at scale r) ends the curve; one that
+//!   turns back only across it is passed over for a longer one. Points stay on the mesh, or
+//!   with `denoise` move onto the surface at scale r.
+//! - **Stops** ([`Stop`], counted per curve end): at an umbilic, where the interpolated
+//!   anisotropy r·|k1 − k2| falls below [`UMBILIC`] (the directions are then undefined:
+//!   spheres, planes, noise); where a triangle's corner directions differ by more than 60°
+//!   ([`SINGULAR`]) or it has no area; at a vertex without a value, or flagged (its ball's
+//!   `cover` below [`Params::min_cover`]); at a boundary edge (the longest boundary loop of its
+//!   piece counts as its rim, the others as holes) or a non-manifold one; when the curve closes
+//!   on itself (it comes back within a step of its seed after at least two spacings), when it
+//!   comes within half the spacing of another curve of its family (Jobard–Lefer's d_test), when
+//!   it stalls ([`IDLE`] moves without progress in a row), turns back, or reaches the maximum
+//!   length.
 //! - **Seeding** (Jobard–Lefer): each finished curve proposes seeds at one spacing on both sides,
 //!   found by tracing the other family's field for that distance from every half-spacing of
 //!   arc length; a seed is taken when no curve of its family is within the spacing. When no
@@ -23,6 +33,7 @@
 //! curve crosses tile borders like any other edge, and the curves do not depend on the tiles.
 
 use crate::mesh::MeshView;
+use crate::mesh::topology::UnionFind;
 use crate::store::Records;
 use glam::DVec3;
 use std::collections::{HashMap, VecDeque};
@@ -44,12 +55,19 @@ pub fn developable(k1: f64, k2: f64, r: f64) -> bool {
 }
 
 /// Triangle edge adjacency: for triangle t and edge k (corners k → k+1), the triangle across
-/// it, or none at a boundary or a non-manifold edge (used by more than two triangles).
+/// it, or none at a boundary or a non-manifold edge (used by more than two triangles), with
+/// which of the two a missing neighbour is, and whether a boundary edge lies on a hole.
 pub struct Adjacency {
     across: Vec<[u32; 3]>,
     /// One triangle incident to each vertex (NONE for unreferenced vertices).
     pub incident: Vec<u32>,
+    /// The half-edges 3t + k of boundary edges on holes, sorted: every boundary loop of a piece
+    /// but its longest (a range map's or a cut part's outer rim).
+    holes: Vec<u32>,
 }
+
+/// `across` of an edge with three faces or more.
+const NON_MANIFOLD: u32 = u32::MAX - 1;
 
 impl Adjacency {
     /// The adjacency of `mesh`'s triangles.
@@ -57,6 +75,7 @@ impl Adjacency {
         let n = mesh.positions.len();
         let mut keys: Vec<(u64, u32)> = Vec::with_capacity(3 * mesh.triangles.len());
         let mut incident = vec![NONE; n];
+        let mut pieces = UnionFind::new(n);
         for (t, tri) in mesh.triangles.iter().enumerate() {
             for k in 0..3 {
                 let (a, b) = (tri[k], tri[(k + 1) % 3]);
@@ -64,24 +83,153 @@ impl Adjacency {
                 if incident[a as usize] == NONE {
                     incident[a as usize] = t as u32;
                 }
+                pieces.union(a, b);
             }
         }
         keys.sort_unstable();
         let mut across = vec![[NONE; 3]; mesh.triangles.len()];
+        let mut boundary = Vec::new();
         let mut i = 0;
         while i < keys.len() {
             let mut j = i + 1;
             while j < keys.len() && keys[j].0 == keys[i].0 {
                 j += 1;
             }
-            if j - i == 2 {
-                let (h0, h1) = (keys[i].1 as usize, keys[i + 1].1 as usize);
-                across[h0 / 3][h0 % 3] = (h1 / 3) as u32;
-                across[h1 / 3][h1 % 3] = (h0 / 3) as u32;
+            match j - i {
+                1 => boundary.push(keys[i].1),
+                2 => {
+                    let (h0, h1) = (keys[i].1 as usize, keys[i + 1].1 as usize);
+                    across[h0 / 3][h0 % 3] = (h1 / 3) as u32;
+                    across[h1 / 3][h1 % 3] = (h0 / 3) as u32;
+                }
+                _ => {
+                    for &(_, h) in &keys[i..j] {
+                        across[h as usize / 3][h as usize % 3] = NON_MANIFOLD;
+                    }
+                }
             }
             i = j;
         }
-        Adjacency { across, incident }
+        drop(keys);
+        // Boundary loops (connected chains of boundary edges), their lengths, and the longest
+        // of each piece.
+        let ends = |h: u32| {
+            let tri = mesh.triangles[h as usize / 3];
+            (tri[h as usize % 3], tri[(h as usize % 3 + 1) % 3])
+        };
+        let mut loops = UnionFind::new(n);
+        for &h in &boundary {
+            let (a, b) = ends(h);
+            loops.union(a, b);
+        }
+        let mut length: HashMap<u32, f64> = HashMap::new();
+        for &h in &boundary {
+            let (a, b) = ends(h);
+            *length.entry(loops.find(a)).or_default() += (mesh.positions[b as usize] - mesh.positions[a as usize]).length();
+        }
+        let mut rim: HashMap<u32, (f64, u32)> = HashMap::new();
+        let mut by_loop: Vec<(u32, f64)> = length.into_iter().collect();
+        by_loop.sort_unstable_by_key(|l| l.0);
+        for &(l, len) in &by_loop {
+            let e = rim.entry(pieces.find(l)).or_insert((len, l));
+            if len > e.0 {
+                *e = (len, l);
+            }
+        }
+        let mut holes: Vec<u32> = boundary
+            .into_iter()
+            .filter(|&h| {
+                let l = loops.find(ends(h).0);
+                rim[&pieces.find(l)].1 != l
+            })
+            .collect();
+        holes.sort_unstable();
+        Adjacency { across, incident, holes }
+    }
+
+    /// The triangle across edge k of triangle t, or why there is none.
+    fn neighbour(&self, t: u32, k: usize) -> Result<u32, Stop> {
+        match self.across[t as usize][k] {
+            NONE if self.holes.binary_search(&(3 * t + k as u32)).is_ok() => Err(Stop::Hole),
+            NONE => Err(Stop::Boundary),
+            NON_MANIFOLD => Err(Stop::NonManifold),
+            next => Ok(next),
+        }
+    }
+}
+
+/// Why one end of a curve stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Stop {
+    /// The anisotropy r·|k1 − k2| fell below [`UMBILIC`].
+    Umbilic,
+    /// A triangle's corner directions more than 60° apart ([`SINGULAR`]), or a triangle of no area.
+    Singular,
+    /// A corner without a value.
+    NoValue,
+    /// A corner flagged unreliable (its ball's `cover` below [`Params::min_cover`]: near a rim
+    /// or a hole).
+    Flagged,
+    /// The outer rim of an open piece: its longest boundary loop.
+    Boundary,
+    /// Any other boundary loop.
+    Hole,
+    /// An edge of three faces or more.
+    NonManifold,
+    /// The curve came back to its seed.
+    Closed,
+    /// Within half the spacing of another curve of its family.
+    Near,
+    /// No progress: the field holds the point at a corner or between two faces.
+    Stalled,
+    /// The next step would turn back by more than 90°.
+    Reversed,
+    /// The maximum length.
+    Length,
+}
+
+impl Stop {
+    /// Every reason, in the order the summary lists them.
+    pub const ALL: [Stop; 12] = [
+        Stop::Umbilic,
+        Stop::Singular,
+        Stop::NoValue,
+        Stop::Flagged,
+        Stop::Boundary,
+        Stop::Hole,
+        Stop::NonManifold,
+        Stop::Closed,
+        Stop::Near,
+        Stop::Stalled,
+        Stop::Reversed,
+        Stop::Length,
+    ];
+
+    /// The name the summary uses.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stop::Umbilic => "umbilic",
+            Stop::Singular => "singular",
+            Stop::NoValue => "no value",
+            Stop::Flagged => "flagged",
+            Stop::Boundary => "boundary",
+            Stop::Hole => "hole",
+            Stop::NonManifold => "non-manifold edge",
+            Stop::Closed => "closed",
+            Stop::Near => "near another curve",
+            Stop::Stalled => "stalled",
+            Stop::Reversed => "reversed",
+            Stop::Length => "maximum length",
+        }
+    }
+
+    /// How many curve ends of `curves` stopped for each reason of [`Stop::ALL`].
+    pub fn count(curves: &[Curve]) -> [usize; 12] {
+        let mut n = [0; 12];
+        for e in curves.iter().flat_map(|c| c.ends) {
+            n[Stop::ALL.iter().position(|&s| s == e).expect("listed")] += 1;
+        }
+        n
     }
 }
 
@@ -123,6 +271,9 @@ pub struct Params {
     /// x − δ·n with the vertex offsets δ (the records' fifth field) interpolated, instead of on
     /// the (noisy) mesh.
     pub denoise: bool,
+    /// A curve stops at a vertex whose ball's `cover` is below this (1 traces only where the
+    /// values are exact; [`crate::store::schema::COVERED`] is the flag of the curvature output).
+    pub min_cover: f64,
 }
 
 /// One traced curve.
@@ -136,6 +287,8 @@ pub struct Curve {
     pub k: Vec<[f32; 2]>,
     /// The last point joins the first.
     pub closed: bool,
+    /// Why its first and its last point end it (both [`Stop::Closed`] for a closed curve).
+    pub ends: [Stop; 2],
 }
 
 impl Curve {
@@ -168,14 +321,22 @@ impl Curve {
 /// Why a one-sided trace ended.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum End {
-    Umbilic,
-    Boundary,
-    Near,
-    Closed,
-    Length,
+    Stop(Stop),
     /// The point budget ran out.
     Budget,
 }
+
+/// A curve keeps a point once it has run this many steps along the mesh since the last one
+/// kept (and where it leaves the surface): its segments are chords of at least half a step,
+/// so that the folds of a noisy scan's facets, which the path follows, do not read as turns.
+const KEEP: f64 = 0.5;
+
+/// Moves shorter than this many steps make no progress; after [`IDLE`] of them in a row the
+/// curve counts as stalled.
+const MIN_MOVE: f64 = 1e-3;
+
+/// Moves without progress ([`MIN_MOVE`]) after which a curve counts as stalled.
+const IDLE: usize = 16;
 
 /// Anonymous bytes per curve point: the point, its k and triangle, and its sample, with room
 /// for the vectors' growth.
@@ -227,6 +388,45 @@ impl Samples {
     }
 }
 
+/// The points a one-sided trace keeps.
+struct Path {
+    pts: Vec<DVec3>,
+    ks: Vec<[f64; 2]>,
+    tris: Vec<u32>,
+    /// The last point kept (at first the start), the chord that led to it (at first the start
+    /// direction), and the path length there.
+    last: DVec3,
+    heading: DVec3,
+    at: f64,
+    /// The path length between points kept ([`KEEP`] steps), and the shortest chord kept
+    /// ([`MIN_MOVE`] steps: a last point closer than that is left out).
+    every: f64,
+    min: f64,
+}
+
+impl Path {
+    /// Keeps x (in triangle t, with k and the normal n at scale r there, at path length `len`)
+    /// as the next point once the path has run [`KEEP`] steps since the last one, or with `end`
+    /// (where the curve leaves the surface) unless it is that point. `Err` where the chord to
+    /// it turns back along the surface (in the tangent plane of n); where it turns back only
+    /// across it (the folds of a noisy scan), x is passed over for a longer chord.
+    fn keep(&mut self, x: DVec3, k: [f64; 2], t: u32, n: DVec3, len: f64, end: bool) -> Result<(), Stop> {
+        let chord = x - self.last;
+        if (!end && len - self.at < self.every) || chord.length() < self.min {
+            return Ok(());
+        }
+        if chord.dot(self.heading) < 0.0 {
+            let along = |v: DVec3| v - n * v.dot(n);
+            return if along(chord).dot(along(self.heading)) < 0.0 { Err(Stop::Reversed) } else { Ok(()) };
+        }
+        (self.last, self.heading, self.at) = (x, chord, len);
+        self.pts.push(x);
+        self.ks.push(k);
+        self.tris.push(t);
+        Ok(())
+    }
+}
+
 /// The tracer over a mesh and the curvature records of one scale.
 pub struct Tracer<'a> {
     mesh: MeshView<'a>,
@@ -266,22 +466,32 @@ impl<'a> Tracer<'a> {
     }
 
     /// Direction of `family`, the anisotropy r|k1 − k2|, k1, k2 and the normal at scale r at
-    /// vertex `v`; `None` without a value.
-    fn vertex(&self, v: u32, family: Family) -> Option<(DVec3, f64, [f64; 2], DVec3)> {
+    /// vertex `v`, or why there is none there: no value, or flagged (`cover` below
+    /// [`Params::min_cover`]; records without a cover, NaN, are not flagged).
+    fn vertex(&self, v: u32, family: Family) -> Result<(DVec3, f64, [f64; 2], DVec3), Stop> {
         let rec = self.store.record(v as usize, self.slot);
-        if rec.iter().any(|x| x.is_nan()) {
-            return None;
+        // k1, k2, H, K, the fifth field (the offset of `denoise`), n, d1.
+        if rec[..11].iter().any(|x| x.is_nan()) {
+            return Err(Stop::NoValue);
+        }
+        if (rec[11] as f64) < self.p.min_cover {
+            return Err(Stop::Flagged);
         }
         let n = DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
         let d1 = DVec3::new(rec[8] as f64, rec[9] as f64, rec[10] as f64);
         let d = if family == Family::One { d1 } else { n.cross(d1) };
         let k = [rec[0] as f64, rec[1] as f64];
-        Some((d, self.p.radius * (k[0] - k[1]).abs(), k, n))
+        Ok((d, self.p.radius * (k[0] - k[1]).abs(), k, n))
     }
 
-    /// The field at `x` in triangle `t`, sign-aligned with `reference`, with k1, k2 there;
-    /// `None` at an umbilic or without values.
-    fn field(&self, t: u32, x: DVec3, reference: DVec3, family: Family) -> Option<(DVec3, [f64; 2])> {
+    /// The field at `x` in triangle `t`, sign-aligned with `reference`, with k1, k2 and the
+    /// normal at scale r there, or why there is none.
+    fn field(&self, t: u32, x: DVec3, reference: DVec3, family: Family) -> Result<(DVec3, [f64; 2], DVec3), Stop> {
+        let [a, bb, c] = self.corners(t);
+        let n = (bb - a).cross(c - a).normalize_or_zero();
+        if n == DVec3::ZERO {
+            return Err(Stop::Singular);
+        }
         let b = self.bary(t, x).map(|w| w.clamp(0.0, 1.0));
         let sum: f64 = b.iter().sum();
         let tri = self.mesh.triangles[t as usize];
@@ -296,10 +506,13 @@ impl<'a> Tracer<'a> {
             k = [k[0] + w * ki[0], k[1] + w * ki[1]];
             nr += w * ni;
         }
+        if aniso < UMBILIC {
+            return Err(Stop::Umbilic);
+        }
         // Corners more than 60° apart: the field turns within the triangle (a singularity, or
         // where the two families swap at a crease's end), so there is no curve to follow.
-        if aniso < UMBILIC || (0..3).any(|i| corner[i].dot(corner[(i + 1) % 3]) < SINGULAR) {
-            return None;
+        if (0..3).any(|i| corner[i].dot(corner[(i + 1) % 3]) < SINGULAR) {
+            return Err(Stop::Singular);
         }
         // A unit tangent of the surface at scale r (normal nr), carried onto the triangle's plane
         // along nr: the path's shadow on the smooth surface follows the field even where a noisy
@@ -307,11 +520,12 @@ impl<'a> Tracer<'a> {
         // the direction within the surface). Nearly perpendicular facets fall back to it.
         let nr = nr.normalize_or_zero();
         let d = (d - nr * d.dot(nr)).normalize_or_zero();
-        let [a, bb, c] = self.corners(t);
-        let n = (bb - a).cross(c - a).normalize();
         let along = nr.dot(n);
         let v = if along.abs() > 0.3 { d - nr * (d.dot(n) / along) } else { (d - n * d.dot(n)).normalize_or_zero() };
-        (d != DVec3::ZERO && v != DVec3::ZERO).then_some((v, k))
+        if d == DVec3::ZERO || v == DVec3::ZERO || !v.is_finite() {
+            return Err(Stop::Singular);
+        }
+        Ok((v, k, nr))
     }
 
     /// Where a curve point on the mesh at `x` in triangle `t` is output: `x`, or with `denoise`
@@ -333,13 +547,14 @@ impl<'a> Tracer<'a> {
     /// The field at `x` in triangle `t` with the sign of the triangle's first corner (for a
     /// start, where there is no travel direction yet).
     fn field_at_start(&self, t: u32, x: DVec3, family: Family) -> Option<(DVec3, [f64; 2])> {
-        let (d0, ..) = self.vertex(self.mesh.triangles[t as usize][0], family)?;
-        self.field(t, x, d0, family)
+        let (d0, ..) = self.vertex(self.mesh.triangles[t as usize][0], family).ok()?;
+        self.field(t, x, d0, family).ok().map(|(v, k, _)| (v, k))
     }
 
     /// Traces from `start` along `family`, first direction `dir`, for at most `limit`, stopping
     /// near `samples` (when given). Returns the points after the start, their k, their
-    /// triangles, and why it stopped.
+    /// triangles, why it stopped, and where. Points are kept every [`KEEP`] steps of path, and the
+    /// chords between them never turn back by more than 90° (the curve stops instead).
     fn trace(
         &self,
         start: Loc,
@@ -347,22 +562,40 @@ impl<'a> Tracer<'a> {
         family: Family,
         limit: f64,
         samples: Option<&Samples>,
-    ) -> (Vec<DVec3>, Vec<[f64; 2]>, Vec<u32>, End) {
-        let (mut pts, mut ks, mut tris) = (Vec::new(), Vec::new(), Vec::new());
+    ) -> (Vec<DVec3>, Vec<[f64; 2]>, Vec<u32>, End, Loc) {
+        let mut path = Path {
+            pts: Vec::new(),
+            ks: Vec::new(),
+            tris: Vec::new(),
+            last: start.x,
+            heading: dir,
+            at: 0.0,
+            every: KEEP * self.step,
+            min: MIN_MOVE * self.step,
+        };
+        let mut idle = 0;
         let (mut t, mut x, mut reference) = (start.t, start.x, dir);
         let mut len = 0.0;
-        let mut stalls = 0;
         let mut came_from = NONE;
         let h = self.step;
         let mut iterations = 0usize;
         let cap = 20 * (limit / h) as usize + 1000;
         let end = loop {
             iterations += 1;
-            if len >= limit || iterations > cap {
-                break End::Length;
+            if len >= limit {
+                break End::Stop(Stop::Length);
             }
-            let Some((v1, _)) = self.field(t, x, reference, family) else { break End::Umbilic };
-            let Some((v2, k)) = self.field(t, x + 0.5 * h * v1, v1, family) else { break End::Umbilic };
+            if iterations > cap {
+                break End::Stop(Stop::Stalled);
+            }
+            let (v1, ..) = match self.field(t, x, reference, family) {
+                Ok(f) => f,
+                Err(s) => break End::Stop(s),
+            };
+            let (v2, k, normal) = match self.field(t, x + 0.5 * h * v1, v1, family) {
+                Ok(f) => f,
+                Err(s) => break End::Stop(s),
+            };
             let step = h.min(limit - len);
             let xn = x + step * v2;
             let (b0, bn) = (self.bary(t, x), self.bary(t, xn));
@@ -387,45 +620,49 @@ impl<'a> Tracer<'a> {
                 }
                 Some((s, i)) => {
                     x += s * (xn - x);
-                    let next = self.adj.across[t as usize][(i + 1) % 3];
-                    if next == NONE {
-                        pts.push(x);
-                        ks.push(k);
-                        tris.push(t);
-                        break End::Boundary;
+                    match self.adj.neighbour(t, (i + 1) % 3) {
+                        Ok(next) => {
+                            came_from = t;
+                            t = next;
+                        }
+                        Err(stop) => {
+                            // The point where the curve leaves the surface, kept.
+                            break End::Stop(path.keep(x, k, t, normal, len + s * step, true).err().unwrap_or(stop));
+                        }
                     }
-                    came_from = t;
-                    t = next;
                     s * step
                 }
             };
+            if moved < MIN_MOVE * h {
+                idle += 1;
+                if idle > IDLE {
+                    break End::Stop(Stop::Stalled);
+                }
+            } else {
+                idle = 0;
+            }
             if moved < 1e-9 * h {
                 // Stuck on a corner: nudge the point a little into the current triangle.
-                stalls += 1;
-                if stalls > 8 {
-                    break End::Boundary;
-                }
                 let c = self.corners(t);
                 x += 1e-4 * ((c[0] + c[1] + c[2]) / 3.0 - x);
                 continue;
             }
-            stalls = 0;
             len += moved;
             reference = v2;
-            pts.push(x);
-            ks.push(k);
-            tris.push(t);
+            if let Err(stop) = path.keep(x, k, t, normal, len, false) {
+                break End::Stop(stop);
+            }
             if len > 2.0 * self.p.spacing && (x - start.x).length() < h.max(0.1 * self.p.spacing) {
-                break End::Closed;
+                break End::Stop(Stop::Closed);
             }
             if samples.is_some_and(|s| s.near(x, 0.5 * self.p.spacing)) {
-                break End::Near;
+                break End::Stop(Stop::Near);
             }
-            if pts.len() >= self.points_left.get() {
+            if path.pts.len() >= self.points_left.get() {
                 break End::Budget;
             }
         };
-        (pts, ks, tris, end)
+        (path.pts, path.ks, path.tris, end, Loc { t, x })
     }
 
     /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc); `progress`
@@ -467,16 +704,19 @@ impl<'a> Tracer<'a> {
                 continue;
             }
             let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { continue };
-            let (fwd, kf, tf, end) = self.trace(seed, d, family, self.p.max_length, Some(&samples));
+            let (fwd, kf, tf, end, _) = self.trace(seed, d, family, self.p.max_length, Some(&samples));
             if end == End::Budget {
                 return Err((out, self.budget_error()));
             }
-            let closed = end == End::Closed;
+            let closed = end == End::Stop(Stop::Closed);
             let fwd_len: f64 = std::iter::once(&seed.x).chain(&fwd).zip(&fwd).map(|(a, b)| (*b - *a).length()).sum();
-            let (back, kb, tb, bend) = if closed {
-                (Vec::new(), Vec::new(), Vec::new(), End::Closed)
+            let (back, kb, tb, bend, _) = if closed {
+                (Vec::new(), Vec::new(), Vec::new(), End::Stop(Stop::Closed), seed)
             } else {
-                self.trace(seed, -d, family, self.p.max_length - fwd_len, Some(&samples))
+                // Backwards from the first step actually taken, so that the curve does not
+                // turn back at its seed either.
+                let back_dir = fwd.first().map_or(-d, |&f| seed.x - f);
+                self.trace(seed, back_dir, family, self.p.max_length - fwd_len, Some(&samples))
             };
             if bend == End::Budget {
                 return Err((out, self.budget_error()));
@@ -501,7 +741,9 @@ impl<'a> Tracer<'a> {
             }
             let on_mesh = points;
             let points: Vec<DVec3> = on_mesh.iter().zip(&tris).map(|(&x, &t)| self.place(t, x)).collect();
-            let curve = Curve { family, points, k: k.iter().map(|k| [k[0] as f32, k[1] as f32]).collect(), closed };
+            let stop = |e: End| if let End::Stop(s) = e { s } else { unreachable!("the budget returns above") };
+            let ends = [stop(bend), stop(end)];
+            let curve = Curve { family, points, k: k.iter().map(|k| [k[0] as f32, k[1] as f32]).collect(), closed, ends };
             // Propose seeds at one spacing on both sides, every half spacing along the curve.
             let mut since = f64::INFINITY;
             for i in 0..on_mesh.len() {
@@ -515,9 +757,9 @@ impl<'a> Tracer<'a> {
                 let at = Loc { t: tris[i], x: on_mesh[i] };
                 if let Some((o, _)) = self.field_at_start(at.t, at.x, family.other()) {
                     for side in [o, -o] {
-                        let (p, _, tt, end) = self.trace(at, side, family.other(), self.p.spacing, None);
-                        if end == End::Length {
-                            queue.push_back(Loc { t: *tt.last().unwrap(), x: *p.last().unwrap() });
+                        let (.., end, there) = self.trace(at, side, family.other(), self.p.spacing, None);
+                        if end == End::Stop(Stop::Length) {
+                            queue.push_back(there);
                         }
                     }
                 }

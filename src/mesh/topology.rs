@@ -101,13 +101,13 @@ impl std::fmt::Display for Topology {
 }
 
 /// Disjoint sets of vertices (path halving, union by index).
-struct UnionFind(Vec<u32>);
+pub(crate) struct UnionFind(Vec<u32>);
 
 impl UnionFind {
-    fn new(n: usize) -> Self {
+    pub(crate) fn new(n: usize) -> Self {
         UnionFind((0..n as u32).collect())
     }
-    fn find(&mut self, mut v: u32) -> u32 {
+    pub(crate) fn find(&mut self, mut v: u32) -> u32 {
         while self.0[v as usize] != v {
             let p = self.0[self.0[v as usize] as usize];
             self.0[v as usize] = p;
@@ -115,7 +115,7 @@ impl UnionFind {
         }
         v
     }
-    fn union(&mut self, a: u32, b: u32) {
+    pub(crate) fn union(&mut self, a: u32, b: u32) {
         let (a, b) = (self.find(a), self.find(b));
         if a != b {
             self.0[a.max(b) as usize] = a.min(b);

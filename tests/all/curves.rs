@@ -17,8 +17,13 @@ fn trace(mesh: &Mesh, r: f64, spacing: f64, family: Family, tile: i64) -> Vec<Cu
     cfg.estimators = vec![iicurv::estimate::Estimator::BallRobust];
     let store = job::run(mesh, &cfg, &|_, _, _| {}).0;
     let adj = Adjacency::new(mesh.view());
-    let tracer =
-        Tracer::new(mesh.view(), &adj, &store, 0, Params { radius: r, spacing, max_length: 4.0 * mesh.bbox_diagonal(), denoise: true });
+    let tracer = Tracer::new(
+        mesh.view(),
+        &adj,
+        &store,
+        0,
+        Params { radius: r, spacing, max_length: 4.0 * mesh.bbox_diagonal(), denoise: true, min_cover: 0.999 },
+    );
     tracer.curves(family, &|_, _| {})
 }
 
@@ -163,11 +168,12 @@ fn noisy_cylinder_rulings_depend_on_scale() {
         let axial: f64 = side.iter().map(|c| (c.points[0].z - c.points.last().unwrap().z).abs()).sum();
         for c in &side {
             eprintln!(
-                "   length {:.3}, straightness {:.4}, z {:.3} -> {:.3}",
+                "   length {:.3}, straightness {:.4}, z {:.3} -> {:.3} {:?}",
                 c.length(),
                 c.straightness(),
                 c.points[0].z,
-                c.points.last().unwrap().z
+                c.points.last().unwrap().z,
+                c.ends
             );
         }
         eprintln!(
@@ -209,6 +215,8 @@ fn curves_command_writes_ply_and_obj() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // The summary counts why the curves ended.
+    assert!(String::from_utf8_lossy(&out.stderr).contains("ends: "), "{}", String::from_utf8_lossy(&out.stderr));
     let bytes = std::fs::read(&ply).unwrap();
     let end = bytes.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
     let header = String::from_utf8_lossy(&bytes[..end]).into_owned();
@@ -220,6 +228,14 @@ fn curves_command_writes_ply_and_obj() {
     let fams: std::collections::BTreeSet<u8> = (0..nv).map(|i| bytes[end + 33 * i + 12]).collect();
     assert_eq!(fams, [1u8, 2].into_iter().collect());
     let nc = i32::from_le_bytes(bytes[end + 33 * (nv - 1) + 25..][..4].try_into().unwrap()) as usize + 1;
+    // No edge of zero length in the `f32` output.
+    let xyz = |i: usize| &bytes[end + 33 * i..][..12];
+    let edges = &bytes[end + 33 * nv..];
+    let zero = (0..ne).filter(|&e| {
+        let v = |k: usize| i32::from_le_bytes(edges[8 * e + 4 * k..][..4].try_into().unwrap()) as usize;
+        xyz(v(0)) == xyz(v(1))
+    });
+    assert_eq!(zero.count(), 0, "zero-length edges");
     assert!(nc >= 10 && ne >= nv - nc && ne <= nv, "{nv} {ne} {nc}");
     let obj = d.path().join("c.obj");
     let out = Command::new(bin())
@@ -266,6 +282,9 @@ fn curves_command_writes_ply_and_obj() {
     let bad =
         Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--family", "3"]).output().unwrap();
     assert!(!bad.status.success());
+    let bad =
+        Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&obj).args(["--radius", "0.1", "--min-cover", "2"]).output().unwrap();
+    assert!(!bad.status.success() && String::from_utf8_lossy(&bad.stderr).contains("--min-cover"));
     let missing =
         Command::new(bin()).arg("curves").arg(d.path().join("none.ply")).arg("-o").arg(&obj).args(["--radius", "0.1"]).output().unwrap();
     assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("none.ply"));

@@ -2,6 +2,7 @@
 //! invariances, the command line, the streaming job (resume after kill -9, shards, locks), and the shared real meshes (skipped loudly when absent).
 mod accuracy;
 mod cli;
+mod curve_quality;
 mod curves;
 mod features;
 mod fuzz;
