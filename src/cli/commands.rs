@@ -199,7 +199,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 CurveFormat::Ply => crate::output::curves::write_ply(w, &all, r, &comments),
                 CurveFormat::Obj => crate::output::curves::write_obj(w, &all, &comments),
             })?;
-            let flagged = counts[curves::Stop::ALL.iter().position(|&s| s == curves::Stop::Flagged).expect("listed")];
+            let flagged = counts[curves::Stop::Flagged as usize];
             if flagged > 0 {
                 say!(
                     "iicurv: warning: {flagged} curve ends stopped at vertices whose ball covered less than {} of its disc (near holes and rims, where the values are approximate); a lower --min-cover traces on there",

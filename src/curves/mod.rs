@@ -7,7 +7,7 @@
 //! - **Integration.** RK2 (midpoint) steps of length r/8 that stay inside the current triangle:
 //!   a step that would leave it is cut exactly where it crosses an edge, and the curve continues
 //!   from that point in the neighbour across the edge (edge adjacency from [`Adjacency`]).
-//! - **Points.** The path runs on the mesh; a point is kept every [`KEEP`] steps of it and
+//! - **Points.** The path runs on the mesh; a point is kept every half step of it (`KEEP`) and
 //!   where it leaves the surface, so that no segment has zero length and the folds of a noisy
 //!   scan's facets, which the path follows, do not read as turns. A chord that turns back by
 //!   more than 90° along the surface (in the tangent plane at scale r) ends the curve; one that
@@ -21,7 +21,7 @@
 //!   piece counts as its rim, the others as holes) or a non-manifold one; when the curve closes
 //!   on itself (it comes back within a step of its seed after at least two spacings), when it
 //!   comes within half the spacing of another curve of its family (Jobard–Lefer's d_test), when
-//!   it stalls ([`IDLE`] moves without progress in a row), turns back, or reaches the maximum
+//!   it stalls (16 moves without progress in a row, `IDLE`), turns back, or reaches the maximum
 //!   length.
 //! - **Seeding** (Jobard–Lefer): each finished curve proposes seeds at one spacing on both sides,
 //!   found by tracing the other family's field for that distance from every half-spacing of
@@ -182,14 +182,14 @@ pub enum Stop {
     Near,
     /// No progress: the field holds the point at a corner or between two faces.
     Stalled,
-    /// The next step would turn back by more than 90°.
+    /// The next chord would turn back by more than 90° along the surface.
     Reversed,
     /// The maximum length.
     Length,
 }
 
 impl Stop {
-    /// Every reason, in the order the summary lists them.
+    /// Every reason, in the order the summary lists them (`s as usize` is its index).
     pub const ALL: [Stop; 12] = [
         Stop::Umbilic,
         Stop::Singular,
@@ -227,7 +227,7 @@ impl Stop {
     pub fn count(curves: &[Curve]) -> [usize; 12] {
         let mut n = [0; 12];
         for e in curves.iter().flat_map(|c| c.ends) {
-            n[Stop::ALL.iter().position(|&s| s == e).expect("listed")] += 1;
+            n[e as usize] += 1;
         }
         n
     }
@@ -827,4 +827,15 @@ pub fn trace_all(
         progress.report(stage, n, n);
     }
     Ok((all, p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Stop;
+
+    /// [`Stop::count`] indexes by the discriminant: [`Stop::ALL`] must list the reasons in order.
+    #[test]
+    fn stops_are_listed_in_order() {
+        assert!(Stop::ALL.iter().enumerate().all(|(i, &s)| s as usize == i));
+    }
 }

@@ -165,7 +165,7 @@ fn curves_on_a_torus_with_holes_are_clean_and_end_at_the_holes() {
             eprintln!("{name}, min cover {min_cover}: {q:?}");
             assert_clean(name, &q);
             assert!(q.curves >= 20, "{name}: {q:?}");
-            let at = |s: Stop| q.ends[Stop::ALL.iter().position(|&x| x == s).unwrap()];
+            let at = |s: Stop| q.ends[s as usize];
             if min_cover > 0.0 {
                 assert!(at(Stop::Flagged) > 0, "{name}: no curve ends near a hole: {q:?}");
             } else {
@@ -198,7 +198,7 @@ fn curves_on_the_shared_meshes_are_clean() {
         let all = curves(&mesh, 0.03 * diag, COVERED);
         let secs = t0.elapsed().as_secs_f64();
         let q = quality(&mesh, &all);
-        let at = |s: Stop| q.ends[Stop::ALL.iter().position(|&x| x == s).unwrap()];
+        let at = |s: Stop| q.ends[s as usize];
         let main = [Stop::Umbilic, Stop::Singular, Stop::Flagged, Stop::Boundary, Stop::Hole, Stop::Near];
         let other: usize = Stop::ALL.iter().filter(|s| !main.contains(s)).map(|&s| at(s)).sum();
         let ends: Vec<String> = main.iter().map(|&s| at(s).to_string()).chain([other.to_string()]).collect();
