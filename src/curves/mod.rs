@@ -36,7 +36,8 @@ use crate::mesh::MeshView;
 use crate::mesh::topology::UnionFind;
 use crate::store::Records;
 use glam::DVec3;
-use std::collections::{HashMap, VecDeque};
+use rustc_hash::FxHashMap as HashMap;
+use std::collections::VecDeque;
 
 /// Anisotropy r·|k1 − k2| below which a point counts as umbilic and tracing stops.
 pub const UMBILIC: f64 = 0.02;
@@ -122,12 +123,12 @@ impl Adjacency {
             let (a, b) = ends(h);
             loops.union(a, b);
         }
-        let mut length: HashMap<u32, f64> = HashMap::new();
+        let mut length: HashMap<u32, f64> = HashMap::default();
         for &h in &boundary {
             let (a, b) = ends(h);
             *length.entry(loops.find(a)).or_default() += (mesh.positions[b as usize] - mesh.positions[a as usize]).length();
         }
-        let mut rim: HashMap<u32, (f64, u32)> = HashMap::new();
+        let mut rim: HashMap<u32, (f64, u32)> = HashMap::default();
         let mut by_loop: Vec<(u32, f64)> = length.into_iter().collect();
         by_loop.sort_unstable_by_key(|l| l.0);
         for &(l, len) in &by_loop {
@@ -371,14 +372,14 @@ impl Samples {
         let k = self.key(p);
         self.map.entry(k).or_default().push(p);
     }
-    /// Whether a sample lies within `d` (≤ the cell size) of `p`.
+    /// Whether a sample lies within `d` (≤ the cell size) of `p`: only the cells that the box
+    /// p ± d meets are looked at.
     fn near(&self, p: DVec3, d: f64) -> bool {
-        let k = self.key(p);
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if self.map.get(&[k[0] + dx, k[1] + dy, k[2] + dz]).is_some_and(|v| v.iter().any(|q| (*q - p).length_squared() < d * d))
-                    {
+        let (lo, hi) = (self.key(p - DVec3::splat(d)), self.key(p + DVec3::splat(d)));
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    if self.map.get(&[x, y, z]).is_some_and(|v| v.iter().any(|q| (*q - p).length_squared() < d * d)) {
                         return true;
                     }
                 }
@@ -675,7 +676,7 @@ impl<'a> Tracer<'a> {
     /// [`Tracer::curves`], or the curves so far and the error when the point budget ran out.
     #[allow(clippy::type_complexity)]
     pub fn try_curves(&self, family: Family, progress: &dyn Fn(u64, u64)) -> Result<Vec<Curve>, (Vec<Curve>, CurvesError)> {
-        let mut samples = Samples { cell: self.p.spacing, map: HashMap::new() };
+        let mut samples = Samples { cell: self.p.spacing, map: HashMap::default() };
         let mut out = Vec::new();
         let mut queue: VecDeque<Loc> = VecDeque::new();
         let mut next_vertex = 0usize;
