@@ -3,7 +3,7 @@
 
 use super::args::{CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, PlaceArg, ProgressMode};
 use super::progress::Reporter;
-use crate::curves::{self, Adjacency, Family};
+use crate::curves::{self, Family};
 use crate::error::with_threads;
 use crate::estimate::Estimator;
 use crate::job::budget;
@@ -167,9 +167,8 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 denoise,
                 min_cover: a.min_cover,
             };
-            let adj = Adjacency::new(mesh);
             let t_trace = Instant::now();
-            let (all, p) = curves::trace_all(mesh, &adj, records, 0, p, &families, memory, &rep)?;
+            let (all, p) = curves::trace_all(mesh, records, 0, p, &families, memory, &rep)?;
             let trace_s = t_trace.elapsed().as_secs_f64();
             let counts = curves::Stop::count(&all);
             let stops = curves::Stop::ALL

@@ -148,6 +148,15 @@ impl Adjacency {
         Adjacency { across, incident, holes }
     }
 
+    /// Bytes the adjacency of `triangles` triangles over `vertices` vertices takes while it is
+    /// built (the edge keys, 16 per half-edge; the neighbours, 12 per triangle; the incident
+    /// triangles and two union-finds, 12 per vertex) and once built (neighbours and incident
+    /// triangles; the holes' half-edges are few).
+    pub fn bytes(triangles: usize, vertices: usize) -> (f64, f64) {
+        let (t, v) = (triangles as f64, vertices as f64);
+        (48.0 * t + 12.0 * t + 12.0 * v, 12.0 * t + 4.0 * v)
+    }
+
     /// The triangle across edge k of triangle t, or why there is none.
     fn neighbour(&self, t: u32, k: usize) -> Result<u32, Stop> {
         match self.across[t as usize][k] {
@@ -783,15 +792,16 @@ impl<'a> Tracer<'a> {
 }
 
 /// Traces the `families` over `mesh` with the records of `slot` of `store`, within `memory`
-/// bytes: refused up front when the surface area at this spacing would need more points than
-/// fit ([`BYTES_PER_POINT`] each, one curve per spacing across the surface, a point per step of
-/// r/8), and stopped with an error should the curves grow past it anyway. A curve is at most
+/// bytes, half of which go to the edge adjacency ([`Adjacency::bytes`]) and the curve points:
+/// refused up front when the adjacency would not fit while built, or the surface area at this
+/// spacing would need more points than fit beside it ([`BYTES_PER_POINT`] each, one curve per
+/// spacing across the surface, a point per step of r/8), and stopped with an error should the
+/// curves grow past it anyway. A curve is at most
 /// twice the area over the spacing long: longer, it must have come back within the spacing of
 /// itself (`p.max_length` is lowered to that; the returned parameters say so).
 #[allow(clippy::too_many_arguments)]
 pub fn trace_all(
     mesh: MeshView,
-    adj: &Adjacency,
     store: &dyn Records,
     slot: usize,
     p: Params,
@@ -808,7 +818,18 @@ pub fn trace_all(
         })
         .sum();
     let p = Params { max_length: p.max_length.min(2.0 * area / p.spacing), ..p };
-    let budget = (memory as f64 / 2.0 / BYTES_PER_POINT).max(1e4);
+    let (peak, kept) = Adjacency::bytes(mesh.triangles.len(), mesh.positions.len());
+    let half = memory as f64 / 2.0;
+    if peak > half {
+        return Err(CurvesError::Memory(format!(
+            "the edge adjacency of {} triangles needs {:.0} MiB while it is built, beyond half the memory budget of {} MiB; give a larger --memory",
+            mesh.triangles.len(),
+            peak / 1048576.0,
+            memory >> 20
+        )));
+    }
+    let adj = Adjacency::new(mesh);
+    let budget = ((half - kept) / BYTES_PER_POINT).max(1e4);
     let want = families.len() as f64 * area / p.spacing.max(f64::MIN_POSITIVE) / (p.radius / 8.0);
     if want > budget {
         return Err(CurvesError::Memory(format!(
@@ -819,7 +840,7 @@ pub fn trace_all(
             memory >> 20
         )));
     }
-    let tracer = Tracer::new(mesh, adj, store, slot, p).with_point_budget(budget as usize);
+    let tracer = Tracer::new(mesh, &adj, store, slot, p).with_point_budget(budget as usize);
     let n = mesh.positions.len() as u64;
     let mut all = Vec::new();
     for &f in families {

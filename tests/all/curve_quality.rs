@@ -7,6 +7,7 @@ use glam::DVec3;
 use iicurv::curves::{Adjacency, Curve, Family, Params, Stop, Tracer};
 use iicurv::mesh::Mesh;
 use iicurv::mesh::shapes::Shape;
+use iicurv::progress::NoProgress;
 use iicurv::store::schema::COVERED;
 use iicurv::{Curvature, Estimator, Radius};
 use std::collections::HashMap;
@@ -214,4 +215,20 @@ fn curves_on_the_shared_meshes_are_clean() {
         );
         assert_clean(&name, &q);
     }
+}
+
+/// The curves' memory budget covers the edge adjacency: a budget too small for it while it is
+/// built is refused with a message, and one just large enough is not.
+#[test]
+fn a_budget_too_small_for_the_adjacency_is_refused() {
+    let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.05);
+    let r = 0.1;
+    let field = Curvature::new(&mesh).radii(&[Radius::World(r)]).estimators(&[Estimator::BallRobust]).run().unwrap();
+    let (peak, _) = Adjacency::bytes(mesh.triangles.len(), mesh.positions.len());
+    let p = Params { radius: r, spacing: 2.0 * r, max_length: 10.0, denoise: false, min_cover: COVERED };
+    let run = |memory: f64| iicurv::curves::trace_all(mesh.view(), field.records(), 0, p, &[Family::One], memory as u64, &NoProgress);
+    let err = run(1.9 * peak).unwrap_err().to_string();
+    assert!(err.contains("adjacency") && err.contains("--memory"), "{err}");
+    let (curves, _) = run(2.0 * peak + 1048576.0).unwrap();
+    assert!(!curves.is_empty());
 }
