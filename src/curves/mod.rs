@@ -234,8 +234,8 @@ impl Stop {
     }
 
     /// How many curve ends of `curves` stopped for each reason of [`Stop::ALL`].
-    pub fn count(curves: &[Curve]) -> [usize; 12] {
-        let mut n = [0; 12];
+    pub fn count(curves: &[Curve]) -> [usize; Stop::ALL.len()] {
+        let mut n = [0; Stop::ALL.len()];
         for e in curves.iter().flat_map(|c| c.ends) {
             n[e as usize] += 1;
         }

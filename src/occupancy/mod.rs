@@ -570,6 +570,12 @@ impl ColumnSet {
         self.xz[x.clone()].iter().zip(&self.xd[x]).map(|(&z, &d)| (z, d * self.orient < 0))
     }
 
+    /// The crossings of the column of row-major index `k` whose height relative to a ball's
+    /// centre, `rel(z)`, lies within ±`reach`, in z order.
+    fn window<'a>(&'a self, k: usize, rel: &'a impl Fn(f64) -> f32, reach: f32) -> impl Iterator<Item = (f64, bool)> + 'a {
+        self.crossings_at(k).skip_while(move |&(z, _)| rel(z) < -reach).take_while(move |&(z, _)| rel(z) <= reach)
+    }
+
     /// Where the crossings of the column of row-major index `k` lie in `xz` and `xd`.
     fn xrange(&self, k: usize) -> std::ops::Range<usize> {
         self.xstart[k] as usize..self.xstart[k + 1] as usize
@@ -587,8 +593,7 @@ impl ColumnSet {
         out.clear();
         let Some(k) = self.index(i, j) else { return };
         if self.flags[k] & DELTA != 0 {
-            let window = self.crossings_at(k).skip_while(|&(z, _)| rel(z) < -reach).take_while(|&(z, _)| rel(z) <= reach);
-            orientation_intervals(window, |v| out.push(v));
+            orientation_intervals(self.window(k, &rel, reach), |v| out.push(v));
             // (Any crossing there gives at least one interval.)
             if !out.is_empty() || !whole {
                 return;
@@ -605,11 +610,8 @@ impl ColumnSet {
         let Some(k) = self.index(i, j) else { return Some(None) };
         if self.flags[k] & TANGLED != 0 {
             // The crossings within the reach, as `near_intervals` reads them.
-            let xz = &self.xz[self.xrange(k)];
-            let lo = xz.iter().position(|&z| rel(z) >= -reach).unwrap_or(xz.len());
-            let n = xz[lo..].iter().position(|&z| rel(z) > reach).unwrap_or(xz.len() - lo);
-            if n > 0 {
-                let window = self.crossings_at(k).skip(lo).take(n);
+            let mut window = self.window(k, &rel, reach).peekable();
+            if window.peek().is_some() {
                 let (mut first, mut count) = (None, 0);
                 orientation_intervals(window, |v| {
                     first = first.or(Some(v));

@@ -26,7 +26,7 @@ struct Quality {
     /// Largest distance of a point to the mesh, over the bounding-box diagonal.
     off_mesh: f64,
     /// Curve ends per reason, as [`Stop::ALL`].
-    ends: [usize; 12],
+    ends: [usize; Stop::ALL.len()],
 }
 
 /// The mesh's triangles bucketed by the cells of a grid (each in every cell its box meets).
