@@ -1,32 +1,67 @@
-//! Principal-curve tracing through the streaming job, within a memory budget of 1 GiB: on a
-//! generated torus of about 5M triangles and on ../shared/meshes/armadillo.ply (when present),
-//! both families at r = 2% of the diagonal, spacing r. `iicurv curves` prints the tracing time
-//! and curves/s on its summary line. Run by `scripts/bench.sh`, or
+//! Principal-curve tracing rate, one thread against two in one run: on a generated torus of
+//! about 5M triangles and on ../shared/meshes/armadillo.ply (when present), the curvature job
+//! once (the offset-robust ball at r = 2% of the diagonal, `--memory 1GiB`), then
+//! `iicurv curves --from-result` on its result, both families, spacing r, with `--threads 1`
+//! and `--threads 2`. `iicurv curves` prints the tracing time and curves/s on its summary
+//! line; the two outputs must be the same bytes. Run by `scripts/bench.sh`, or
 //! `cargo bench --bench curves`.
 use clap::Parser;
 use iicurv::cli::args::{Args, Command};
 use iicurv::mesh::shapes::Shape;
 use iicurv::output::ply::write_ply;
 use iicurv::store::NoValues;
+use std::path::Path;
 
-fn run(input: &std::path::Path, out: &std::path::Path) {
-    let args = Args::parse_from([
+fn run(argv: &[&str]) {
+    let args = Args::parse_from(argv);
+    match args.command {
+        Command::Curvature(a) => iicurv::cli::commands::curvature(&a, None).unwrap(),
+        Command::Curves(a) => iicurv::cli::commands::curves(&a).unwrap(),
+        _ => unreachable!(),
+    }
+}
+
+fn bench(input: &Path, dir: &Path) {
+    let s = |p: &Path| p.to_str().unwrap().to_owned();
+    let result = dir.join("result.ply");
+    run(&[
         "iicurv",
-        "curves",
-        input.to_str().unwrap(),
+        "curvature",
+        &s(input),
         "-o",
-        out.to_str().unwrap(),
+        &s(&result),
         "--radius",
         "2%",
+        "--estimator",
+        "ball-robust",
         "--memory",
         "1GiB",
         "--progress",
         "none",
     ]);
-    let Command::Curves(a) = args.command else { unreachable!() };
-    let t = std::time::Instant::now();
-    iicurv::cli::commands::curves(&a).unwrap();
-    println!("{}: {:.2} s in all", input.display(), t.elapsed().as_secs_f64());
+    let mut outputs = Vec::new();
+    for threads in ["1", "2"] {
+        let out = dir.join(format!("curves-{threads}.ply"));
+        println!("{}, {threads} thread(s):", input.display());
+        run(&[
+            "iicurv",
+            "curves",
+            &s(&result),
+            "--from-result",
+            "-o",
+            &s(&out),
+            "--radius",
+            "2%",
+            "--memory",
+            "1GiB",
+            "--progress",
+            "none",
+            "--threads",
+            threads,
+        ]);
+        outputs.push(std::fs::read(&out).unwrap());
+    }
+    assert!(outputs[0] == outputs[1], "{}: the curves differ between one thread and two", input.display());
 }
 
 fn main() {
@@ -38,10 +73,10 @@ fn main() {
     write_ply(&mut w, mesh.polygon_mesh(), &NoValues, &[], false).unwrap();
     drop(w);
     drop(mesh);
-    run(&torus, &dir.path().join("torus-curves.ply"));
-    let arm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/armadillo.ply");
+    bench(&torus, dir.path());
+    let arm = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/armadillo.ply");
     if arm.exists() {
-        run(&arm, &dir.path().join("armadillo-curves.ply"));
+        bench(&arm, dir.path());
     } else {
         eprintln!("SKIPPED: {} is absent", arm.display());
     }

@@ -193,7 +193,7 @@ impl Buf {
         bytemuck::try_cast_slice(self.bytes()).ok()
     }
 
-    fn typed_mut<T: bytemuck::Pod>(&mut self) -> &mut [T] {
+    pub(crate) fn typed_mut<T: bytemuck::Pod>(&mut self) -> &mut [T] {
         bytemuck::try_cast_slice_mut(self.bytes_mut()).expect("buffers are made a whole number of values long")
     }
 

@@ -156,7 +156,8 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                      mesh: crate::mesh::MeshView,
                      records: &dyn crate::store::Records,
                      r: f64,
-                     denoise: bool|
+                     denoise: bool,
+                     alloc: Option<crate::brick::Alloc>|
          -> Result<()> {
             let (lo, hi) = mesh.bbox();
             let diag = (hi - lo).length();
@@ -168,7 +169,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 min_cover: a.min_cover,
             };
             let t_trace = Instant::now();
-            let (all, p) = curves::trace_all(mesh, records, 0, p, &families, memory, &rep)?;
+            let (all, p) = curves::trace_all(mesh, records, 0, p, &families, memory, alloc, &rep)?;
             let trace_s = t_trace.elapsed().as_secs_f64();
             let counts = curves::Stop::count(&all);
             let stops = curves::Stop::ALL
@@ -228,14 +229,18 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
             if smooth && f.estimator != Estimator::BallRobust {
                 bail!("{}: --on smooth needs the offsets of ballrobust records; these are {}'s", a.input.display(), f.estimator.name());
             }
-            return trace(out, f.mesh.view(), &f.store, f.radius_world, smooth);
+            // The edge adjacency mapped next to the output.
+            let map = |_: &str, bytes: usize| crate::job::dir::scratch_map(&a.output, bytes);
+            return trace(out, f.mesh.view(), &f.store, f.radius_world, smooth, Some(&map));
         }
         let (dir, _temp) = job_dir(&a.opts.job, &a.output)?;
         let job = Job::create(&dir, &a.input, &params, &JobOptions { tile_columns: None, memory, restart: a.opts.restart })?;
         job.run(Shard::ALL, &rep)?;
         let (records, mesh, _) = job.records(&rep)?;
         let r = job.config()?.radii_world[0];
-        trace(out, mesh.view(), &records, r, smooth)
+        // The edge adjacency mapped in the job directory.
+        let map = |name: &str, bytes: usize| crate::job::dir::scratch_map(&dir.join(format!("curves-{name}.bin")), bytes);
+        trace(out, mesh.view(), &records, r, smooth, Some(&map))
     })?
 }
 

@@ -32,10 +32,14 @@
 //! which the tiled job computes bit-identically whatever the tiling, so there are no seams: a
 //! curve crosses tile borders like any other edge, and the curves do not depend on the tiles.
 
+mod adjacency;
+
 use crate::mesh::MeshView;
-use crate::mesh::topology::UnionFind;
 use crate::store::Records;
+pub use adjacency::Adjacency;
+use adjacency::NONE;
 use glam::DVec3;
+use rayon::prelude::*;
 use rustc_hash::FxHashMap as HashMap;
 use std::collections::VecDeque;
 
@@ -47,125 +51,10 @@ pub const SINGULAR: f64 = 0.5;
 /// Near-developable points: |k2| ≤ DEVELOPABLE·|k1|, among the non-umbilic ones.
 pub const DEVELOPABLE: f64 = 0.1;
 
-const NONE: u32 = u32::MAX;
-
 /// Whether curvatures k1 ≥ k2 at scale r flag a near-developable point (|k2| ≤ ε|k1| with
 /// ε = [`DEVELOPABLE`], and not umbilic, so that planes and spheres are not flagged).
 pub fn developable(k1: f64, k2: f64, r: f64) -> bool {
     r * (k1 - k2).abs() >= UMBILIC && k2.abs() <= DEVELOPABLE * k1.abs()
-}
-
-/// Triangle edge adjacency: for triangle t and edge k (corners k → k+1), the triangle across
-/// it, or none at a boundary or a non-manifold edge (used by more than two triangles), with
-/// which of the two a missing neighbour is, and whether a boundary edge lies on a hole.
-pub struct Adjacency {
-    across: Vec<[u32; 3]>,
-    /// One triangle incident to each vertex (NONE for unreferenced vertices).
-    pub incident: Vec<u32>,
-    /// The half-edges 3t + k of boundary edges on holes, sorted: every boundary loop of a piece
-    /// but its longest (a range map's or a cut part's outer rim).
-    holes: Vec<u32>,
-}
-
-/// `across` of an edge with three faces or more.
-const NON_MANIFOLD: u32 = u32::MAX - 1;
-
-impl Adjacency {
-    /// The adjacency of `mesh`'s triangles.
-    pub fn new(mesh: MeshView) -> Adjacency {
-        let n = mesh.positions.len();
-        let mut keys: Vec<(u64, u32)> = Vec::with_capacity(3 * mesh.triangles.len());
-        let mut incident = vec![NONE; n];
-        let mut pieces = UnionFind::new(n);
-        for (t, tri) in mesh.triangles.iter().enumerate() {
-            for k in 0..3 {
-                let (a, b) = (tri[k], tri[(k + 1) % 3]);
-                keys.push(((a.min(b) as u64) << 32 | a.max(b) as u64, (3 * t + k) as u32));
-                if incident[a as usize] == NONE {
-                    incident[a as usize] = t as u32;
-                }
-                pieces.union(a, b);
-            }
-        }
-        keys.sort_unstable();
-        let mut across = vec![[NONE; 3]; mesh.triangles.len()];
-        let mut boundary = Vec::new();
-        let mut i = 0;
-        while i < keys.len() {
-            let mut j = i + 1;
-            while j < keys.len() && keys[j].0 == keys[i].0 {
-                j += 1;
-            }
-            match j - i {
-                1 => boundary.push(keys[i].1),
-                2 => {
-                    let (h0, h1) = (keys[i].1 as usize, keys[i + 1].1 as usize);
-                    across[h0 / 3][h0 % 3] = (h1 / 3) as u32;
-                    across[h1 / 3][h1 % 3] = (h0 / 3) as u32;
-                }
-                _ => {
-                    for &(_, h) in &keys[i..j] {
-                        across[h as usize / 3][h as usize % 3] = NON_MANIFOLD;
-                    }
-                }
-            }
-            i = j;
-        }
-        drop(keys);
-        // Boundary loops (connected chains of boundary edges), their lengths, and the longest
-        // of each piece.
-        let ends = |h: u32| {
-            let tri = mesh.triangles[h as usize / 3];
-            (tri[h as usize % 3], tri[(h as usize % 3 + 1) % 3])
-        };
-        let mut loops = UnionFind::new(n);
-        for &h in &boundary {
-            let (a, b) = ends(h);
-            loops.union(a, b);
-        }
-        let mut length: HashMap<u32, f64> = HashMap::default();
-        for &h in &boundary {
-            let (a, b) = ends(h);
-            *length.entry(loops.find(a)).or_default() += (mesh.positions[b as usize] - mesh.positions[a as usize]).length();
-        }
-        let mut rim: HashMap<u32, (f64, u32)> = HashMap::default();
-        let mut by_loop: Vec<(u32, f64)> = length.into_iter().collect();
-        by_loop.sort_unstable_by_key(|l| l.0);
-        for &(l, len) in &by_loop {
-            let e = rim.entry(pieces.find(l)).or_insert((len, l));
-            if len > e.0 {
-                *e = (len, l);
-            }
-        }
-        let mut holes: Vec<u32> = boundary
-            .into_iter()
-            .filter(|&h| {
-                let l = loops.find(ends(h).0);
-                rim[&pieces.find(l)].1 != l
-            })
-            .collect();
-        holes.sort_unstable();
-        Adjacency { across, incident, holes }
-    }
-
-    /// Bytes the adjacency of `triangles` triangles over `vertices` vertices takes while it is
-    /// built (the edge keys, 16 per half-edge; the neighbours, 12 per triangle; the incident
-    /// triangles and two union-finds, 12 per vertex) and once built (neighbours and incident
-    /// triangles; the holes' half-edges are few).
-    pub fn bytes(triangles: usize, vertices: usize) -> (f64, f64) {
-        let (t, v) = (triangles as f64, vertices as f64);
-        (48.0 * t + 12.0 * t + 12.0 * v, 12.0 * t + 4.0 * v)
-    }
-
-    /// The triangle across edge k of triangle t, or why there is none.
-    fn neighbour(&self, t: u32, k: usize) -> Result<u32, Stop> {
-        match self.across[t as usize][k] {
-            NONE if self.holes.binary_search(&(3 * t + k as u32)).is_ok() => Err(Stop::Hole),
-            NONE => Err(Stop::Boundary),
-            NON_MANIFOLD => Err(Stop::NonManifold),
-            next => Ok(next),
-        }
-    }
 }
 
 /// Why one end of a curve stopped.
@@ -352,12 +241,18 @@ const IDLE: usize = 16;
 /// for the vectors' growth.
 pub const BYTES_PER_POINT: f64 = 192.0;
 
+/// Anonymous bytes per vertex of the tracer's copy of the field (k1, k2, offset, n, d1, state).
+pub const BYTES_PER_VERTEX: f64 = 40.0;
+
 /// Why curves could not be traced.
 #[derive(Debug, thiserror::Error)]
 pub enum CurvesError {
     /// The curves would not fit the memory budget.
     #[error("{0}")]
     Memory(String),
+    /// The adjacency's file in the job directory could not be made.
+    #[error("the edge adjacency's file: {0}")]
+    Io(#[from] std::io::Error),
 }
 
 /// A point on the mesh: triangle and position.
@@ -374,6 +269,9 @@ struct Samples {
 }
 
 impl Samples {
+    fn new(cell: f64) -> Samples {
+        Samples { cell, map: HashMap::default() }
+    }
     fn key(&self, p: DVec3) -> [i64; 3] {
         (p / self.cell).floor().as_i64vec3().to_array()
     }
@@ -384,11 +282,24 @@ impl Samples {
     /// Whether a sample lies within `d` (≤ the cell size) of `p`: only the cells that the box
     /// p ± d meets are looked at.
     fn near(&self, p: DVec3, d: f64) -> bool {
+        self.near_hint(p, d, &mut None)
+    }
+
+    /// [`Samples::near`], trying `hint` first and leaving there the sample found: a run of
+    /// nearby queries (the vertices of a mesh in order) mostly ends at the first try.
+    fn near_hint(&self, p: DVec3, d: f64, hint: &mut Option<DVec3>) -> bool {
+        if hint.is_some_and(|q| (q - p).length_squared() < d * d) {
+            return true;
+        }
+        if self.map.is_empty() {
+            return false;
+        }
         let (lo, hi) = (self.key(p - DVec3::splat(d)), self.key(p + DVec3::splat(d)));
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
                 for x in lo[0]..=hi[0] {
-                    if self.map.get(&[x, y, z]).is_some_and(|v| v.iter().any(|q| (*q - p).length_squared() < d * d)) {
+                    if let Some(q) = self.map.get(&[x, y, z]).and_then(|v| v.iter().find(|q| (**q - p).length_squared() < d * d)) {
+                        *hint = Some(*q);
                         return true;
                     }
                 }
@@ -437,28 +348,116 @@ impl Path {
     }
 }
 
+/// A one-sided trace: the points after the start, their k and triangles, why it ended and
+/// where; the positions at which it looked for other curves (`probes`), and the point count
+/// at its last look at the point budget.
+struct Run {
+    pts: Vec<DVec3>,
+    ks: Vec<[f64; 2]>,
+    tris: Vec<u32>,
+    end: End,
+    at: Loc,
+    probes: Vec<DVec3>,
+    counted: usize,
+}
+
+/// A vertex's field as the tracer reads it: k1, k2, the offset of `denoise`, the normal and d1
+/// at scale r (world units, the records' `f32` values), and whether it has a value
+/// ([`VertexField::state`]).
+#[derive(Clone, Copy)]
+struct VertexField {
+    k: [f32; 2],
+    offset: f32,
+    n: [f32; 3],
+    d1: [f32; 3],
+    /// `None` when usable, else why not ([`Stop::NoValue`] or [`Stop::Flagged`]).
+    state: Option<Stop>,
+}
+
+/// What tracing one seed gives: nothing (no field there, or no step), a curve with the seeds
+/// it proposes, or the point budget's end.
+enum Grown {
+    Nothing,
+    Budget,
+    Curve(Box<Grew>),
+}
+
+/// A curve traced from a seed, the seeds it proposes, the positions where its traces looked
+/// for other curves, and each trace's point count at its last look at the budget.
+struct Grew {
+    curve: Curve,
+    on_mesh: Vec<DVec3>,
+    /// Each with its side (0 or 1).
+    proposals: Vec<(Loc, u64)>,
+    probes: Vec<DVec3>,
+    counted: [usize; 2],
+}
+
+/// The seeds of a round in order, each with its vertex (for vertex seeds), its tag (the
+/// proposing curve and side; unique for a vertex) and whether it is traced: those at least
+/// `apart` from every seed traced before them in the round, and of another tag (the proposals
+/// of one side of a curve mostly lie on one next curve).
+struct Round {
+    seeds: Vec<(Loc, Option<usize>, u64, bool)>,
+    traced: Vec<(DVec3, u64)>,
+    apart: f64,
+}
+
+impl Round {
+    fn push(&mut self, seed: Loc, vertex: Option<usize>, tag: u64) {
+        let trace = vertex.is_some() || self.traced.iter().all(|&(q, t)| t != tag && (q - seed.x).length() > self.apart);
+        if trace {
+            self.traced.push((seed.x, tag));
+        }
+        self.seeds.push((seed, vertex, tag, trace));
+    }
+}
+
 /// The tracer over a mesh and the curvature records of one scale.
 pub struct Tracer<'a> {
     mesh: MeshView<'a>,
     adj: &'a Adjacency,
-    store: &'a dyn Records,
-    slot: usize,
+    field: Vec<VertexField>,
     p: Params,
     step: f64,
-    /// Curve points that may still be made (the memory budget).
-    points_left: std::cell::Cell<usize>,
+    /// Curve points that may be made in all (the memory budget).
+    budget: usize,
+    /// Seeds traced at once in a round (see [`Tracer::try_curves`]).
+    width: usize,
 }
 
 impl<'a> Tracer<'a> {
-    /// A tracer reading records from `slot` of `store` (fields k1, k2, n, d1).
-    pub fn new(mesh: MeshView<'a>, adj: &'a Adjacency, store: &'a dyn Records, slot: usize, p: Params) -> Tracer<'a> {
-        Tracer { mesh, adj, store, slot, p, step: p.radius / 8.0, points_left: std::cell::Cell::new(usize::MAX) }
+    /// A tracer reading records from `slot` of `store` (fields k1, k2, n, d1, and `cover`),
+    /// copied once ([`BYTES_PER_VERTEX`] each); rounds as wide as the threads.
+    pub fn new(mesh: MeshView<'a>, adj: &'a Adjacency, store: &dyn Records, slot: usize, p: Params) -> Tracer<'a> {
+        let field = (0..mesh.positions.len())
+            .into_par_iter()
+            .map(|v| {
+                let rec = store.record(v, slot);
+                // k1, k2, H, K, the fifth field (the offset of `denoise`), n, d1, cover; records
+                // without a cover (NaN) are not flagged.
+                let state = if rec[..11].iter().any(|x| x.is_nan()) {
+                    Some(Stop::NoValue)
+                } else if (rec[11] as f64) < p.min_cover {
+                    Some(Stop::Flagged)
+                } else {
+                    None
+                };
+                VertexField { k: [rec[0], rec[1]], offset: rec[4], n: [rec[5], rec[6], rec[7]], d1: [rec[8], rec[9], rec[10]], state }
+            })
+            .collect();
+        let width = rayon::current_num_threads();
+        Tracer { mesh, adj, field, p, step: p.radius / 8.0, budget: usize::MAX, width }
     }
 
-    /// Limits the points of all curves traced from now on to `points` (see [`trace_all`]).
+    /// Limits the points of all curves traced to `points` (see [`trace_all`]).
     pub fn with_point_budget(self, points: usize) -> Tracer<'a> {
-        self.points_left.set(points);
-        self
+        Tracer { budget: points, ..self }
+    }
+
+    /// Traces `width` seeds at once in each round (at least 1). The curves do not depend on it.
+    pub fn with_round_width(self, width: usize) -> Tracer<'a> {
+        Tracer { width: width.max(1), ..self }
     }
 
     fn corners(&self, t: u32) -> [DVec3; 3] {
@@ -477,20 +476,16 @@ impl<'a> Tracer<'a> {
 
     /// Direction of `family`, the anisotropy r|k1 − k2|, k1, k2 and the normal at scale r at
     /// vertex `v`, or why there is none there: no value, or flagged (`cover` below
-    /// [`Params::min_cover`]; records without a cover, NaN, are not flagged).
+    /// [`Params::min_cover`]).
     fn vertex(&self, v: u32, family: Family) -> Result<(DVec3, f64, [f64; 2], DVec3), Stop> {
-        let rec = self.store.record(v as usize, self.slot);
-        // k1, k2, H, K, the fifth field (the offset of `denoise`), n, d1.
-        if rec[..11].iter().any(|x| x.is_nan()) {
-            return Err(Stop::NoValue);
+        let f = &self.field[v as usize];
+        if let Some(s) = f.state {
+            return Err(s);
         }
-        if (rec[11] as f64) < self.p.min_cover {
-            return Err(Stop::Flagged);
-        }
-        let n = DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
-        let d1 = DVec3::new(rec[8] as f64, rec[9] as f64, rec[10] as f64);
+        let vec = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+        let (n, d1) = (vec(f.n), vec(f.d1));
         let d = if family == Family::One { d1 } else { n.cross(d1) };
-        let k = [rec[0] as f64, rec[1] as f64];
+        let k = [f.k[0] as f64, f.k[1] as f64];
         Ok((d, self.p.radius * (k[0] - k[1]).abs(), k, n))
     }
 
@@ -548,8 +543,8 @@ impl<'a> Tracer<'a> {
         let sum: f64 = b.iter().sum();
         let mut shift = DVec3::ZERO;
         for (i, &v) in self.mesh.triangles[t as usize].iter().enumerate() {
-            let rec = self.store.record(v as usize, self.slot);
-            shift += b[i] / sum * rec[4] as f64 * DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
+            let f = &self.field[v as usize];
+            shift += b[i] / sum * f.offset as f64 * DVec3::new(f.n[0] as f64, f.n[1] as f64, f.n[2] as f64);
         }
         x - shift
     }
@@ -562,17 +557,10 @@ impl<'a> Tracer<'a> {
     }
 
     /// Traces from `start` along `family`, first direction `dir`, for at most `limit`, stopping
-    /// near `samples` (when given). Returns the points after the start, their k, their
-    /// triangles, why it stopped, and where. Points are kept every [`KEEP`] steps of path, and the
-    /// chords between them never turn back by more than 90° (the curve stops instead).
-    fn trace(
-        &self,
-        start: Loc,
-        dir: DVec3,
-        family: Family,
-        limit: f64,
-        samples: Option<&Samples>,
-    ) -> (Vec<DVec3>, Vec<[f64; 2]>, Vec<u32>, End, Loc) {
+    /// near `samples` (when given) or when it has `left` points. Points are kept every [`KEEP`]
+    /// steps of path, and the chords between them never turn back by more than 90° (the curve
+    /// stops instead).
+    fn trace(&self, start: Loc, dir: DVec3, family: Family, limit: f64, samples: Option<&Samples>, left: usize) -> Run {
         let mut path = Path {
             pts: Vec::new(),
             ks: Vec::new(),
@@ -583,6 +571,8 @@ impl<'a> Tracer<'a> {
             every: KEEP * self.step,
             min: MIN_MOVE * self.step,
         };
+        let mut probes = Vec::new();
+        let mut counted = 0;
         let mut idle = 0;
         let (mut t, mut x, mut reference) = (start.t, start.x, dir);
         let mut len = 0.0;
@@ -590,6 +580,7 @@ impl<'a> Tracer<'a> {
         let h = self.step;
         let mut iterations = 0usize;
         let cap = 20 * (limit / h) as usize + 1000;
+        let across = self.adj.across();
         let end = loop {
             iterations += 1;
             if len >= limit {
@@ -619,7 +610,7 @@ impl<'a> Tracer<'a> {
                 }
                 // The field, in this triangle's plane, points straight back across the edge the
                 // point came in by (the two planes fold against the field): slide along it.
-                Some((s, i)) if s * step < 1e-9 * h && self.adj.across[t as usize][(i + 1) % 3] == came_from => {
+                Some((s, i)) if s * step < 1e-9 * h && across[t as usize][(i + 1) % 3] == came_from => {
                     let c = self.corners(t);
                     let (a, b) = (c[(i + 1) % 3], c[(i + 2) % 3]);
                     let e = (b - a).normalize();
@@ -665,14 +656,99 @@ impl<'a> Tracer<'a> {
             if len > 2.0 * self.p.spacing && (x - start.x).length() < h.max(0.1 * self.p.spacing) {
                 break End::Stop(Stop::Closed);
             }
-            if samples.is_some_and(|s| s.near(x, 0.5 * self.p.spacing)) {
-                break End::Stop(Stop::Near);
+            if let Some(s) = samples {
+                probes.push(x);
+                if s.near(x, 0.5 * self.p.spacing) {
+                    break End::Stop(Stop::Near);
+                }
             }
-            if path.pts.len() >= self.points_left.get() {
+            counted = path.pts.len();
+            if counted >= left {
                 break End::Budget;
             }
         };
-        (path.pts, path.ks, path.tris, end, Loc { t, x })
+        Run { pts: path.pts, ks: path.ks, tris: path.tris, end, at: Loc { t, x }, probes, counted }
+    }
+
+    /// The curve of `family` through `seed`, traced both ways against `samples` with at most
+    /// `left` points per trace, and the seeds it proposes: at one spacing on both sides, every
+    /// half spacing along it (the other family's field traced for that distance).
+    fn grow(&self, seed: Loc, family: Family, samples: &Samples, left: usize) -> Grown {
+        let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { return Grown::Nothing };
+        let fwd = self.trace(seed, d, family, self.p.max_length, Some(samples), left);
+        if fwd.end == End::Budget {
+            return Grown::Budget;
+        }
+        let closed = fwd.end == End::Stop(Stop::Closed);
+        let fwd_len: f64 = std::iter::once(&seed.x).chain(&fwd.pts).zip(&fwd.pts).map(|(a, b)| (*b - *a).length()).sum();
+        let back = if closed {
+            Run {
+                pts: Vec::new(),
+                ks: Vec::new(),
+                tris: Vec::new(),
+                end: End::Stop(Stop::Closed),
+                at: seed,
+                probes: Vec::new(),
+                counted: 0,
+            }
+        } else {
+            // Backwards from the first step actually taken, so that the curve does not turn
+            // back at its seed either.
+            let back_dir = fwd.pts.first().map_or(-d, |&f| seed.x - f);
+            self.trace(seed, back_dir, family, self.p.max_length - fwd_len, Some(samples), left)
+        };
+        if back.end == End::Budget {
+            return Grown::Budget;
+        }
+        if fwd.pts.is_empty() && back.pts.is_empty() {
+            return Grown::Nothing;
+        }
+        let mut on_mesh: Vec<DVec3> = back.pts.iter().rev().copied().collect();
+        let mut k: Vec<[f64; 2]> = back.ks.iter().rev().copied().collect();
+        let mut tris: Vec<u32> = back.tris.iter().rev().copied().collect();
+        on_mesh.push(seed.x);
+        k.push(k0);
+        tris.push(seed.t);
+        on_mesh.extend(&fwd.pts);
+        k.extend(&fwd.ks);
+        tris.extend(&fwd.tris);
+        if closed {
+            // The last point is within a step of the seed: the loop closes there.
+            on_mesh.pop();
+            k.pop();
+            tris.pop();
+        }
+        let points: Vec<DVec3> = on_mesh.iter().zip(&tris).map(|(&x, &t)| self.place(t, x)).collect();
+        let stop = |e: End| if let End::Stop(s) = e { s } else { unreachable!("the budget returns above") };
+        let ends = [stop(back.end), stop(fwd.end)];
+        let curve = Curve { family, points, k: k.iter().map(|k| [k[0] as f32, k[1] as f32]).collect(), closed, ends };
+        let mut proposals = Vec::new();
+        let mut since = f64::INFINITY;
+        for i in 0..on_mesh.len() {
+            if i > 0 {
+                since += (on_mesh[i] - on_mesh[i - 1]).length();
+            }
+            if since < 0.5 * self.p.spacing {
+                continue;
+            }
+            since = 0.0;
+            let at = Loc { t: tris[i], x: on_mesh[i] };
+            if let Some((o, _)) = self.field_at_start(at.t, at.x, family.other()) {
+                // The side: left or right of the curve's direction on the triangle's face.
+                let [a, b, c] = self.corners(at.t);
+                let along = on_mesh[(i + 1).min(on_mesh.len() - 1)] - on_mesh[i.saturating_sub(1)];
+                let left = (b - a).cross(c - a).cross(along);
+                for dir in [o, -o] {
+                    let run = self.trace(at, dir, family.other(), self.p.spacing, None, usize::MAX);
+                    if run.end == End::Stop(Stop::Length) {
+                        proposals.push((run.at, (dir.dot(left) < 0.0) as u64));
+                    }
+                }
+            }
+        }
+        let mut probes = back.probes;
+        probes.extend(fwd.probes);
+        Grown::Curve(Box::new(Grew { curve, on_mesh, proposals, probes, counted: [fwd.counted, back.counted] }))
     }
 
     /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc); `progress`
@@ -683,102 +759,128 @@ impl<'a> Tracer<'a> {
     }
 
     /// [`Tracer::curves`], or the curves so far and the error when the point budget ran out.
+    ///
+    /// The seeds are taken in a fixed order (the proposals first in, first out, then the mesh
+    /// vertices in order), each tried against the curves accepted before it. To trace in
+    /// parallel and still give exactly that sequence, the seeds are traced in rounds: up to
+    /// [`Tracer::with_round_width`] seeds from the front of the order, at least 1.5 spacings
+    /// apart, are traced at once against the curves accepted before the round, then taken in
+    /// order. A seed is taken as traced when its curve never came within reach of the round's
+    /// curves accepted before it (none of the positions where its traces looked for other
+    /// curves is within half the spacing of them), so that tracing it after them would have
+    /// given the same curve; the round ends at the first seed that cannot be decided so (it
+    /// leads the next round), and at an accepted vertex seed (its proposals come next).
     #[allow(clippy::type_complexity)]
     pub fn try_curves(&self, family: Family, progress: &dyn Fn(u64, u64)) -> Result<Vec<Curve>, (Vec<Curve>, CurvesError)> {
-        let mut samples = Samples { cell: self.p.spacing, map: HashMap::default() };
+        let sp = self.p.spacing;
+        let mut samples = Samples::new(sp);
         let mut out = Vec::new();
-        let mut queue: VecDeque<Loc> = VecDeque::new();
+        // Proposals with a tag: the proposing curve's number and side.
+        let mut queue: VecDeque<(Loc, u64)> = VecDeque::new();
+        // Vertices not yet tried, and vertices found free of curves but not yet taken.
         let mut next_vertex = 0usize;
+        let mut free: VecDeque<usize> = VecDeque::new();
+        let mut left = self.budget;
+        let n = self.mesh.positions.len();
         loop {
-            let seed = match queue.pop_front() {
-                Some(s) => s,
-                None => {
-                    // The next vertex with a triangle, as a seed.
-                    let n = self.mesh.positions.len();
-                    while next_vertex < n && self.adj.incident[next_vertex] == NONE {
-                        next_vertex += 1;
+            // The round: seeds in order, the ones to trace marked. A seed within 0.9 spacings
+            // of an accepted curve is dropped (0.9: a proposal one spacing away along the
+            // surface is a little closer in space).
+            let mut round = Round { seeds: Vec::new(), traced: Vec::new(), apart: 1.5 * sp };
+            if !queue.is_empty() {
+                let mut looked = 0;
+                while round.traced.len() < self.width && looked < 256 * self.width {
+                    let Some((seed, tag)) = queue.pop_front() else { break };
+                    looked += 1;
+                    if !samples.near(seed.x, 0.9 * sp) {
+                        round.push(seed, None, tag);
                     }
-                    if next_vertex == n {
-                        break;
-                    }
-                    let v = next_vertex;
-                    next_vertex += 1;
-                    if v.is_multiple_of(1 << 16) {
-                        progress(v as u64, n as u64);
-                    }
-                    Loc { t: self.adj.incident[v], x: self.mesh.positions[v] }
                 }
-            };
-            // 0.9: a proposal one spacing away along the surface is a little closer in space.
-            if samples.near(seed.x, 0.9 * self.p.spacing) {
-                continue;
-            }
-            let Some((d, k0)) = self.field_at_start(seed.t, seed.x, family) else { continue };
-            let (fwd, kf, tf, end, _) = self.trace(seed, d, family, self.p.max_length, Some(&samples));
-            if end == End::Budget {
-                return Err((out, self.budget_error()));
-            }
-            let closed = end == End::Stop(Stop::Closed);
-            let fwd_len: f64 = std::iter::once(&seed.x).chain(&fwd).zip(&fwd).map(|(a, b)| (*b - *a).length()).sum();
-            let (back, kb, tb, bend, _) = if closed {
-                (Vec::new(), Vec::new(), Vec::new(), End::Stop(Stop::Closed), seed)
             } else {
-                // Backwards from the first step actually taken, so that the curve does not
-                // turn back at its seed either.
-                let back_dir = fwd.first().map_or(-d, |&f| seed.x - f);
-                self.trace(seed, back_dir, family, self.p.max_length - fwd_len, Some(&samples))
-            };
-            if bend == End::Budget {
-                return Err((out, self.budget_error()));
-            }
-            if fwd.is_empty() && back.is_empty() {
-                continue;
-            }
-            let mut points: Vec<DVec3> = back.iter().rev().copied().collect();
-            let mut k: Vec<[f64; 2]> = kb.iter().rev().copied().collect();
-            let mut tris: Vec<u32> = tb.iter().rev().copied().collect();
-            points.push(seed.x);
-            k.push(k0);
-            tris.push(seed.t);
-            points.extend(&fwd);
-            k.extend(&kf);
-            tris.extend(&tf);
-            if closed {
-                // The last point is within a step of the seed: the loop closes there.
-                points.pop();
-                k.pop();
-                tris.pop();
-            }
-            let on_mesh = points;
-            let points: Vec<DVec3> = on_mesh.iter().zip(&tris).map(|(&x, &t)| self.place(t, x)).collect();
-            let stop = |e: End| if let End::Stop(s) = e { s } else { unreachable!("the budget returns above") };
-            let ends = [stop(bend), stop(end)];
-            let curve = Curve { family, points, k: k.iter().map(|k| [k[0] as f32, k[1] as f32]).collect(), closed, ends };
-            // Propose seeds at one spacing on both sides, every half spacing along the curve.
-            let mut since = f64::INFINITY;
-            for i in 0..on_mesh.len() {
-                if i > 0 {
-                    since += (on_mesh[i] - on_mesh[i - 1]).length();
+                // The next vertices with a triangle, tried as seeds: found free in parallel
+                // chunks, and tried again when taken (the samples only grow).
+                while round.traced.len() < self.width {
+                    if free.is_empty() {
+                        if next_vertex == n {
+                            break;
+                        }
+                        let end = (next_vertex + (1 << 14)).min(n);
+                        free.extend(
+                            (next_vertex..end)
+                                .into_par_iter()
+                                .with_min_len(256)
+                                .map_init(
+                                    || None,
+                                    |hint, v| {
+                                        let p = self.mesh.positions[v];
+                                        (self.adj.incident[v] != NONE && !samples.near_hint(p, 0.9 * sp, hint)).then_some(v)
+                                    },
+                                )
+                                .flatten()
+                                .collect::<Vec<usize>>(),
+                        );
+                        if next_vertex >> 16 != end >> 16 || end == n {
+                            progress(end as u64, n as u64);
+                        }
+                        next_vertex = end;
+                        continue;
+                    }
+                    let v = free.pop_front().expect("not empty");
+                    if !samples.near(self.mesh.positions[v], 0.9 * sp) {
+                        round.push(Loc { t: self.adj.incident[v], x: self.mesh.positions[v] }, Some(v), u64::MAX - v as u64);
+                    }
                 }
-                if since < 0.5 * self.p.spacing {
+                if round.seeds.is_empty() {
+                    break;
+                }
+            }
+            let grown: Vec<Option<Grown>> =
+                round.seeds.par_iter().map(|&(seed, _, _, trace)| trace.then(|| self.grow(seed, family, &samples, left))).collect();
+            // Taken in order against the round's accepted curves.
+            let mut fresh = Samples::new(sp);
+            let mut taken = 0;
+            for ((seed, vertex, ..), g) in round.seeds.iter().zip(grown) {
+                if fresh.near(seed.x, 0.9 * sp) {
+                    taken += 1;
                     continue;
                 }
-                since = 0.0;
-                let at = Loc { t: tris[i], x: on_mesh[i] };
-                if let Some((o, _)) = self.field_at_start(at.t, at.x, family.other()) {
-                    for side in [o, -o] {
-                        let (.., end, there) = self.trace(at, side, family.other(), self.p.spacing, None);
-                        if end == End::Stop(Stop::Length) {
-                            queue.push_back(there);
-                        }
+                // A seed left out of the parallel tracing is traced now, against every curve so far.
+                let inline = g.is_none();
+                let g = match g.unwrap_or_else(|| self.grow(*seed, family, &samples, left)) {
+                    Grown::Budget => return Err((out, self.budget_error())),
+                    Grown::Nothing => {
+                        taken += 1;
+                        continue;
                     }
+                    Grown::Curve(g) => g,
+                };
+                if g.counted.iter().any(|&c| c >= left) {
+                    return Err((out, self.budget_error()));
+                }
+                if !inline && g.probes.iter().any(|&p| fresh.near(p, 0.5 * sp)) {
+                    break;
+                }
+                taken += 1;
+                for &p in &g.on_mesh {
+                    fresh.add(p);
+                    samples.add(p);
+                }
+                left = left.saturating_sub(g.on_mesh.len());
+                let number = (out.len() as u64) << 1;
+                queue.extend(g.proposals.into_iter().map(|(l, side)| (l, number | side)));
+                out.push(g.curve);
+                if vertex.is_some() {
+                    break;
                 }
             }
-            for p in &on_mesh {
-                samples.add(*p);
+            // The seeds not taken lead the next round.
+            let rest = &round.seeds[taken..];
+            for &(seed, vertex, tag, _) in rest.iter().rev() {
+                match vertex {
+                    Some(v) => free.push_front(v),
+                    None => queue.push_front((seed, tag)),
+                }
             }
-            self.points_left.set(self.points_left.get().saturating_sub(on_mesh.len()));
-            out.push(curve);
         }
         Ok(out)
     }
@@ -792,13 +894,15 @@ impl<'a> Tracer<'a> {
 }
 
 /// Traces the `families` over `mesh` with the records of `slot` of `store`, within `memory`
-/// bytes, half of which go to the edge adjacency ([`Adjacency::bytes`]) and the curve points:
-/// refused up front when the adjacency would not fit while built, or the surface area at this
-/// spacing would need more points than fit beside it ([`BYTES_PER_POINT`] each, one curve per
-/// spacing across the surface, a point per step of r/8), and stopped with an error should the
-/// curves grow past it anyway. A curve is at most
-/// twice the area over the spacing long: longer, it must have come back within the spacing of
-/// itself (`p.max_length` is lowered to that; the returned parameters say so).
+/// bytes, half of which go to the edge adjacency ([`Adjacency::bytes`]), the tracer's copy of
+/// the field ([`BYTES_PER_VERTEX`]) and the curve points: refused up front when the adjacency
+/// would not fit while built, or the surface area at this spacing would need more points than
+/// fit beside them ([`BYTES_PER_POINT`] each, one curve per spacing across the surface, a point
+/// per step of r/8), and stopped with an error should the curves grow past it anyway. The
+/// adjacency's neighbours go to a buffer from `alloc` when given (a mapped file of the job
+/// directory), else to anonymous memory. A curve is at most twice the area over the spacing
+/// long: longer, it must have come back within the spacing of itself (`p.max_length` is
+/// lowered to that; the returned parameters say so).
 #[allow(clippy::too_many_arguments)]
 pub fn trace_all(
     mesh: MeshView,
@@ -807,18 +911,19 @@ pub fn trace_all(
     p: Params,
     families: &[Family],
     memory: u64,
+    alloc: Option<crate::brick::Alloc>,
     progress: &dyn crate::progress::Progress,
 ) -> Result<(Vec<Curve>, Params), CurvesError> {
     let area: f64 = mesh
         .triangles
-        .iter()
+        .par_iter()
         .map(|t| {
             let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
             0.5 * (b - a).cross(c - a).length()
         })
         .sum();
     let p = Params { max_length: p.max_length.min(2.0 * area / p.spacing), ..p };
-    let (peak, kept) = Adjacency::bytes(mesh.triangles.len(), mesh.positions.len());
+    let (peak, kept) = bytes(mesh.triangles.len(), mesh.positions.len(), alloc.is_some());
     let half = memory as f64 / 2.0;
     if peak > half {
         return Err(CurvesError::Memory(format!(
@@ -828,9 +933,8 @@ pub fn trace_all(
             memory >> 20
         )));
     }
-    let adj = Adjacency::new(mesh);
-    let budget = ((half - kept) / BYTES_PER_POINT).max(1e4);
     let want = families.len() as f64 * area / p.spacing.max(f64::MIN_POSITIVE) / (p.radius / 8.0);
+    let budget = ((half - kept) / BYTES_PER_POINT).max(1e4);
     if want > budget {
         return Err(CurvesError::Memory(format!(
             "at spacing {} the curves would have about {:.3e} points ({:.0} MiB), beyond the memory budget of {} MiB; give a larger --spacing or --memory",
@@ -840,6 +944,10 @@ pub fn trace_all(
             memory >> 20
         )));
     }
+    let adj = match alloc {
+        Some(a) => Adjacency::new_in(mesh, a)?,
+        None => Adjacency::new(mesh),
+    };
     let tracer = Tracer::new(mesh, &adj, store, slot, p).with_point_budget(budget as usize);
     let n = mesh.positions.len() as u64;
     let mut all = Vec::new();
@@ -851,6 +959,15 @@ pub fn trace_all(
     Ok((all, p))
 }
 
+/// Anonymous bytes of tracing over `triangles` triangles and `vertices` vertices before the
+/// curve points, while the adjacency is built and once it is ([`Adjacency::bytes`], its
+/// neighbours `mapped` or not), with the tracer's copy of the field.
+pub fn bytes(triangles: usize, vertices: usize, mapped: bool) -> (f64, f64) {
+    let (peak, kept) = Adjacency::bytes(triangles, vertices, mapped);
+    let field = BYTES_PER_VERTEX * vertices as f64;
+    (peak.max(kept + field), kept + field)
+}
+
 #[cfg(test)]
 mod tests {
     use super::Stop;
@@ -859,5 +976,11 @@ mod tests {
     #[test]
     fn stops_are_listed_in_order() {
         assert!(Stop::ALL.iter().enumerate().all(|(i, &s)| s as usize == i));
+    }
+
+    /// The tracer's copy of a vertex's field is as large as [`super::BYTES_PER_VERTEX`] says.
+    #[test]
+    fn the_field_copy_is_as_large_as_counted() {
+        assert_eq!(std::mem::size_of::<super::VertexField>() as f64, super::BYTES_PER_VERTEX);
     }
 }

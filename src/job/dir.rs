@@ -453,6 +453,14 @@ fn allocate(path: &Path, bytes: usize) -> io::Result<File> {
     }
 }
 
+/// A zeroed buffer of `bytes` bytes in a file mapped read-write, made next to `target` under a
+/// temporary name that is removed at once (the mapping keeps the file until it drops): memory
+/// backed by the job directory's disk rather than anonymous, which leaves nothing behind.
+pub fn scratch_map(target: &Path, bytes: usize) -> io::Result<Buf> {
+    let (name, _) = crate::temp::TempPath::file_for(target)?;
+    map_part(name.path(), Some(bytes))
+}
+
 /// Maps a binning part file read-write (creating it, allocated, with `bytes` when given).
 fn map_part(path: &Path, bytes: Option<usize>) -> io::Result<Buf> {
     let f = match bytes {

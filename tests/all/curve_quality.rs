@@ -140,11 +140,8 @@ fn assert_clean(name: &str, q: &Quality) {
     assert!(q.off_mesh <= 1e-6, "{name}: {q:?}");
 }
 
-/// A torus with holes punched (faces whose centroid lies within 0.5r–2r of ten centres), clean
-/// and with normal noise of 0.5% of the diagonal: clean curves, and some end at the holes.
-#[test]
-fn curves_on_a_torus_with_holes_are_clean_and_end_at_the_holes() {
-    let r = 0.1;
+/// A torus with holes punched (faces whose centroid lies within 0.5r–2r of ten centres).
+fn holed_torus(r: f64) -> Mesh {
     let torus = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.02);
     let centres: Vec<(DVec3, f64)> = (0..10)
         .map(|i| {
@@ -157,7 +154,15 @@ fn curves_on_a_torus_with_holes_are_clean_and_end_at_the_holes() {
         let c = t.iter().map(|&v| torus.positions[v as usize]).sum::<DVec3>() / 3.0;
         centres.iter().all(|&(h, rh)| c.distance(h) > rh)
     };
-    let holed = Mesh::from_triangles(torus.positions.clone(), torus.triangles.iter().filter(keep).copied().collect());
+    Mesh::from_triangles(torus.positions.clone(), torus.triangles.iter().filter(keep).copied().collect())
+}
+
+/// The holed torus, clean and with normal noise of 0.5% of the diagonal: clean curves, and
+/// some end at the holes.
+#[test]
+fn curves_on_a_torus_with_holes_are_clean_and_end_at_the_holes() {
+    let r = 0.1;
+    let holed = holed_torus(r);
     let noisy = holed.with_normal_noise(0.005 * holed.bbox_diagonal(), 3);
     for (name, mesh) in [("holed torus", &holed), ("noisy holed torus", &noisy)] {
         // Stopping where the values are flagged (the default), and tracing on to the holes.
@@ -173,6 +178,39 @@ fn curves_on_a_torus_with_holes_are_clean_and_end_at_the_holes() {
                 // The largest hole counts as the surface's rim, the other nine as holes.
                 assert!(at(Stop::Flagged) == 0 && at(Stop::Hole) > 0 && at(Stop::Boundary) > 0, "{name}: {q:?}");
             }
+        }
+    }
+}
+
+/// Tracing in parallel rounds gives the sequential tracer's curves exactly, whatever the round
+/// width and the threads: on the noisy holed torus (many short curves that meet), and on the
+/// armadillo when the shared meshes are present.
+#[test]
+fn curves_are_the_same_for_any_round_width_and_thread_count() {
+    let r = 0.1;
+    let holed = holed_torus(r);
+    let noisy = holed.with_normal_noise(0.005 * holed.bbox_diagonal(), 3);
+    let mut meshes = vec![("noisy holed torus".to_owned(), noisy, r)];
+    if let Some(dir) = shared_dir() {
+        let (arm, _) = iicurv::mesh::ply_read::read_ply(&dir.join("armadillo.ply")).unwrap();
+        let d = arm.bbox_diagonal();
+        meshes.push(("armadillo".to_owned(), arm, 0.02 * d));
+    }
+    for (name, mesh, r) in &meshes {
+        let field = Curvature::new(mesh).radii(&[Radius::World(*r)]).estimators(&[Estimator::BallRobust]).run().unwrap();
+        let adj = Adjacency::new(mesh.view());
+        let p = Params { radius: *r, spacing: *r, max_length: 4.0 * mesh.bbox_diagonal(), denoise: false, min_cover: COVERED };
+        let run = |threads: usize, width: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let tracer = Tracer::new(mesh.view(), &adj, field.records(), 0, p).with_round_width(width);
+                [Family::One, Family::Two].into_iter().flat_map(|f| tracer.curves(f, &|_, _| {})).collect::<Vec<Curve>>()
+            })
+        };
+        let sequential = run(1, 1);
+        assert!(sequential.len() > 20, "{name}: {} curves", sequential.len());
+        for (threads, width) in [(2, 2), (2, 5), (1, 3), (2, 16)] {
+            assert!(run(threads, width) == sequential, "{name}: {threads} threads, rounds of {width}: other curves");
         }
     }
 }
@@ -224,9 +262,9 @@ fn a_budget_too_small_for_the_adjacency_is_refused() {
     let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.05);
     let r = 0.1;
     let field = Curvature::new(&mesh).radii(&[Radius::World(r)]).estimators(&[Estimator::BallRobust]).run().unwrap();
-    let (peak, _) = Adjacency::bytes(mesh.triangles.len(), mesh.positions.len());
+    let (peak, _) = iicurv::curves::bytes(mesh.triangles.len(), mesh.positions.len(), false);
     let p = Params { radius: r, spacing: 2.0 * r, max_length: 10.0, denoise: false, min_cover: COVERED };
-    let run = |memory: f64| iicurv::curves::trace_all(mesh.view(), field.records(), 0, p, &[Family::One], memory as u64, &NoProgress);
+    let run = |memory: f64| iicurv::curves::trace_all(mesh.view(), field.records(), 0, p, &[Family::One], memory as u64, None, &NoProgress);
     let err = run(1.9 * peak).unwrap_err().to_string();
     assert!(err.contains("adjacency") && err.contains("--memory"), "{err}");
     let (curves, _) = run(2.0 * peak + 1048576.0).unwrap();
