@@ -349,8 +349,8 @@ impl Path {
 }
 
 /// A one-sided trace: the points after the start, their k and triangles, why it ended and
-/// where; the positions at which it looked for other curves (`probes`), and the point count
-/// at its last look at the point budget.
+/// where; the positions at which it looked for other curves (`probes`), the point count at its
+/// last look at the point budget, and the boundary half-edge it left the surface by (or NONE).
 struct Run {
     pts: Vec<DVec3>,
     ks: Vec<[f64; 2]>,
@@ -359,6 +359,7 @@ struct Run {
     at: Loc,
     probes: Vec<DVec3>,
     counted: usize,
+    rim: u32,
 }
 
 /// A vertex's field as the tracer reads it: k1, k2, the offset of `denoise`, the normal and d1
@@ -391,6 +392,9 @@ struct Grew {
     proposals: Vec<(Loc, u64)>,
     probes: Vec<DVec3>,
     counted: [usize; 2],
+    /// The boundary half-edge each end left the surface by (or NONE): a hole's or the rim's
+    /// is told when the curve is taken.
+    rims: [u32; 2],
 }
 
 /// The seeds of a round in order, each with its vertex (for vertex seeds), its tag (the
@@ -573,6 +577,7 @@ impl<'a> Tracer<'a> {
         };
         let mut probes = Vec::new();
         let mut counted = 0;
+        let mut rim = NONE;
         let mut idle = 0;
         let (mut t, mut x, mut reference) = (start.t, start.x, dir);
         let mut len = 0.0;
@@ -580,7 +585,6 @@ impl<'a> Tracer<'a> {
         let h = self.step;
         let mut iterations = 0usize;
         let cap = 20 * (limit / h) as usize + 1000;
-        let across = self.adj.across();
         let end = loop {
             iterations += 1;
             if len >= limit {
@@ -610,7 +614,7 @@ impl<'a> Tracer<'a> {
                 }
                 // The field, in this triangle's plane, points straight back across the edge the
                 // point came in by (the two planes fold against the field): slide along it.
-                Some((s, i)) if s * step < 1e-9 * h && across[t as usize][(i + 1) % 3] == came_from => {
+                Some((s, i)) if s * step < 1e-9 * h && self.adj.across(self.mesh.triangles, t, (i + 1) % 3) == came_from => {
                     let c = self.corners(t);
                     let (a, b) = (c[(i + 1) % 3], c[(i + 2) % 3]);
                     let e = (b - a).normalize();
@@ -621,12 +625,13 @@ impl<'a> Tracer<'a> {
                 }
                 Some((s, i)) => {
                     x += s * (xn - x);
-                    match self.adj.neighbour(t, (i + 1) % 3) {
+                    match self.adj.neighbour(self.mesh.triangles, t, (i + 1) % 3) {
                         Ok(next) => {
                             came_from = t;
                             t = next;
                         }
                         Err(stop) => {
+                            rim = 3 * t + ((i + 1) % 3) as u32;
                             // The point where the curve leaves the surface, kept.
                             break End::Stop(path.keep(x, k, t, normal, len + s * step, true).err().unwrap_or(stop));
                         }
@@ -667,7 +672,7 @@ impl<'a> Tracer<'a> {
                 break End::Budget;
             }
         };
-        Run { pts: path.pts, ks: path.ks, tris: path.tris, end, at: Loc { t, x }, probes, counted }
+        Run { pts: path.pts, ks: path.ks, tris: path.tris, end, at: Loc { t, x }, probes, counted, rim }
     }
 
     /// The curve of `family` through `seed`, traced both ways against `samples` with at most
@@ -690,6 +695,7 @@ impl<'a> Tracer<'a> {
                 at: seed,
                 probes: Vec::new(),
                 counted: 0,
+                rim: NONE,
             }
         } else {
             // Backwards from the first step actually taken, so that the curve does not turn
@@ -748,7 +754,7 @@ impl<'a> Tracer<'a> {
         }
         let mut probes = back.probes;
         probes.extend(fwd.probes);
-        Grown::Curve(Box::new(Grew { curve, on_mesh, proposals, probes, counted: [fwd.counted, back.counted] }))
+        Grown::Curve(Box::new(Grew { curve, on_mesh, proposals, probes, counted: [fwd.counted, back.counted], rims: [back.rim, fwd.rim] }))
     }
 
     /// Traces every curve of `family` (Jobard–Lefer seeding, see the module doc); `progress`
@@ -813,7 +819,7 @@ impl<'a> Tracer<'a> {
                                     || None,
                                     |hint, v| {
                                         let p = self.mesh.positions[v];
-                                        (self.adj.incident[v] != NONE && !samples.near_hint(p, 0.9 * sp, hint)).then_some(v)
+                                        (self.adj.incident(v).is_some() && !samples.near_hint(p, 0.9 * sp, hint)).then_some(v)
                                     },
                                 )
                                 .flatten()
@@ -827,7 +833,8 @@ impl<'a> Tracer<'a> {
                     }
                     let v = free.pop_front().expect("not empty");
                     if !samples.near(self.mesh.positions[v], 0.9 * sp) {
-                        round.push(Loc { t: self.adj.incident[v], x: self.mesh.positions[v] }, Some(v), u64::MAX - v as u64);
+                        let t = self.adj.incident(v).expect("free vertices have a triangle");
+                        round.push(Loc { t, x: self.mesh.positions[v] }, Some(v), u64::MAX - v as u64);
                     }
                 }
                 if round.seeds.is_empty() {
@@ -868,7 +875,13 @@ impl<'a> Tracer<'a> {
                 left = left.saturating_sub(g.on_mesh.len());
                 let number = (out.len() as u64) << 1;
                 queue.extend(g.proposals.into_iter().map(|(l, side)| (l, number | side)));
-                out.push(g.curve);
+                let mut curve = g.curve;
+                for (end, h) in curve.ends.iter_mut().zip(g.rims) {
+                    if *end == Stop::Boundary && self.adj.is_hole(self.mesh, h) {
+                        *end = Stop::Hole;
+                    }
+                }
+                out.push(curve);
                 if vertex.is_some() {
                     break;
                 }
