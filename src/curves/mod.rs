@@ -28,9 +28,12 @@
 //!   arc length; a seed is taken when no curve of its family is within the spacing. When no
 //!   proposal is left, the mesh vertices are tried in order, so every region is covered.
 //!
-//! Tracing is one sequential pass over the whole (memory-mapped) mesh and the per-vertex field,
-//! which the tiled job computes bit-identically whatever the tiling, so there are no seams: a
-//! curve crosses tile borders like any other edge, and the curves do not depend on the tiles.
+//! - **Parallel rounds** ([`Tracer::try_curves`]): seeds are traced several at once, and the
+//!   curves are exactly those of the sequential seed order, whatever the threads.
+//!
+//! Tracing runs over the whole (memory-mapped) mesh and the per-vertex field, which the tiled
+//! job computes bit-identically whatever the tiling, so there are no seams: a curve crosses tile
+//! borders like any other edge, and the curves do not depend on the tiles.
 
 mod adjacency;
 

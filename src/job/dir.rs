@@ -457,8 +457,9 @@ fn allocate(path: &Path, bytes: usize) -> io::Result<File> {
 /// temporary name that is removed at once (the mapping keeps the file until it drops): memory
 /// backed by the job directory's disk rather than anonymous, which leaves nothing behind.
 pub fn scratch_map(target: &Path, bytes: usize) -> io::Result<Buf> {
-    let (name, _) = crate::temp::TempPath::file_for(target)?;
-    map_part(name.path(), Some(bytes))
+    let named = |e: io::Error| io::Error::new(e.kind(), format!("{}: {e}", target.display()));
+    let (name, _) = crate::temp::TempPath::file_for(target).map_err(named)?;
+    map_part(name.path(), Some(bytes)).map_err(named)
 }
 
 /// Maps a binning part file read-write (creating it, allocated, with `bytes` when given).
