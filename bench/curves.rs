@@ -2,8 +2,9 @@
 //! about 5M triangles and on ../shared/meshes/armadillo.ply (when present), the curvature job
 //! once (the offset-robust ball at r = 2% of the diagonal, `--memory 1GiB`), then
 //! `iicurv curves --from-result` on its result, both families, spacing r, with `--threads 1`
-//! and `--threads 2`. `iicurv curves` prints the tracing time and curves/s on its summary
-//! line; the two outputs must be the same bytes. Run by `scripts/bench.sh`, or
+//! and `--threads 2`, three times each, alternating (take the best of each). `iicurv curves`
+//! prints the tracing time and curves/s on its summary line; all outputs must be the same
+//! bytes. Run by `scripts/bench.sh`, or
 //! `cargo bench --bench curves`.
 use clap::Parser;
 use iicurv::cli::args::{Args, Command};
@@ -40,28 +41,31 @@ fn bench(input: &Path, dir: &Path) {
         "none",
     ]);
     let mut outputs = Vec::new();
-    for threads in ["1", "2"] {
-        let out = dir.join(format!("curves-{threads}.ply"));
-        println!("{}, {threads} thread(s):", input.display());
-        run(&[
-            "iicurv",
-            "curves",
-            &s(&result),
-            "--from-result",
-            "-o",
-            &s(&out),
-            "--radius",
-            "2%",
-            "--memory",
-            "1GiB",
-            "--progress",
-            "none",
-            "--threads",
-            threads,
-        ]);
-        outputs.push(std::fs::read(&out).unwrap());
+    for round in 1..=3 {
+        for threads in ["1", "2"] {
+            let out = dir.join(format!("curves-{threads}.ply"));
+            println!("{}, {threads} thread(s), run {round} of 3:", input.display());
+            let (res, o) = (s(&result), s(&out));
+            run(&[
+                "iicurv",
+                "curves",
+                &res,
+                "--from-result",
+                "-o",
+                &o,
+                "--radius",
+                "2%",
+                "--memory",
+                "1GiB",
+                "--progress",
+                "none",
+                "--threads",
+                threads,
+            ]);
+            outputs.push(std::fs::read(&out).unwrap());
+        }
     }
-    assert!(outputs[0] == outputs[1], "{}: the curves differ between one thread and two", input.display());
+    assert!(outputs.iter().all(|o| *o == outputs[0]), "{}: the curves differ between runs or thread counts", input.display());
 }
 
 fn main() {
