@@ -260,12 +260,16 @@ pub struct CurvesArgs {
     /// Grid steps per radius for the curvature job.
     #[arg(long, default_value_t = DEFAULT_VOXELS_PER_RADIUS)]
     pub voxels_per_radius: f64,
-    /// Worker threads for the curvature job (default: all cores).
+    /// Worker threads for the curvature job and the tracing (default: all cores; the curves do
+    /// not depend on it).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
     /// The job directory and its options.
     #[command(flatten)]
     pub opts: JobOpts,
+    /// Print the plan of the curvature job and the tracing's memory, and exit without running.
+    #[arg(long)]
+    pub plan: bool,
     /// The input is a result PLY of `iicurv curvature`: trace its records at the scale whose
     /// radius is --radius instead of running the curvature job.
     #[arg(long)]

@@ -224,6 +224,25 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
             );
             Ok(())
         };
+        if a.plan {
+            if a.from_result {
+                bail!("--plan plans the curvature job, which --from-result does not run");
+            }
+            let opts = JobOptions { tile_columns: None, memory, restart: a.opts.restart };
+            let plan = Plan::for_input(&a.input, &params, &opts, rayon::current_num_threads())?;
+            let (v, t) = (plan.counts.0, plan.counts.1);
+            let (peak, kept) = curves::bytes(t, v, true);
+            let mib = |b: f64| b / 1048576.0;
+            let _ = writeln!(
+                std::io::stdout(),
+                "{plan}curves: edge adjacency {:.1} MiB in a file mapped from the job directory; anonymous memory at most {:.1} MiB (bucket starts, the field copy, and while boundary loops are classified two union-finds); the rest of half the budget holds about {:.3e} curve points ({} B each)",
+                mib(12.0 * t as f64),
+                mib(peak),
+                ((memory as f64 / 2.0 - kept) / curves::BYTES_PER_POINT).max(0.0),
+                curves::BYTES_PER_POINT
+            );
+            return Ok(());
+        }
         if a.from_result {
             let f = crate::store::schema::read_result(&a.input, |d| a.radius.world(d))?;
             if smooth && f.estimator != Estimator::BallRobust {

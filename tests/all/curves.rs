@@ -237,6 +237,12 @@ fn curves_command_writes_ply_and_obj() {
     });
     assert_eq!(zero.count(), 0, "zero-length edges");
     assert!(nc >= 10 && ne >= nv - nc && ne <= nv, "{nv} {ne} {nc}");
+    // `--plan` prints the job's plan and the tracing's memory, and writes nothing.
+    let planned = d.path().join("planned.ply");
+    let out = Command::new(bin()).arg("curves").arg(&input).arg("-o").arg(&planned).args(["--radius", "0.1", "--plan"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success() && text.contains("tiles") && text.contains("curves: edge adjacency"), "{text}");
+    assert!(!planned.exists());
     let obj = d.path().join("c.obj");
     let out = Command::new(bin())
         .arg("curves")
