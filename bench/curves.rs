@@ -7,19 +7,14 @@
 //! bytes. Run by `scripts/bench.sh`, or
 //! `cargo bench --bench curves`.
 use clap::Parser;
-use iicurv::cli::args::{Args, Command};
+use iicurv::cli::args::Args;
 use iicurv::mesh::shapes::Shape;
 use iicurv::output::ply::write_ply;
 use iicurv::store::NoValues;
 use std::path::Path;
 
 fn run(argv: &[&str]) {
-    let args = Args::parse_from(argv);
-    match args.command {
-        Command::Curvature(a) => iicurv::cli::commands::curvature(&a, None).unwrap(),
-        Command::Curves(a) => iicurv::cli::commands::curves(&a).unwrap(),
-        _ => unreachable!(),
-    }
+    iicurv::cli::run(Args::parse_from(argv)).unwrap();
 }
 
 fn bench(input: &Path, dir: &Path) {

@@ -56,8 +56,8 @@ pub fn main() -> i32 {
     }
 }
 
-/// Runs one command.
-fn run(args: Args) -> anyhow::Result<()> {
+/// Runs one command (the binary's dispatch, without its signal and panic handling).
+pub fn run(args: Args) -> anyhow::Result<()> {
     match args.command {
         Command::Curvature(a) => commands::curvature(&a, None),
         Command::Features(a) => commands::features(&a),

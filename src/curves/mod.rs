@@ -41,7 +41,7 @@ use crate::mesh::MeshView;
 use crate::store::Records;
 pub use adjacency::Adjacency;
 use adjacency::NONE;
-use glam::DVec3;
+use glam::{DVec3, Vec3};
 use rayon::prelude::*;
 use rustc_hash::FxHashMap as HashMap;
 use std::collections::VecDeque;
@@ -372,8 +372,8 @@ struct Run {
 struct VertexField {
     k: [f32; 2],
     offset: f32,
-    n: [f32; 3],
-    d1: [f32; 3],
+    n: Vec3,
+    d1: Vec3,
     /// `None` when usable, else why not ([`Stop::NoValue`] or [`Stop::Flagged`]).
     state: Option<Stop>,
 }
@@ -400,23 +400,33 @@ struct Grew {
     rims: [u32; 2],
 }
 
-/// The seeds of a round in order, each with its vertex (for vertex seeds), its tag (the
-/// proposing curve and side; unique for a vertex) and whether it is traced: those at least
-/// `apart` from every seed traced before them in the round, and of another tag (the proposals
-/// of one side of a curve mostly lie on one next curve).
+/// A seed of a round: where, its vertex (for vertex seeds), its tag (the proposing curve and
+/// side; unique for a vertex), and whether it is traced in parallel.
+#[derive(Clone, Copy)]
+struct Seed {
+    at: Loc,
+    vertex: Option<usize>,
+    tag: u64,
+    traced: bool,
+}
+
+/// The seeds of a round in order, and the positions and tags of those traced in parallel:
+/// every vertex seed, and each proposal at least `apart` from every seed traced before it in
+/// the round and of another tag (the proposals of one side of a curve mostly lie on one next
+/// curve).
 struct Round {
-    seeds: Vec<(Loc, Option<usize>, u64, bool)>,
+    seeds: Vec<Seed>,
     traced: Vec<(DVec3, u64)>,
     apart: f64,
 }
 
 impl Round {
-    fn push(&mut self, seed: Loc, vertex: Option<usize>, tag: u64) {
-        let trace = vertex.is_some() || self.traced.iter().all(|&(q, t)| t != tag && (q - seed.x).length() > self.apart);
-        if trace {
-            self.traced.push((seed.x, tag));
+    fn push(&mut self, at: Loc, vertex: Option<usize>, tag: u64) {
+        let traced = vertex.is_some() || self.traced.iter().all(|&(q, t)| t != tag && (q - at.x).length() > self.apart);
+        if traced {
+            self.traced.push((at.x, tag));
         }
-        self.seeds.push((seed, vertex, tag, trace));
+        self.seeds.push(Seed { at, vertex, tag, traced });
     }
 }
 
@@ -450,7 +460,13 @@ impl<'a> Tracer<'a> {
                 } else {
                     None
                 };
-                VertexField { k: [rec[0], rec[1]], offset: rec[4], n: [rec[5], rec[6], rec[7]], d1: [rec[8], rec[9], rec[10]], state }
+                VertexField {
+                    k: [rec[0], rec[1]],
+                    offset: rec[4],
+                    n: Vec3::new(rec[5], rec[6], rec[7]),
+                    d1: Vec3::new(rec[8], rec[9], rec[10]),
+                    state,
+                }
             })
             .collect();
         let width = rayon::current_num_threads();
@@ -489,8 +505,7 @@ impl<'a> Tracer<'a> {
         if let Some(s) = f.state {
             return Err(s);
         }
-        let vec = |a: [f32; 3]| DVec3::new(a[0] as f64, a[1] as f64, a[2] as f64);
-        let (n, d1) = (vec(f.n), vec(f.d1));
+        let (n, d1) = (f.n.as_dvec3(), f.d1.as_dvec3());
         let d = if family == Family::One { d1 } else { n.cross(d1) };
         let k = [f.k[0] as f64, f.k[1] as f64];
         Ok((d, self.p.radius * (k[0] - k[1]).abs(), k, n))
@@ -551,7 +566,7 @@ impl<'a> Tracer<'a> {
         let mut shift = DVec3::ZERO;
         for (i, &v) in self.mesh.triangles[t as usize].iter().enumerate() {
             let f = &self.field[v as usize];
-            shift += b[i] / sum * f.offset as f64 * DVec3::new(f.n[0] as f64, f.n[1] as f64, f.n[2] as f64);
+            shift += b[i] / sum * f.offset as f64 * f.n.as_dvec3();
         }
         x - shift
     }
@@ -845,18 +860,18 @@ impl<'a> Tracer<'a> {
                 }
             }
             let grown: Vec<Option<Grown>> =
-                round.seeds.par_iter().map(|&(seed, _, _, trace)| trace.then(|| self.grow(seed, family, &samples, left))).collect();
+                round.seeds.par_iter().map(|s| s.traced.then(|| self.grow(s.at, family, &samples, left))).collect();
             // Taken in order against the round's accepted curves.
             let mut fresh = Samples::new(sp);
             let mut taken = 0;
-            for ((seed, vertex, ..), g) in round.seeds.iter().zip(grown) {
-                if fresh.near(seed.x, 0.9 * sp) {
+            for (seed, g) in round.seeds.iter().zip(grown) {
+                if fresh.near(seed.at.x, 0.9 * sp) {
                     taken += 1;
                     continue;
                 }
                 // A seed left out of the parallel tracing is traced now, against every curve so far.
                 let inline = g.is_none();
-                let g = match g.unwrap_or_else(|| self.grow(*seed, family, &samples, left)) {
+                let g = match g.unwrap_or_else(|| self.grow(seed.at, family, &samples, left)) {
                     Grown::Budget => return Err((out, self.budget_error())),
                     Grown::Nothing => {
                         taken += 1;
@@ -885,16 +900,16 @@ impl<'a> Tracer<'a> {
                     }
                 }
                 out.push(curve);
-                if vertex.is_some() {
+                if seed.vertex.is_some() {
                     break;
                 }
             }
             // The seeds not taken lead the next round.
             let rest = &round.seeds[taken..];
-            for &(seed, vertex, tag, _) in rest.iter().rev() {
-                match vertex {
+            for seed in rest.iter().rev() {
+                match seed.vertex {
                     Some(v) => free.push_front(v),
-                    None => queue.push_front((seed, tag)),
+                    None => queue.push_front((seed.at, seed.tag)),
                 }
             }
         }
