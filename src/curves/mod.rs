@@ -430,6 +430,34 @@ impl Round {
     }
 }
 
+/// A vertex's direction of one family, anisotropy, k1, k2 and normal ([`Tracer::vertex`]), or
+/// why it has none.
+type VertexDir = Result<(DVec3, f64, [f64; 2], DVec3), Stop>;
+
+/// A triangle as the steps inside it read it: corners, unit normal (zero when it has no
+/// area), the edges from corner 0 with their dot products and the determinant that give
+/// barycentric coordinates, and each corner's field ([`Tracer::vertex`]).
+struct Tri {
+    t: u32,
+    c: [DVec3; 3],
+    n: DVec3,
+    e: [DVec3; 2],
+    /// e0·e0, e0·e1, e1·e1 and e0·e0 e1·e1 − (e0·e1)².
+    d: [f64; 4],
+    v: [VertexDir; 3],
+}
+
+impl Tri {
+    /// Barycentric coordinates of `x` (in the triangle's plane).
+    fn bary(&self, x: DVec3) -> [f64; 3] {
+        let [d00, d01, d11, den] = self.d;
+        let v2 = x - self.c[0];
+        let (d20, d21) = (v2.dot(self.e[0]), v2.dot(self.e[1]));
+        let (u, v) = ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den);
+        [1.0 - u - v, u, v]
+    }
+}
+
 /// The tracer over a mesh and the curvature records of one scale.
 pub struct Tracer<'a> {
     mesh: MeshView<'a>,
@@ -487,20 +515,30 @@ impl<'a> Tracer<'a> {
         self.mesh.triangles[t as usize].map(|v| self.mesh.positions[v as usize])
     }
 
+    /// Triangle `t` as the steps inside it read it, with its corners' fields of `family`.
+    fn tri(&self, t: u32, family: Family) -> Tri {
+        let c = self.corners(t);
+        let (e0, e1) = (c[1] - c[0], c[2] - c[0]);
+        let (d00, d01, d11) = (e0.dot(e0), e0.dot(e1), e1.dot(e1));
+        Tri {
+            t,
+            c,
+            n: e0.cross(e1).normalize_or_zero(),
+            e: [e0, e1],
+            d: [d00, d01, d11, d00 * d11 - d01 * d01],
+            v: self.mesh.triangles[t as usize].map(|v| self.vertex(v, family)),
+        }
+    }
+
     /// Barycentric coordinates of `x` (in the triangle's plane) in triangle `t`.
     fn bary(&self, t: u32, x: DVec3) -> [f64; 3] {
-        let [a, b, c] = self.corners(t);
-        let (v0, v1, v2) = (b - a, c - a, x - a);
-        let (d00, d01, d11, d20, d21) = (v0.dot(v0), v0.dot(v1), v1.dot(v1), v2.dot(v0), v2.dot(v1));
-        let den = d00 * d11 - d01 * d01;
-        let (u, v) = ((d11 * d20 - d01 * d21) / den, (d00 * d21 - d01 * d20) / den);
-        [1.0 - u - v, u, v]
+        self.tri(t, Family::One).bary(x)
     }
 
     /// Direction of `family`, the anisotropy r|k1 − k2|, k1, k2 and the normal at scale r at
     /// vertex `v`, or why there is none there: no value, or flagged (`cover` below
     /// [`Params::min_cover`]).
-    fn vertex(&self, v: u32, family: Family) -> Result<(DVec3, f64, [f64; 2], DVec3), Stop> {
+    fn vertex(&self, v: u32, family: Family) -> VertexDir {
         let f = &self.field[v as usize];
         if let Some(s) = f.state {
             return Err(s);
@@ -513,19 +551,17 @@ impl<'a> Tracer<'a> {
 
     /// The field at `x` in triangle `t`, sign-aligned with `reference`, with k1, k2 and the
     /// normal at scale r there, or why there is none.
-    fn field(&self, t: u32, x: DVec3, reference: DVec3, family: Family) -> Result<(DVec3, [f64; 2], DVec3), Stop> {
-        let [a, bb, c] = self.corners(t);
-        let n = (bb - a).cross(c - a).normalize_or_zero();
+    fn field(&self, tri: &Tri, x: DVec3, reference: DVec3) -> Result<(DVec3, [f64; 2], DVec3), Stop> {
+        let n = tri.n;
         if n == DVec3::ZERO {
             return Err(Stop::Singular);
         }
-        let b = self.bary(t, x).map(|w| w.clamp(0.0, 1.0));
+        let b = tri.bary(x).map(|w| w.clamp(0.0, 1.0));
         let sum: f64 = b.iter().sum();
-        let tri = self.mesh.triangles[t as usize];
         let (mut d, mut aniso, mut k, mut nr) = (DVec3::ZERO, 0.0, [0.0; 2], DVec3::ZERO);
         let mut corner = [DVec3::ZERO; 3];
         for i in 0..3 {
-            let (di, ai, ki, ni) = self.vertex(tri[i], family)?;
+            let (di, ai, ki, ni) = tri.v[i]?;
             let w = b[i] / sum;
             corner[i] = if di.dot(reference) < 0.0 { -di } else { di };
             d += w * corner[i];
@@ -574,8 +610,9 @@ impl<'a> Tracer<'a> {
     /// The field at `x` in triangle `t` with the sign of the triangle's first corner (for a
     /// start, where there is no travel direction yet).
     fn field_at_start(&self, t: u32, x: DVec3, family: Family) -> Option<(DVec3, [f64; 2])> {
-        let (d0, ..) = self.vertex(self.mesh.triangles[t as usize][0], family).ok()?;
-        self.field(t, x, d0, family).ok().map(|(v, k, _)| (v, k))
+        let tri = self.tri(t, family);
+        let (d0, ..) = tri.v[0].ok()?;
+        self.field(&tri, x, d0).ok().map(|(v, k, _)| (v, k))
     }
 
     /// Traces from `start` along `family`, first direction `dir`, for at most `limit`, stopping
@@ -598,6 +635,7 @@ impl<'a> Tracer<'a> {
         let mut rim = NONE;
         let mut idle = 0;
         let (mut t, mut x, mut reference) = (start.t, start.x, dir);
+        let mut tri = self.tri(t, family);
         let mut len = 0.0;
         let mut came_from = NONE;
         let h = self.step;
@@ -611,17 +649,20 @@ impl<'a> Tracer<'a> {
             if iterations > cap {
                 break End::Stop(Stop::Stalled);
             }
-            let (v1, ..) = match self.field(t, x, reference, family) {
+            if tri.t != t {
+                tri = self.tri(t, family);
+            }
+            let (v1, ..) = match self.field(&tri, x, reference) {
                 Ok(f) => f,
                 Err(s) => break End::Stop(s),
             };
-            let (v2, k, normal) = match self.field(t, x + 0.5 * h * v1, v1, family) {
+            let (v2, k, normal) = match self.field(&tri, x + 0.5 * h * v1, v1) {
                 Ok(f) => f,
                 Err(s) => break End::Stop(s),
             };
             let step = h.min(limit - len);
             let xn = x + step * v2;
-            let (b0, bn) = (self.bary(t, x), self.bary(t, xn));
+            let (b0, bn) = (tri.bary(x), tri.bary(xn));
             // Leave through the edge whose barycentric coordinate reaches 0 first.
             let exit =
                 (0..3).filter(|&i| bn[i] < 0.0).map(|i| (b0[i].max(0.0) / (b0[i].max(0.0) - bn[i]), i)).min_by(|a, b| a.0.total_cmp(&b.0));
@@ -633,7 +674,7 @@ impl<'a> Tracer<'a> {
                 // The field, in this triangle's plane, points straight back across the edge the
                 // point came in by (the two planes fold against the field): slide along it.
                 Some((s, i)) if s * step < 1e-9 * h && self.adj.across(self.mesh.triangles, t, (i + 1) % 3) == came_from => {
-                    let c = self.corners(t);
+                    let c = tri.c;
                     let (a, b) = (c[(i + 1) % 3], c[(i + 2) % 3]);
                     let e = (b - a).normalize();
                     let (dir, to) = if v2.dot(e) >= 0.0 { (e, b) } else { (-e, a) };
@@ -746,30 +787,38 @@ impl<'a> Tracer<'a> {
         let stop = |e: End| if let End::Stop(s) = e { s } else { unreachable!("the budget returns above") };
         let ends = [stop(back.end), stop(fwd.end)];
         let curve = Curve { family, points, k: k.iter().map(|k| [k[0] as f32, k[1] as f32]).collect(), closed, ends };
-        let mut proposals = Vec::new();
         let mut since = f64::INFINITY;
-        for i in 0..on_mesh.len() {
-            if i > 0 {
-                since += (on_mesh[i] - on_mesh[i - 1]).length();
-            }
-            if since < 0.5 * self.p.spacing {
-                continue;
-            }
-            since = 0.0;
-            let at = Loc { t: tris[i], x: on_mesh[i] };
-            if let Some((o, _)) = self.field_at_start(at.t, at.x, family.other()) {
+        let from: Vec<usize> = (0..on_mesh.len())
+            .filter(|&i| {
+                if i > 0 {
+                    since += (on_mesh[i] - on_mesh[i - 1]).length();
+                }
+                let due = since >= 0.5 * self.p.spacing;
+                if due {
+                    since = 0.0;
+                }
+                due
+            })
+            .collect();
+        // Traced in parallel (most of the tracing's work), collected in order.
+        let proposals: Vec<(Loc, u64)> = from
+            .par_iter()
+            .flat_map_iter(|&i| {
+                let at = Loc { t: tris[i], x: on_mesh[i] };
+                let Some((o, _)) = self.field_at_start(at.t, at.x, family.other()) else { return Vec::new() };
                 // The side: left or right of the curve's direction on the triangle's face.
                 let [a, b, c] = self.corners(at.t);
                 let along = on_mesh[(i + 1).min(on_mesh.len() - 1)] - on_mesh[i.saturating_sub(1)];
                 let left = (b - a).cross(c - a).cross(along);
-                for dir in [o, -o] {
-                    let run = self.trace(at, dir, family.other(), self.p.spacing, None, usize::MAX);
-                    if run.end == End::Stop(Stop::Length) {
-                        proposals.push((run.at, (dir.dot(left) < 0.0) as u64));
-                    }
-                }
-            }
-        }
+                [o, -o]
+                    .into_iter()
+                    .filter_map(|dir| {
+                        let run = self.trace(at, dir, family.other(), self.p.spacing, None, usize::MAX);
+                        (run.end == End::Stop(Stop::Length)).then_some((run.at, (dir.dot(left) < 0.0) as u64))
+                    })
+                    .collect()
+            })
+            .collect();
         let mut probes = back.probes;
         probes.extend(fwd.probes);
         Grown::Curve(Box::new(Grew { curve, on_mesh, proposals, probes, counted: [fwd.counted, back.counted], rims: [back.rim, fwd.rim] }))

@@ -374,10 +374,25 @@ pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>
     let be = h.format == Format::BinaryBe;
     let mut pos = h.data_start;
     for (k, el) in h.elements.iter().enumerate().take(ve + 1) {
+        if k == ve && el.props.iter().all(|p| p.list.is_none()) {
+            // Fixed-size records: read the wanted properties at their offsets only.
+            let size: usize = el.props.iter().map(|p| p.ty.size()).sum();
+            let data = b.get(pos..).filter(|d| d.len() >= size * el.count);
+            if let Some(data) = data.filter(|_| size > 0) {
+                let at: Vec<(usize, Scalar)> =
+                    want.iter().map(|&w| (el.props[..w].iter().map(|p| p.ty.size()).sum(), el.props[w].ty)).collect();
+                for rec in data.chunks_exact(size).take(el.count) {
+                    for (c, &(o, ty)) in cols.iter_mut().zip(&at) {
+                        c.push(ty.read(&rec[o..o + ty.size()], be) as f32);
+                    }
+                }
+                break;
+            }
+        }
         for i in 0..el.count {
             let start = pos;
             for (pi, p) in el.props.iter().enumerate() {
-                let v = step_property(&b, &mut pos, p, be).ok_or(MeshError::Truncated {
+                let v = step_property(&b, &mut pos, p, be).ok_or_else(|| MeshError::Truncated {
                     path: path.to_owned(),
                     element: el.name.clone(),
                     index: i,
@@ -1138,6 +1153,40 @@ mod tests {
             let f = write_tmp(h.as_bytes());
             let e = read_ply(f.path()).unwrap_err();
             assert!(matches!(e, MeshError::Header { .. } | MeshError::Missing { .. }), "{h:?}: {e}");
+        }
+    }
+
+    /// Vertex columns of fixed-size records (read at their offsets) are the values of the
+    /// record-by-record walk (taken when a vertex property is a list), both endians, with an
+    /// element before the vertices; a cut file names the vertex
+    /// record, or the short element (fixed records are checked against the size up front).
+    #[test]
+    fn vertex_columns_fixed_records_match_the_walk() {
+        for le in [true, false] {
+            for list in [false, true] {
+                let fmt = if le { "binary_little_endian" } else { "binary_big_endian" };
+                let junk = if list { "property list uchar uchar junk\n" } else { "" };
+                let mut b = format!("ply\nformat {fmt} 1.0\nelement camera 1\nproperty float view_px\nelement vertex 3\nproperty float x\nproperty uchar q\nproperty double k1\n{junk}property float k2\nend_header\n").into_bytes();
+                b.extend(if le { 7f32.to_le_bytes() } else { 7f32.to_be_bytes() });
+                for i in 0..3 {
+                    let f = i as f32;
+                    b.extend(if le { f.to_le_bytes() } else { f.to_be_bytes() });
+                    b.push(200 + i);
+                    b.extend(if le { (0.5 + f as f64).to_le_bytes() } else { (0.5 + f as f64).to_be_bytes() });
+                    if list {
+                        b.extend([1u8, 9]);
+                    }
+                    b.extend(if le { (-f).to_le_bytes() } else { (-f).to_be_bytes() });
+                }
+                let names: Vec<String> = ["k2", "q", "k1"].map(String::from).to_vec();
+                let f = write_tmp(&b);
+                let (_, cols) = read_vertex_columns(f.path(), &names).unwrap();
+                assert_eq!(cols, vec![vec![0.0, -1.0, -2.0], vec![200.0, 201.0, 202.0], vec![0.5, 1.5, 2.5]], "le {le}, list {list}");
+                let f = write_tmp(&b[..b.len() - 2]);
+                let e = read_vertex_columns(f.path(), &names).unwrap_err().to_string();
+                let at = if list { "vertex 2" } else { "'vertex' declares 3 records" };
+                assert!(e.contains(at) && e.contains("truncated"), "le {le}, list {list}: {e}");
+            }
         }
     }
 }
