@@ -7,6 +7,7 @@ use crate::job::budget;
 use crate::job::dir::{JobOptions, Shard};
 use crate::job::params::{DEFAULT_VOXELS_PER_RADIUS, Params, Radius};
 use crate::output::Format;
+use crate::output::view::Pick;
 use clap::builder::{PossibleValuesParser, TypedValueParser};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::PathBuf;
@@ -107,23 +108,42 @@ impl RunArgs {
     }
 }
 
+/// Where and how a per-vertex output is written.
+#[derive(clap::Args, Debug)]
+pub struct OutputArgs {
+    /// Output file, .ply or .csv (the format follows the extension); `-` writes CSV to standard
+    /// output.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// Output format, whatever the extension.
+    #[arg(long, value_enum)]
+    pub format: Option<OutFormat>,
+    /// Write ASCII PLY instead of binary little-endian.
+    #[arg(long)]
+    pub ascii: bool,
+    /// The field in the PLY's standard `quality` property, which viewers colour and filter by:
+    /// an output name (ball_H_r1) or a short one (H, k1, k2, K: the first estimator at the first
+    /// scale), or none. Default H (features: feature).
+    #[arg(long, value_name = "FIELD")]
+    pub quality: Option<Pick>,
+    /// The field in the PLY's vertex colours (red green blue: blue below 0, light grey at 0,
+    /// red above, ends at ±its 98th percentile of |value|; grey where there is no value or the
+    /// vertex is flagged); named as for --quality. Default: the --quality default.
+    #[arg(long, value_name = "FIELD")]
+    pub color: Option<Pick>,
+}
+
 /// `iicurv curvature`.
 #[derive(clap::Args, Debug)]
 pub struct CurvatureArgs {
     /// Input mesh (PLY: ASCII or binary, any endianness).
     pub input: PathBuf,
-    /// Output file.
-    #[arg(short, long)]
-    pub output: PathBuf,
+    /// Where and how the output is written.
+    #[command(flatten)]
+    pub out: OutputArgs,
     /// Kernel radii, comma separated: world units, or a percentage of the bounding-box diagonal (2%).
     #[arg(long, value_delimiter = ',', required = true)]
     pub radius: Vec<Radius>,
-    /// Output format.
-    #[arg(long, value_enum, default_value_t = OutFormat::Ply)]
-    pub format: OutFormat,
-    /// Write ASCII PLY instead of binary little-endian.
-    #[arg(long)]
-    pub ascii: bool,
     /// How the curvature is computed.
     #[command(flatten)]
     pub run: RunArgs,
@@ -231,7 +251,7 @@ pub enum CurveFormat {
 pub struct CurvesArgs {
     /// Input mesh (PLY: ASCII or binary, any endianness).
     pub input: PathBuf,
-    /// Output file.
+    /// Output file: .ply (polylines) or .obj (lines).
     #[arg(short, long)]
     pub output: PathBuf,
     /// The scale r: world units, or a percentage of the bounding-box diagonal (2%).
@@ -254,9 +274,9 @@ pub struct CurvesArgs {
     /// Where the curve points lie.
     #[arg(long, value_enum, default_value_t = PlaceArg::Scan)]
     pub on: PlaceArg,
-    /// Output format.
-    #[arg(long, value_enum, default_value_t = CurveFormat::Ply)]
-    pub format: CurveFormat,
+    /// Output format, whatever the extension (default: from the extension, .ply or .obj).
+    #[arg(long, value_enum)]
+    pub format: Option<CurveFormat>,
     /// Grid steps per radius for the curvature job.
     #[arg(long, default_value_t = DEFAULT_VOXELS_PER_RADIUS)]
     pub voxels_per_radius: f64,
@@ -282,15 +302,9 @@ pub struct MergeArgs {
     /// The job directory shared by the shards.
     #[arg(long)]
     pub job: PathBuf,
-    /// Output file.
-    #[arg(short, long)]
-    pub output: PathBuf,
-    /// Output format.
-    #[arg(long, value_enum, default_value_t = OutFormat::Ply)]
-    pub format: OutFormat,
-    /// Write ASCII PLY instead of binary little-endian.
-    #[arg(long)]
-    pub ascii: bool,
+    /// Where and how the output is written.
+    #[command(flatten)]
+    pub out: OutputArgs,
     /// Memory budget for tiles that must be recomputed (e.g. 1GiB).
     #[arg(long, value_parser = budget::parse_size)]
     pub memory: Option<u64>,

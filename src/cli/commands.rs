@@ -1,7 +1,9 @@
 //! One function per command: turn the arguments into library parameters, call the library, and
 //! print its summary and warnings.
 
-use super::args::{CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, PlaceArg, ProgressMode};
+use super::args::{
+    CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, OutputArgs, PlaceArg, ProgressMode,
+};
 use super::progress::Reporter;
 use crate::curves::{self, Family};
 use crate::error::with_threads;
@@ -10,7 +12,8 @@ use crate::job::budget;
 use crate::job::dir::{Job, JobOptions, OutputKind, OutputOptions, OutputSummary, Shard};
 use crate::job::params::Params;
 use crate::job::plan::Plan;
-use crate::output::OutputFile;
+use crate::output::view::{self, Pick};
+use crate::output::{Format, OutputFile};
 use crate::say;
 use crate::temp::TempPath;
 use anyhow::{Context, Result, bail};
@@ -28,6 +31,26 @@ fn job_dir(job: &Option<PathBuf>, output: &Path) -> Result<(PathBuf, Option<Temp
             (t.path().to_owned(), Some(t))
         }
     })
+}
+
+/// The output options `a` asks for: the format from --format or the output's extension, and
+/// the fields of the viewers' properties, checked against the output's `names` when known.
+fn output_options(a: &OutputArgs, names: Option<&[String]>) -> Result<OutputOptions> {
+    let Some(format) = a.format.map(Format::from).or_else(|| Format::of_path(&a.output)) else {
+        if a.output.is_dir() {
+            return Err(crate::output::OutputError::IsDirectory { path: a.output.clone() }.into());
+        }
+        bail!("{}: cannot tell the output format from the name; end it in .ply or .csv, or give --format", a.output.display());
+    };
+    if format == Format::Csv && (a.quality.is_some() || a.color.is_some()) {
+        bail!("--quality and --color are PLY properties; the CSV output has every field as a named column");
+    }
+    for (flag, pick) in [("quality", &a.quality), ("color", &a.color)] {
+        if let (Some(names), Some(Pick::Field(f))) = (names, pick) {
+            view::find(names, flag, f)?;
+        }
+    }
+    Ok(OutputOptions { format, ascii: a.ascii, quality: a.quality.clone().unwrap_or_default(), color: a.color.clone().unwrap_or_default() })
 }
 
 /// The warnings and the final one-line summary on stderr.
@@ -73,6 +96,11 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
     let params = a.run.params(&a.radius);
     params.validate()?;
     let opts = a.opts.job_options(a.run.tile_columns);
+    let names = match features {
+        Some(_) => crate::features::names(a.radius.len()),
+        None => crate::store::schema::property_names(a.radius.len(), &a.run.estimator),
+    };
+    let out_opts = output_options(&a.out, Some(&names))?;
     with_threads(a.run.threads.map(usize::from), || -> Result<()> {
         if a.plan {
             let plan = Plan::for_input(&a.input, &params, &opts, rayon::current_num_threads())?;
@@ -82,9 +110,9 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
         if a.shard.is_some() && a.opts.job.is_none() {
             bail!("--shard needs a shared --job directory");
         }
-        let out = OutputFile::create(&a.output, &[&a.input])?;
+        let out = OutputFile::create(&a.out.output, &[&a.input])?;
         let rep = Reporter::new(a.opts.progress);
-        let (dir, _temp) = job_dir(&a.opts.job, &a.output)?;
+        let (dir, _temp) = job_dir(&a.opts.job, &a.out.output)?;
         let job = Job::create(&dir, &a.input, &params, &opts)?;
         let shard = a.shard.unwrap_or(Shard::ALL);
         let run = job.run(shard, &rep)?;
@@ -101,8 +129,8 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
             return Ok(());
         }
         let kind = features.map_or(OutputKind::Records, |tau| OutputKind::Features { tau });
-        let s = job.write_output(out, kind, OutputOptions { format: a.format.into(), ascii: a.ascii }, &rep)?;
-        summary(&s, t0, &a.output, &rep);
+        let s = job.write_output(out, kind, out_opts.clone(), &rep)?;
+        summary(&s, t0, &a.out.output, &rep);
         max_nan(&s, a.max_nan)
     })?
 }
@@ -118,12 +146,13 @@ pub fn features(a: &FeaturesArgs) -> Result<()> {
 /// `iicurv merge`: writes the output of a job whose shards have all finished.
 pub fn merge(a: &MergeArgs) -> Result<()> {
     let t0 = Instant::now();
+    let out_opts = output_options(&a.out, None)?;
     let job = Job::open(&a.job, a.memory.unwrap_or_else(budget::default_budget))?;
     let input = job.input()?;
-    let out = OutputFile::create(&a.output, &[&input])?;
+    let out = OutputFile::create(&a.out.output, &[&input])?;
     let rep = Reporter::new(ProgressMode::Auto);
-    let s = job.write_output(out, OutputKind::Records, OutputOptions { format: a.format.into(), ascii: a.ascii }, &rep)?;
-    summary(&s, t0, &a.output, &rep);
+    let s = job.write_output(out, OutputKind::Records, out_opts, &rep)?;
+    summary(&s, t0, &a.out.output, &rep);
     Ok(())
 }
 
@@ -141,6 +170,13 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         ..Params::new(&[])
     };
     params.validate()?;
+    let ext = a.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let format = match (a.format, ext.as_deref()) {
+        (Some(f), _) => f,
+        (None, Some("ply")) => CurveFormat::Ply,
+        (None, Some("obj")) => CurveFormat::Obj,
+        _ => bail!("{}: cannot tell the curves' format from the name; end it in .ply or .obj, or give --format", a.output.display()),
+    };
     let out = OutputFile::create(&a.output, &[&a.input])?;
     let families = match a.family {
         FamilyArg::One => vec![Family::One],
@@ -195,7 +231,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 format!("stops counted: {stops}"),
                 "vertex property straightness: the curve's largest distance from its chord / its length (NaN for closed curves)".to_owned(),
             ];
-            out.write(|w| match a.format {
+            out.write(|w| match format {
                 CurveFormat::Ply => crate::output::curves::write_ply(w, &all, r, &comments),
                 CurveFormat::Obj => crate::output::curves::write_obj(w, &all, &comments),
             })?;

@@ -63,14 +63,19 @@ pub struct FeatureValues<'a> {
     names: Vec<String>,
 }
 
+/// The output names of the features at `n_scales` scales.
+pub fn names(n_scales: usize) -> Vec<String> {
+    let mut names: Vec<String> =
+        (0..n_scales).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}"), format!("developable_r{s}")]).collect();
+    names.extend(["ridge_persistence".to_owned(), "ravine_persistence".to_owned()]);
+    names
+}
+
 impl<'a> FeatureValues<'a> {
     /// Features from the estimator at index `est` of `n_est` in `store`, at radii `radii`.
     pub fn new(store: &'a dyn Records, radii: &[f64], est: usize, n_est: usize, tau: f64) -> FeatureValues<'a> {
         let scales: Vec<(f64, usize)> = radii.iter().enumerate().map(|(s, &r)| (r, s * n_est + est)).collect();
-        let mut names: Vec<String> =
-            (0..radii.len()).flat_map(|s| [format!("feature_r{s}"), format!("strength_r{s}"), format!("developable_r{s}")]).collect();
-        names.extend(["ridge_persistence".to_owned(), "ravine_persistence".to_owned()]);
-        FeatureValues { store, scales, tau, names }
+        FeatureValues { store, scales, tau, names: names(radii.len()) }
     }
 
     /// The classification of vertex `v` at every scale.

@@ -31,6 +31,7 @@ use crate::brick::{BIN_PARTS, Binning, Buf, TilePlan};
 use crate::mesh::topology::Topology;
 use crate::occupancy::Solid;
 use crate::occupancy::orientation::orientation;
+use crate::output::view::{Pick, View};
 use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
 use crate::store::schema::{ResultHeader, ScaleHeader};
@@ -67,6 +68,9 @@ pub enum JobError {
     /// The output could not be written.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// A field asked for the viewers' properties is not in the output.
+    #[error(transparent)]
+    Field(#[from] crate::output::view::NoField),
     /// The directory has other files and no manifest: it is not a job's, and iicurv never
     /// writes into such a directory.
     #[error("{dir} is not empty and is not an iicurv job directory (it has no {MANIFEST}); give --job a new or empty directory")]
@@ -239,12 +243,16 @@ pub enum OutputKind {
 }
 
 /// How to write it.
-#[derive(Clone, Copy, Debug, PartialEq, Default)]
+#[derive(Clone, Debug, PartialEq, Default)]
 pub struct OutputOptions {
     /// File format.
     pub format: Format,
     /// ASCII PLY instead of binary little-endian.
     pub ascii: bool,
+    /// The fields of the PLY's `quality` and `red green blue` ([`crate::output::view`]).
+    pub quality: Pick,
+    /// See `quality`.
+    pub color: Pick,
 }
 
 /// What the output pass found.
@@ -1054,6 +1062,13 @@ impl Job {
             None => (&cols, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
             Some(f) => (f, (0..ns).map(|s| 3 * s).collect()),
         };
+        let view = match opts.format {
+            Format::Ply => {
+                let default = if feats.is_some() { "feature" } else { "H" };
+                View::new(inner, n as usize, opts.quality.name(default), opts.color.name(default))?
+            }
+            Format::Csv => View::NONE,
+        };
         let vals = Reporting { inner, progress, n, first_field, nan: vec![Default::default(); ns] };
         let header = ResultHeader {
             estimators: cfg.estimators.clone(),
@@ -1076,7 +1091,7 @@ impl Job {
             polygons: mapped.polygons(),
         };
         out.write(|w| match opts.format {
-            Format::Ply => ply::write_ply(w, src, &vals, &header.comments(), opts.ascii),
+            Format::Ply => ply::write_ply(w, src, &vals, &view, &header.comments(), opts.ascii),
             Format::Csv => csv::write_csv(w, src.positions, &vals),
         })?;
         progress.report(Stage::Output, n, n);

@@ -1127,7 +1127,8 @@ mod tests {
     fn fast_path_errors_name_face_and_byte() {
         let m = crate::mesh::shapes::icosphere(1.0, 1);
         let mut b = Vec::new();
-        crate::output::ply::write_ply(&mut b, m.polygon_mesh(), &crate::store::NoValues, &[], false).unwrap();
+        crate::output::ply::write_ply(&mut b, m.polygon_mesh(), &crate::store::NoValues, &crate::output::view::View::NONE, &[], false)
+            .unwrap();
         let (back, _) = read_ply(write_tmp(&b).path()).unwrap();
         assert_eq!(back.triangles, m.triangles);
         let hdr = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;

@@ -6,7 +6,7 @@ use glam::DVec3;
 use std::io::{self, Write};
 
 /// Writes the table of `vals` at `positions`.
-pub fn write_csv<W: Write>(w: &mut W, positions: &[DVec3], vals: &dyn VertexValues) -> io::Result<()> {
+pub fn write_csv<W: Write + ?Sized>(w: &mut W, positions: &[DVec3], vals: &dyn VertexValues) -> io::Result<()> {
     write!(w, "vertex,x,y,z")?;
     for n in vals.names() {
         write!(w, ",{n}")?;

@@ -6,7 +6,7 @@ use crate::curves::Curve;
 use std::io::{self, Write};
 
 /// Binary little-endian PLY of `curves` traced at scale `radius`.
-pub fn write_ply<W: Write>(w: &mut W, curves: &[Curve], radius: f64, comments: &[String]) -> io::Result<()> {
+pub fn write_ply<W: Write + ?Sized>(w: &mut W, curves: &[Curve], radius: f64, comments: &[String]) -> io::Result<()> {
     let nv: usize = curves.iter().map(|c| c.points.len()).sum();
     let ne: usize = curves.iter().map(|c| c.points.len() - 1 + c.closed as usize).sum();
     writeln!(w, "ply\nformat binary_little_endian 1.0")?;
@@ -45,7 +45,7 @@ pub fn write_ply<W: Write>(w: &mut W, curves: &[Curve], radius: f64, comments: &
 }
 
 /// Wavefront OBJ: `v` lines, then one `l` line per curve (closed ones end on their first vertex).
-pub fn write_obj<W: Write>(w: &mut W, curves: &[Curve], comments: &[String]) -> io::Result<()> {
+pub fn write_obj<W: Write + ?Sized>(w: &mut W, curves: &[Curve], comments: &[String]) -> io::Result<()> {
     for c in comments {
         writeln!(w, "# {c}")?;
     }

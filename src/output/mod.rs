@@ -1,14 +1,16 @@
 //! The last stage: writing results. [`OutputFile`] checks the path before any work and writes
 //! through a temporary sibling that is renamed over the target only when complete; [`ply`],
-//! [`csv`] and [`curves`] are the writers.
+//! [`csv`] and [`curves`] are the writers, [`view`] the standard properties viewers read.
 //!
 //! An output path is refused when its directory does not exist (it is never created), when it
 //! is a directory, or when it is the input itself. A symbolic link is written through: the
-//! file it points to is replaced and the link is kept.
+//! file it points to is replaced and the link is kept. The path `-` is standard output.
+//! [`Format::of_path`] tells a format from a file name.
 
 pub mod csv;
 pub mod curves;
 pub mod ply;
+pub mod view;
 
 use crate::temp::TempPath;
 use std::fs::File;
@@ -23,6 +25,21 @@ pub enum Format {
     Ply,
     /// A CSV table `vertex,x,y,z,<values>`.
     Csv,
+}
+
+impl Format {
+    /// The format a file name asks for: `.ply` or `.csv` (any case), CSV for `-` (standard
+    /// output); `None` for any other name.
+    pub fn of_path(path: &Path) -> Option<Format> {
+        if path == Path::new("-") {
+            return Some(Format::Csv);
+        }
+        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+            "ply" => Some(Format::Ply),
+            "csv" => Some(Format::Csv),
+            _ => None,
+        }
+    }
 }
 
 /// Why an output could not be written. Each names the path.
@@ -86,13 +103,12 @@ fn same_file(a: &Path, b: &Path) -> bool {
     }
 }
 
-/// An output being written: the target (symbolic links resolved) and its temporary.
+/// An output being written: the target (symbolic links resolved) and its temporary, or
+/// standard output.
 #[derive(Debug)]
 pub struct OutputFile {
     path: PathBuf,
-    target: PathBuf,
-    temp: TempPath,
-    file: File,
+    file: Option<(PathBuf, TempPath, File)>,
 }
 
 impl OutputFile {
@@ -100,6 +116,9 @@ impl OutputFile {
     /// work; `inputs` are files it must not replace. Removes stale temporaries of killed runs
     /// from the directory.
     pub fn create(path: &Path, inputs: &[&Path]) -> Result<OutputFile, OutputError> {
+        if path == Path::new("-") {
+            return Ok(OutputFile { path: path.to_owned(), file: None });
+        }
         let target = resolve_links(path);
         let dir = dir_of(&target);
         if !dir.is_dir() {
@@ -113,7 +132,7 @@ impl OutputFile {
         }
         crate::temp::remove_stale(dir);
         let (temp, file) = TempPath::file_for(&target).map_err(|cause| OutputError::Io { path: path.to_owned(), cause })?;
-        Ok(OutputFile { path: path.to_owned(), target, temp, file })
+        Ok(OutputFile { path: path.to_owned(), file: Some((target, temp, file)) })
     }
 
     /// The path as given.
@@ -121,10 +140,16 @@ impl OutputFile {
         &self.path
     }
 
-    /// Writes the content through `f`, syncs it and renames it over the target.
-    pub fn write(self, f: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), OutputError> {
-        let OutputFile { path, target, temp, file } = self;
+    /// Writes the content through `f`, syncs it and renames it over the target (or writes it to
+    /// standard output).
+    pub fn write(self, f: impl FnOnce(&mut dyn Write) -> io::Result<()>) -> Result<(), OutputError> {
+        let OutputFile { path, file } = self;
         let io = |cause| OutputError::Io { path: path.clone(), cause };
+        let Some((target, temp, file)) = file else {
+            let mut w = BufWriter::with_capacity(1 << 20, io::stdout().lock());
+            f(&mut w).map_err(io)?;
+            return w.flush().map_err(io);
+        };
         let mut w = BufWriter::with_capacity(1 << 20, file);
         f(&mut w).map_err(io)?;
         w.flush().map_err(io)?;
@@ -134,7 +159,7 @@ impl OutputFile {
 }
 
 /// Writes `path` through `f` into a temporary sibling, then renames it into place.
-pub fn write_atomic(path: &Path, f: impl FnOnce(&mut BufWriter<File>) -> io::Result<()>) -> Result<(), OutputError> {
+pub fn write_atomic(path: &Path, f: impl FnOnce(&mut dyn Write) -> io::Result<()>) -> Result<(), OutputError> {
     OutputFile::create(path, &[])?.write(f)
 }
 

@@ -3,24 +3,28 @@
 //! Binary little-endian by default, ASCII on request. Coordinates are written as `float`, or
 //! as `double` when the input used doubles. Each extra property is a `float` scalar on the
 //! `vertex` element (`double` when the values need it, [`VertexValues::needs_double`]);
-//! `comment` lines record what the properties mean.
+//! `comment` lines record what the properties mean. Before them come the standard properties of
+//! a [`View`]: `nx ny nz` and `quality` (`float`) and `red green blue` (`uchar`).
 
+use super::view::View;
 use crate::mesh::PolygonMesh;
 use crate::store::VertexValues;
 use std::io::{self, Write};
 
-/// Writes `mesh` with the extra per-vertex properties of `vals` and the given header comments.
-pub fn write_ply<'a, W: Write>(
+/// Writes `mesh` with the standard properties of `view`, the extra per-vertex properties of
+/// `vals` and the given header comments.
+pub fn write_ply<'a, W: Write + ?Sized>(
     w: &mut W,
     mesh: PolygonMesh<'a, impl Iterator<Item = &'a [u32]>>,
     vals: &dyn VertexValues,
+    view: &View,
     comments: &[String],
     ascii: bool,
 ) -> io::Result<()> {
     let ct = if mesh.double_precision { "double" } else { "float" };
     writeln!(w, "ply")?;
     writeln!(w, "format {} 1.0", if ascii { "ascii" } else { "binary_little_endian" })?;
-    for c in comments {
+    for c in comments.iter().chain(&view.comments(vals.names())) {
         for line in c.lines() {
             writeln!(w, "comment {line}")?;
         }
@@ -30,6 +34,15 @@ pub fn write_ply<'a, W: Write>(
         writeln!(w, "property {ct} {a}")?;
     }
     let double = vals.needs_double();
+    if view.normal.is_some() {
+        writeln!(w, "property float nx\nproperty float ny\nproperty float nz")?;
+    }
+    if view.quality.is_some() {
+        writeln!(w, "property {} quality", if double { "double" } else { "float" })?;
+    }
+    if view.color.is_some() {
+        writeln!(w, "property uchar red\nproperty uchar green\nproperty uchar blue")?;
+    }
     for n in vals.names() {
         writeln!(w, "property {} {n}", if double { "double" } else { "float" })?;
     }
@@ -42,15 +55,32 @@ pub fn write_ply<'a, W: Write>(
     for (v, p) in mesh.positions.iter().enumerate() {
         if double {
             vals.values_f64(v, &mut rec64);
+            for (r, x) in rec.iter_mut().zip(&rec64) {
+                *r = *x as f32;
+            }
         } else {
             vals.values(v, &mut rec);
         }
+        let (normal, colour) = view.of(&rec);
+        let quality = view.quality.map(|q| if double { rec64[q] } else { rec[q] as f64 });
         buf.clear();
         if ascii {
             if mesh.double_precision {
                 write!(buf, "{} {} {}", p.x, p.y, p.z)?;
             } else {
                 write!(buf, "{} {} {}", p.x as f32, p.y as f32, p.z as f32)?;
+            }
+            if view.normal.is_some() {
+                write!(buf, " {} {} {}", normal[0], normal[1], normal[2])?;
+            }
+            match quality {
+                Some(q) if q.is_nan() => buf.extend_from_slice(b" nan"),
+                Some(q) if double => write!(buf, " {q}")?,
+                Some(q) => write!(buf, " {}", q as f32)?,
+                None => {}
+            }
+            if view.color.is_some() {
+                write!(buf, " {} {} {}", colour[0], colour[1], colour[2])?;
             }
             // C's strtod (MeshLab, CloudCompare) reads "nan"; Rust would print "NaN".
             for x in &rec64 {
@@ -67,6 +97,17 @@ pub fn write_ply<'a, W: Write>(
                 } else {
                     buf.extend((c as f32).to_le_bytes());
                 }
+            }
+            if view.normal.is_some() {
+                normal.iter().for_each(|c| buf.extend(c.to_le_bytes()));
+            }
+            match quality {
+                Some(q) if double => buf.extend(q.to_le_bytes()),
+                Some(q) => buf.extend((q as f32).to_le_bytes()),
+                None => {}
+            }
+            if view.color.is_some() {
+                buf.extend(colour);
             }
             for x in &rec64 {
                 buf.extend(x.to_le_bytes());
@@ -129,7 +170,7 @@ mod tests {
         let vals = Two(vec!["ball_k1_r0".into(), "ball_k2_r0".into()], false);
         for ascii in [false, true] {
             let mut out = Vec::new();
-            write_ply(&mut out, m.polygon_mesh(), &vals, &["iicurv test".into()], ascii).unwrap();
+            write_ply(&mut out, m.polygon_mesh(), &vals, &View::NONE, &["iicurv test".into()], ascii).unwrap();
             let text = String::from_utf8_lossy(&out);
             let header: String = text.split("end_header").next().unwrap().into();
             let golden = format!(

@@ -153,9 +153,9 @@ impl ResultHeader {
         let names = self.estimators.iter().map(|e| e.name()).collect::<Vec<_>>().join(",");
         let mut c = vec![
             format!(
-                "iicurv {} integral-invariant curvature, estimators {names}, integrator {:?}",
+                "iicurv {} integral-invariant curvature, estimators {names}, integrator {}",
                 env!("CARGO_PKG_VERSION"),
-                self.integrator
+                self.integrator.name()
             ),
             PROPERTIES.to_owned(),
         ];

@@ -14,3 +14,4 @@ mod real_meshes;
 mod reliability;
 mod streaming;
 mod util;
+mod viewers;

@@ -1,0 +1,110 @@
+//! What viewers and pipelines get: the PLY's standard properties (normals, quality, colours)
+//! hold the named fields they come from, the format follows the output's extension, `-o -`
+//! streams the CSV, and bad field names or extensions fail before any work.
+use super::util::{bin, write_mesh};
+use iicurv::mesh::ply_read::read_vertex_columns;
+use iicurv::mesh::shapes::Shape;
+use std::process::{Command, Output};
+
+fn run(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
+    let mut c = Command::new(bin());
+    for a in args {
+        c.arg(a);
+    }
+    c.output().unwrap()
+}
+
+fn columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f32>> {
+    read_vertex_columns(path, &names.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap().1
+}
+
+/// NaN-aware bitwise equality of two columns.
+fn same(a: &[f32], b: &[f32]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits() || (x.is_nan() && y.is_nan()))
+}
+
+#[test]
+fn ply_carries_normals_quality_and_colours_of_the_named_fields() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("torus.ply");
+    write_mesh(&Shape::Torus { major: 1.0, minor: 0.7 }.mesh(0.05), &input, false);
+    let out = dir.path().join("k.ply");
+    let o = run(&[&"curvature", &input, &"-o", &out, &"--radius", &"0.2,0.3", &"--progress", &"none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = columns(&out, &["nx", "ny", "nz", "quality", "red", "green", "blue", "ball_nx_r0", "ball_ny_r0", "ball_nz_r0", "ball_H_r0"]);
+    for k in 0..3 {
+        assert!(same(&c[k], &c[7 + k]), "n{k} is the first scale's normal");
+    }
+    assert!(same(&c[3], &c[10]), "quality is H at the first scale");
+    // This torus has H > 0 outside and H < 0 around the inner equator (k = 1/0.7 and -1/0.3):
+    // red above 0, blue below.
+    let (mut pos, mut neg) = (0, 0);
+    for (v, ((&h, &r), &b)) in c[10].iter().zip(&c[4]).zip(&c[6]).enumerate() {
+        if h > 0.3 {
+            assert!(r > b, "vertex {v}: H {h}, red {r}, blue {b}");
+            pos += 1;
+        } else if h < -0.3 {
+            assert!(b > r, "vertex {v}: H {h}, red {r}, blue {b}");
+            neg += 1;
+        }
+    }
+    assert!(pos > 100 && neg > 100, "{pos} convex, {neg} saddle vertices");
+    // Other fields by short or full name, and none at all.
+    let out2 = dir.path().join("k2.ply");
+    let o = run(&[
+        &"curvature",
+        &input,
+        &"-o",
+        &out2,
+        &"--radius",
+        &"0.2,0.3",
+        &"--quality",
+        &"ball_K_r1",
+        &"--color",
+        &"none",
+        &"--progress",
+        &"none",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = columns(&out2, &["quality", "ball_K_r1"]);
+    assert!(same(&c[0], &c[1]));
+    let (header, _) = read_vertex_columns(&out2, &[]).unwrap();
+    assert!(header.iter().any(|l| l == "quality: ball_K_r1"), "{header:?}");
+    let e = read_vertex_columns(&out2, &["red".to_string()]).unwrap_err().to_string();
+    assert!(e.contains("red"), "{e}");
+}
+
+#[test]
+fn the_format_follows_the_extension_and_dash_streams_csv() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("s.ply");
+    write_mesh(&Shape::Sphere { radius: 1.0 }.mesh(0.1), &input, false);
+    let csv = dir.path().join("k.CSV");
+    let args = ["--radius", "0.3", "--progress", "none"];
+    let o = run(&[&"curvature", &input, &"-o", &csv, &args[0], &args[1], &args[2], &args[3]]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(text.starts_with("vertex,x,y,z,ball_k1_r0"), "{}", &text[..60]);
+    let o = run(&[&"curvature", &input, &"-o", &"-", &args[0], &args[1], &args[2], &args[3]]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(String::from_utf8(o.stdout).unwrap(), text, "-o - is the CSV on standard output");
+    assert!(!dir.path().join("-").exists());
+    // An unknown extension, a field that is not there, and view flags on CSV: refused up front.
+    let bad = dir.path().join("k.xyz");
+    for (out, extra, want) in [
+        (&bad, &[][..], "cannot tell the output format"),
+        (&dir.path().join("k.ply"), &["--quality", "k7"][..], "--quality k7: no such output field"),
+        (&csv, &["--color", "H"][..], "--quality and --color are PLY properties"),
+    ] {
+        let mut a: Vec<&dyn AsRef<std::ffi::OsStr>> = vec![&"curvature", &input, &"-o", out, &args[0], &args[1]];
+        a.extend(extra.iter().map(|s| s as &dyn AsRef<std::ffi::OsStr>));
+        let o = run(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{want}: {err}");
+    }
+    assert!(!bad.exists() && !dir.path().join("k.ply").exists());
+    let obj = dir.path().join("c.obj");
+    let o = run(&[&"curves", &input, &"-o", &obj, &"--radius", &"0.3", &"--progress", &"none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read_to_string(&obj).unwrap().starts_with("# iicurv"), "curves -o c.obj writes OBJ");
+}
