@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Coverage-guided fuzzing (cargo-fuzz, libFuzzer) of the PLY reader and of the whole curvature
+# Coverage-guided fuzzing (cargo-fuzz, libFuzzer) of the mesh readers and of the whole curvature
 # path, SECONDS each (default 900), growing the corpus in tests/fuzz/corpus/. cargo-fuzz needs
 # nightly features; RUSTC_BOOTSTRAP=1 lets the stable toolchain provide them. Crashes land in
 # tests/fuzz/artifacts/; minimise one with

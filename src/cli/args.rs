@@ -42,6 +42,13 @@ pub enum Command {
     /// Generates a closed test surface, runs the whole pipeline and reports the error against
     /// the exact curvature.
     Demo(DemoArgs),
+    /// Prints a shell completion script (bash, zsh, fish, elvish, powershell) on stdout.
+    Completions {
+        /// The shell.
+        shell: clap_complete::Shell,
+    },
+    /// Prints the man page (roff) on stdout: `iicurv man > iicurv.1`.
+    Man,
 }
 
 /// Output formats of per-vertex results.
@@ -131,12 +138,26 @@ pub struct OutputArgs {
     /// vertex is flagged); named as for --quality. Default: the --quality default.
     #[arg(long, value_name = "FIELD")]
     pub color: Option<Pick>,
+    /// The end-of-run summary and warnings on stderr: a line of text, or JSON objects (one per
+    /// warning, then the summary with per-scale percentiles of k1, k2 and H, NaN and flag
+    /// counts, stage times and peak memory).
+    #[arg(long, value_enum, default_value_t = SummaryMode::Text)]
+    pub summary: SummaryMode,
+}
+
+/// How the end-of-run summary is printed.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum SummaryMode {
+    /// One line of text (and a line per warning).
+    Text,
+    /// One JSON object per warning, then one for the summary.
+    Json,
 }
 
 /// `iicurv curvature`.
 #[derive(clap::Args, Debug)]
 pub struct CurvatureArgs {
-    /// Input mesh (PLY: ASCII or binary, any endianness).
+    /// Input mesh: PLY (ASCII or binary), OBJ, OFF or STL, optionally gzip- or zstd-compressed.
     pub input: PathBuf,
     /// Where and how the output is written.
     #[command(flatten)]
@@ -249,7 +270,7 @@ pub enum CurveFormat {
 /// `iicurv curves`.
 #[derive(clap::Args, Debug)]
 pub struct CurvesArgs {
-    /// Input mesh (PLY: ASCII or binary, any endianness).
+    /// Input mesh: PLY (ASCII or binary), OBJ, OFF or STL, optionally gzip- or zstd-compressed.
     pub input: PathBuf,
     /// Output file: .ply (polylines) or .obj (lines).
     #[arg(short, long)]

@@ -2,7 +2,7 @@
 //! print its summary and warnings.
 
 use super::args::{
-    CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, OutputArgs, PlaceArg, ProgressMode,
+    CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, OutputArgs, PlaceArg, ProgressMode, SummaryMode,
 };
 use super::progress::Reporter;
 use crate::curves::{self, Family};
@@ -53,12 +53,45 @@ fn output_options(a: &OutputArgs, names: Option<&[String]>) -> Result<OutputOpti
     Ok(OutputOptions { format, ascii: a.ascii, quality: a.quality.clone().unwrap_or_default(), color: a.color.clone().unwrap_or_default() })
 }
 
-/// The warnings and the final one-line summary on stderr.
-fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter) {
+/// The warnings and the final summary on stderr: a line of text, or (`--summary json`) one
+/// JSON object per warning and one for the summary, with per-scale percentiles of k1, k2 and H
+/// (the first estimator's), NaN and flag counts, stage times and peak memory.
+fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter, json: bool, radii: &[f64]) {
+    let (peak, _) = budget::memory_now();
+    if json {
+        for w in s.warnings() {
+            say!("{}", serde_json::json!({ "event": "warning", "message": w }));
+        }
+        let num = |x: f64| if x.is_finite() { serde_json::json!(x) } else { serde_json::Value::Null };
+        let scales: Vec<serde_json::Value> = (0..s.nan.len())
+            .map(|k| {
+                let mut o = serde_json::json!({ "radius": radii.get(k).copied().map_or(serde_json::Value::Null, num), "nan": s.nan[k], "flagged": s.flagged.get(k) });
+                if let Some(p) = s.percentiles.get(k) {
+                    for (f, name) in p.iter().zip(["k1", "k2", "H"]) {
+                        let m: serde_json::Map<String, serde_json::Value> =
+                            crate::job::dir::PERCENTILES.iter().zip(f).map(|(q, &x)| (format!("p{q}"), num(x))).collect();
+                        o[name] = m.into();
+                    }
+                }
+                o
+            })
+            .collect();
+        let stages: serde_json::Map<String, serde_json::Value> =
+            rep.stage_seconds().into_iter().map(|(n, t)| (n.to_owned(), num(t))).collect();
+        say!(
+            "{}",
+            serde_json::json!({
+                "event": "summary", "output": out.display().to_string(), "vertices": s.vertices, "unreferenced": s.unreferenced,
+                "scales": scales, "stages_s": stages, "seconds": num(t0.elapsed().as_secs_f64()),
+                "peak_resident_bytes": peak, "peak_anonymous_bytes": rep.peak_anonymous(),
+                "closed": s.topology.closed(), "warnings": s.warnings().len(),
+            })
+        );
+        return;
+    }
     for w in s.warnings() {
         say!("iicurv: warning: {w}");
     }
-    let (peak, _) = budget::memory_now();
     say!(
         "iicurv: {} vertices, {} scales, NaN {:?}, flagged {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",
         s.vertices,
@@ -130,7 +163,7 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
         }
         let kind = features.map_or(OutputKind::Records, |tau| OutputKind::Features { tau });
         let s = job.write_output(out, kind, out_opts.clone(), &rep)?;
-        summary(&s, t0, &a.out.output, &rep);
+        summary(&s, t0, &a.out.output, &rep, a.out.summary == SummaryMode::Json, &job.config()?.radii_world);
         max_nan(&s, a.max_nan)
     })?
 }
@@ -152,7 +185,7 @@ pub fn merge(a: &MergeArgs) -> Result<()> {
     let out = OutputFile::create(&a.out.output, &[&input])?;
     let rep = Reporter::new(ProgressMode::Auto);
     let s = job.write_output(out, OutputKind::Records, out_opts, &rep)?;
-    summary(&s, t0, &a.out.output, &rep);
+    summary(&s, t0, &a.out.output, &rep, a.out.summary == SummaryMode::Json, &job.config()?.radii_world);
     Ok(())
 }
 
@@ -170,7 +203,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         ..Params::new(&[])
     };
     params.validate()?;
-    let ext = a.output.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let ext = crate::output::extension(&a.output);
     let format = match (a.format, ext.as_deref()) {
         (Some(f), _) => f,
         (None, Some("ply")) => CurveFormat::Ply,

@@ -48,6 +48,13 @@ pub fn main() -> i32 {
     unsafe { libc::signal(libc::SIGXFSZ, libc::SIG_IGN) };
     match std::panic::catch_unwind(|| run(args)) {
         Ok(Ok(())) => 0,
+        // The reader of standard output (`-o -`, `man`, `completions`) stopped reading: not an
+        // error of ours, and nothing to say.
+        Ok(Err(e))
+            if e.chain().any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)) =>
+        {
+            0
+        }
         Ok(Err(e)) => {
             say!("iicurv: error: {e:#}");
             1
@@ -64,5 +71,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Command::Curves(a) => commands::curves(&a),
         Command::Merge(a) => commands::merge(&a),
         Command::Demo(a) => commands::demo(&a),
+        Command::Completions { shell } => {
+            clap_complete::generate(shell, &mut <args::Args as clap::CommandFactory>::command(), "iicurv", &mut std::io::stdout());
+            Ok(())
+        }
+        Command::Man => {
+            clap_mangen::Man::new(<args::Args as clap::CommandFactory>::command()).render(&mut std::io::stdout())?;
+            Ok(())
+        }
     }
 }

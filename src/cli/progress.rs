@@ -25,6 +25,8 @@ pub struct Reporter {
     stages: Mutex<HashMap<Stage, StageState>>,
     /// Peak anonymous memory sampled at every report, bytes.
     peak_anon: std::sync::atomic::AtomicU64,
+    /// Each stage's first and last report, in the order the stages began.
+    times: Mutex<Vec<(Stage, Instant, Instant)>>,
 }
 
 impl Reporter {
@@ -41,7 +43,14 @@ impl Reporter {
             multi: MultiProgress::new(),
             stages: Mutex::new(HashMap::new()),
             peak_anon: Default::default(),
+            times: Mutex::new(Vec::new()),
         }
+    }
+
+    /// Seconds from each stage's first report to its last, in the order the stages began.
+    pub fn stage_seconds(&self) -> Vec<(&'static str, f64)> {
+        let times = self.times.lock().unwrap_or_else(|e| e.into_inner());
+        times.iter().map(|(s, a, b)| (s.name(), (*b - *a).as_secs_f64())).collect()
     }
 
     /// The peak anonymous memory seen at the reports so far (and now), bytes.
@@ -55,6 +64,14 @@ impl Reporter {
 impl Progress for Reporter {
     fn report(&self, stage: Stage, done: u64, total: u64) {
         self.peak_anon.fetch_max(crate::job::budget::memory_now().1, std::sync::atomic::Ordering::Relaxed);
+        {
+            let now = Instant::now();
+            let mut times = self.times.lock().unwrap_or_else(|e| e.into_inner());
+            match times.iter_mut().find(|t| t.0 == stage) {
+                Some(t) => t.2 = now,
+                None => times.push((stage, now, now)),
+            }
+        }
         if self.mode == ProgressMode::None {
             return;
         }

@@ -8,7 +8,7 @@
 //! kernel taps are the exact moments of each voxel's part of the ball, ∫_{voxel ∩ B} x^α
 //! (analytic inside, supersampled on the rim), rather than the paper's binary voxel ball:
 //! measured on the unit sphere at r = 0.1, this took the RMS error from 15.4% / 5.1% to
-//! the figures in the README at r/h = 8 / 16. The estimator is given
+//! the figures in docs/benchmarks.md at r/h = 8 / 16. The estimator is given
 //! r_eff = (3·volume / 4π)^(1/3) ([`FftKernels::radius_eff`]), equal to r up to the supersampling.
 //!
 //! A brick of FFT size n has a halo of ⌈r⌉ + 3 voxels so that the circular correlation is exact

@@ -2,7 +2,7 @@
 //! the plan that `--plan` prints (grid, tiles, bytes per stage, time) without running.
 //!
 //! Model of one tile's anonymous memory (columns integrator), fitted to measured peaks in
-//! `scripts/scale.sh` (see README): [`BYTES_PER_TRIANGLE`] per triangle binned to it (local
+//! `scripts/scale.sh` (see docs/benchmarks.md): [`BYTES_PER_TRIANGLE`] per triangle binned to it (local
 //! mesh, crossings and intervals along three axes), [`BYTES_PER_COLUMN`] per column of its
 //! extended rectangle (including the 16-byte single-interval and 32-byte interval-pair copies
 //! of each axis' columns),

@@ -273,6 +273,8 @@ pub struct OutputSummary {
     pub topology: Topology,
     /// The scanner's viewpoint from the input's `camera` element.
     pub viewpoint: Option<[f64; 3]>,
+    /// How the input was read where that is worth telling ([`crate::mesh::ReadStats::note`]).
+    pub read_note: Option<String>,
     /// Columns through overlapping or nested pieces, per scale.
     pub overlapping: Vec<usize>,
     /// Faces with the same three vertices as an earlier face (ignored).
@@ -285,12 +287,24 @@ pub struct OutputSummary {
     pub double: bool,
     /// Job files found damaged and remade.
     pub remade: Vec<String>,
+    /// Per scale, the [`PERCENTILES`] of the first estimator's k1, k2 and H over the vertices
+    /// with a value (up to 2²⁰ of them at a fixed stride; world units); empty for features.
+    pub percentiles: Vec<[[f64; PERCENTILES.len()]; 3]>,
+}
+
+/// The percentiles of the summary's [`OutputSummary::percentiles`].
+pub const PERCENTILES: [f64; 7] = [1.0, 5.0, 25.0, 50.0, 75.0, 95.0, 99.0];
+
+/// The [`PERCENTILES`] of `x` (NaN when empty).
+fn percentiles(mut x: Vec<f64>) -> [f64; PERCENTILES.len()] {
+    x.sort_unstable_by(f64::total_cmp);
+    PERCENTILES.map(|p| if x.is_empty() { f64::NAN } else { x[((x.len() - 1) as f64 * p / 100.0).round() as usize] })
 }
 
 impl OutputSummary {
     /// The warnings a user should see, one sentence each.
     pub fn warnings(&self) -> Vec<String> {
-        let mut w = Vec::new();
+        let mut w: Vec<String> = self.read_note.iter().cloned().collect();
         let t = &self.topology;
         if !t.closed() {
             let side = match self.viewpoint {
@@ -1030,6 +1044,7 @@ impl Job {
         summary.flagged = per_scale(|e| e.counts.flagged);
         summary.topology = m.topology.unwrap_or_default();
         summary.viewpoint = m.mesh.as_ref().and_then(|r| r.info.viewpoint);
+        summary.read_note = m.mesh.as_ref().and_then(|r| r.info.read_note.clone());
         summary.overlapping = per_scale(|e| e.counts.overlapping);
         summary.duplicate_faces = per_scale(|e| e.counts.duplicate_faces).first().copied().unwrap_or(0);
         Ok((records, mapped, summary))
@@ -1069,7 +1084,8 @@ impl Job {
             }
             Format::Csv => View::NONE,
         };
-        let vals = Reporting { inner, progress, n, first_field, nan: vec![Default::default(); ns] };
+        let sample = feats.is_none().then(|| (n as usize).div_ceil(1 << 20).max(1));
+        let vals = Reporting { inner, progress, n, first_field, nan: vec![Default::default(); ns], sample, samples: Default::default() };
         let header = ResultHeader {
             estimators: cfg.estimators.clone(),
             integrator: cfg.integrator,
@@ -1096,6 +1112,7 @@ impl Job {
         })?;
         progress.report(Stage::Output, n, n);
         summary.nan = vals.nan.iter().map(std::cell::Cell::get).collect();
+        summary.percentiles = vals.samples.take().into_iter().map(|k| k.map(percentiles)).collect();
         Ok(summary)
     }
 }
@@ -1189,12 +1206,29 @@ struct Reporting<'a> {
     /// Offset of each scale's first k1 in a vertex's values.
     first_field: Vec<usize>,
     nan: Vec<std::cell::Cell<usize>>,
+    /// The stride at which k1, k2 and H are sampled for the summary's percentiles (records only).
+    sample: Option<usize>,
+    samples: std::cell::RefCell<Vec<[Vec<f64>; 3]>>,
 }
 
 impl Reporting<'_> {
-    fn count(&self, v: usize, nan: impl Fn(usize) -> bool) {
+    /// Counts vertex `v`'s NaN scales (`value(o)` is its value at offset o) and samples it.
+    fn count(&self, v: usize, value: impl Fn(usize) -> f64) {
         for (n, &o) in self.nan.iter().zip(&self.first_field) {
-            n.set(n.get() + nan(o) as usize);
+            n.set(n.get() + value(o).is_nan() as usize);
+        }
+        if self.sample.is_some_and(|s| v.is_multiple_of(s)) {
+            let mut samples = self.samples.borrow_mut();
+            samples.resize_with(self.first_field.len(), Default::default);
+            for (k, &o) in samples.iter_mut().zip(&self.first_field) {
+                // k1, k2 and H are the record's first three fields.
+                for (f, x) in k.iter_mut().enumerate() {
+                    let y = value(o + f);
+                    if !y.is_nan() {
+                        x.push(y);
+                    }
+                }
+            }
         }
         if v > 0 && v.is_multiple_of(1 << 20) {
             self.progress.report(Stage::Output, v as u64, self.n);
@@ -1208,11 +1242,11 @@ impl VertexValues for Reporting<'_> {
     }
     fn values(&self, v: usize, out: &mut [f32]) {
         self.inner.values(v, out);
-        self.count(v, |o| out[o].is_nan());
+        self.count(v, |o| out[o] as f64);
     }
     fn values_f64(&self, v: usize, out: &mut [f64]) {
         self.inner.values_f64(v, out);
-        self.count(v, |o| out[o].is_nan());
+        self.count(v, |o| out[o]);
     }
     fn needs_double(&self) -> bool {
         self.inner.needs_double()

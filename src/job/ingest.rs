@@ -44,6 +44,9 @@ pub struct MeshInfo {
     /// The scanner's viewpoint (world units), from the input's `camera` element.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub viewpoint: Option<[f64; 3]>,
+    /// How the input was read where that is worth telling: decompressed, STL corners welded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub read_note: Option<String>,
 }
 
 /// A buffered file writer that hashes what it writes.
@@ -182,6 +185,7 @@ pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(Me
     };
     let stats = stream_mesh(input, &mut w)?;
     w.info.skipped_faces = stats.skipped_faces;
+    w.info.read_note = stats.note();
     w.info.unreferenced = w.info.vertices - w.used.iter().map(|b| b.count_ones() as usize).sum::<usize>();
     if let Some((file, e)) = w.err.take() {
         return Err(IngestError::Write { path: tmp(file), cause: e });

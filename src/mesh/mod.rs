@@ -7,10 +7,16 @@
 //!
 //! **Input formats** plug in at [`MeshSink`]: a reader pushes the counts, the vertices and the
 //! polygons into a sink, which builds a [`Mesh`] ([`read_mesh`]) or streams them into a job
-//! directory (`job::ingest`). [`stream_mesh`] is the one place that picks the reader for a file.
+//! directory (`job::ingest`). [`stream_mesh`] is the one place that picks the reader for a file:
+//! PLY, OBJ, OFF or STL, told from the content, optionally gzip- or zstd-compressed.
 
+pub mod compressed;
+pub mod obj_read;
+pub mod off_read;
 pub mod ply_read;
 pub mod shapes;
+pub mod stl_read;
+mod text;
 pub mod topology;
 
 use glam::DVec3;
@@ -42,16 +48,97 @@ pub fn open_input(path: &Path) -> Result<std::fs::File, MeshError> {
     Err(MeshError::NotRegular { path: path.to_owned(), kind })
 }
 
-/// Reads a mesh file into memory, with statistics about the read. The format is recognised from
-/// the file's content (today: PLY, ASCII or binary of either endianness).
+/// Reads a mesh file into memory, with statistics about the read, through [`stream_mesh`].
 pub fn read_mesh(path: &Path) -> Result<(Mesh, ReadStats), MeshError> {
-    read_ply(path)
+    let mut bld = ply_read::Builder::default();
+    let stats = stream_mesh(path, &mut bld)?;
+    Ok((bld.mesh, stats))
+}
+
+/// The mesh formats iicurv reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    Ply,
+    Obj,
+    Off,
+    Stl,
+}
+
+impl Kind {
+    /// The format of `bytes` from its content; the name `path` decides only for a file that
+    /// is none of them (`.obj`, `.stl`: that reader's error; else the PLY reader's).
+    fn of(path: &Path, bytes: &[u8]) -> Kind {
+        let first = text::lines(bytes).map(|(_, l)| l.trim_ascii()).find(|l| !l.is_empty() && !l.starts_with(b"#")).unwrap_or_default();
+        let word = text::words(first).next().unwrap_or_default();
+        let ext = stem_extension(path);
+        if bytes.starts_with(b"ply") {
+            Kind::Ply
+        } else if stl_read::is_ascii(bytes) || stl_read::is_binary(bytes) || ext.as_deref() == Some("stl") {
+            Kind::Stl
+        } else if off_read::is_keyword(word) {
+            Kind::Off
+        } else if matches!(word, b"v" | b"vn" | b"vt" | b"f" | b"o" | b"g" | b"s" | b"mtllib" | b"usemtl") || ext.as_deref() == Some("obj")
+        {
+            Kind::Obj
+        } else {
+            Kind::Ply
+        }
+    }
+}
+
+/// The extension of `path` in lower case, under a `.gz` or `.zst` one.
+fn stem_extension(path: &Path) -> Option<String> {
+    let e = path.extension()?.to_str()?.to_ascii_lowercase();
+    if e == "gz" || e == "zst" {
+        return stem_extension(Path::new(path.file_stem()?));
+    }
+    Some(e)
+}
+
+/// The bytes of input `path` mapped (decompressed first when it is gzip or zstd, see
+/// [`compressed`]), with the file's size and its compression.
+pub fn map_input(path: &Path) -> Result<(memmap2::Mmap, u64, Option<compressed::Compression>), MeshError> {
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let file = open_input(path)?;
+    let size = file.metadata().map_err(io)?.len();
+    // SAFETY: the map is read-only and private to this call; a concurrent truncation of the
+    // input by another process is outside what any reader can defend against.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    Ok(match compressed::Compression::of(&map) {
+        Some(c) => (compressed::decompress(path, &map, c)?, size, Some(c)),
+        None => (map, size, None),
+    })
 }
 
 /// Streams a mesh file into `sink` without building a mesh (see [`MeshSink`]): the one reader
-/// dispatch every command goes through.
+/// dispatch every command goes through. The format is told from the content: PLY, OBJ, OFF or
+/// STL (binary or ASCII), each optionally compressed with gzip or zstd ([`compressed`]).
 pub fn stream_mesh(path: &Path, sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
-    ply_read::stream_ply(path, sink)
+    let t0 = std::time::Instant::now();
+    let (bytes, size, compression) = map_input(path)?;
+    let mut stats = stream_bytes(path, &bytes, sink)?;
+    (stats.bytes, stats.seconds, stats.compression) = (size, t0.elapsed().as_secs_f64(), compression.map(|c| c.name()));
+    Ok(stats)
+}
+
+/// A mesh from the bytes of a mesh file in memory (uncompressed; any format [`stream_mesh`]
+/// reads); `path` names it in errors and may decide the format (`.obj`, `.stl`).
+pub fn read_mesh_bytes(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
+    let mut bld = ply_read::Builder::default();
+    stream_bytes(path, bytes, &mut bld)?;
+    Ok(bld.mesh)
+}
+
+/// The reader dispatch over a file's (uncompressed) bytes.
+fn stream_bytes(path: &Path, bytes: &[u8], sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
+    let mut counted = ply_read::SkipCounter { inner: sink, skipped: 0 };
+    let (path_used, welded) = match Kind::of(path, bytes) {
+        Kind::Ply => (ply_read::stream_ply_bytes(path, bytes, &mut counted)?.path_used, None),
+        Kind::Obj => (obj_read::stream(path, bytes, &mut counted).map(|_| "obj")?, None),
+        Kind::Off => (off_read::stream(path, bytes, &mut counted).map(|_| "off")?, None),
+        Kind::Stl => ("stl", Some(stl_read::stream(path, bytes, &mut counted)?)),
+    };
+    Ok(ReadStats { path_used, welded, bytes: bytes.len() as u64, skipped_faces: counted.skipped, ..Default::default() })
 }
 
 /// A polygon mesh as output writers stream it: positions and the original polygons, held in

@@ -6,7 +6,7 @@
 //!   mapping with no intermediate copy, with fast paths for little-endian `float` vertices and
 //!   `uchar`-count triangle lists; unknown elements and properties are stepped over.
 //! - **ply-rs-bw** (ASCII): the maintained `ply-rs-bw` crate with our own `PropertyAccess`
-//!   structs (never its map-per-element default type), see README for figures.
+//!   structs (never its map-per-element default type); figures in docs/benchmarks.md.
 //!
 //! Polygons are fan-triangulated; faces with fewer than 3 corners are skipped and counted.
 //! Malformed input yields a [`MeshError`] naming the file, element, index and byte offset or line.
@@ -103,11 +103,15 @@ pub enum MeshError {
     },
 }
 
-/// How a file was read, for reports and the README's throughput figures.
+/// How a file was read, for reports and the throughput figures of docs/benchmarks.md.
 #[derive(Clone, Debug, Default)]
 pub struct ReadStats {
-    /// `"mapped"` or `"ply-rs-bw"`.
+    /// `"mapped"` or `"ply-rs-bw"` (PLY), `"obj"`, `"off"` or `"stl"`.
     pub path_used: &'static str,
+    /// The compression the file was read through (`"gzip"`, `"zstd"`), if any.
+    pub compression: Option<&'static str>,
+    /// How an STL file's corners were welded into vertices.
+    pub welded: Option<super::stl_read::Welded>,
     /// Size of the file in bytes.
     pub bytes: u64,
     /// Wall time of the read in seconds.
@@ -117,6 +121,21 @@ pub struct ReadStats {
 }
 
 impl ReadStats {
+    /// How the file was read where that is worth telling: decompressed, STL corners welded.
+    pub fn note(&self) -> Option<String> {
+        let mut n = Vec::new();
+        if let Some(c) = self.compression {
+            n.push(format!("decompressed ({c})"));
+        }
+        if let Some(w) = self.welded {
+            n.push(format!(
+                "{} STL corners welded into {} vertices (corners rounding to the same point of a {:.3e} grid)",
+                w.corners, w.vertices, w.tolerance
+            ));
+        }
+        (!n.is_empty()).then(|| format!("input {}", n.join(", ")))
+    }
+
     /// Read throughput in MB/s (10⁶ bytes).
     pub fn mb_per_s(&self) -> f64 {
         self.bytes as f64 / 1e6 / self.seconds.max(1e-9)
@@ -322,10 +341,7 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
 /// only, without reading the data). Errors name the file,
 /// the missing property (with the ones there are), or the vertex record and its byte or line.
 pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
-    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
-    let file = super::open_input(path)?;
-    // SAFETY: read-only private map, as in `stream_ply`.
-    let b = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    let (b, ..) = super::map_input(path)?;
     let h = parse_header(path, &b)?;
     let missing = |msg: String| MeshError::Missing { path: path.to_owned(), msg };
     let ve = h.elements.iter().position(|e| e.name == "vertex").ok_or_else(|| missing("no vertex element".into()))?;
@@ -489,7 +505,7 @@ pub fn stream_ply_bytes(path: &Path, bytes: &[u8], sink: &mut impl MeshSink) -> 
             "ply-rs-bw"
         }
     };
-    Ok(ReadStats { path_used: used, bytes: bytes.len() as u64, seconds: 0.0, skipped_faces: counted.skipped })
+    Ok(ReadStats { path_used: used, bytes: bytes.len() as u64, skipped_faces: counted.skipped, ..Default::default() })
 }
 
 /// A mesh from the bytes of a PLY file in memory; `path` only names it in errors.
@@ -500,9 +516,9 @@ pub fn read_ply_bytes(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
 }
 
 /// Counts the polygons of fewer than 3 corners on their way to the sink.
-struct SkipCounter<'a, S> {
-    inner: &'a mut S,
-    skipped: usize,
+pub(super) struct SkipCounter<'a, S> {
+    pub(super) inner: &'a mut S,
+    pub(super) skipped: usize,
 }
 
 impl<S: MeshSink> MeshSink for SkipCounter<'_, S> {
@@ -523,8 +539,8 @@ impl<S: MeshSink> MeshSink for SkipCounter<'_, S> {
 
 /// Accumulates vertices and polygons and fan-triangulates them.
 #[derive(Default)]
-struct Builder {
-    mesh: Mesh,
+pub(super) struct Builder {
+    pub(super) mesh: Mesh,
 }
 
 impl MeshSink for Builder {

@@ -4,7 +4,8 @@
 //!
 //! An output path is refused when its directory does not exist (it is never created), when it
 //! is a directory, or when it is the input itself. A symbolic link is written through: the
-//! file it points to is replaced and the link is kept. The path `-` is standard output.
+//! file it points to is replaced and the link is kept. The path `-` is standard output; a path
+//! ending in `.zst` is written zstd-compressed.
 //! [`Format::of_path`] tells a format from a file name.
 
 pub mod csv;
@@ -28,18 +29,26 @@ pub enum Format {
 }
 
 impl Format {
-    /// The format a file name asks for: `.ply` or `.csv` (any case), CSV for `-` (standard
-    /// output); `None` for any other name.
+    /// The format a file name asks for: `.ply` or `.csv` (any case, also under `.zst`), CSV for
+    /// `-` (standard output); `None` for any other name.
     pub fn of_path(path: &Path) -> Option<Format> {
         if path == Path::new("-") {
             return Some(Format::Csv);
         }
-        match path.extension()?.to_str()?.to_ascii_lowercase().as_str() {
+        match extension(path)?.as_str() {
             "ply" => Some(Format::Ply),
             "csv" => Some(Format::Csv),
             _ => None,
         }
     }
+}
+
+/// The extension of `path` in lower case, under a `.zst` one.
+pub fn extension(path: &Path) -> Option<String> {
+    if is_zst(path) {
+        return extension(Path::new(path.file_stem()?));
+    }
+    Some(path.extension()?.to_str()?.to_ascii_lowercase())
 }
 
 /// Why an output could not be written. Each names the path.
@@ -75,6 +84,11 @@ pub enum OutputError {
         /// The cause.
         cause: io::Error,
     },
+}
+
+/// Whether `path` ends in `.zst` (any case): its output is written zstd-compressed.
+pub fn is_zst(path: &Path) -> bool {
+    path.extension().and_then(|e| e.to_str()).is_some_and(|e| e.eq_ignore_ascii_case("zst"))
 }
 
 /// The directory a file path is in (`.` for a bare file name).
@@ -146,12 +160,21 @@ impl OutputFile {
         let OutputFile { path, file } = self;
         let io = |cause| OutputError::Io { path: path.clone(), cause };
         let Some((target, temp, file)) = file else {
+            // A reader that stops early (`| head`) closes the pipe: the output ends there.
             let mut w = BufWriter::with_capacity(1 << 20, io::stdout().lock());
-            f(&mut w).map_err(io)?;
-            return w.flush().map_err(io);
+            return match f(&mut w).and_then(|_| w.flush()) {
+                Err(e) if e.kind() == io::ErrorKind::BrokenPipe => Ok(()),
+                r => r.map_err(io),
+            };
         };
         let mut w = BufWriter::with_capacity(1 << 20, file);
-        f(&mut w).map_err(io)?;
+        if is_zst(&target) {
+            let mut z = zstd::Encoder::new(&mut w, 3).map_err(io)?;
+            f(&mut z).map_err(io)?;
+            z.finish().map_err(io)?;
+        } else {
+            f(&mut w).map_err(io)?;
+        }
         w.flush().map_err(io)?;
         w.into_inner().map_err(|e| io(e.into_error()))?.sync_all().map_err(io)?;
         temp.persist(&target).map_err(io)

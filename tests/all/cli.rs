@@ -165,3 +165,18 @@ fn max_nan_fails_the_run() {
         assert!(err.contains(name) && err.contains("no faces"), "{err}");
     }
 }
+
+/// The man page and the completion scripts cover every command.
+#[test]
+fn man_page_and_completions_name_every_command() {
+    let man = Command::new(bin()).arg("man").output().unwrap();
+    let text = String::from_utf8_lossy(&man.stdout);
+    assert!(man.status.success() && text.contains(".TH iicurv 1"), "{text}");
+    for shell in ["bash", "zsh", "fish"] {
+        let o = Command::new(bin()).args(["completions", shell]).output().unwrap();
+        let text = String::from_utf8_lossy(&o.stdout);
+        for c in ["curvature", "features", "curves", "merge", "demo"] {
+            assert!(o.status.success() && text.contains(c), "{shell}: {c}");
+        }
+    }
+}

@@ -1,7 +1,7 @@
 //! Principal curves as a user gets them: no NaN, no zero-length segment, no turn back by more
 //! than 90° between consecutive segments, and every point on the scanned mesh, on generated
 //! shapes with holes (clean and noisy) and on the shared real meshes, whose figures are the
-//! README's table (skipped loudly when the meshes are absent).
+//! table in docs/real-scans.md (skipped loudly when the meshes are absent).
 use super::util::shared_dir;
 use glam::DVec3;
 use iicurv::curves::{Adjacency, Curve, Family, Params, Stop, Tracer};
@@ -215,7 +215,7 @@ fn curves_are_the_same_for_any_round_width_and_thread_count() {
     }
 }
 
-/// Every shared mesh at r = 3% of the diagonal: clean curves on each (the README's table,
+/// Every shared mesh at r = 3% of the diagonal: clean curves on each (the table in docs/real-scans.md,
 /// printed with `--nocapture`); at least the four meshes must be present.
 #[test]
 fn curves_on_the_shared_meshes_are_clean() {

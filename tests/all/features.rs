@@ -6,7 +6,7 @@
 //! edge ends); recall is the share of them found with the right kind. The kernel cannot place a
 //! crease closer than its size, so a found vertex counts as correct (precision) when it lies
 //! within r/2 of the crease; vertices farther than r from every crease are smooth and must never
-//! be found. Measured: see the printed table, copied to the README.
+//! be found. Measured: see the printed table, copied to docs/method.md.
 use super::util::{bin, shared_mesh, write_mesh};
 use iicurv::features::{DEFAULT_THRESHOLD, Feature, FeatureValues};
 use iicurv::integrate::Integrator;

@@ -1,5 +1,5 @@
 //! The fuzz smoke test: the corpus that `scripts/fuzz.sh` grows with cargo-fuzz
-//! (`tests/fuzz/corpus/`), replayed, and seeded mutations of it, through the PLY reader and the
+//! (`tests/fuzz/corpus/`), replayed, and seeded mutations of it, through the mesh readers and the
 //! whole curvature path (in memory and through a job directory); a few through the binary, whose
 //! exit code must be 0 or 1 and which must leave nothing behind. Any panic fails the test.
 use super::util::bin;
@@ -58,9 +58,9 @@ fn mutate(b: &[u8], rng: &mut SplitMix) -> Vec<u8> {
     out
 }
 
-/// The PLY reader must give an error or a valid mesh.
+/// The readers must give an error or a valid mesh (the format is told from the content).
 fn read(b: &[u8]) -> Option<iicurv::Mesh> {
-    let r = catch_unwind(|| iicurv::mesh::ply_read::read_ply_bytes(Path::new("fuzz.ply"), b));
+    let r = catch_unwind(|| iicurv::mesh::read_mesh_bytes(Path::new("fuzz"), b));
     let m = r.unwrap_or_else(|_| panic!("the reader panicked on {} bytes: {:?}", b.len(), String::from_utf8_lossy(&b[..b.len().min(300)])));
     let m = m.ok()?;
     let n = m.positions.len();

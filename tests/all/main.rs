@@ -5,6 +5,7 @@ mod cli;
 mod curve_quality;
 mod curves;
 mod features;
+mod formats;
 mod fuzz;
 mod integrators;
 mod invariance;

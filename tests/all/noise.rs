@@ -4,7 +4,7 @@
 //! Evaluated at the noisy vertices themselves, as a user would.
 //!
 //! The table printed by this test (measured, RMS of k1 and k2 together, % of max|k|) is in the
-//! README. The asserted ordering, at every radius and noise level, with the margins measured
+//! docs/method.md. The asserted ordering, at every radius and noise level, with the margins measured
 //! (smallest ratios in brackets): patch > 1.5 × max(ball, sphere) [2.0], patch > 1.25 × curve
 //! [1.35], curve > 1.2 × sphere [1.47], sphere < ball [0.85]; and our offset-robust ball (not
 //! in the paper, see `estimate`) beats them all: ballrobust < 0.6 × ball [0.51] and

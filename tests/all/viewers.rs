@@ -108,3 +108,36 @@ fn the_format_follows_the_extension_and_dash_streams_csv() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(std::fs::read_to_string(&obj).unwrap().starts_with("# iicurv"), "curves -o c.obj writes OBJ");
 }
+
+/// `--summary json`: a warning object per warning and a summary whose percentiles of k1, k2 and
+/// H are those of the output's own columns (every vertex is sampled below 2²⁰), with NaN and
+/// flag counts, stage times and memory.
+#[test]
+fn json_summary_percentiles_are_the_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("e.ply");
+    write_mesh(&Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.08), &input, false);
+    let csv = dir.path().join("e.csv");
+    let o = run(&[&"curvature", &input, &"-o", &csv, &"--radius", &"0.2,0.3", &"--summary", &"json", &"--progress", &"none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8(o.stderr).unwrap();
+    let last: serde_json::Value = serde_json::from_str(err.lines().last().unwrap()).unwrap();
+    assert_eq!(last["event"], "summary", "{err}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let rows: Vec<Vec<f64>> = text.lines().skip(1).map(|l| l.split(',').map(|x| x.parse().unwrap()).collect()).collect();
+    assert_eq!(last["vertices"], rows.len());
+    for (s, scale) in last["scales"].as_array().unwrap().iter().enumerate() {
+        assert_eq!(scale["nan"], 0);
+        for f in ["k1", "k2", "H"] {
+            let c = header.iter().position(|h| *h == format!("ball_{f}_r{s}")).unwrap();
+            let mut x: Vec<f64> = rows.iter().map(|r| r[c]).collect();
+            x.sort_by(f64::total_cmp);
+            for q in [1, 5, 25, 50, 75, 95, 99] {
+                let want = x[((x.len() - 1) as f64 * q as f64 / 100.0).round() as usize];
+                assert_eq!(scale[f][format!("p{q}")].as_f64().unwrap() as f32, want as f32, "scale {s} {f} p{q}");
+            }
+        }
+    }
+    assert!(last["stages_s"]["tiles"].as_f64().unwrap() > 0.0 && last["peak_resident_bytes"].as_u64().unwrap() > 0, "{last}");
+}

@@ -1,0 +1,62 @@
+//! Compressed input (`.gz`, `.zst`, recognised by their magic bytes whatever the name): the
+//! stream is decompressed into an unnamed temporary file (in `TMPDIR`; the system removes it when
+//! it is closed, on every exit path), which is then mapped and read like any mesh file.
+
+use super::MeshError;
+use std::io::{Read, Seek, Write};
+use std::path::Path;
+
+/// A compression iicurv reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Compression {
+    /// gzip (RFC 1952), through flate2.
+    Gzip,
+    /// Zstandard, through zstd.
+    Zstd,
+}
+
+impl Compression {
+    /// The compression `bytes` start with, if any.
+    pub fn of(bytes: &[u8]) -> Option<Compression> {
+        if bytes.starts_with(&[0x1f, 0x8b]) {
+            Some(Compression::Gzip)
+        } else if bytes.starts_with(&[0x28, 0xb5, 0x2f, 0xfd]) {
+            Some(Compression::Zstd)
+        } else {
+            None
+        }
+    }
+
+    /// Its name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Compression::Gzip => "gzip",
+            Compression::Zstd => "zstd",
+        }
+    }
+}
+
+/// `bytes` (of `path`, compressed with `c`) decompressed into an unnamed temporary file, mapped.
+pub fn decompress(path: &Path, bytes: &[u8], c: Compression) -> Result<memmap2::Mmap, MeshError> {
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let mut out = std::io::BufWriter::with_capacity(1 << 20, tempfile::tempfile().map_err(io)?);
+    let copied = match c {
+        Compression::Gzip => std::io::copy(&mut flate2::read::MultiGzDecoder::new(bytes), &mut out),
+        Compression::Zstd => zstd::stream::read::Decoder::with_buffer(bytes).and_then(|mut d| std::io::copy(&mut d, &mut out)),
+    };
+    copied.map_err(|e| MeshError::Parse {
+        path: path.to_owned(),
+        element: format!("{} stream", c.name()),
+        msg: format!("damaged or truncated: {e}"),
+    })?;
+    let mut file = out.into_inner().map_err(|e| io(e.into_error()))?;
+    file.flush().map_err(io)?;
+    file.rewind().map_err(io)?;
+    // Read a byte so that an empty result maps as empty rather than failing.
+    let mut probe = [0u8; 1];
+    if file.read(&mut probe).map_err(io)? == 0 {
+        return Err(MeshError::Missing { path: path.to_owned(), msg: format!("the {} stream holds no data", c.name()) });
+    }
+    // SAFETY: the file is unnamed and private to this process; nothing else can change it.
+    unsafe { memmap2::Mmap::map(&file) }.map_err(io)
+}
