@@ -31,6 +31,8 @@ pub struct DemoReport {
     pub seconds: f64,
     /// The result file.
     pub output: PathBuf,
+    /// Its PNG preview (H, [`crate::output::render`]).
+    pub preview: PathBuf,
 }
 
 impl std::fmt::Display for DemoReport {
@@ -49,16 +51,18 @@ impl std::fmt::Display for DemoReport {
             self.seconds,
             n as f64 / self.seconds
         )?;
-        writeln!(f, "  wrote {}", self.output.display())
+        writeln!(f, "  wrote {} and its preview {}", self.output.display(), self.preview.display())
     }
 }
 
 /// Runs the demo with `params` (its radius is replaced by 0.1) and `opts`, writing the result
-/// PLY to `output`.
+/// PLY to `output` and its preview next to it (`.png`).
 pub fn run(output: &Path, params: &Params, opts: &JobOptions, progress: &dyn Progress) -> Result<DemoReport, Error> {
     let params = Params { radii: vec![Radius::World(0.1)], ..params.clone() };
     params.validate()?;
     let out = OutputFile::create(output, &[])?;
+    let preview = output.with_extension("png");
+    let png = OutputFile::create(&preview, &[output])?;
     let shape = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 };
     let mesh = shape.mesh(0.01);
     let (input, file) = TempPath::file_for(output).map_err(|cause| crate::output::OutputError::Io { path: output.to_owned(), cause })?;
@@ -72,6 +76,8 @@ pub fn run(output: &Path, params: &Params, opts: &JobOptions, progress: &dyn Pro
     let run = job.run(Shard::ALL, progress)?;
     job.write_output(out, OutputKind::Records, OutputOptions::default(), progress)?;
     let seconds = t.elapsed().as_secs_f64();
+    let img = crate::output::render::render_result(output, "H", None, 512)?;
+    png.write(|w| img.write_png(w))?;
     let (records, ..) = job.records(progress)?;
     let error = shape.rms_error(
         &mesh.positions,
@@ -86,5 +92,6 @@ pub fn run(output: &Path, params: &Params, opts: &JobOptions, progress: &dyn Pro
         error,
         seconds,
         output: output.to_owned(),
+        preview,
     })
 }

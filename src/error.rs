@@ -25,6 +25,9 @@ pub enum Error {
     /// Principal curves could not be traced.
     #[error(transparent)]
     Curves(#[from] crate::curves::CurvesError),
+    /// A preview could not be rendered.
+    #[error(transparent)]
+    Render(#[from] crate::output::render::RenderError),
     /// The worker threads could not be started.
     #[error("starting {threads} worker threads: {cause}")]
     Threads {

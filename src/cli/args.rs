@@ -42,6 +42,9 @@ pub enum Command {
     /// Generates a closed test surface, runs the whole pipeline and reports the error against
     /// the exact curvature.
     Demo(DemoArgs),
+    /// A PNG preview of a result: four views coloured by a field (grey where there is no value
+    /// or the vertex is flagged), a colour bar with its unit, and curves drawn over it.
+    Render(RenderArgs),
     /// Prints a shell completion script (bash, zsh, fish, elvish, powershell) on stdout.
     Completions {
         /// The shell.
@@ -329,6 +332,29 @@ pub struct MergeArgs {
     /// Memory budget for tiles that must be recomputed (e.g. 1GiB).
     #[arg(long, value_parser = budget::parse_size)]
     pub memory: Option<u64>,
+    /// Progress: bars on a terminal (auto), JSON lines on stderr (json), or none.
+    #[arg(long, value_enum, default_value_t = ProgressMode::Auto)]
+    pub progress: ProgressMode,
+}
+
+/// `iicurv render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// A result of `iicurv curvature` (PLY, possibly .zst).
+    pub result: PathBuf,
+    /// The PNG to write.
+    #[arg(short, long)]
+    pub output: PathBuf,
+    /// The field to colour by: an output name (ball_K_r1) or a short one (H, k1, k2, K: the
+    /// first estimator at the first scale).
+    #[arg(long, default_value = "H")]
+    pub field: String,
+    /// Curves to draw over the surface: the OBJ output of `iicurv curves`.
+    #[arg(long)]
+    pub curves: Option<PathBuf>,
+    /// Pixels per view (the image is 2 × size + 260 wide, 2 × size high).
+    #[arg(long, default_value_t = 512, value_parser = clap::value_parser!(u16).range(128..=4096))]
+    pub size: u16,
 }
 
 /// `iicurv demo`.

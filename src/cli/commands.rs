@@ -2,7 +2,8 @@
 //! print its summary and warnings.
 
 use super::args::{
-    CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, OutputArgs, PlaceArg, ProgressMode, SummaryMode,
+    CurvatureArgs, CurveFormat, CurvesArgs, DemoArgs, FamilyArg, FeaturesArgs, MergeArgs, OutputArgs, PlaceArg, ProgressMode, RenderArgs,
+    SummaryMode,
 };
 use super::progress::Reporter;
 use crate::curves::{self, Family};
@@ -183,7 +184,7 @@ pub fn merge(a: &MergeArgs) -> Result<()> {
     let job = Job::open(&a.job, a.memory.unwrap_or_else(budget::default_budget))?;
     let input = job.input()?;
     let out = OutputFile::create(&a.out.output, &[&input])?;
-    let rep = Reporter::new(ProgressMode::Auto);
+    let rep = Reporter::new(a.progress);
     let s = job.write_output(out, OutputKind::Records, out_opts, &rep)?;
     summary(&s, t0, &a.out.output, &rep, a.out.summary == SummaryMode::Json, &job.config()?.radii_world);
     Ok(())
@@ -339,5 +340,18 @@ pub fn demo(a: &DemoArgs) -> Result<()> {
     let report =
         with_threads(a.run.threads.map(usize::from), || crate::demo::run(&a.output, &params, &opts, &Reporter::new(ProgressMode::Auto)))??;
     let _ = write!(std::io::stdout(), "{report}");
+    Ok(())
+}
+
+/// `iicurv render`: the PNG preview of a result ([`crate::output::render`]).
+pub fn render(a: &RenderArgs) -> Result<()> {
+    let t0 = Instant::now();
+    if crate::output::extension(&a.output).as_deref() != Some("png") {
+        bail!("{}: the preview is a PNG; end the name in .png", a.output.display());
+    }
+    let out = OutputFile::create(&a.output, &[&a.result])?;
+    let img = crate::output::render::render_result(&a.result, &a.field, a.curves.as_deref(), a.size as usize)?;
+    out.write(|w| img.write_png(w))?;
+    say!("iicurv: rendered {} ({}x{}) in {:.2} s -> {}", a.field, img.width, img.height, t0.elapsed().as_secs_f64(), a.output.display());
     Ok(())
 }

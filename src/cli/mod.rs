@@ -71,6 +71,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         Command::Curves(a) => commands::curves(&a),
         Command::Merge(a) => commands::merge(&a),
         Command::Demo(a) => commands::demo(&a),
+        Command::Render(a) => commands::render(&a),
         Command::Completions { shell } => {
             clap_complete::generate(shell, &mut <args::Args as clap::CommandFactory>::command(), "iicurv", &mut std::io::stdout());
             Ok(())

@@ -71,3 +71,32 @@ pub fn stream(path: &Path, bytes: &[u8], sink: &mut impl MeshSink) -> Result<(),
     }
     Ok(())
 }
+
+/// The polylines of an OBJ file's `l` lines (as `iicurv curves -o curves.obj` writes them), or
+/// an error naming the line.
+pub fn read_lines(path: &Path, bytes: &[u8]) -> Result<Vec<Vec<glam::DVec3>>, MeshError> {
+    let mut v = Vec::new();
+    let mut out = Vec::new();
+    for (no, l) in lines(bytes) {
+        let mut w = super::text::words(l);
+        match w.next() {
+            Some(b"v") => v.push(point(path, "vertex", v.len(), no, &mut w)?),
+            Some(b"l") => {
+                let line = w
+                    .map(|x| {
+                        let i: i64 =
+                            super::text::number(path, "line", no, Some(&x[..x.iter().position(|&b| b == b'/').unwrap_or(x.len())]))?;
+                        let at = if i > 0 { i - 1 } else { v.len() as i64 + i };
+                        v.get(at as usize)
+                            .copied()
+                            .filter(|_| at >= 0)
+                            .ok_or_else(|| error(path, "line", no, format!("vertex {i} is not defined before this line")))
+                    })
+                    .collect::<Result<Vec<_>, _>>()?;
+                out.push(line);
+            }
+            _ => {}
+        }
+    }
+    Ok(out)
+}

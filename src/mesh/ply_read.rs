@@ -336,6 +336,18 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
     Ok(Header { format, comments, elements, data_start: pos, lines: line_no })
 }
 
+/// The names of the scalar vertex properties of a PLY file, in order.
+pub fn vertex_property_names(path: &Path) -> Result<Vec<String>, MeshError> {
+    let (b, ..) = super::map_input(path)?;
+    let h = parse_header(path, &b)?;
+    let e = h
+        .elements
+        .iter()
+        .find(|e| e.name == "vertex")
+        .ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no vertex element".into() })?;
+    Ok(e.props.iter().filter(|p| p.list.is_none()).map(|p| p.name.clone()).collect())
+}
+
 /// The header comments and the named scalar vertex properties of a PLY file (such as a result
 /// written by `iicurv curvature`), one column per name, in vertex order (no names: the header
 /// only, without reading the data). Errors name the file,

@@ -168,24 +168,27 @@ fn short_names(names: &[String]) -> Vec<String> {
 
 /// The `cover` column's name of the estimator and scale of record field `name`
 /// (`<estimator>_<field>_r<s>`), if it is one.
-fn cover_of(name: &str) -> Option<String> {
+pub fn cover_of(name: &str) -> Option<String> {
     let (est, rest) = name.split_once('_')?;
     let (_, scale) = rest.rsplit_once("_r")?;
     Some(format!("{est}_cover_r{scale}"))
 }
 
-/// The 98th percentile of |value| of column `c` over up to 2²⁰ vertices at a fixed stride (the
-/// largest |value| when that is 0, 1 when there is no positive finite value).
+/// The 98th percentile of |value| of column `c` over up to 2²⁰ vertices at a fixed stride
+/// ([`symmetric_range`]).
 fn range(vals: &dyn VertexValues, n: usize, c: usize) -> f32 {
     let stride = n.div_ceil(1 << 20).max(1);
     let mut row = vec![0f32; vals.names().len()];
-    let mut abs: Vec<f32> = (0..n)
-        .step_by(stride)
-        .filter_map(|v| {
-            vals.values(v, &mut row);
-            Some(row[c].abs()).filter(|x| x.is_finite())
-        })
-        .collect();
+    symmetric_range((0..n).step_by(stride).map(|v| {
+        vals.values(v, &mut row);
+        row[c]
+    }))
+}
+
+/// The 98th percentile of |value| over the finite `values` (the largest |value| when that is 0,
+/// 1 when there is no positive finite value): the value the colour map's ends stand for.
+pub fn symmetric_range(values: impl Iterator<Item = f32>) -> f32 {
+    let mut abs: Vec<f32> = values.map(f32::abs).filter(|x| x.is_finite()).collect();
     if abs.is_empty() {
         return 1.0;
     }

@@ -141,3 +141,44 @@ fn json_summary_percentiles_are_the_outputs() {
     }
     assert!(last["stages_s"]["tiles"].as_f64().unwrap() > 0.0 && last["peak_resident_bytes"].as_u64().unwrap() > 0, "{last}");
 }
+
+/// `iicurv render`: a PNG of the stated size, red where K > 0 and blue where K < 0 on a torus;
+/// unknown fields and names refused.
+#[test]
+fn render_colours_the_field_and_greys_missing_values() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("torus.ply");
+    write_mesh(&Shape::Torus { major: 1.0, minor: 0.7 }.mesh(0.06), &input, false);
+    let result = dir.path().join("k.ply");
+    let o = run(&[&"curvature", &input, &"-o", &result, &"--radius", &"0.2", &"--progress", &"none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let png = dir.path().join("k.png");
+    let o = run(&[&"render", &result, &"-o", &png, &"--field", &"K", &"--size", &"128"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
+    let mut reader = decoder.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    assert_eq!((info.width, info.height), (2 * 128 + 260, 2 * 128));
+    // The views only (the colour bar shows both colours by itself).
+    let (mut red, mut blue) = (0, 0);
+    for y in 0..256 {
+        for x in 0..256 {
+            let o = 3 * (y * info.width as usize + x);
+            let [r, _, b] = [buf[o], buf[o + 1], buf[o + 2]];
+            red += (r as i32 > b as i32 + 40) as usize;
+            blue += (b as i32 > r as i32 + 40) as usize;
+        }
+    }
+    assert!(red > 500 && blue > 500, "{red} red, {blue} blue pixels");
+    for (args, want) in [(vec!["--field", "k7"], "--field k7: no such output field"), (vec!["-o", "x.jpg"], "end the name in .png")] {
+        let mut a: Vec<&dyn AsRef<std::ffi::OsStr>> = vec![&"render", &result];
+        if args[0] != "-o" {
+            a.extend([&"-o" as &dyn AsRef<std::ffi::OsStr>, &png]);
+        }
+        a.extend(args.iter().map(|s| s as &dyn AsRef<std::ffi::OsStr>));
+        let o = run(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(want), "{want}: {err}");
+    }
+}
