@@ -318,6 +318,10 @@ pub struct CurvesArgs {
     /// radius is --radius instead of running the curvature job.
     #[arg(long)]
     pub from_result: bool,
+    /// The end-of-run summary and warnings on stderr: a line of text, or JSON objects (one per
+    /// warning, then the summary: curves, ends by reason, length, times, memory).
+    #[arg(long, value_enum, default_value_t = SummaryMode::Text)]
+    pub summary: SummaryMode,
 }
 
 /// `iicurv merge`.

@@ -270,15 +270,36 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 CurveFormat::Obj => crate::output::curves::write_obj(w, &all, &comments),
             })?;
             let flagged = counts[curves::Stop::Flagged as usize];
+            let json = a.summary == SummaryMode::Json;
             if flagged > 0 {
-                say!(
-                    "iicurv: warning: {flagged} curve ends stopped at vertices whose ball covered less than {} of its disc (near holes and rims, where the values are approximate); a lower --min-cover traces on there",
+                let w = format!(
+                    "{flagged} curve ends stopped at vertices whose ball covered less than {} of its disc (near holes and rims, where the values are approximate); a lower --min-cover traces on there",
                     a.min_cover
                 );
+                if json {
+                    say!("{}", serde_json::json!({ "event": "warning", "message": w }));
+                } else {
+                    say!("iicurv: warning: {w}");
+                }
             }
             let count = |f: Family| all.iter().filter(|c| c.family == f).count();
             let length: f64 = all.iter().map(|c| c.length()).sum();
             let (peak, anon) = budget::memory_now();
+            if json {
+                let ends: serde_json::Map<String, serde_json::Value> =
+                    curves::Stop::ALL.iter().zip(counts).map(|(s, n)| (s.name().to_owned(), n.into())).collect();
+                say!(
+                    "{}",
+                    serde_json::json!({
+                        "event": "summary", "output": a.output.display().to_string(), "vertices": mesh.positions.len(),
+                        "curves": all.len(), "family_1": count(Family::One), "family_2": count(Family::Two),
+                        "closed": all.iter().filter(|c| c.closed).count(), "ends": ends, "total_length": length,
+                        "tracing_s": trace_s, "seconds": t0.elapsed().as_secs_f64(), "stages_s": rep.stage_seconds().into_iter().map(|(n, t)| (n.to_owned(), t.into())).collect::<serde_json::Map<String, serde_json::Value>>(),
+                        "peak_resident_bytes": peak, "anonymous_bytes_now": anon,
+                    })
+                );
+                return Ok(());
+            }
             say!(
                 "iicurv: {} vertices, {} curves ({} of family 1, {} of family 2, {} closed), ends: {stops}; total length {length:.4}, tracing {trace_s:.2} s ({:.0} curves/s), {:.2} s in all, peak memory {} MiB resident, {} MiB anonymous now -> {}",
                 mesh.positions.len(),

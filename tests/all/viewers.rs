@@ -140,6 +140,15 @@ fn json_summary_percentiles_are_the_outputs() {
         }
     }
     assert!(last["stages_s"]["tiles"].as_f64().unwrap() > 0.0 && last["peak_resident_bytes"].as_u64().unwrap() > 0, "{last}");
+    // The curves' summary: as many curves as the OBJ has lines, two ends each.
+    let obj = dir.path().join("c.obj");
+    let o = run(&[&"curves", &input, &"-o", &obj, &"--radius", &"0.2", &"--summary", &"json", &"--progress", &"none"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let err = String::from_utf8(o.stderr).unwrap();
+    let last: serde_json::Value = serde_json::from_str(err.lines().last().unwrap()).unwrap();
+    let lines = std::fs::read_to_string(&obj).unwrap().lines().filter(|l| l.starts_with("l ")).count();
+    let ends: u64 = last["ends"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+    assert!(lines > 0 && last["curves"] == lines && ends == 2 * lines as u64, "{lines} lines: {last}");
 }
 
 /// `iicurv render`: a PNG of the stated size, red where K > 0 and blue where K < 0 on a torus;
