@@ -54,15 +54,24 @@ fn output_options(a: &OutputArgs, names: Option<&[String]>) -> Result<OutputOpti
     Ok(OutputOptions { format, ascii: a.ascii, quality: a.quality.clone().unwrap_or_default(), color: a.color.clone().unwrap_or_default() })
 }
 
+/// A warning on stderr: a line of text, or a JSON object.
+fn warn(w: &str, json: bool) {
+    if json {
+        say!("{}", serde_json::json!({ "event": "warning", "message": w }));
+    } else {
+        say!("iicurv: warning: {w}");
+    }
+}
+
 /// The warnings and the final summary on stderr: a line of text, or (`--summary json`) one
 /// JSON object per warning and one for the summary, with per-scale percentiles of k1, k2 and H
 /// (the first estimator's), NaN and flag counts, stage times and peak memory.
 fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter, json: bool, radii: &[f64]) {
     let (peak, _) = budget::memory_now();
+    for w in s.warnings() {
+        warn(&w, json);
+    }
     if json {
-        for w in s.warnings() {
-            say!("{}", serde_json::json!({ "event": "warning", "message": w }));
-        }
         let num = |x: f64| if x.is_finite() { serde_json::json!(x) } else { serde_json::Value::Null };
         let scales: Vec<serde_json::Value> = (0..s.nan.len())
             .map(|k| {
@@ -89,9 +98,6 @@ fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter, json: boo
             })
         );
         return;
-    }
-    for w in s.warnings() {
-        say!("iicurv: warning: {w}");
     }
     say!(
         "iicurv: {} vertices, {} scales, NaN {:?}, flagged {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",
@@ -276,11 +282,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                     "{flagged} curve ends stopped at vertices whose ball covered less than {} of its disc (near holes and rims, where the values are approximate); a lower --min-cover traces on there",
                     a.min_cover
                 );
-                if json {
-                    say!("{}", serde_json::json!({ "event": "warning", "message": w }));
-                } else {
-                    say!("iicurv: warning: {w}");
-                }
+                warn(&w, json);
             }
             let count = |f: Family| all.iter().filter(|c| c.family == f).count();
             let length: f64 = all.iter().map(|c| c.length()).sum();

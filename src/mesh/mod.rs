@@ -68,14 +68,18 @@ impl Kind {
     /// The format of `bytes` from its content; the name `path` decides only for a file that
     /// is none of them (`.obj`, `.stl`: that reader's error; else the PLY reader's).
     fn of(path: &Path, bytes: &[u8]) -> Kind {
-        let first = text::lines(bytes).map(|(_, l)| l.trim_ascii()).find(|l| !l.is_empty() && !l.starts_with(b"#")).unwrap_or_default();
-        let word = text::words(first).next().unwrap_or_default();
         let ext = stem_extension(path);
         if bytes.starts_with(b"ply") {
-            Kind::Ply
-        } else if stl_read::is_ascii(bytes) || stl_read::is_binary(bytes) || ext.as_deref() == Some("stl") {
-            Kind::Stl
-        } else if off_read::is_keyword(word) {
+            return Kind::Ply;
+        }
+        if stl_read::is_ascii(bytes) || stl_read::is_binary(bytes) || ext.as_deref() == Some("stl") {
+            return Kind::Stl;
+        }
+        // The first word of the first line that is not blank or a comment, within 64 KiB.
+        let head = &bytes[..bytes.len().min(1 << 16)];
+        let first = text::lines(head).map(|(_, l)| l.trim_ascii()).find(|l| !l.is_empty() && !l.starts_with(b"#")).unwrap_or_default();
+        let word = text::words(first).next().unwrap_or_default();
+        if off_read::is_keyword(word) {
             Kind::Off
         } else if matches!(word, b"v" | b"vn" | b"vt" | b"f" | b"o" | b"g" | b"s" | b"mtllib" | b"usemtl") || ext.as_deref() == Some("obj")
         {
