@@ -353,7 +353,7 @@ pub struct RenderArgs {
     /// first estimator at the first scale).
     #[arg(long, default_value = "H")]
     pub field: String,
-    /// Curves to draw over the surface: the OBJ output of `iicurv curves`.
+    /// Curves to draw over the surface: the output of `iicurv curves` (PLY or OBJ).
     #[arg(long)]
     pub curves: Option<PathBuf>,
     /// Pixels per view (the image is 2 × size + 260 wide, 2 × size high).

@@ -1,6 +1,7 @@
 //! Writing principal curves: PLY polylines (a `vertex` element with x, y, z, family, scale, k1,
 //! k2, the curve's index and its straightness, and an `edge` element of vertex pairs: only the
-//! two elements that MeshLab and Blender read as line sets) or OBJ `l` lines.
+//! two elements that MeshLab and Blender read as line sets) or OBJ `l` lines; and reading
+//! either back as polylines ([`read_polylines`], for `iicurv render`).
 
 use crate::curves::Curve;
 use std::io::{self, Write};
@@ -67,4 +68,63 @@ pub fn write_obj<W: Write + ?Sized>(w: &mut W, curves: &[Curve], comments: &[Str
         base += c.points.len();
     }
     Ok(())
+}
+
+/// The polylines of a curves file written by [`write_ply`] or [`write_obj`] (closed curves end
+/// on their first point), or an error naming the file.
+pub fn read_polylines(path: &std::path::Path) -> Result<Vec<Vec<glam::DVec3>>, crate::mesh::MeshError> {
+    let (bytes, ..) = crate::mesh::map_input(path)?;
+    if !bytes.starts_with(b"ply") {
+        return crate::mesh::obj_read::read_lines(path, &bytes);
+    }
+    // The vertices come curve by curve; a closed curve's straightness is NaN.
+    let names = ["x", "y", "z", "curve", "straightness"].map(String::from);
+    let (_, c) = crate::mesh::ply_read::read_vertex_columns(path, &names)?;
+    let mut out: Vec<Vec<glam::DVec3>> = Vec::new();
+    for v in 0..c[0].len() {
+        let p = glam::DVec3::new(c[0][v] as f64, c[1][v] as f64, c[2][v] as f64);
+        match out.last_mut() {
+            Some(line) if v > 0 && c[3][v] == c[3][v - 1] => line.push(p),
+            _ => out.push(vec![p]),
+        }
+        if (v + 1 == c[0].len() || c[3][v + 1] != c[3][v]) && c[4][v].is_nan() {
+            let first = out.last().expect("pushed")[0];
+            out.last_mut().expect("pushed").push(first);
+        }
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::curves::{Family, Stop};
+    use glam::DVec3;
+
+    /// PLY and OBJ curves read back as the same polylines (PLY in `f32`), closed ones closed.
+    #[test]
+    fn ply_and_obj_read_back_as_the_same_polylines() {
+        let curve = |n: usize, closed: bool, z: f64| Curve {
+            family: Family::One,
+            points: (0..n).map(|i| DVec3::new((i as f64 * 0.7).cos(), (i as f64 * 0.7).sin(), z)).collect(),
+            k: vec![[1.0, 0.0]; n],
+            closed,
+            ends: [if closed { Stop::Closed } else { Stop::Umbilic }; 2],
+        };
+        let curves = [curve(5, false, 0.0), curve(9, true, 0.5), curve(2, false, 1.25)];
+        let dir = tempfile::tempdir().unwrap();
+        let (ply, obj) = (dir.path().join("c.ply"), dir.path().join("c.obj"));
+        let mut b = Vec::new();
+        write_ply(&mut b, &curves, 0.1, &[]).unwrap();
+        std::fs::write(&ply, b).unwrap();
+        let mut b = Vec::new();
+        write_obj(&mut b, &curves, &[]).unwrap();
+        std::fs::write(&obj, b).unwrap();
+        let (a, o) = (read_polylines(&ply).unwrap(), read_polylines(&obj).unwrap());
+        assert_eq!(a.iter().map(Vec::len).collect::<Vec<_>>(), [5, 10, 2]);
+        assert_eq!(o.iter().map(Vec::len).collect::<Vec<_>>(), [5, 10, 2]);
+        for (x, y) in a.iter().flatten().zip(o.iter().flatten()) {
+            assert!((*x - *y).length() < 1e-6, "{x} {y}");
+        }
+    }
 }

@@ -2,7 +2,7 @@
 //! orthographic views (front, side, top, and an oblique one) of the mesh, each vertex coloured by
 //! the diverging map of [`super::view`] (the same colours as the PLY's), Gouraud-interpolated and
 //! shaded by a headlight; vertices with no value or flagged in the [`super::view::NEUTRAL`]
-//! grey; curves drawn over the surface where it does not hide them; and a colour bar with the
+//! grey; curves (PLY or OBJ) drawn over the surface where it does not hide them; and a colour bar with the
 //! field's name, unit and range.
 //!
 //! Each view rasterises every triangle once into its own depth buffer (the views in parallel), so
@@ -247,7 +247,8 @@ pub enum RenderError {
 }
 
 /// Renders field `field` (an output name or a short one, [`super::view::column`]) of the result
-/// file `result`, with the polylines of the OBJ file `curves` over it, in views of `size` pixels.
+/// file `result`, with the curves of the file `curves` (`iicurv curves` output, PLY or OBJ) over
+/// it, in views of `size` pixels.
 pub fn render_result(result: &std::path::Path, field: &str, curves: Option<&std::path::Path>, size: usize) -> Result<Image, RenderError> {
     let names = crate::mesh::ply_read::vertex_property_names(result)?;
     let name = names[super::view::find(&names, "field", field)?].clone();
@@ -260,7 +261,7 @@ pub fn render_result(result: &std::path::Path, field: &str, curves: Option<&std:
     };
     let (mesh, _) = crate::mesh::read_mesh(result)?;
     let lines = match curves {
-        Some(p) => crate::mesh::obj_read::read_lines(p, &crate::mesh::map_input(p)?.0)?,
+        Some(p) => super::curves::read_polylines(p)?,
         None => Vec::new(),
     };
     let range = super::view::symmetric_range(cols[0].iter().zip(&flagged).filter(|(_, f)| !**f).map(|(v, _)| *v));
