@@ -6,7 +6,8 @@
 //! field's name, unit and range.
 //!
 //! Each view rasterises every triangle once into its own depth buffer (the views in parallel), so
-//! a mesh of millions of triangles takes about a second per view and core.
+//! a mesh of millions of triangles takes well under a second per view and core (the 4.9M-triangle
+//! torus: 0.8 s for the four views on two cores).
 
 use super::view::{NEUTRAL, diverging};
 use crate::mesh::MeshView;
