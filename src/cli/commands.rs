@@ -72,7 +72,8 @@ fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter, json: boo
         warn(&w, json);
     }
     if json {
-        let num = |x: f64| if x.is_finite() { serde_json::json!(x) } else { serde_json::Value::Null };
+        // serde_json's `From<f64>` gives null for NaN and infinities.
+        let num = serde_json::Value::from;
         let scales: Vec<serde_json::Value> = (0..s.nan.len())
             .map(|k| {
                 let mut o = serde_json::json!({ "radius": radii.get(k).copied().map_or(serde_json::Value::Null, num), "nan": s.nan[k], "flagged": s.flagged.get(k) });

@@ -137,7 +137,8 @@ pub fn read_mesh_bytes(path: &Path, bytes: &[u8]) -> Result<Mesh, MeshError> {
 fn stream_bytes(path: &Path, bytes: &[u8], sink: &mut impl MeshSink) -> Result<ReadStats, MeshError> {
     let mut counted = ply_read::SkipCounter { inner: sink, skipped: 0 };
     let (path_used, welded) = match Kind::of(path, bytes) {
-        Kind::Ply => (ply_read::stream_ply_bytes(path, bytes, &mut counted)?.path_used, None),
+        // The PLY reader counts its own skipped faces.
+        Kind::Ply => return ply_read::stream_ply_bytes(path, bytes, counted.inner),
         Kind::Obj => (obj_read::stream(path, bytes, &mut counted).map(|_| "obj")?, None),
         Kind::Off => (off_read::stream(path, bytes, &mut counted).map(|_| "off")?, None),
         Kind::Stl => ("stl", Some(stl_read::stream(path, bytes, &mut counted)?)),

@@ -55,8 +55,11 @@ pub fn write_ply<'a, W: Write + ?Sized>(
     for (v, p) in mesh.positions.iter().enumerate() {
         if double {
             vals.values_f64(v, &mut rec64);
-            for (r, x) in rec.iter_mut().zip(&rec64) {
-                *r = *x as f32;
+            // The view reads the f32 row (normals, colour); nothing else does.
+            if view.normal.is_some() || view.color.is_some() {
+                for (r, x) in rec.iter_mut().zip(&rec64) {
+                    *r = *x as f32;
+                }
             }
         } else {
             vals.values(v, &mut rec);

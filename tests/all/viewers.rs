@@ -1,17 +1,16 @@
 //! What viewers and pipelines get: the PLY's standard properties (normals, quality, colours)
 //! hold the named fields they come from, the format follows the output's extension, `-o -`
 //! streams the CSV, and bad field names or extensions fail before any work.
-use super::util::{bin, write_mesh};
+use super::util::{bin, iicurv, write_mesh};
 use iicurv::mesh::ply_read::read_vertex_columns;
 use iicurv::mesh::shapes::Shape;
-use std::process::{Command, Output};
+use std::process::Command;
 
-fn run(args: &[&dyn AsRef<std::ffi::OsStr>]) -> Output {
-    let mut c = Command::new(bin());
-    for a in args {
-        c.arg(a);
-    }
-    c.output().unwrap()
+/// Runs the binary with `args`, which must fail, and returns its stderr.
+fn failing(args: &[&dyn AsRef<std::ffi::OsStr>]) -> String {
+    let o = Command::new(bin()).args(args.iter().map(|a| a.as_ref())).output().unwrap();
+    assert!(!o.status.success(), "{:?} succeeded", args.iter().map(|a| a.as_ref()).collect::<Vec<_>>());
+    String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn columns(path: &std::path::Path, names: &[&str]) -> Vec<Vec<f32>> {
@@ -29,8 +28,7 @@ fn ply_carries_normals_quality_and_colours_of_the_named_fields() {
     let input = dir.path().join("torus.ply");
     write_mesh(&Shape::Torus { major: 1.0, minor: 0.7 }.mesh(0.05), &input, false);
     let out = dir.path().join("k.ply");
-    let o = run(&[&"curvature", &input, &"-o", &out, &"--radius", &"0.2,0.3", &"--progress", &"none"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"0.2,0.3", &"--progress", &"none"]);
     let c = columns(&out, &["nx", "ny", "nz", "quality", "red", "green", "blue", "ball_nx_r0", "ball_ny_r0", "ball_nz_r0", "ball_H_r0"]);
     for k in 0..3 {
         assert!(same(&c[k], &c[7 + k]), "n{k} is the first scale's normal");
@@ -51,7 +49,7 @@ fn ply_carries_normals_quality_and_colours_of_the_named_fields() {
     assert!(pos > 100 && neg > 100, "{pos} convex, {neg} saddle vertices");
     // Other fields by short or full name, and none at all.
     let out2 = dir.path().join("k2.ply");
-    let o = run(&[
+    iicurv(&[
         &"curvature",
         &input,
         &"-o",
@@ -65,7 +63,6 @@ fn ply_carries_normals_quality_and_colours_of_the_named_fields() {
         &"--progress",
         &"none",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let c = columns(&out2, &["quality", "ball_K_r1"]);
     assert!(same(&c[0], &c[1]));
     let (header, _) = read_vertex_columns(&out2, &[]).unwrap();
@@ -81,13 +78,11 @@ fn the_format_follows_the_extension_and_dash_streams_csv() {
     write_mesh(&Shape::Sphere { radius: 1.0 }.mesh(0.1), &input, false);
     let csv = dir.path().join("k.CSV");
     let args = ["--radius", "0.3", "--progress", "none"];
-    let o = run(&[&"curvature", &input, &"-o", &csv, &args[0], &args[1], &args[2], &args[3]]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    iicurv(&[&"curvature", &input, &"-o", &csv, &args[0], &args[1], &args[2], &args[3]]);
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.starts_with("vertex,x,y,z,ball_k1_r0"), "{}", &text[..60]);
-    let o = run(&[&"curvature", &input, &"-o", &"-", &args[0], &args[1], &args[2], &args[3]]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert_eq!(String::from_utf8(o.stdout).unwrap(), text, "-o - is the CSV on standard output");
+    let (stdout, _) = iicurv(&[&"curvature", &input, &"-o", &"-", &args[0], &args[1], &args[2], &args[3]]);
+    assert_eq!(stdout, text, "-o - is the CSV on standard output");
     assert!(!dir.path().join("-").exists());
     // An unknown extension, a field that is not there, and view flags on CSV: refused up front.
     let bad = dir.path().join("k.xyz");
@@ -98,14 +93,12 @@ fn the_format_follows_the_extension_and_dash_streams_csv() {
     ] {
         let mut a: Vec<&dyn AsRef<std::ffi::OsStr>> = vec![&"curvature", &input, &"-o", out, &args[0], &args[1]];
         a.extend(extra.iter().map(|s| s as &dyn AsRef<std::ffi::OsStr>));
-        let o = run(&a);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && err.contains(want), "{want}: {err}");
+        let err = failing(&a);
+        assert!(err.contains(want), "{want}: {err}");
     }
     assert!(!bad.exists() && !dir.path().join("k.ply").exists());
     let obj = dir.path().join("c.obj");
-    let o = run(&[&"curves", &input, &"-o", &obj, &"--radius", &"0.3", &"--progress", &"none"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    iicurv(&[&"curves", &input, &"-o", &obj, &"--radius", &"0.3", &"--progress", &"none"]);
     assert!(std::fs::read_to_string(&obj).unwrap().starts_with("# iicurv"), "curves -o c.obj writes OBJ");
 }
 
@@ -118,9 +111,7 @@ fn json_summary_percentiles_are_the_outputs() {
     let input = dir.path().join("e.ply");
     write_mesh(&Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.08), &input, false);
     let csv = dir.path().join("e.csv");
-    let o = run(&[&"curvature", &input, &"-o", &csv, &"--radius", &"0.2,0.3", &"--summary", &"json", &"--progress", &"none"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let err = String::from_utf8(o.stderr).unwrap();
+    let (_, err) = iicurv(&[&"curvature", &input, &"-o", &csv, &"--radius", &"0.2,0.3", &"--summary", &"json", &"--progress", &"none"]);
     let last: serde_json::Value = serde_json::from_str(err.lines().last().unwrap()).unwrap();
     assert_eq!(last["event"], "summary", "{err}");
     let text = std::fs::read_to_string(&csv).unwrap();
@@ -142,9 +133,7 @@ fn json_summary_percentiles_are_the_outputs() {
     assert!(last["stages_s"]["tiles"].as_f64().unwrap() > 0.0 && last["peak_resident_bytes"].as_u64().unwrap() > 0, "{last}");
     // The curves' summary: as many curves as the OBJ has lines, two ends each.
     let obj = dir.path().join("c.obj");
-    let o = run(&[&"curves", &input, &"-o", &obj, &"--radius", &"0.2", &"--summary", &"json", &"--progress", &"none"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let err = String::from_utf8(o.stderr).unwrap();
+    let (_, err) = iicurv(&[&"curves", &input, &"-o", &obj, &"--radius", &"0.2", &"--summary", &"json", &"--progress", &"none"]);
     let last: serde_json::Value = serde_json::from_str(err.lines().last().unwrap()).unwrap();
     let lines = std::fs::read_to_string(&obj).unwrap().lines().filter(|l| l.starts_with("l ")).count();
     let ends: u64 = last["ends"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
@@ -159,11 +148,9 @@ fn render_colours_the_field_and_greys_missing_values() {
     let input = dir.path().join("torus.ply");
     write_mesh(&Shape::Torus { major: 1.0, minor: 0.7 }.mesh(0.06), &input, false);
     let result = dir.path().join("k.ply");
-    let o = run(&[&"curvature", &input, &"-o", &result, &"--radius", &"0.2", &"--progress", &"none"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    iicurv(&[&"curvature", &input, &"-o", &result, &"--radius", &"0.2", &"--progress", &"none"]);
     let png = dir.path().join("k.png");
-    let o = run(&[&"render", &result, &"-o", &png, &"--field", &"K", &"--size", &"128"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    iicurv(&[&"render", &result, &"-o", &png, &"--field", &"K", &"--size", &"128"]);
     let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&png).unwrap()));
     let mut reader = decoder.read_info().unwrap();
     let mut buf = vec![0; reader.output_buffer_size().unwrap()];
@@ -186,8 +173,7 @@ fn render_colours_the_field_and_greys_missing_values() {
             a.extend([&"-o" as &dyn AsRef<std::ffi::OsStr>, &png]);
         }
         a.extend(args.iter().map(|s| s as &dyn AsRef<std::ffi::OsStr>));
-        let o = run(&a);
-        let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && err.contains(want), "{want}: {err}");
+        let err = failing(&a);
+        assert!(err.contains(want), "{want}: {err}");
     }
 }
