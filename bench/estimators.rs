@@ -16,7 +16,15 @@ fn main() {
     let threads = rayon::current_num_threads();
     println!("| estimator | vertices | wall s | vertices/s/core | RMS k1 / k2 clean | RMS k1 / k2 noisy σ 0.5% diag |");
     println!("|---|---|---|---|---|---|");
-    for e in [Estimator::Ball, Estimator::BallRobust, Estimator::Sphere, Estimator::SphereTri, Estimator::Patch, Estimator::Curve] {
+    for e in [
+        Estimator::Ball,
+        Estimator::BallRobust,
+        Estimator::BallSurface,
+        Estimator::Sphere,
+        Estimator::SphereTri,
+        Estimator::Patch,
+        Estimator::Curve,
+    ] {
         let mut cfg = JobConfig::ball(vec![0.1], 16.0, Integrator::Columns, JobConfig::DEFAULT_TILE_COLS);
         cfg.estimators = vec![e];
         let t = Instant::now();

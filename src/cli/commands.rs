@@ -339,8 +339,12 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         }
         if a.from_result {
             let f = crate::store::schema::read_result(&a.input, |d| a.radius.world(d))?;
-            if smooth && f.estimator != Estimator::BallRobust {
-                bail!("{}: --on smooth needs the offsets of ballrobust records; these are {}'s", a.input.display(), f.estimator.name());
+            if smooth && f.estimator.imp().fifth_field().name != "offset" {
+                bail!(
+                    "{}: --on smooth needs the offsets of ballsurface or ballrobust records; these are {}'s",
+                    a.input.display(),
+                    f.estimator.name()
+                );
             }
             // The edge adjacency mapped next to the output.
             let map = |_: &str, bytes: usize| crate::job::dir::scratch_map(&a.output, bytes);

@@ -169,7 +169,7 @@ pub struct Params {
     pub spacing: f64,
     /// Longest curve.
     pub max_length: f64,
-    /// The records are `ballrobust`'s: place the curve points on the surface seen at scale r,
+    /// The records have offsets (`ballsurface`, `ballrobust`): place the curve points on the surface seen at scale r,
     /// x − δ·n with the vertex offsets δ (the records' fifth field) interpolated, instead of on
     /// the (noisy) mesh.
     pub denoise: bool,

@@ -45,6 +45,14 @@ impl Estimate for BallRobust {
 pub fn ball_robust_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Option<BallCurvature> {
     let r = radius_vox;
     let p = Pca::of_ball(m, r)?;
+    let (h, offset) = offset_fit(m, &p, r);
+    let half = 12.0 * (p.m2 - p.m1) / (PI * r.powi(6));
+    Some(p.curvature(h + half, h - half, offset * h_world * h_world, p.t1, p.t2, h_world))
+}
+
+/// The mean curvature H_c and the offset δ (grid units) of the ball moments `m` with PCA `p`
+/// (module doc).
+pub(crate) fn offset_fit(m: &Moments, p: &Pca, r: f64) -> (f64, f64) {
     let r6 = r.powi(6);
     // δ-free combination, with its exact flat-cap remainder G(δ) = π(r²δ³/6 − δ⁵/10).
     let comb = p.m1 + p.m2 - 0.5 * r * r * m.v + PI * r.powi(5) / 15.0;
@@ -60,8 +68,7 @@ pub fn ball_robust_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Opti
         let g = PI * (r * r * offset.powi(3) / 6.0 - offset.powi(5) / 10.0);
         h = -24.0 / (PI * r6) * (comb - g);
     }
-    let half = 12.0 * (p.m2 - p.m1) / (PI * r6);
-    Some(p.curvature(h + half, h - half, offset * h_world * h_world, p.t1, p.t2, h_world))
+    (h, offset)
 }
 
 #[cfg(test)]

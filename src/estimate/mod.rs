@@ -8,6 +8,7 @@
 //! |---|---|---|---|
 //! | `ball` | [`ball::Ball`] | N_b = B(r, p) ∩ D | eq. 27, H from eq. 28 |
 //! | `ball-robust` | [`ball_robust::BallRobust`] | N_b, the vertex's offset from the surface eliminated | beyond the paper |
+//! | `ball-surface` | [`ball_surface::BallSurface`] | N_b centred on the surface seen at scale r | exact for spheres ([`lens`]), beyond the paper |
 //! | `sphere` | [`sphere::Sphere`] | N_s = S(r, p) ∩ D, moments by eq. 22 | Thm 4 |
 //! | `sphere-tri` | [`sphere::SphereTri`] | N_s on the paper's sphere triangulation | Thm 4 |
 //! | `patch` | [`surface::Patch`] | B(r, p) ∩ Φ | Thm 6 |
@@ -25,9 +26,11 @@
 
 pub mod ball;
 pub mod ball_robust;
+pub mod ball_surface;
 pub mod eigen;
 #[cfg(test)]
 pub(crate) mod exact;
+pub mod lens;
 pub mod pca;
 pub mod sphere;
 pub mod surface;
@@ -51,6 +54,9 @@ pub enum Estimator {
     /// scans, where vertices lie off the surface that the scale r sees
     /// ([`ball_robust::BallRobust`]).
     BallRobust,
+    /// N_b inverted exactly for the sphere and the vertex's offset (not in the paper)
+    /// ([`ball_surface::BallSurface`]).
+    BallSurface,
     /// N_p = B(r, p) ∩ Φ: Thm 6 with exact triangle clipping ([`surface::Patch`]).
     Patch,
     /// c_s = S(r, p) ∩ Φ: Thm 5 on the exact arcs where the mesh meets the sphere
@@ -60,8 +66,15 @@ pub enum Estimator {
 
 impl Estimator {
     /// Every estimator, in the order `--help` lists them.
-    pub const ALL: [Estimator; 6] =
-        [Estimator::Ball, Estimator::Sphere, Estimator::SphereTri, Estimator::BallRobust, Estimator::Patch, Estimator::Curve];
+    pub const ALL: [Estimator; 7] = [
+        Estimator::Ball,
+        Estimator::Sphere,
+        Estimator::SphereTri,
+        Estimator::BallRobust,
+        Estimator::BallSurface,
+        Estimator::Patch,
+        Estimator::Curve,
+    ];
 
     /// Its implementation.
     pub fn imp(self) -> &'static dyn Estimate {
@@ -70,6 +83,7 @@ impl Estimator {
             Estimator::Sphere => &sphere::Sphere,
             Estimator::SphereTri => &sphere::SphereTri,
             Estimator::BallRobust => &ball_robust::BallRobust,
+            Estimator::BallSurface => &ball_surface::BallSurface,
             Estimator::Patch => &surface::Patch,
             Estimator::Curve => &surface::Curve,
         }
@@ -87,6 +101,7 @@ impl Estimator {
             Estimator::Sphere => "sphere",
             Estimator::SphereTri => "sphere-tri",
             Estimator::BallRobust => "ball-robust",
+            Estimator::BallSurface => "ball-surface",
             Estimator::Patch => "patch",
             Estimator::Curve => "curve",
         }
@@ -127,13 +142,20 @@ pub enum Request {
     Patch,
     /// The mesh's curve S(r, p) ∩ Φ, by exact arcs (moment `v` is the length).
     Curve,
+    /// The solid's bias-corrected ball moments about the vertex moved onto the surface seen at
+    /// scale r: [`ball_surface::STEPS`] steps of [`ball_surface::step`] from the vertex, each
+    /// one ball evaluation, the move bounded by [`ball_surface::MAX_MOVE`]·r ([`Inputs::moved`]
+    /// says where it ended; columns integrator).
+    OnSurface,
 }
 
 impl Request {
-    /// Grid columns the tile halo needs beyond ⌈r⌉ and the integrator's stencil.
-    pub fn halo_vox(&self) -> i64 {
+    /// Grid columns the tile halo needs beyond ⌈r⌉ and the integrator's stencil, for a kernel
+    /// of radius `r_vox` grid steps.
+    pub fn halo_vox(&self, r_vox: f64) -> i64 {
         match self {
             Request::BallAt { dr_vox } => dr_vox.ceil().max(0.0) as i64,
+            Request::OnSurface => (ball_surface::MAX_MOVE * r_vox).ceil() as i64,
             _ => 0,
         }
     }
@@ -141,7 +163,7 @@ impl Request {
     /// Whether it integrates on the column occupancy itself, which only the columns integrator
     /// keeps.
     pub fn needs_columns(&self) -> bool {
-        matches!(self, Request::BallAt { .. } | Request::SphereTriangulation)
+        matches!(self, Request::BallAt { .. } | Request::SphereTriangulation | Request::OnSurface)
     }
 }
 
@@ -159,6 +181,9 @@ pub struct Inputs<'a> {
     /// the solid's orientation), on a surface that is not closed; zero on a closed one, whose
     /// side the ball's parity solid tells more robustly, or where the faces cancel.
     pub surface_out: DVec3,
+    /// Where the moments of [`Request::OnSurface`] were taken, relative to the vertex (grid
+    /// units); zero for the others.
+    pub moved: DVec3,
 }
 
 impl Inputs<'_> {

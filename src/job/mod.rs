@@ -71,7 +71,7 @@ impl JobConfig {
 
     /// Grid columns beyond ⌈r⌉ and the stencil that the estimators' requests need.
     pub fn request_halo(&self) -> i64 {
-        self.estimators.iter().flat_map(|e| e.imp().requests()).map(|q| q.halo_vox()).max().unwrap_or(0)
+        self.estimators.iter().flat_map(|e| e.imp().requests()).map(|q| q.halo_vox(self.voxels_per_radius)).max().unwrap_or(0)
     }
 }
 

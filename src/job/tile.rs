@@ -10,7 +10,7 @@
 //! so the value does not depend on the tile size, the thread count or where the mesh came from.
 
 use crate::brick::{Binning, ColumnRect, TilePlan};
-use crate::estimate::{Estimator, Inputs, Request};
+use crate::estimate::{Estimator, Inputs, Request, ball_surface};
 use crate::integrate::columns::{Cover, Sheet};
 use crate::integrate::{Integrator, Moments, columns, fft, surface::SurfaceIndex};
 use crate::mesh::MeshView;
@@ -445,16 +445,28 @@ pub fn evaluate(
     // The bias-corrected ball moments of each point's one-sided solid, unpermuted, and its
     // cover, with `kernel` (columns) or the FFT bricks. A ball's value does not depend on the
     // others in its batch, so the result is that of `order` whatever the thread count.
-    let columns_moments = |kernel: &columns::BallKernel| -> Vec<(Moments, Cover)> {
+    // `moved`: each point's ball centre relative to its vertex (grid frame), in `points` order.
+    let columns_moments_at = |kernel: &columns::BallKernel, moved: Option<&[DVec3]>| -> Vec<(Moments, Cover)> {
         let mut all = Vec::with_capacity(points.len());
         for axis in 0..3 {
             let (Some(cols), g) = (p.cols[axis].as_ref(), &p.grids[axis]) else { continue };
             let z = (axis != 2).then(|| columns::ZColumns { cols: p.cols[2].as_ref().expect("z-columns"), axis });
+            let s = SIGMA[axis];
+            let base = all.len();
             let part: Vec<(Moments, Cover)> = p.order[axis]
                 .par_chunks(256)
                 .zip(sheets[axis].par_chunks(256))
-                .flat_map_iter(|(c, sh)| {
-                    let pts: Vec<DVec3> = c.iter().map(|&(_, l)| g[l as usize]).collect();
+                .enumerate()
+                .flat_map_iter(|(ci, (c, sh))| {
+                    let at = |i: usize| moved.map_or(DVec3::ZERO, |d| d[base + ci * 256 + i]);
+                    let pts: Vec<DVec3> = c
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &(_, l))| {
+                            let d = at(i);
+                            g[l as usize] + DVec3::new(d[s[0]], d[s[1]], d[s[2]])
+                        })
+                        .collect();
                     kernel.corrected_sheets(cols, z.as_ref(), &pts, sh).into_iter().map(move |(m, cv)| (m.unpermute(axis), cv))
                 })
                 .collect();
@@ -462,6 +474,7 @@ pub fn evaluate(
         }
         all
     };
+    let columns_moments = |kernel: &columns::BallKernel| columns_moments_at(kernel, None);
     let (ball, r_used): (Vec<(Moments, [f64; 2])>, f64) = match (kernels, work) {
         (Some(kern), Some(w)) => {
             let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
@@ -490,6 +503,8 @@ pub fn evaluate(
     } else {
         Vec::new()
     };
+    // Where the moments of `Request::OnSurface` were taken, relative to each vertex.
+    let mut moved = vec![DVec3::ZERO; if requests.contains(&Request::OnSurface) { points.len() } else { 0 }];
     let extra: Vec<Vec<Moments>> = requests
         .iter()
         .map(|q| match *q {
@@ -508,6 +523,19 @@ pub fn evaluate(
                 .collect(),
             Request::Patch => surface.iter().map(|m| m.0).collect(),
             Request::Curve => surface.iter().map(|m| m.1).collect(),
+            Request::OnSurface => {
+                let kernel = columns::BallKernel::new(r);
+                let mut at: Vec<Moments> = ball.iter().map(|b| b.0).collect();
+                for _ in 0..ball_surface::STEPS {
+                    for (d, m) in moved.iter_mut().zip(&at) {
+                        if let Some(step) = ball_surface::step(m, r) {
+                            *d = (*d + step).clamp_length_max(ball_surface::MAX_MOVE * r);
+                        }
+                    }
+                    at = columns_moments_at(&kernel, Some(&moved)).into_iter().map(|(m, _)| m).collect();
+                }
+                at
+            }
         })
         .collect();
     // Which requests each estimator reads, in its order.
@@ -529,7 +557,14 @@ pub fn evaluate(
         for (e, &kind) in est.iter().enumerate() {
             ex.clear();
             ex.extend(reads[e].iter().map(|&q| &extra[q][i]));
-            let inputs = Inputs { ball: m, ball_radius_vox: r_used, radius_vox: r, extra: &ex, surface_out };
+            let inputs = Inputs {
+                ball: m,
+                ball_radius_vox: r_used,
+                radius_vox: r,
+                extra: &ex,
+                surface_out,
+                moved: moved.get(i).copied().unwrap_or_default(),
+            };
             if let Some(c) = kind.imp().estimate(&inputs, plan.frame.h) {
                 evaluated += (e == 0) as usize;
                 let o = (rank as usize * ne + e) * RECORD;

@@ -145,7 +145,7 @@ pub struct ResultHeader {
     pub features: Option<f64>,
 }
 
-const PROPERTIES: &str = "properties <ball|ballrobust|sphere|spheretri|patch|curve>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, Hsphere from the sphere area, Hbary from the patch or curve barycenter, or offset (ballrobust: the vertex's distance outside the surface), nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value";
+const PROPERTIES: &str = "properties <ball|ballrobust|ballsurface|sphere|spheretri|patch|curve>_<field>_r<scale>: k1>=k2 principal curvatures (convex positive), H=(k1+k2)/2, K=k1*k2, Hball eq.28, Hsphere from the sphere area, Hbary from the patch or curve barycenter, or offset (ballrobust, ballsurface: the vertex's distance outside the surface), nx ny nz outward normal, d1x d1y d1z direction of k1 (d2 = n x d1); NaN = no value";
 
 impl ResultHeader {
     /// The header comment lines.
@@ -228,7 +228,7 @@ pub enum ResultError {
 
 /// Reads a result PLY written by `iicurv curvature` back as a field: the scale whose header
 /// radius is `radius` (`radius_of(diagonal)` in world units), and the first estimator with full
-/// records among ballrobust, ball, sphere, spheretri, patch, curve.
+/// records among ballsurface, ballrobust, ball, sphere, spheretri, patch, curve.
 pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<ResultField, ResultError> {
     let (mesh, _) = crate::mesh::read_mesh(path)?;
     let (comments, _) = crate::mesh::ply_read::read_vertex_columns(path, &[])?;
@@ -237,7 +237,15 @@ pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<Re
     let Some(&(s, r)) = scales.iter().find(|(_, r)| (r - want).abs() <= 1e-6 * want) else {
         return Err(ResultError::NoScale { path: path.to_owned(), want, have: scales.iter().map(|x| x.1).collect() });
     };
-    for est in [Estimator::BallRobust, Estimator::Ball, Estimator::Sphere, Estimator::SphereTri, Estimator::Patch, Estimator::Curve] {
+    for est in [
+        Estimator::BallSurface,
+        Estimator::BallRobust,
+        Estimator::Ball,
+        Estimator::Sphere,
+        Estimator::SphereTri,
+        Estimator::Patch,
+        Estimator::Curve,
+    ] {
         // The reliability fields are optional (files written before they existed).
         let names = record_names(est, s);
         let Ok((_, cols)) = crate::mesh::ply_read::read_vertex_columns(path, &names[..11]) else { continue };

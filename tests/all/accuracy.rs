@@ -231,3 +231,29 @@ fn ball_robust_converges() {
         }
     }
 }
+
+/// The ball on the surface seen at scale r (`ball-surface`): exact on the sphere at every r < R,
+/// so its error does not grow with r there, and unbiased on a coarse mesh, whose vertices sit
+/// outside the inscribed facets. On a 50k-triangle mesh (edge 0.024), r/h = 16, measured RMS
+/// k1/k2 (% of max|k|): sphere r = 0.1 (4 edges) 0.11, r = 0.2 0.05, r = 0.4 0.02 (`ball`:
+/// 1.29 / 0.10 / 0.92); ellipsoid 1 × 0.7 × 0.5 r = 0.05 0.42; torus 1, 0.4 r = 0.1 0.94.
+#[test]
+fn ball_surface_is_exact_on_spheres_and_coarse_meshes() {
+    use iicurv::estimate::Estimator;
+    for (shape, r, bound) in [
+        (Shape::Sphere { radius: 1.0 }, 0.1, 0.0025),
+        (Shape::Sphere { radius: 1.0 }, 0.2, 0.001),
+        (Shape::Sphere { radius: 1.0 }, 0.4, 0.001),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.05, 0.007),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, 0.013),
+    ] {
+        let mesh = shape.mesh(0.024);
+        let eval = subset(&mesh, 3000.0 / mesh.positions.len() as f64, 31);
+        let mut cfg = iicurv::job::JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
+        cfg.estimators = vec![Estimator::BallSurface];
+        let store = iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
+        let (e1, e2, count) = rms_error(&mesh, &store, 0, &shape, 0.0);
+        eprintln!("{shape:?} ballsurface r={r}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)", 100.0 * e1, 100.0 * e2);
+        assert!(count > 2000 && e1 <= bound && e2 <= bound, "{shape:?} r={r}: {e1} {e2} above {bound}");
+    }
+}

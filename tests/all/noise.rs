@@ -68,3 +68,55 @@ fn patch_is_the_most_noise_sensitive() {
         }
     }
 }
+
+/// The ball on the surface seen at scale r (`ball-surface`) under noise, on the issue's
+/// 50k-triangle shapes (edge 0.024), at the noisy vertices: it leads the offset-robust ball by
+/// more than 2×, and its fifth field denoises, the vertex moved by −offset·n lying closer to the
+/// clean surface (RMS distance measured 1.7e-2 → 9.6e-4 on the sphere at σ 0.5%, 8.1e-2 → 1.5e-2 on
+/// the torus at σ 2%). Measured RMS k1/k2 (% of max|k|), ball / ballrobust / ballsurface: sphere
+/// σ 0.5% r 0.4 29.8 / 7.9 / 2.88, sphere σ 2% r 0.4 111 / 34 / 13.6, torus σ 0.5% r 0.3
+/// 24.1 / 8.9 / 3.77, torus σ 2% r 0.4 47.1 / 27.4 / 10.4.
+#[test]
+fn ball_surface_leads_under_noise_and_denoises() {
+    let ests = [Estimator::BallRobust, Estimator::BallSurface];
+    let sphere = Shape::Sphere { radius: 1.0 };
+    let torus = Shape::Torus { major: 1.0, minor: 0.4 };
+    let distance = |shape: &Shape, p: glam::DVec3| match shape {
+        Shape::Sphere { radius } => p.length() - radius,
+        Shape::Torus { major, minor } => (glam::DVec2::new(p.x.hypot(p.y) - major, p.z)).length() - minor,
+        _ => unreachable!(),
+    };
+    for (shape, sigma, r, bound) in
+        [(&sphere, 0.005, 0.4, 0.04), (&sphere, 0.02, 0.4, 0.16), (&torus, 0.005, 0.3, 0.05), (&torus, 0.02, 0.4, 0.12)]
+    {
+        let clean = shape.mesh(0.024);
+        let noisy = clean.with_normal_noise(sigma * clean.bbox_diagonal(), 17);
+        let eval = subset(&clean, 3000.0 / clean.positions.len() as f64, 4);
+        let mut cfg = JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
+        cfg.estimators = ests.to_vec();
+        let store = job::run_at(&noisy, &cfg, &eval, &|_, _, _| {}).0;
+        let [robust, surface] = [0, 1].map(|e| {
+            let (e1, e2, count) =
+                shape.rms_error(&clean.positions, |v| Some(store.get(v, e)).filter(|_| eval[v]).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
+            assert!(count > 2000 && !e1.is_nan() && !e2.is_nan(), "{shape:?}: {count} vertices");
+            ((e1 * e1 + e2 * e2) / 2.0).sqrt()
+        });
+        let (mut before, mut after, mut n) = (0.0, 0.0, 0.0);
+        for (v, p) in noisy.positions.iter().enumerate().filter(|&(v, _)| eval[v]) {
+            let rec = store.get(v, 1);
+            let moved = *p - rec[4] as f64 * glam::DVec3::new(rec[5] as f64, rec[6] as f64, rec[7] as f64);
+            before += distance(shape, *p).powi(2);
+            after += distance(shape, moved).powi(2);
+            n += 1.0;
+        }
+        let (before, after) = ((before / n).sqrt(), (after / n).sqrt());
+        eprintln!(
+            "| {shape:?} | σ {:.1}% | r {r} | ballrobust {:.2}% | ballsurface {:.2}% | distance to the surface {before:.2e} → {after:.2e} |",
+            100.0 * sigma,
+            100.0 * robust,
+            100.0 * surface
+        );
+        assert!(surface < 0.5 * robust && surface <= bound, "{shape:?} σ {sigma} r {r}: ballsurface {surface}, ballrobust {robust}");
+        assert!(after < 0.25 * before, "{shape:?} σ {sigma}: the denoised vertices lie {after} from the surface, the noisy ones {before}");
+    }
+}

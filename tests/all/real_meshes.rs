@@ -106,13 +106,16 @@ struct Row {
     overlaps: bool,
 }
 
-fn measure(input: &std::path::Path) -> Row {
-    use iicurv::{Curvature, Estimator, Radius};
+/// The estimators measured: the default and the one for scans.
+const ESTIMATORS: [iicurv::Estimator; 2] = [iicurv::Estimator::Ball, iicurv::Estimator::BallSurface];
+
+fn measure(input: &std::path::Path) -> [Row; 2] {
+    use iicurv::{Curvature, Radius};
     let (mesh, _) = iicurv::mesh::read_mesh(input).unwrap();
     let used = mesh.referenced();
     let n_used = used.iter().filter(|&&u| u).count() as f64;
     let diag = mesh.bbox_diagonal();
-    let field = Curvature::new(&mesh).radii(&[Radius::Diag(0.01), Radius::Diag(0.03)]).run().unwrap();
+    let field = Curvature::new(&mesh).radii(&[Radius::Diag(0.01), Radius::Diag(0.03)]).estimators(&ESTIMATORS).run().unwrap();
     let rim = super::util::rim_vertices(&mesh);
     // Near a boundary: within 3% of the diagonal of a rim vertex (hash grid of that cell size).
     let cell = 0.03 * diag;
@@ -132,41 +135,43 @@ fn measure(input: &std::path::Path) -> Row {
             })
         })
         .collect();
-    let mut row = Row {
-        nan: [0.0; 2],
-        flagged: [0.0; 2],
-        hull_concave: 0.0,
-        near: 0.0,
-        near_n: 0,
-        interior: 0.0,
-        closed: rim.is_empty(),
-        overlaps: false,
-    };
-    for s in 0..2 {
-        let r = field.scales()[s].radius_world;
-        let (mut nan, mut flagged, mut kn, mut ki) = (0, 0, Vec::new(), Vec::new());
-        for v in (0..mesh.positions.len()).filter(|&v| used[v]) {
-            match field.get(v, s, Estimator::Ball) {
-                None => nan += 1,
-                Some(c) if c.cover < iicurv::store::schema::COVERED => flagged += 1,
-                Some(c) => {
-                    let k = c.k1.abs().max(c.k2.abs()) * r;
-                    if near[v] { kn.push(k) } else { ki.push(k) }
+    let hull = hull_vertices(&mesh, &used, 4000);
+    ESTIMATORS.map(|est| {
+        let mut row = Row {
+            nan: [0.0; 2],
+            flagged: [0.0; 2],
+            hull_concave: 0.0,
+            near: 0.0,
+            near_n: 0,
+            interior: 0.0,
+            closed: rim.is_empty(),
+            overlaps: false,
+        };
+        for s in 0..2 {
+            let r = field.scales()[s].radius_world;
+            let (mut nan, mut flagged, mut kn, mut ki) = (0, 0, Vec::new(), Vec::new());
+            for v in (0..mesh.positions.len()).filter(|&v| used[v]) {
+                match field.get(v, s, est) {
+                    None => nan += 1,
+                    Some(c) if c.cover < iicurv::store::schema::COVERED => flagged += 1,
+                    Some(c) => {
+                        let k = c.k1.abs().max(c.k2.abs()) * r;
+                        if near[v] { kn.push(k) } else { ki.push(k) }
+                    }
                 }
             }
+            row.nan[s] = nan as f64 / n_used;
+            row.overlaps |= field.scales()[s].overlapping_columns > 0;
+            row.flagged[s] = flagged as f64 / n_used;
+            if s == 1 {
+                (row.near_n, row.near, row.interior) = (kn.len(), median(kn), median(ki));
+            }
         }
-        row.nan[s] = nan as f64 / n_used;
-        row.overlaps |= field.scales()[s].overlapping_columns > 0;
-        row.flagged[s] = flagged as f64 / n_used;
-        if s == 1 {
-            (row.near_n, row.near, row.interior) = (kn.len(), median(kn), median(ki));
-        }
-    }
-    let hull = hull_vertices(&mesh, &used, 4000);
-    let trusted: Vec<_> =
-        hull.iter().filter_map(|&v| field.get(v, 1, Estimator::Ball)).filter(|c| c.cover >= iicurv::store::schema::COVERED).collect();
-    row.hull_concave = trusted.iter().filter(|c| c.mean < 0.0).count() as f64 / trusted.len().max(1) as f64;
-    row
+        let trusted: Vec<_> =
+            hull.iter().filter_map(|&v| field.get(v, 1, est)).filter(|c| c.cover >= iicurv::store::schema::COVERED).collect();
+        row.hull_concave = trusted.iter().filter(|c| c.mean < 0.0).count() as f64 / trusted.len().max(1) as f64;
+        row
+    })
 }
 
 /// The table, asserted: every shared mesh has a value at (nearly) every vertex, no
@@ -174,7 +179,12 @@ fn measure(input: &std::path::Path) -> Row {
 /// within 3% of the diagonal of a boundary are not inflated against the rest (the ball sees the
 /// boundary there; untrusted ones are flagged, which closed meshes never are, but for vertices
 /// inside another piece where pieces overlap: those have no value where their ball lies wholly
-/// inside the union, so NaN is bounded by 0.5% there).
+/// inside the union, so NaN is bounded by 0.5% there). For `ball` and for `ball-surface`; the
+/// latter fits a sphere on the surface seen at scale r, which features thinner than r do not
+/// have (blade edges, thin fins and spikes of CAD parts and fine scans), and reads some of
+/// their convex tips as nearly flat or concave: measured up to 6.1% of the trusted hull
+/// vertices (counter 6.10%, turbine 4.24%, snowden 3.70%, lucy 2.50%, pig 2.47%, cycloidal
+/// 1.21%; `ball` at most 0.19%), bounded here by 7% (`docs/real-scans.md`).
 #[test]
 fn shared_meshes_have_values_or_flags() {
     let Some(dir) = super::util::shared_dir() else { return };
@@ -182,37 +192,43 @@ fn shared_meshes_have_values_or_flags() {
         std::fs::read_dir(dir).unwrap().filter_map(|e| e.ok()?.file_name().into_string().ok()).filter(|n| n.ends_with(".ply")).collect();
     names.sort();
     eprintln!(
-        "| mesh | NaN 1% / 3% | flagged 1% / 3% | hull H < 0 at 3% | median max abs k·r at 3%, near a boundary (trusted vertices there) / elsewhere |"
+        "| mesh | estimator | NaN 1% / 3% | flagged 1% / 3% | hull H < 0 at 3% | median max abs k·r at 3%, near a boundary (trusted vertices there) / elsewhere |"
     );
-    eprintln!("|---|---|---|---|---|");
+    eprintln!("|---|---|---|---|---|---|");
     for name in names {
         let Some(input) = shared_mesh(&name) else { continue };
-        let r = measure(&input);
-        let pc = |x: f64| format!("{:.2}%", 100.0 * x);
-        eprintln!(
-            "| {name} | {} / {} | {} / {} | {} | {:.2} ({}) / {:.2} |",
-            pc(r.nan[0]),
-            pc(r.nan[1]),
-            pc(r.flagged[0]),
-            pc(r.flagged[1]),
-            pc(r.hull_concave),
-            r.near,
-            r.near_n,
-            r.interior
-        );
-        let nan_bound = if r.overlaps { 0.005 } else { 0.001 };
-        assert!(r.nan.iter().all(|&x| x <= nan_bound), "{name}: NaN share {:?}", r.nan);
-        assert!(r.hull_concave <= 0.02, "{name}: {} of the trusted convex-hull vertices have H < 0", pc(r.hull_concave));
-        // A median of fewer than 50 trusted vertices near a boundary (where nearly all are
-        // flagged) says nothing; NaN where a mesh has no boundary or nothing else.
-        if r.near_n >= 50 && !r.interior.is_nan() {
-            assert!(r.near <= 1.3 * r.interior, "{name}: near a boundary {:.2}, elsewhere {:.2}", r.near, r.interior);
-        }
-        if r.closed && !r.overlaps {
-            assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
-        }
-        if r.closed {
-            assert!(r.flagged.iter().all(|&f| f <= 0.05), "{name}: flagged {:?}", r.flagged);
+        for (r, est) in measure(&input).into_iter().zip(ESTIMATORS) {
+            let pc = |x: f64| format!("{:.2}%", 100.0 * x);
+            eprintln!(
+                "| {name} | {est} | {} / {} | {} / {} | {} | {:.2} ({}) / {:.2} |",
+                pc(r.nan[0]),
+                pc(r.nan[1]),
+                pc(r.flagged[0]),
+                pc(r.flagged[1]),
+                pc(r.hull_concave),
+                r.near,
+                r.near_n,
+                r.interior
+            );
+            let name = format!("{name} ({est})");
+            let nan_bound = if r.overlaps { 0.005 } else { 0.001 };
+            assert!(r.nan.iter().all(|&x| x <= nan_bound), "{name}: NaN share {:?}", r.nan);
+            assert!(
+                r.hull_concave <= if est == iicurv::Estimator::Ball { 0.02 } else { 0.07 },
+                "{name}: {} of the trusted convex-hull vertices have H < 0",
+                pc(r.hull_concave)
+            );
+            // A median of fewer than 50 trusted vertices near a boundary (where nearly all are
+            // flagged) says nothing; NaN where a mesh has no boundary or nothing else.
+            if r.near_n >= 50 && !r.interior.is_nan() {
+                assert!(r.near <= 1.3 * r.interior, "{name}: near a boundary {:.2}, elsewhere {:.2}", r.near, r.interior);
+            }
+            if r.closed && !r.overlaps {
+                assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
+            }
+            if r.closed {
+                assert!(r.flagged.iter().all(|&f| f <= 0.05), "{name}: flagged {:?}", r.flagged);
+            }
         }
     }
 }
