@@ -45,6 +45,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod api;
+pub mod auto;
 pub mod brick;
 pub mod curves;
 pub mod demo;

@@ -94,8 +94,8 @@ pub struct RunArgs {
     /// surface seen at scale r, inverted exactly for spheres: for noisy scans and coarse meshes), sphere (Thm 4, moments by eq. 22),
     /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation), patch (Thm 6, the
     /// mesh inside the ball) and curve (Thm 5, where the mesh meets the sphere); the sphere ones
-    /// need the columns integrator.
-    #[arg(long, value_delimiter = ',', default_value = "ball", value_parser = estimator_parser())]
+    /// need the columns integrator. Default: ball, or ball-surface with --radius auto.
+    #[arg(long, value_delimiter = ',', value_parser = estimator_parser())]
     pub estimator: Vec<Estimator>,
     /// Worker threads (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
@@ -108,14 +108,58 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
-    /// The library parameters at `radii`.
-    pub fn params(&self, radii: &[Radius]) -> Params {
-        Params {
-            radii: radii.to_vec(),
-            estimators: self.estimator.clone(),
-            voxels_per_radius: self.voxels_per_radius,
-            integrator: self.integrator,
+    /// The library parameters at `radii`, choosing among them per vertex when `auto`.
+    pub fn params(&self, radii: &[Radius], auto: bool) -> Params {
+        let estimators = match (&self.estimator[..], auto) {
+            ([], false) => vec![Estimator::Ball],
+            ([], true) => vec![Estimator::BallSurface],
+            (e, _) => e.to_vec(),
+        };
+        Params { radii: radii.to_vec(), estimators, voxels_per_radius: self.voxels_per_radius, integrator: self.integrator, auto }
+    }
+}
+
+/// One item of `--radius`: a radius, a range `a..b`, or `auto`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum RadiusItem {
+    /// One radius.
+    One(Radius),
+    /// The ladder from a to b ([`crate::job::params::ladder`]), the radius chosen per vertex.
+    Range(Radius, Radius),
+}
+
+impl std::str::FromStr for RadiusItem {
+    type Err = String;
+    fn from_str(s: &str) -> Result<RadiusItem, String> {
+        if s.trim() == "auto" {
+            let (a, b) = crate::job::params::AUTO_RANGE;
+            return Ok(RadiusItem::Range(a, b));
         }
+        match s.split_once("..") {
+            Some((a, b)) => Ok(RadiusItem::Range(a.parse()?, b.parse()?)),
+            None => Ok(RadiusItem::One(s.parse()?)),
+        }
+    }
+}
+
+/// The radii of `--radius` and whether the radius is chosen per vertex (a range or `auto`,
+/// which stands alone).
+pub fn radii(items: &[RadiusItem]) -> Result<(Vec<Radius>, bool), String> {
+    match items {
+        [RadiusItem::Range(a, b)] => Ok((crate::job::params::ladder(*a, *b)?, true)),
+        _ if items.iter().any(|i| matches!(i, RadiusItem::Range(..))) => {
+            Err("--radius auto or a range a..b stands alone: it is the ladder the radius is chosen from".into())
+        }
+        _ => Ok((
+            items
+                .iter()
+                .map(|i| match i {
+                    RadiusItem::One(r) => *r,
+                    RadiusItem::Range(..) => unreachable!(),
+                })
+                .collect(),
+            false,
+        )),
     }
 }
 
@@ -166,9 +210,11 @@ pub struct CurvatureArgs {
     /// Where and how the output is written.
     #[command(flatten)]
     pub out: OutputArgs,
-    /// Kernel radii, comma separated: world units, or a percentage of the bounding-box diagonal (2%).
+    /// Kernel radii, comma separated: world units, or a percentage of the bounding-box diagonal
+    /// (2%). `auto`, or a range such as `0.5%..8%`, chooses the radius per vertex from a ladder
+    /// of radii a factor √2 apart (auto: 1%..16%), written as the `_auto` fields.
     #[arg(long, value_delimiter = ',', required = true)]
-    pub radius: Vec<Radius>,
+    pub radius: Vec<RadiusItem>,
     /// How the curvature is computed.
     #[command(flatten)]
     pub run: RunArgs,

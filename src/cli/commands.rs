@@ -134,12 +134,16 @@ fn max_nan(s: &OutputSummary, limit: Option<f64>) -> Result<()> {
 /// job, run this shard's tiles, and when every tile is done write the output.
 pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
     let t0 = Instant::now();
-    let params = a.run.params(&a.radius);
+    let (radii, auto) = crate::cli::args::radii(&a.radius).map_err(anyhow::Error::msg)?;
+    if auto && features.is_some() {
+        bail!("features take fixed radii: --radius auto or a range is for curvature");
+    }
+    let params = a.run.params(&radii, auto);
     params.validate()?;
     let opts = a.opts.job_options(a.run.tile_columns);
     let names = match features {
-        Some(_) => crate::features::names(a.radius.len()),
-        None => crate::store::schema::property_names(a.radius.len(), &a.run.estimator),
+        Some(_) => crate::features::names(radii.len()),
+        None => crate::store::schema::output_names(radii.len(), &params.estimators, auto),
     };
     let out_opts = output_options(&a.out, Some(&names))?;
     with_threads(a.run.threads.map(usize::from), || -> Result<()> {
@@ -363,7 +367,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
 
 /// `iicurv demo`.
 pub fn demo(a: &DemoArgs) -> Result<()> {
-    let params = a.run.params(&[]);
+    let params = a.run.params(&[], false);
     let opts = JobOptions { tile_columns: a.run.tile_columns, ..JobOptions::default() };
     let report =
         with_threads(a.run.threads.map(usize::from), || crate::demo::run(&a.output, &params, &opts, &Reporter::new(ProgressMode::Auto)))??;

@@ -436,6 +436,9 @@ fn mismatch(old: &Manifest, id: &InputId, params: &Params) -> Option<String> {
     if o.integrator != n.integrator {
         d.push(format!("integrator {} (now {})", o.integrator, n.integrator));
     }
+    if o.auto != n.auto {
+        d.push(format!("automatic scale {} (now {})", o.auto, n.auto));
+    }
     (!d.is_empty()).then(|| format!("it was made with {}", d.join(", ")))
 }
 
@@ -1073,9 +1076,17 @@ impl Job {
             OutputKind::Records => None,
         };
         let cols = RecordColumns::new(&records);
-        let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match &feats {
-            None => (&cols, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
-            Some(f) => (f, (0..ns).map(|s| 3 * s).collect()),
+        let auto = (m.params.auto && feats.is_none()).then(|| {
+            let view = mapped.view();
+            let p = |i: u32| view.positions[i as usize];
+            let area: f64 = view.triangles.iter().map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length()).sum();
+            let used = (info.vertices - info.unreferenced).max(1) as f64;
+            crate::auto::AutoValues::new(&records, crate::auto::AutoScale::new(&records, &cfg.radii_world, area / used))
+        });
+        let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match (&feats, &auto) {
+            (Some(f), _) => (f, (0..ns).map(|s| 3 * s).collect()),
+            (None, Some(a)) => (a, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
+            (None, None) => (&cols, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
         };
         let view = match opts.format {
             Format::Ply => {

@@ -79,6 +79,27 @@ pub struct Params {
     pub voxels_per_radius: f64,
     /// The moment integrator.
     pub integrator: Integrator,
+    /// Also choose the radius per vertex among `radii` ([`crate::auto`]): `--radius auto`.
+    #[serde(default)]
+    pub auto: bool,
+}
+
+/// The ladder `--radius auto` stands for: 1% to 16% of the bounding-box diagonal.
+pub const AUTO_RANGE: (Radius, Radius) = (Radius::Diag(0.01), Radius::Diag(0.16));
+
+/// The radii of a range `a..b` (both world units or both shares of the diagonal): a geometric
+/// ladder from a to b whose steps are at most √2.
+pub fn ladder(a: Radius, b: Radius) -> Result<Vec<Radius>, String> {
+    let (x, y, make): (f64, f64, fn(f64) -> Radius) = match (a, b) {
+        (Radius::World(x), Radius::World(y)) => (x, y, Radius::World),
+        (Radius::Diag(x), Radius::Diag(y)) => (x, y, Radius::Diag),
+        _ => return Err(format!("radius range {a}..{b}: give both ends in the same unit (both % or both model units)")),
+    };
+    if !(x.is_finite() && y.is_finite()) || y <= x {
+        return Err(format!("radius range {a}..{b}: the end must be larger than the start"));
+    }
+    let steps = ((y / x).ln() / std::f64::consts::SQRT_2.ln() - 1e-9).ceil().max(1.0) as usize;
+    Ok((0..=steps).map(|i| make(x * (y / x).powf(i as f64 / steps as f64))).collect())
 }
 
 /// Default grid resolution, chosen from the accuracy/speed table (`docs/benchmarks.md`): at
@@ -104,6 +125,7 @@ impl Params {
             estimators: vec![Estimator::Ball],
             voxels_per_radius: DEFAULT_VOXELS_PER_RADIUS,
             integrator: Integrator::Columns,
+            auto: false,
         }
     }
 
@@ -136,6 +158,16 @@ impl Params {
                 "--integrator fft supports --voxels-per-radius up to {FFT_MAX_VOXELS_PER_RADIUS} (its FFT bricks are at most 192³), got {}; use --integrator columns",
                 self.voxels_per_radius
             ));
+        }
+        if self.auto {
+            if self.radii.len() < 2 {
+                return invalid("--radius auto chooses among at least two radii".into());
+            }
+            if !self.estimators.iter().any(|e| e.imp().fifth_field().name == "offset") {
+                return invalid(
+                    "--radius auto reads the noise from the vertices' offsets: add --estimator ball-surface (or ball-robust)".into(),
+                );
+            }
         }
         if self.integrator != Integrator::Columns {
             let bad: Vec<&str> =
@@ -190,6 +222,25 @@ mod tests {
         assert!("-1".parse::<Radius>().is_err() && "abc".parse::<Radius>().is_err() && "0%".parse::<Radius>().is_err());
         assert_eq!("7%".parse::<Radius>().unwrap().to_string(), "7%");
         assert_eq!(Radius::World(0.1).to_string(), "0.1");
+    }
+
+    #[test]
+    fn ladders_are_geometric_and_end_at_the_ends() {
+        let l = ladder(Radius::Diag(0.01), Radius::Diag(0.16)).unwrap();
+        assert_eq!(l.len(), 9);
+        for (i, r) in l.iter().enumerate() {
+            let Radius::Diag(x) = r else { panic!("{r}") };
+            assert!((x / (0.01 * 2f64.powf(i as f64 / 2.0)) - 1.0).abs() < 1e-12, "{i}: {x}");
+        }
+        // A span that is no power of √2: equal steps below √2, both ends kept.
+        let l = ladder(Radius::World(1.0), Radius::World(3.0)).unwrap();
+        assert_eq!((l.len(), l[0], l[l.len() - 1]), (5, Radius::World(1.0), Radius::World(3.0)));
+        assert!(ladder(Radius::World(1.0), Radius::Diag(0.1)).unwrap_err().contains("same unit"));
+        assert!(ladder(Radius::World(2.0), Radius::World(1.0)).unwrap_err().contains("larger"));
+        let mut p = Params { auto: true, ..Params::new(&l) };
+        assert!(p.validate().unwrap_err().to_string().contains("ball-surface"));
+        p.estimators = vec![Estimator::BallSurface];
+        assert_eq!(p.validate(), Ok(()));
     }
 
     #[test]

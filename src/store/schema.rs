@@ -116,7 +116,28 @@ pub fn property_names(n_scales: usize, estimators: &[Estimator]) -> Vec<String> 
 
 /// The property names of estimator `e`'s record at scale `s`.
 pub fn record_names(e: Estimator, s: usize) -> Vec<String> {
-    FIELDS.iter().map(|f| format!("{}_{}_r{s}", e.name(), if *f == "H*" { e.imp().fifth_field().name } else { f })).collect()
+    field_names(e).map(|f| format!("{}_{f}_r{s}", e.name())).collect()
+}
+
+/// The names of a record's fields for estimator `e` (its own fifth one).
+fn field_names(e: Estimator) -> impl Iterator<Item = &'static str> {
+    FIELDS.iter().map(move |&f| if f == "H*" { e.imp().fifth_field().name } else { f })
+}
+
+/// The columns of the automatic scale ([`crate::auto`]), per estimator: the record at the radius
+/// chosen for the vertex, `<est>_<field>_auto`, then that radius, `<est>_radius_auto`.
+pub fn auto_names(estimators: &[Estimator]) -> Vec<String> {
+    estimators.iter().flat_map(|&e| field_names(e).chain(["radius"]).map(move |f| format!("{}_{f}_auto", e.name()))).collect()
+}
+
+/// Every output property name of a run: the records at each scale, then with `auto` the
+/// automatic scale's.
+pub fn output_names(n_scales: usize, estimators: &[Estimator], auto: bool) -> Vec<String> {
+    let mut names = property_names(n_scales, estimators);
+    if auto {
+        names.extend(auto_names(estimators));
+    }
+    names
 }
 
 /// One scale as a result file's header records it.

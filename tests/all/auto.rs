@@ -1,0 +1,115 @@
+//! The automatic scale (`--radius auto`, `iicurv::auto`): per vertex, a radius of the ladder
+//! chosen from the data alone, against the best fixed radius of the same ladder picked by the
+//! truth; the noise level it reads; and the command line's ranges and `_auto` columns.
+use super::util::{iicurv, subset, write_mesh};
+use iicurv::auto::AutoScale;
+use iicurv::estimate::Estimator;
+use iicurv::integrate::Integrator;
+use iicurv::job::{self, JobConfig, params};
+use iicurv::mesh::shapes::Shape;
+
+/// RMS of k1 and k2 together (% of max|k|) of `k(v)` against the clean shape, over `eval`.
+fn rms(shape: &Shape, clean: &iicurv::mesh::Mesh, eval: &[bool], k: impl Fn(usize) -> Option<(f64, f64)>) -> f64 {
+    let (e1, e2, count) = shape.rms_error(&clean.positions, |v| if eval[v] { k(v) } else { None }, 0.0);
+    assert!(count > 2000 && e1.is_finite() && e2.is_finite(), "{shape:?}: {count} values");
+    100.0 * ((e1 * e1 + e2 * e2) / 2.0).sqrt()
+}
+
+/// On the 50k-triangle shapes, `ball-surface` over the default ladder (1%..16% of the diagonal):
+/// the automatic choice is within a bound of the best fixed radius, and it reads the noise
+/// level. Measured here (auto / best fixed, RMS %): sphere σ 0.5% 1.58 / 1.30 (1.21×),
+/// ellipsoid clean 0.50 / 0.41 (1.24×), torus σ 2% 10.71 / 9.01 (1.19×); noise read 0.0176 for
+/// 0.0173 on the sphere, 0.0535 for 0.0808 on the torus at σ 2%.
+#[test]
+fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
+    let (a, b) = params::AUTO_RANGE;
+    for (shape, sigma, bound) in [
+        (Shape::Sphere { radius: 1.0 }, 0.005, 1.25),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.0, 1.4),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, 1.4),
+    ] {
+        let clean = shape.mesh(0.024);
+        let diag = clean.bbox_diagonal();
+        let mesh = if sigma > 0.0 { clean.with_normal_noise(sigma * diag, 17) } else { clean.clone() };
+        let radii: Vec<f64> = params::ladder(a, b).unwrap().iter().map(|r| r.world(diag)).collect();
+        let eval = subset(&clean, 3000.0 / clean.positions.len() as f64, 8);
+        let mut cfg = JobConfig::ball(radii.clone(), 16.0, Integrator::Columns, 192);
+        cfg.estimators = vec![Estimator::BallSurface];
+        let store = job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
+        let t = &mesh.triangles;
+        let area: f64 = t
+            .iter()
+            .map(|f| {
+                0.5 * (mesh.positions[f[1] as usize] - mesh.positions[f[0] as usize])
+                    .cross(mesh.positions[f[2] as usize] - mesh.positions[f[0] as usize])
+                    .length()
+            })
+            .sum();
+        let auto = AutoScale::new(&store, &radii, area / mesh.positions.len() as f64);
+        let fixed: Vec<f64> =
+            (0..radii.len()).map(|s| rms(&shape, &clean, &eval, |v| Some(store.get(v, s)).map(|r| (r[0] as f64, r[1] as f64)))).collect();
+        let best = fixed.iter().copied().fold(f64::INFINITY, f64::min);
+        let chosen = |v: usize| auto.choose(&store, v, 0);
+        let err = rms(&shape, &clean, &eval, |v| chosen(v).map(|s| store.get(v, s)).map(|r| (r[0] as f64, r[1] as f64)));
+        eprintln!(
+            "{shape:?} σ {sigma}: auto {err:.2}% against the best fixed {best:.2}% ({:.2}×); fixed {}; noise read {:.4} for {:.4}",
+            err / best,
+            fixed.iter().map(|e| format!("{e:.2}")).collect::<Vec<_>>().join(" "),
+            auto.sigma,
+            sigma * diag
+        );
+        assert!(err <= bound * best, "{shape:?} σ {sigma}: auto {err} against the best {best}");
+        // Every evaluated vertex has a choice; the noise level read is near the one put in (heavy
+        // noise is read low: the surface seen at the smaller radii follows part of it).
+        assert!((0..mesh.positions.len()).filter(|&v| eval[v]).all(|v| chosen(v).is_some()));
+        assert!(
+            (auto.sigma - sigma * diag).abs() <= 0.4 * sigma * diag + 1e-3 * diag,
+            "{shape:?}: noise {} for {}",
+            auto.sigma,
+            sigma * diag
+        );
+    }
+}
+
+/// `--radius 4%..16%` is a ladder of five radii √2 apart with the chosen one written per vertex
+/// as the `_auto` columns; a range with fixed radii, or without an offset estimator, is refused.
+#[test]
+fn radius_ranges_on_the_command_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("s.ply");
+    write_mesh(&Shape::Sphere { radius: 1.0 }.mesh(0.05).with_normal_noise(0.005, 3), &input, false);
+    let out = dir.path().join("o.csv");
+    iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"4%..16%", &"--progress", &"none"]);
+    let text = std::fs::read_to_string(&out).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    assert!(header.contains(&"ballsurface_k1_r4") && !header.contains(&"ballsurface_k1_r5"), "five scales: {header:?}");
+    let col = header.iter().position(|&h| h == "ballsurface_radius_auto").expect("the chosen radius");
+    let k1 = header.iter().position(|&h| h == "ballsurface_k1_auto").unwrap();
+    let diag = 2.0 * 3f64.sqrt() * 1.0;
+    let ladder: Vec<f64> = (0..5).map(|i| 0.04 * 2f64.powf(i as f64 / 2.0)).collect();
+    for line in text.lines().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let r: f64 = f[col].parse().unwrap();
+        assert!(ladder.iter().any(|&x| (r / (x * diag) - 1.0).abs() < 0.02), "radius {r} is not one of the ladder's");
+        assert!((f[k1].parse::<f64>().unwrap() - 1.0).abs() < 0.2, "{line}");
+    }
+    for (radius, est, says) in
+        [("1%,4%..16%", "ball-surface", "stands alone"), ("auto", "ball", "ball-surface"), ("4%..1%", "ball-surface", "larger")]
+    {
+        let o = std::process::Command::new(super::util::bin())
+            .args([
+                "curvature".as_ref(),
+                input.as_os_str(),
+                "-o".as_ref(),
+                out.as_os_str(),
+                "--radius".as_ref(),
+                radius.as_ref(),
+                "--estimator".as_ref(),
+                est.as_ref(),
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains(says), "--radius {radius} --estimator {est}: {err}");
+    }
+}
