@@ -91,7 +91,7 @@ pub struct RunArgs {
     pub integrator: Integrator,
     /// Neighbourhoods, comma separated: ball (eq. 27), ball-robust (eq. 27 with the vertex's
     /// offset from the surface eliminated, for noisy scans), ball-surface (the ball centred on the
-    /// surface seen at scale r, inverted exactly for spheres: for noisy scans and coarse meshes), sphere (Thm 4, moments by eq. 22),
+    /// surface seen at scale r, inverted exactly for spheres and cylinders: for noisy scans and coarse meshes), sphere (Thm 4, moments by eq. 22),
     /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation), patch (Thm 6, the
     /// mesh inside the ball) and curve (Thm 5, where the mesh meets the sphere); the sphere ones
     /// need the columns integrator. Default: ball, or ball-surface with --radius auto.

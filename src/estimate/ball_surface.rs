@@ -3,20 +3,22 @@
 //! Two things bias eq. 27 on scans: the vertex lies off the surface the ball sees (noise, and
 //! on a coarse mesh the vertices sit outside the inscribed facets), and the truncated series of
 //! eqs. 27–28 leaves an O(r) bias. This estimator removes both:
-//! - **The inversion.** The volume V and the tangential trace M1 + M2 are inverted exactly for
-//!   the sphere of curvature κ and the centre's offset δ from it ([`lens`]), exact on spheres
-//!   and planes at every r < R and every offset (where Newton's method fails, the series
-//!   solution of `ball-robust` stands in). The anisotropy comes from
-//!   M2 − M1 = π(κ1 − κ2)r⁶/24 (eqs. 11–12): k1, k2 = κ ± 12(M2 − M1)/(πr⁶).
+//! - **The inversion.** The volume V and the tangential eigenvalues M1, M2 are inverted
+//!   exactly for the surface whose principal sections are circles of curvatures k1, k2 (the
+//!   sphere, the cylinder and the plane among them) and the centre's offset δ from it
+//!   ([`sections`]), from the sphere fit of V and M1 + M2 ([`lens`]) and the leading-order
+//!   anisotropy M2 − M1 = π(κ1 − κ2)r⁶/24 (eqs. 11–12); where the curvatures leave the table
+//!   (max |k|·r near 1) that fit stands, and where Newton's method fails for it, the series
+//!   solution of `ball-robust`.
 //! - **The evaluation point.** The ball's centre is moved onto the surface it sees, by
 //!   [`STEPS`] steps p ← p − δ·n from the vertex (each a ball evaluation, [`Request::OnSurface`]),
-//!   so that the normal, the directions and the anisotropy, which the sphere model does not
-//!   correct for the offset, are read on the surface. The solid is not changed, so nothing
-//!   shrinks. The fifth field is the vertex's offset outside that surface: the vertex moved
-//!   by −offset·n lies on it (a denoised position).
+//!   so that the normal and the directions are read on the surface (each step takes δ from the
+//!   sphere fit). The solid is not changed, so nothing shrinks. The fifth field is the vertex's
+//!   offset outside that surface: the vertex moved by −offset·n lies on it (a denoised
+//!   position).
 
 use super::pca::Pca;
-use super::{BallCurvature, Estimate, FifthField, Inputs, Request, ball_robust, lens};
+use super::{BallCurvature, Estimate, FifthField, Inputs, Request, ball_robust, lens, sections};
 use crate::integrate::Moments;
 use glam::DVec3;
 use std::f64::consts::PI;
@@ -63,14 +65,19 @@ impl Estimate for BallSurface {
             None => (inputs.ball, DVec3::ZERO, Pca::of_ball(inputs.ball, r)?),
         };
         let (kappa, delta) = fit(m, &p, r);
-        let offset = delta - moved.dot(p.normal);
         if !describes_surface(delta, r) {
             // Eq. 27 at the vertex, as `ball`, with no offset.
             let c = super::ball::ball_curvature(inputs.ball, inputs.ball_radius_vox, h_world)?;
             return Some(BallCurvature { h_ball: 0.0, ..c });
         }
-        let half = 12.0 * (p.m2 - p.m1) / (PI * r.powi(6));
-        Some(p.curvature(kappa + half, kappa - half, offset * h_world * h_world, p.t1, p.t2, h_world))
+        // Both curvatures and the offset for the surface of circular sections, else the
+        // sphere's and the leading-order anisotropy (eqs. 11–12).
+        let (k1, k2, delta) = sections::invert(r, m.v, p.m1, p.m2, (kappa, delta)).unwrap_or_else(|| {
+            let half = 12.0 * (p.m2 - p.m1) / (PI * r.powi(6));
+            (kappa + half, kappa - half, delta)
+        });
+        let offset = delta - moved.dot(p.normal);
+        Some(p.curvature(k1, k2, offset * h_world * h_world, p.t1, p.t2, h_world))
     }
 }
 

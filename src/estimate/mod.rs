@@ -8,7 +8,7 @@
 //! |---|---|---|---|
 //! | `ball` | [`ball::Ball`] | N_b = B(r, p) ∩ D | eq. 27, H from eq. 28 |
 //! | `ball-robust` | [`ball_robust::BallRobust`] | N_b, the vertex's offset from the surface eliminated | beyond the paper |
-//! | `ball-surface` | [`ball_surface::BallSurface`] | N_b centred on the surface seen at scale r | exact for spheres ([`lens`]), beyond the paper |
+//! | `ball-surface` | [`ball_surface::BallSurface`] | N_b centred on the surface seen at scale r | exact for spheres ([`lens`]) and surfaces of circular principal sections ([`sections`]), beyond the paper |
 //! | `sphere` | [`sphere::Sphere`] | N_s = S(r, p) ∩ D, moments by eq. 22 | Thm 4 |
 //! | `sphere-tri` | [`sphere::SphereTri`] | N_s on the paper's sphere triangulation | Thm 4 |
 //! | `patch` | [`surface::Patch`] | B(r, p) ∩ Φ | Thm 6 |
@@ -32,6 +32,7 @@ pub mod eigen;
 pub(crate) mod exact;
 pub mod lens;
 pub mod pca;
+pub mod sections;
 pub mod sphere;
 pub mod surface;
 

@@ -236,7 +236,8 @@ fn ball_robust_converges() {
 /// so its error does not grow with r there, and unbiased on a coarse mesh, whose vertices sit
 /// outside the inscribed facets. On a 50k-triangle mesh (edge 0.024), r/h = 16, measured RMS
 /// k1/k2 (% of max|k|): sphere r = 0.1 (4 edges) 0.11, r = 0.2 0.05, r = 0.4 0.02 (`ball`:
-/// 1.29 / 0.10 / 0.92); ellipsoid 1 × 0.7 × 0.5 r = 0.05 0.42; torus 1, 0.4 r = 0.1 0.94.
+/// 1.29 / 0.10 / 0.92); ellipsoid 1 × 0.7 × 0.5 r = 0.05 0.42 / 0.41; torus 1, 0.4 r = 0.1
+/// 0.82 / 1.00 (0.89 / 0.99 with the sphere's inversion and the leading-order anisotropy).
 #[test]
 fn ball_surface_is_exact_on_spheres_and_coarse_meshes() {
     use iicurv::estimate::Estimator;
@@ -245,7 +246,7 @@ fn ball_surface_is_exact_on_spheres_and_coarse_meshes() {
         (Shape::Sphere { radius: 1.0 }, 0.2, 0.001),
         (Shape::Sphere { radius: 1.0 }, 0.4, 0.001),
         (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.05, 0.007),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, 0.013),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, 0.012),
     ] {
         let mesh = shape.mesh(0.024);
         let eval = subset(&mesh, 3000.0 / mesh.positions.len() as f64, 31);
