@@ -3,10 +3,11 @@
 //! ([`VertexCurvature`]). For meshes too big for memory, use [`crate::Job`] instead: the same
 //! computation, streamed through a job directory.
 
+use crate::auto::AutoScale;
 use crate::error::{Error, with_threads};
 use crate::estimate::Estimator;
 use crate::integrate::Integrator;
-use crate::job::params::{ParamError, Params, Radius};
+use crate::job::params::{self, ParamError, Params, Radius};
 use crate::job::{self, JobConfig, ScaleReport};
 use crate::mesh::Mesh;
 use crate::mesh::topology::Topology;
@@ -37,13 +38,14 @@ pub struct Curvature<'m> {
     mesh: &'m Mesh,
     params: Params,
     threads: Option<usize>,
+    estimators_given: bool,
 }
 
 impl<'m> Curvature<'m> {
     /// A computation on `mesh` with the defaults: no radius yet (give one with
     /// [`Curvature::radii`]), the `ball` estimator, r/h = 16, the columns integrator, all cores.
     pub fn new(mesh: &'m Mesh) -> Curvature<'m> {
-        Curvature { mesh, params: Params::new(&[]), threads: None }
+        Curvature { mesh, params: Params::new(&[]), threads: None, estimators_given: false }
     }
 
     /// The kernel radii (the scales), world units or fractions of the bounding-box diagonal.
@@ -53,10 +55,27 @@ impl<'m> Curvature<'m> {
         self
     }
 
-    /// The estimators, each evaluated at every radius (default: `ball`). See
-    /// [`crate::estimate`] for what each one reads and where it is accurate.
+    /// The automatic scale (`--radius auto` is the range [`params::AUTO_RANGE`]): the radii become
+    /// the ladder from `from` to `to` √2 apart (both world units or both shares of the
+    /// diagonal), and [`CurvatureField::get_auto`] gives each vertex's record at the radius
+    /// chosen from the data ([`crate::auto`]). It reads the noise from the vertices' offsets,
+    /// so the estimators must include `ball-surface` or `ball-robust`; unless
+    /// [`Curvature::estimators`] names them, it is `ball-surface`.
+    pub fn radius_range(mut self, from: Radius, to: Radius) -> Result<Self, Error> {
+        self.params.radii = params::ladder(from, to).map_err(ParamError::Invalid)?;
+        self.params.auto = true;
+        if !self.estimators_given {
+            self.params.estimators = vec![Estimator::BallSurface];
+        }
+        Ok(self)
+    }
+
+    /// The estimators, each evaluated at every radius (default: `ball`; with
+    /// [`Curvature::radius_range`], `ball-surface`). See [`crate::estimate`] for what each one
+    /// reads and where it is accurate.
     pub fn estimators(mut self, estimators: &[Estimator]) -> Self {
         self.params.estimators = estimators.to_vec();
+        self.estimators_given = true;
         self
     }
 
@@ -105,7 +124,13 @@ impl<'m> Curvature<'m> {
         let (store, scales) = with_threads(self.threads, || {
             job::run(self.mesh, &cfg, &|_, done, total| progress.report(Stage::Tiles, done as u64, total as u64))
         })?;
-        Ok(CurvatureField { store, scales })
+        let auto = self.params.auto.then(|| {
+            let mut used = vec![false; self.mesh.positions.len()];
+            self.mesh.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
+            let used = used.iter().filter(|&&u| u).count().max(1) as f64;
+            AutoScale::new(&store, &cfg.radii_world, self.mesh.view().area() / used)
+        });
+        Ok(CurvatureField { store, scales, auto })
     }
 }
 
@@ -147,6 +172,7 @@ impl VertexCurvature {
 pub struct CurvatureField {
     store: ResultStore,
     scales: Vec<ScaleReport>,
+    auto: Option<AutoScale>,
 }
 
 impl CurvatureField {
@@ -185,6 +211,19 @@ impl CurvatureField {
             cover: r[11],
             other: r[12],
         })
+    }
+
+    /// With [`Curvature::radius_range`]: the curvature of `vertex` by `estimator` at the radius
+    /// chosen for it from the data, and that radius (world units); `None` without a range, or
+    /// as for [`CurvatureField::get`].
+    pub fn get_auto(&self, vertex: usize, estimator: Estimator) -> Option<(VertexCurvature, f64)> {
+        let auto = self.auto.as_ref()?;
+        let e = self.estimators().iter().position(|&x| x == estimator)?;
+        if vertex >= self.vertex_count() {
+            return None;
+        }
+        let s = auto.choose(&self.store, vertex, e)?;
+        Some((self.get(vertex, s, estimator)?, self.scales[s].radius_world))
     }
 
     /// The records as a store (for writers, features and curves).

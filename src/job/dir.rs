@@ -1077,11 +1077,8 @@ impl Job {
         };
         let cols = RecordColumns::new(&records);
         let auto = (m.params.auto && feats.is_none()).then(|| {
-            let view = mapped.view();
-            let p = |i: u32| view.positions[i as usize];
-            let area: f64 = view.triangles.iter().map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length()).sum();
             let used = (info.vertices - info.unreferenced).max(1) as f64;
-            crate::auto::AutoValues::new(&records, crate::auto::AutoScale::new(&records, &cfg.radii_world, area / used))
+            crate::auto::AutoValues::new(&records, crate::auto::AutoScale::new(&records, &cfg.radii_world, mapped.view().area() / used))
         });
         let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match (&feats, &auto) {
             (Some(f), _) => (f, (0..ns).map(|s| 3 * s).collect()),

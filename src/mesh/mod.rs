@@ -182,6 +182,12 @@ impl MeshView<'_> {
             })
             .reduce(empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
+
+    /// The triangles' total area, world units².
+    pub fn area(&self) -> f64 {
+        let p = |i: u32| self.positions[i as usize];
+        self.triangles.iter().map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length()).sum()
+    }
 }
 
 /// A polygon mesh in world units.

@@ -75,7 +75,8 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
 }
 
 /// `--radius 4%..16%` is a ladder of five radii √2 apart with the chosen one written per vertex
-/// as the `_auto` columns; a range with fixed radii, or without an offset estimator, is refused.
+/// as the `_auto` columns, the same as the library's `Curvature::radius_range`; a range with
+/// fixed radii, or without an offset estimator, is refused.
 #[test]
 fn radius_ranges_on_the_command_line() {
     let dir = tempfile::tempdir().unwrap();
@@ -96,6 +97,16 @@ fn radius_ranges_on_the_command_line() {
         assert!(ladder.iter().any(|&x| (r / (x * diag) - 1.0).abs() < 0.02), "radius {r} is not one of the ladder's");
         assert!((f[k1].parse::<f64>().unwrap() - 1.0).abs() < 0.2, "{line}");
     }
+    // The library's range gives the same choice and values as the command line's columns.
+    let (mesh, _) = iicurv::read_mesh(&input).unwrap();
+    let field = iicurv::Curvature::new(&mesh).radius_range(iicurv::Radius::Diag(0.04), iicurv::Radius::Diag(0.16)).unwrap().run().unwrap();
+    for (v, line) in text.lines().skip(1).enumerate() {
+        let f: Vec<&str> = line.split(',').collect();
+        let (c, r) = field.get_auto(v, Estimator::BallSurface).expect("a value at every vertex");
+        let (k, rr): (f64, f64) = (f[k1].parse().unwrap(), f[col].parse().unwrap());
+        assert!((c.k1 - k).abs() <= 1e-6 * k.abs() && (r - rr).abs() <= 1e-6 * rr, "vertex {v}: library {} at {r}, CLI {k} at {rr}", c.k1);
+    }
+    assert!(field.get_auto(0, Estimator::Ball).is_none(), "an estimator not run has no value");
     for (radius, est, says) in
         [("1%,4%..16%", "ball-surface", "stands alone"), ("auto", "ball", "ball-surface"), ("4%..1%", "ball-surface", "larger")]
     {
