@@ -348,13 +348,10 @@ pub struct CurvesArgs {
     /// Output format, whatever the extension (default: from the extension, .ply or .obj).
     #[arg(long, value_enum)]
     pub format: Option<CurveFormat>,
-    /// Grid steps per radius for the curvature job.
-    #[arg(long, default_value_t = DEFAULT_VOXELS_PER_RADIUS)]
-    pub voxels_per_radius: f64,
-    /// Worker threads for the curvature job and the tracing (default: all cores; the curves do
-    /// not depend on it).
-    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
-    pub threads: Option<u16>,
+    /// How the curvature is computed (one estimator, whose directions are traced; default
+    /// ball-robust). The threads also trace; the curves do not depend on them.
+    #[command(flatten)]
+    pub run: RunArgs,
     /// The job directory and its options.
     #[command(flatten)]
     pub opts: JobOpts,

@@ -11,7 +11,6 @@ use crate::error::with_threads;
 use crate::estimate::Estimator;
 use crate::job::budget;
 use crate::job::dir::{Job, JobOptions, OutputKind, OutputOptions, OutputSummary, Shard};
-use crate::job::params::Params;
 use crate::job::plan::Plan;
 use crate::output::view::{self, Pick};
 use crate::output::{Format, OutputFile};
@@ -201,20 +200,25 @@ pub fn merge(a: &MergeArgs) -> Result<()> {
     Ok(())
 }
 
-/// `iicurv curves`: the curvature job at one scale with the offset-robust ball (its directions
-/// are the ball's, its offsets put the curves on the surface at scale r), or with
-/// `--from-result` the records of a result PLY; then the tracing pass, then the output.
+/// `iicurv curves`: the curvature job at one scale with one estimator (default the
+/// offset-robust ball: its directions are the ball's, its offsets put the curves on the surface
+/// at scale r), or with `--from-result` the records of a result PLY; then the tracing pass,
+/// then the output.
 pub fn curves(a: &CurvesArgs) -> Result<()> {
     let t0 = Instant::now();
     let rep = Reporter::new(a.opts.progress);
     let memory = a.opts.memory.unwrap_or_else(budget::default_budget);
-    let params = Params {
-        radii: vec![a.radius],
-        estimators: vec![Estimator::BallRobust],
-        voxels_per_radius: a.voxels_per_radius,
-        ..Params::new(&[])
-    };
+    let mut params = a.run.params(&[a.radius], false);
+    if a.run.estimator.is_empty() {
+        params.estimators = vec![Estimator::BallRobust];
+    }
     params.validate()?;
+    if params.estimators.len() > 1 {
+        bail!("curves traces the directions of one estimator; give one --estimator");
+    }
+    if a.from_result && !a.run.estimator.is_empty() {
+        bail!("--estimator chooses the curvature job's estimator, which --from-result does not run (it traces the result's)");
+    }
     let ext = crate::output::extension(&a.output);
     let format = match (a.format, ext.as_deref()) {
         (Some(f), _) => f,
@@ -229,10 +233,13 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
         FamilyArg::Both => vec![Family::One, Family::Two],
     };
     let smooth = a.on == PlaceArg::Smooth;
+    if smooth && !a.from_result && params.estimators[0].imp().fifth_field().name != "offset" {
+        bail!("--on smooth needs the offsets of --estimator ball-surface or ball-robust, not {}", params.estimators[0]);
+    }
     if !(0.0..=1.0).contains(&a.min_cover) {
         bail!("--min-cover must lie in [0, 1], got {}", a.min_cover);
     }
-    with_threads(a.threads.map(usize::from), || -> Result<()> {
+    with_threads(a.run.threads.map(usize::from), || -> Result<()> {
         let trace = |out: OutputFile,
                      mesh: crate::mesh::MeshView,
                      records: &dyn crate::store::Records,
@@ -326,7 +333,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
             if a.from_result {
                 bail!("--plan plans the curvature job, which --from-result does not run");
             }
-            let opts = JobOptions { tile_columns: None, memory, restart: a.opts.restart };
+            let opts = JobOptions { tile_columns: a.run.tile_columns, memory, restart: a.opts.restart };
             let plan = Plan::for_input(&a.input, &params, &opts, rayon::current_num_threads())?;
             let (v, t) = (plan.counts.0, plan.counts.1);
             let (peak, kept) = curves::bytes(t, v, true);
@@ -355,7 +362,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
             return trace(out, f.mesh.view(), &f.store, f.radius_world, smooth, Some(&map));
         }
         let (dir, _temp) = job_dir(&a.opts.job, &a.output)?;
-        let job = Job::create(&dir, &a.input, &params, &JobOptions { tile_columns: None, memory, restart: a.opts.restart })?;
+        let job = Job::create(&dir, &a.input, &params, &JobOptions { tile_columns: a.run.tile_columns, memory, restart: a.opts.restart })?;
         job.run(Shard::ALL, &rep)?;
         let (records, mesh, _) = job.records(&rep)?;
         let r = job.config()?.radii_world[0];

@@ -199,7 +199,8 @@ fn one_tile_or_many_gives_the_same_curves() {
 }
 
 /// `iicurv curves` end to end: PLY polylines whose size matches the header, and OBJ lines whose
-/// indices are in range; bad arguments fail with a message.
+/// indices are in range; the run flags shared with `curvature`; bad arguments fail with a
+/// message.
 #[test]
 fn curves_command_writes_ply_and_obj() {
     let d = tempfile::tempdir().unwrap();
@@ -294,4 +295,34 @@ fn curves_command_writes_ply_and_obj() {
     let missing =
         Command::new(bin()).arg("curves").arg(d.path().join("none.ply")).arg("-o").arg(&obj).args(["--radius", "0.1"]).output().unwrap();
     assert!(!missing.status.success() && String::from_utf8_lossy(&missing.stderr).contains("none.ply"));
+    // The run flags are those of `curvature`: the default spelled out gives the same curves,
+    // another estimator traces its own field, and what cannot work is refused.
+    let run = |out: &std::path::Path, extra: &[&str]| {
+        Command::new(bin())
+            .arg("curves")
+            .arg(&input)
+            .arg("-o")
+            .arg(out)
+            .args(["--radius", "0.1", "--spacing", "0.2", "--progress", "none"])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let same = d.path().join("c3.ply");
+    let o = run(&same, &["--estimator", "ball-robust", "--integrator", "columns", "--voxels-per-radius", "16", "--threads", "1"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&same).unwrap() == bytes, "the default spelled out changed the curves");
+    let o = run(&same, &["--estimator", "ball-surface", "--on", "smooth"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for (extra, says) in [
+        (&["--estimator", "ball", "--on", "smooth"][..], "--on smooth needs the offsets"),
+        (&["--estimator", "ball,ball-robust"][..], "one --estimator"),
+    ] {
+        let o = run(&same, extra);
+        assert!(
+            !o.status.success() && String::from_utf8_lossy(&o.stderr).contains(says),
+            "{extra:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
 }
