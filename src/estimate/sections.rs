@@ -15,8 +15,8 @@
 //! (k1, k2) and odd under the complement (k1, k2 → −k2, −k1 with x ↔ y). Tried first and not
 //! kept: the quadric k1x² + k2y² + cz² + 2z ≤ 0 with one c (the larger curvature), which
 //! leaves the less curved section an ellipse: on the meshed torus (1, 0.4) at r = 0.2,
-//! r/h = 32 it gave the inner equator +3.8% in k1 and the outer −0.6% in k2, where this
-//! model's every section is exact.
+//! r/h = 32 it gave the inner equator +3.8% in k1 and the outer −0.6% in k2, where both of this
+//! model's principal sections are the torus's.
 //!
 //! **The moments.** The solid is even in x and y, so the barycenter lies on the z-axis and
 //! the covariance is diagonal: the tangential eigenvalues are M1 = ∫x², M2 = ∫y² about the
