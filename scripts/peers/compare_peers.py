@@ -196,11 +196,11 @@ def iicurv_tool(binary, ply, truth, radii, workdir):
     return results
 
 
-def meshlab(v, t, filters):
+def meshlab(v, t, filters, timed=False):
     """Runs pymeshlab filters on the mesh (v, t) in a child process, which MeshLab's APSS can
     crash (a double free on noisy meshes at small scales): each filter is (name, kwargs), and
-    the result is the vertex scalar and the two principal directions after each, or None when
-    the child died."""
+    the result is the vertex scalar and the two principal directions after each (`timed`: the
+    filters' seconds instead), or None when the child died."""
     ctx = multiprocessing.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
 
@@ -209,11 +209,13 @@ def meshlab(v, t, filters):
         ms = ml.MeshSet()
         ms.add_mesh(ml.Mesh(v, t))
         out = []
+        t0 = time.perf_counter()
         for name, kwargs in filters:
             getattr(ms, name)(**kwargs)
-            m = ms.current_mesh()
-            out.append((m.vertex_scalar_array().copy(), m.vertex_curvature_principal_dir1_matrix().copy(), m.vertex_curvature_principal_dir2_matrix().copy()))
-        child.send(out)
+            if not timed:
+                m = ms.current_mesh()
+                out.append((m.vertex_scalar_array().copy(), m.vertex_curvature_principal_dir1_matrix().copy(), m.vertex_curvature_principal_dir2_matrix().copy()))
+        child.send(time.perf_counter() - t0 if timed else out)
 
     proc = ctx.Process(target=work)
     proc.start()
@@ -283,6 +285,44 @@ def jet_tool(jet, v, t, truth, edge, degree, workdir):
     return best_of(f"CGAL jet, degree {degree}", trials)
 
 
+def speed(a):
+    """Throughput in one run on a remeshed unit sphere of about 500k triangles at r = 0.1, one
+    thread: iicurv's whole process (`ball` and `ball-surface`, r/h = 16), the peers' compute
+    (MeshLab's filters timed in their child process, the jet program's whole process)."""
+    expr, half = SHAPES["sphere"]
+    clean, tris, _ = make_shape(expr, half, a.triangles)
+    edge = mean_edge(clean, tris)
+    r = 0.1
+    print(f"# sphere: {len(clean)} vertices, {len(tris)} triangles, mean edge {edge:.4g}, r = {r} ({r / edge:.1f} edges)", file=sys.stderr)
+    rows = []
+    with tempfile.TemporaryDirectory() as work:
+        ply = os.path.join(work, "sphere.ply")
+        write_ply(ply, clean, tris)
+        for est in ["ball", "ball-surface"]:
+            t = time.perf_counter()
+            cmd = [a.iicurv, "curvature", ply, "-o", os.path.join(work, "o.csv"), "--radius", str(r), "--estimator", est, "--threads", "1", "--progress", "none"]
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            rows.append((f"iicurv `{est}`, r/h = 16 (whole process)", time.perf_counter() - t))
+        os.environ["OMP_NUM_THREADS"] = "1"
+        for name, filters in [
+            ("MeshLab 1-ring quadric fitting", [("compute_curvature_principal_directions_per_vertex", dict(method="Quadric Fitting", autoclean=False))]),
+            (f"MeshLab APSS, filter scale {r / edge:.1f}", [("compute_curvature_and_color_apss_per_vertex", dict(filterscale=r / edge, curvaturetype="K1"))]),
+        ]:
+            out = meshlab(clean, tris, filters, timed=True)
+            rows.append((name, out if out is not None else float("nan")))
+        src = os.path.join(work, "jet.in")
+        with open(src, "wb") as f:
+            f.write(np.uint64(len(clean)).tobytes())
+            f.write(np.ascontiguousarray(np.hstack([clean, vertex_normals(clean, tris)]), "<f8").tobytes())
+        t = time.perf_counter()
+        subprocess.run([a.jet, src, os.path.join(work, "jet.out"), f"{r:.9g}", "2"], check=True)
+        rows.append(("CGAL jet fitting, degree 2 (whole process)", time.perf_counter() - t))
+    print("| tool | time (s) | vertices/s |")
+    print("|---|---|---|")
+    for name, secs in rows:
+        print(f"| {name} | {secs:.2f} | {len(clean) / secs:.0f} |")
+
+
 def fmt(e, key, digits=2):
     x = e[key]
     return "—" if x is None else f"{x:.{digits}f}"
@@ -296,7 +336,12 @@ def main():
     ap.add_argument("--shapes", default=",".join(SHAPES), help="comma-separated shape names (default: all)")
     ap.add_argument("--noise", default=",".join(str(s) for s in NOISE), help="noise levels, shares of the diagonal")
     ap.add_argument("--tools", default="iicurv,apss,quadric,jet", help="comma-separated: iicurv, apss, quadric, jet")
+    ap.add_argument("--speed", action="store_true", help="the throughput table instead (a sphere of --triangles, default 500k here)")
     a = ap.parse_args()
+    if a.speed:
+        if a.triangles == 50000:
+            a.triangles = 500000
+        return speed(a)
     rows = []
     with tempfile.TemporaryDirectory() as work:
         for name in a.shapes.split(","):
