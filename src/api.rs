@@ -125,10 +125,8 @@ impl<'m> Curvature<'m> {
             job::run(self.mesh, &cfg, &|_, done, total| progress.report(Stage::Tiles, done as u64, total as u64))
         })?;
         let auto = self.params.auto.then(|| {
-            let mut used = vec![false; self.mesh.positions.len()];
-            self.mesh.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
-            let used = used.iter().filter(|&&u| u).count().max(1) as f64;
-            AutoScale::new(&store, &cfg.radii_world, self.mesh.view().area() / used)
+            let view = self.mesh.view();
+            AutoScale::new(&store, &cfg.radii_world, view.area() / view.referenced().max(1) as f64)
         });
         Ok(CurvatureField { store, scales, auto })
     }

@@ -161,14 +161,15 @@ class Truth:
         return out
 
 
-def run_iicurv(binary, ply, radii, estimators, workdir):
+def run_iicurv(binary, ply, radii, estimators, workdir, extra=(), parse=True):
+    """One `iicurv curvature` run: its CSV (None without `parse`) and its wall clock."""
     out = os.path.join(workdir, "iicurv.csv")
     spec = ",".join(r if isinstance(r, str) else f"{r:.9g}" for r in radii)
-    cmd = [binary, "curvature", ply, "-o", out, "--radius", spec, "--estimator", ",".join(estimators), "--progress", "none", "--summary", "json"]
+    cmd = [binary, "curvature", ply, "-o", out, "--radius", spec, "--estimator", ",".join(estimators), "--progress", "none", "--summary", "json", *extra]
     t = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     secs = time.perf_counter() - t
-    d = np.genfromtxt(out, delimiter=",", names=True)
+    d = np.genfromtxt(out, delimiter=",", names=True) if parse else None
     os.remove(out)
     return d, secs
 
@@ -269,12 +270,17 @@ def quadric_tool(v, t, truth, edge):
     return best_of("MeshLab quadric fit", trials)
 
 
+def write_jet_input(path, v, t):
+    """The jet program's input: the vertex count, then positions and outward normals."""
+    with open(path, "wb") as out:
+        out.write(np.uint64(len(v)).tobytes())
+        out.write(np.ascontiguousarray(np.hstack([v, vertex_normals(v, t)]), "<f8").tobytes())
+
+
 def jet_tool(jet, v, t, truth, edge, degree, workdir):
     src = os.path.join(workdir, "jet.in")
     dst = os.path.join(workdir, "jet.out")
-    with open(src, "wb") as out:
-        out.write(np.uint64(len(v)).tobytes())
-        out.write(np.ascontiguousarray(np.hstack([v, vertex_normals(v, t)]), "<f8").tobytes())
+    write_jet_input(src, v, t)
     trials = []
     for mult in LADDER:
         tm = time.perf_counter()
@@ -299,10 +305,8 @@ def speed(a):
         ply = os.path.join(work, "sphere.ply")
         write_ply(ply, clean, tris)
         for est in ["ball", "ball-surface"]:
-            t = time.perf_counter()
-            cmd = [a.iicurv, "curvature", ply, "-o", os.path.join(work, "o.csv"), "--radius", str(r), "--estimator", est, "--threads", "1", "--progress", "none"]
-            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-            rows.append((f"iicurv `{est}`, r/h = 16 (whole process)", time.perf_counter() - t))
+            _, secs = run_iicurv(a.iicurv, ply, [r], [est], work, extra=["--threads", "1"], parse=False)
+            rows.append((f"iicurv `{est}`, r/h = 16 (whole process)", secs))
         os.environ["OMP_NUM_THREADS"] = "1"
         for name, filters in [
             ("MeshLab 1-ring quadric fitting", [("compute_curvature_principal_directions_per_vertex", dict(method="Quadric Fitting", autoclean=False))]),
@@ -311,9 +315,7 @@ def speed(a):
             out = meshlab(clean, tris, filters, timed=True)
             rows.append((name, out if out is not None else float("nan")))
         src = os.path.join(work, "jet.in")
-        with open(src, "wb") as f:
-            f.write(np.uint64(len(clean)).tobytes())
-            f.write(np.ascontiguousarray(np.hstack([clean, vertex_normals(clean, tris)]), "<f8").tobytes())
+        write_jet_input(src, clean, tris)
         t = time.perf_counter()
         subprocess.run([a.jet, src, os.path.join(work, "jet.out"), f"{r:.9g}", "2"], check=True)
         rows.append(("CGAL jet fitting, degree 2 (whole process)", time.perf_counter() - t))

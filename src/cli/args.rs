@@ -108,13 +108,15 @@ pub struct RunArgs {
 }
 
 impl RunArgs {
-    /// The library parameters at `radii`, choosing among them per vertex when `auto`.
+    /// The library parameters at `radii`, choosing among them per vertex when `auto`; without
+    /// `--estimator`, `ball` (`ball-surface` when `auto`).
     pub fn params(&self, radii: &[Radius], auto: bool) -> Params {
-        let estimators = match (&self.estimator[..], auto) {
-            ([], false) => vec![Estimator::Ball],
-            ([], true) => vec![Estimator::BallSurface],
-            (e, _) => e.to_vec(),
-        };
+        self.params_or(radii, auto, if auto { Estimator::BallSurface } else { Estimator::Ball })
+    }
+
+    /// [`RunArgs::params`] with `default` as the estimator when `--estimator` is not given.
+    pub fn params_or(&self, radii: &[Radius], auto: bool, default: Estimator) -> Params {
+        let estimators = if self.estimator.is_empty() { vec![default] } else { self.estimator.clone() };
         Params { radii: radii.to_vec(), estimators, voxels_per_radius: self.voxels_per_radius, integrator: self.integrator, auto }
     }
 }

@@ -208,10 +208,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
     let t0 = Instant::now();
     let rep = Reporter::new(a.opts.progress);
     let memory = a.opts.memory.unwrap_or_else(budget::default_budget);
-    let mut params = a.run.params(&[a.radius], false);
-    if a.run.estimator.is_empty() {
-        params.estimators = vec![Estimator::BallRobust];
-    }
+    let params = a.run.params_or(&[a.radius], false, Estimator::BallRobust);
     params.validate()?;
     if params.estimators.len() > 1 {
         bail!("curves traces the directions of one estimator; give one --estimator");

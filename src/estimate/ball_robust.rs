@@ -46,7 +46,7 @@ pub fn ball_robust_curvature(m: &Moments, radius_vox: f64, h_world: f64) -> Opti
     let r = radius_vox;
     let p = Pca::of_ball(m, r)?;
     let (h, offset) = offset_fit(m, &p, r);
-    let half = 12.0 * (p.m2 - p.m1) / (PI * r.powi(6));
+    let half = p.half_anisotropy(r);
     Some(p.curvature(h + half, h - half, offset * h_world * h_world, p.t1, p.t2, h_world))
 }
 

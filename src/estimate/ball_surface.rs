@@ -21,7 +21,6 @@ use super::pca::Pca;
 use super::{BallCurvature, Estimate, FifthField, Inputs, Request, ball_robust, lens, sections};
 use crate::integrate::Moments;
 use glam::DVec3;
-use std::f64::consts::PI;
 
 /// Steps of the projection onto the surface seen at scale r.
 pub const STEPS: usize = 2;
@@ -72,8 +71,8 @@ impl Estimate for BallSurface {
         }
         // Both curvatures and the offset for the surface of circular sections, else the
         // sphere's and the leading-order anisotropy (eqs. 11–12).
-        let (k1, k2, delta) = sections::invert(r, m.v, p.m1, p.m2, (kappa, delta)).unwrap_or_else(|| {
-            let half = 12.0 * (p.m2 - p.m1) / (PI * r.powi(6));
+        let (k1, k2, delta) = sections::invert(r, m.v, &p, (kappa, delta)).unwrap_or_else(|| {
+            let half = p.half_anisotropy(r);
             (kappa + half, kappa - half, delta)
         });
         let offset = delta - moved.dot(p.normal);

@@ -63,6 +63,12 @@ impl Pca {
         Pca::new(m, m.v, |s| -s)
     }
 
+    /// Half the curvature difference of a ball neighbourhood of radius `r` (grid units) to
+    /// leading order, (κ1 − κ2)/2 = 12(M2 − M1)/(πr⁶) (eqs. 11–12).
+    pub fn half_anisotropy(&self, r: f64) -> f64 {
+        12.0 * (self.m2 - self.m1) / (PI * r.powi(6))
+    }
+
     /// `d` with its sign fixed so that (d, n × d, n) is right-handed with `other` as n × d: a
     /// line field has no sign, this makes the output's deterministic.
     fn oriented(&self, d: DVec3, other: DVec3) -> DVec3 {

@@ -33,6 +33,7 @@
 //! (H, g, δ) from the lens fit and the leading-order anisotropy.
 
 use super::lens;
+use super::pca::Pca;
 use glam::{DMat3, DVec3};
 use std::f64::consts::PI;
 use std::sync::OnceLock;
@@ -219,20 +220,20 @@ impl Table {
 }
 
 /// The curvatures k1 ≥ k2 and the centre's offset δ (units of `r`) whose model has volume `v`
-/// and tangential eigenvalues `m1` ≤ `m2` (along k1 and k2), starting from the sphere fit
-/// (`kappa`, `delta`) of [`lens::invert`]; `None` where the iteration leaves the table or does
+/// and the tangential eigenvalues M1 ≤ M2 of `p` (along k1 and k2), starting from the sphere fit
+/// (`kappa`, `delta`) of [`lens::invert`] and `p`'s leading-order anisotropy; `None` where the iteration leaves the table or does
 /// not converge. The chord method: the Jacobian at the start (finite differences), a few steps
 /// with it, since the g² terms change it little.
-pub fn invert(r: f64, v: f64, m1: f64, m2: f64, (kappa, delta): (f64, f64)) -> Option<(f64, f64, f64)> {
+pub fn invert(r: f64, v: f64, p: &Pca, (kappa, delta): (f64, f64)) -> Option<(f64, f64, f64)> {
     let table = Table::get();
     // Dimensionless: r = 1; x = (H, g, δ).
-    let want = DVec3::new(v / r.powi(3), (m1 + m2) / r.powi(5), (m2 - m1) / r.powi(5));
+    let want = DVec3::new(v / r.powi(3), (p.m1 + p.m2) / r.powi(5), (p.m2 - p.m1) / r.powi(5));
     let residual = |x: DVec3| -> Option<DVec3> {
         let [dv, dt, a] = table.at(x.x, x.y, x.z)?;
         let l = lens::moments(1.0, x.x, x.z);
         Some(DVec3::new(l.v + dv, l.tan + dt, x.y * a) - want)
     };
-    let mut x = DVec3::new(kappa * r, (want.z * 12.0 / PI).max(0.0), delta / r);
+    let mut x = DVec3::new(kappa * r, p.half_anisotropy(r).max(0.0) * r, delta / r);
     let mut f = residual(x)?;
     let e = 1e-6;
     let col = |k: usize| -> Option<DVec3> {
@@ -321,7 +322,8 @@ mod tests {
             let lead = (start.0 + half - k1).abs().max((start.0 - half - k2).abs());
             for r in [1.0f64, 0.01] {
                 let s = r.powi(5);
-                let (a, b, delta) = invert(r, m.v * r.powi(3), m.xx * s, m.yy * s, (start.0 / r, start.1 * r)).expect("converges");
+                let p = Pca { normal: DVec3::Z, m1: m.xx * s, m2: m.yy * s, m3: 0.0, t1: DVec3::X, t2: DVec3::Y, s: DVec3::ZERO };
+                let (a, b, delta) = invert(r, m.v * r.powi(3), &p, (start.0 / r, start.1 * r)).expect("converges");
                 let e = (a * r - k1).abs().max((b * r - k2).abs()).max((delta / r - d).abs());
                 assert!(
                     e < tol && e < 0.2 * lead,

@@ -183,6 +183,13 @@ impl MeshView<'_> {
             .reduce(empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
 
+    /// Number of vertices some triangle references.
+    pub fn referenced(&self) -> usize {
+        let mut used = vec![false; self.positions.len()];
+        self.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
+        used.iter().filter(|&&u| u).count()
+    }
+
     /// The triangles' total area, world units².
     pub fn area(&self) -> f64 {
         let p = |i: u32| self.positions[i as usize];
