@@ -9,8 +9,6 @@
 use clap::Parser;
 use iicurv::cli::args::Args;
 use iicurv::mesh::shapes::Shape;
-use iicurv::output::ply::write_ply;
-use iicurv::store::NoValues;
 use std::path::Path;
 
 fn run(argv: &[&str]) {
@@ -69,7 +67,7 @@ fn main() {
     let mesh = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.003);
     println!("torus: {} vertices, {} triangles", mesh.positions.len(), mesh.triangles.len());
     let mut w = std::io::BufWriter::new(std::fs::File::create(&torus).unwrap());
-    write_ply(&mut w, mesh.polygon_mesh(), &NoValues, &iicurv::output::view::View::NONE, &[], false).unwrap();
+    iicurv::output::ply::write_mesh(&mut w, mesh.polygon_mesh(), false).unwrap();
     drop(w);
     drop(mesh);
     bench(&torus, dir.path());

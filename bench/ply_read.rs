@@ -4,8 +4,6 @@
 //! on the shared meshes when present. Run by `scripts/bench.sh`.
 use iicurv::mesh::read_mesh;
 use iicurv::mesh::shapes::icosphere;
-use iicurv::output::ply::write_ply;
-use iicurv::store::NoValues;
 use std::io::Write;
 
 fn main() {
@@ -13,7 +11,7 @@ fn main() {
     let dir = tempfile::tempdir().unwrap();
     let le = dir.path().join("le.ply");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&le).unwrap());
-    write_ply(&mut f, mesh.polygon_mesh(), &NoValues, &iicurv::output::view::View::NONE, &[], false).unwrap();
+    iicurv::output::ply::write_mesh(&mut f, mesh.polygon_mesh(), false).unwrap();
     f.flush().unwrap();
     drop(f);
     // Big-endian copy of the same data, converted field by field.
@@ -34,7 +32,7 @@ fn main() {
     std::fs::write(&bep, &be).unwrap();
     let asc = dir.path().join("ascii.ply");
     let mut f = std::io::BufWriter::new(std::fs::File::create(&asc).unwrap());
-    write_ply(&mut f, mesh.polygon_mesh(), &NoValues, &iicurv::output::view::View::NONE, &[], true).unwrap();
+    iicurv::output::ply::write_mesh(&mut f, mesh.polygon_mesh(), true).unwrap();
     f.flush().unwrap();
     drop(f);
     let (mut obj, mut off) = (String::new(), format!("OFF\n{} {} 0\n", nv, mesh.triangles.len()));

@@ -1,13 +1,19 @@
-"""Whether MeshLab (pymeshlab), ParaView's reader (VTK's vtkPLYReader), trimesh, Open3D and plyfile read iicurv's PLY output as
-curvature: each must see the standard properties (normals, quality, colours) with the values of
-the fields they come from, and, where it reads custom properties, every named field with the
-values of the CSV output of the same job. Usage: viewers.py RESULT.ply RESULT-ascii.ply RESULT.csv
+"""Whether MeshLab (pymeshlab), ParaView's reader (VTK's vtkPLYReader), trimesh, Open3D, plyfile
+and CloudCompare read iicurv's PLY output as curvature: each must see the standard properties
+(normals, quality, colours) with the values of the fields they come from, and, where it reads
+custom properties, every named field with the values of the CSV output of the same job; and
+whether input colours kept with `--keep color` reach each of them.
+
+Usage: viewers.py RESULT.ply RESULT-ascii.ply RESULT.csv KEPT.ply CLOUDCOMPARE.asc RGB.npy
+KEPT.ply is a job on RESULT.ply with `--keep color`; CLOUDCOMPARE.asc is CloudCompare's ASCII
+export of a job written with `--scalar-prefix`; the colours found are saved to RGB.npy for the
+Blender check (viewers_blender.py).
 """
 import sys
 
 import numpy as np
 
-ply_bin, ply_ascii, csv_path = sys.argv[1:4]
+ply_bin, ply_ascii, csv_path, kept_path, cc_path, rgb_out = sys.argv[1:7]
 failures = []
 
 
@@ -56,6 +62,9 @@ for path in (ply_bin, ply_ascii):
     check(f"{tag}: colours are the cool-warm map of H over +-{rng}", same(rgbs[-1], np.rint(want), 1.0))
 check("binary and ASCII colours agree", same(rgbs[0], rgbs[1]))
 ok_rgb = rgbs[0]
+np.save(rgb_out, ok_rgb)
+kv = plyfile.PlyData.read(kept_path)["vertex"].data
+check("plyfile --keep color: the input's colours, as uchar", same(np.stack([kv["red"], kv["green"], kv["blue"]], 1), ok_rgb) and kv["red"].dtype == np.uint8)
 
 import trimesh
 
@@ -65,6 +74,7 @@ check("trimesh: vertex normals are nx ny nz", same(m.vertex_normals, normal, 1e-
 check("trimesh: vertex colours", same(m.visual.vertex_colors[:, :3], ok_rgb))
 raw = m.metadata["_ply_raw"]["vertex"]["data"]
 check("trimesh: named fields in metadata['_ply_raw']", all(same(f32(raw[n]), f32(csv[n])) for n in names))
+check("trimesh --keep color: the input's colours", same(trimesh.load(kept_path, process=False).visual.vertex_colors[:, :3], ok_rgb))
 
 import open3d as o3d
 
@@ -72,6 +82,7 @@ om = o3d.io.read_triangle_mesh(ply_bin)
 check("Open3D: vertex normals", om.has_vertex_normals() and same(np.asarray(om.vertex_normals), normal, 1e-6))
 check("Open3D: vertex colours", om.has_vertex_colors() and same(np.rint(np.asarray(om.vertex_colors) * 255), ok_rgb))
 tm = o3d.t.io.read_triangle_mesh(ply_bin)
+check("Open3D --keep color: the input's colours", same(np.rint(np.asarray(o3d.io.read_triangle_mesh(kept_path).vertex_colors) * 255), ok_rgb))
 check("Open3D tensor: normals and colours", same(tm.vertex.normals.numpy(), normal, 1e-6) and same(np.rint(tm.vertex.colors.numpy() * 255), ok_rgb))
 
 import vtk
@@ -83,6 +94,9 @@ r.Update()
 pd = r.GetOutput().GetPointData()
 check("VTK (ParaView): normals", pd.GetNormals() is not None and same(vtk_to_numpy(pd.GetNormals()), normal, 1e-6))
 check("VTK (ParaView): colours", pd.GetScalars() is not None and same(vtk_to_numpy(pd.GetScalars()), ok_rgb))
+r.SetFileName(kept_path)
+r.Update()
+check("VTK (ParaView) --keep color: the input's colours", same(vtk_to_numpy(r.GetOutput().GetPointData().GetScalars()), ok_rgb))
 
 import pymeshlab
 
@@ -95,6 +109,23 @@ for path in (ply_bin, ply_ascii):
     check(f"{tag}: quality = ball_H_r0", same(mm.vertex_scalar_array(), f32(csv["ball_H_r0"]), 1e-6))
     check(f"{tag}: normals", same(mm.vertex_normal_matrix(), normal, 1e-6))
     check(f"{tag}: colours", same(np.rint(mm.vertex_color_matrix()[:, :3] * 255), ok_rgb))
+ms = pymeshlab.MeshSet()
+ms.load_new_mesh(kept_path)
+check("MeshLab --keep color: the input's colours", same(np.rint(ms.current_mesh().vertex_color_matrix()[:, :3] * 255), ok_rgb))
+
+# CloudCompare's ASCII export: "//X Y Z R G B <scalar fields> Nx Ny Nz", 8 decimals; it loads
+# the scalar_-prefixed properties as scalar fields (named without the prefix) and keeps
+# normals in its own compressed form (measured: up to 2.3e-3 off).
+with open(cc_path) as f:
+    head = f.readline().lstrip("/").split()
+cc = np.loadtxt(cc_path, comments="//")
+col = {n: cc[:, i] for i, n in enumerate(head)}
+fields = [n for n in head if n not in ("X", "Y", "Z", "R", "G", "B", "Nx", "Ny", "Nz")]
+check("CloudCompare: every named field is a scalar field", sorted(fields) == sorted(names), f"{fields}")
+check("CloudCompare: field values", all(same(col[n], f32(csv[n]), 1e-8) for n in fields if n in names))
+check("CloudCompare: vertices", same(np.stack([col["X"], col["Y"], col["Z"]], 1), f32(xyz), 1e-8))
+check("CloudCompare: colours", same(np.stack([col["R"], col["G"], col["B"]], 1), ok_rgb))
+check("CloudCompare: normals", same(np.stack([col["Nx"], col["Ny"], col["Nz"]], 1), normal, 5e-3))
 
 if failures:
     sys.exit(f"{len(failures)} viewer checks failed: {failures}")

@@ -9,7 +9,7 @@ use crate::job::params::{Params, Radius};
 use crate::mesh::shapes::Shape;
 use crate::output::{OutputFile, ply};
 use crate::progress::Progress;
-use crate::store::{NoValues, Records};
+use crate::store::Records;
 use crate::temp::TempPath;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -68,7 +68,7 @@ pub fn run(output: &Path, params: &Params, opts: &JobOptions, progress: &dyn Pro
     let (input, file) = TempPath::file_for(output).map_err(|cause| crate::output::OutputError::Io { path: output.to_owned(), cause })?;
     let io = |cause| crate::output::OutputError::Io { path: input.path().to_owned(), cause };
     let mut w = std::io::BufWriter::new(file);
-    ply::write_ply(&mut w, mesh.polygon_mesh(), &NoValues, &crate::output::view::View::NONE, &[], false).map_err(io)?;
+    ply::write_mesh(&mut w, mesh.polygon_mesh(), false).map_err(io)?;
     w.into_inner().map_err(|e| io(e.into_error()))?;
     let job_dir = TempPath::dir_for(output).map_err(|cause| crate::output::OutputError::Io { path: output.to_owned(), cause })?;
     let t = Instant::now();

@@ -16,7 +16,7 @@
 //! let dir = tempfile::tempdir()?;
 //! let input = dir.path().join("torus.ply");
 //! let torus = Shape::Torus { major: 1.0, minor: 0.3 }.mesh(0.05);
-//! iicurv::output::write_atomic(&input, |w| ply::write_ply(w, torus.polygon_mesh(), &iicurv::store::NoValues, &iicurv::output::view::View::NONE, &[], false))?;
+//! iicurv::output::write_atomic(&input, |w| ply::write_mesh(w, torus.polygon_mesh(), false))?;
 //!
 //! let params = Params::new(&[Radius::Diag(0.03)]);
 //! let job = Job::create(&dir.path().join("job"), &input, &params, &JobOptions::default())?;

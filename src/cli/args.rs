@@ -188,6 +188,17 @@ pub struct OutputArgs {
     /// vertex is flagged); named as for --quality. Default: the --quality default.
     #[arg(long, value_name = "FIELD")]
     pub color: Option<Pick>,
+    /// Input vertex properties to carry into the output after the fields, each with its own
+    /// name and type: `all`, `color` (red green blue alpha) or names separated by commas
+    /// (`color,confidence`). PLY input only. Kept `red green blue`, `quality` or `nx ny nz`
+    /// replace the standard properties of those names (the colour map is then not written).
+    #[arg(long, value_name = "PROPS")]
+    pub keep: Option<crate::output::keep::KeepSpec>,
+    /// Begin every field's name with `scalar_`, CloudCompare's mark of a scalar field:
+    /// CloudCompare then loads each field as a scalar field without asking (other readers see
+    /// the longer names; iicurv's own readers accept both).
+    #[arg(long)]
+    pub scalar_prefix: bool,
     /// The end-of-run summary and warnings on stderr: a line of text, or JSON objects (one per
     /// warning, then the summary with per-scale percentiles of k1, k2 and H, NaN and flag
     /// counts, stage times and peak memory).

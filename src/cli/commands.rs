@@ -35,7 +35,7 @@ fn job_dir(job: &Option<PathBuf>, output: &Path) -> Result<(PathBuf, Option<Temp
 
 /// The output options `a` asks for: the format from --format or the output's extension, and
 /// the fields of the viewers' properties, checked against the output's `names` when known.
-fn output_options(a: &OutputArgs, names: Option<&[String]>) -> Result<OutputOptions> {
+fn output_options(a: &OutputArgs, names: &[String], input: &Path) -> Result<OutputOptions> {
     let Some(format) = a.format.map(Format::from).or_else(|| Format::of_path(&a.output)) else {
         if a.output.is_dir() {
             return Err(crate::output::OutputError::IsDirectory { path: a.output.clone() }.into());
@@ -46,11 +46,13 @@ fn output_options(a: &OutputArgs, names: Option<&[String]>) -> Result<OutputOpti
         bail!("--quality and --color are PLY properties; the CSV output has every field as a named column");
     }
     for (flag, pick) in [("quality", &a.quality), ("color", &a.color)] {
-        if let (Some(names), Some(Pick::Field(f))) = (names, pick) {
+        if let Some(Pick::Field(f)) = pick {
             view::find(names, flag, f)?;
         }
     }
-    Ok(OutputOptions { format, ascii: a.ascii, quality: a.quality.clone().unwrap_or_default(), color: a.color.clone().unwrap_or_default() })
+    let (quality, color) = (a.quality.clone().unwrap_or_default(), a.color.clone().unwrap_or_default());
+    let keep = crate::output::keep::resolve(a.keep.as_ref(), input, names, &quality, &color)?;
+    Ok(OutputOptions { format, ascii: a.ascii, quality, color, keep, scalar_prefix: a.scalar_prefix })
 }
 
 /// A warning on stderr: a line of text, or a JSON object.
@@ -144,7 +146,7 @@ pub fn curvature(a: &CurvatureArgs, features: Option<f64>) -> Result<()> {
         Some(_) => crate::features::names(radii.len()),
         None => crate::store::schema::output_names(radii.len(), &params.estimators, auto),
     };
-    let out_opts = output_options(&a.out, Some(&names))?;
+    let out_opts = output_options(&a.out, &names, &a.input)?;
     with_threads(a.run.threads.map(usize::from), || -> Result<()> {
         if a.plan {
             let plan = Plan::for_input(&a.input, &params, &opts, rayon::current_num_threads())?;
@@ -190,9 +192,9 @@ pub fn features(a: &FeaturesArgs) -> Result<()> {
 /// `iicurv merge`: writes the output of a job whose shards have all finished.
 pub fn merge(a: &MergeArgs) -> Result<()> {
     let t0 = Instant::now();
-    let out_opts = output_options(&a.out, None)?;
     let job = Job::open(&a.job, a.memory.unwrap_or_else(budget::default_budget))?;
     let input = job.input()?;
+    let out_opts = output_options(&a.out, &job.output_names()?, &input)?;
     let out = OutputFile::create(&a.out.output, &[&input])?;
     let rep = Reporter::new(a.progress);
     let s = job.write_output(out, OutputKind::Records, out_opts, &rep)?;

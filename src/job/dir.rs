@@ -71,6 +71,9 @@ pub enum JobError {
     /// A field asked for the viewers' properties is not in the output.
     #[error(transparent)]
     Field(#[from] crate::output::view::NoField),
+    /// An input property to keep cannot be.
+    #[error(transparent)]
+    Keep(#[from] crate::output::keep::KeepError),
     /// The directory has other files and no manifest: it is not a job's, and iicurv never
     /// writes into such a directory.
     #[error("{dir} is not empty and is not an iicurv job directory (it has no {MANIFEST}); give --job a new or empty directory")]
@@ -253,6 +256,10 @@ pub struct OutputOptions {
     pub quality: Pick,
     /// See `quality`.
     pub color: Pick,
+    /// Input vertex properties written after the fields ([`crate::output::keep::resolve`]).
+    pub keep: Vec<crate::mesh::ply_props::VertexProperty>,
+    /// Field names begin with [`crate::store::schema::SCALAR_PREFIX`] (for CloudCompare).
+    pub scalar_prefix: bool,
 }
 
 /// What the output pass found.
@@ -618,6 +625,13 @@ impl Job {
     /// The input the job was made for.
     pub fn input(&self) -> Result<PathBuf, JobError> {
         Ok(self.manifest()?.input.path)
+    }
+
+    /// The names of the fields of the job's curvature output.
+    pub fn output_names(&self) -> Result<Vec<String>, JobError> {
+        let m = self.manifest()?;
+        let cfg = self.config()?;
+        Ok(crate::store::schema::output_names(cfg.radii_world.len(), &cfg.estimators, m.params.auto))
     }
 
     /// The resolved configuration, once the job is planned.
@@ -1088,12 +1102,17 @@ impl Job {
         let view = match opts.format {
             Format::Ply => {
                 let default = if feats.is_some() { "feature" } else { "H" };
-                View::new(inner, n as usize, opts.quality.name(default), opts.color.name(default))?
+                let view = View::new(inner, n as usize, opts.quality.name(default), opts.color.name(default))?;
+                crate::output::keep::without_kept(view, &opts.keep)
             }
             Format::Csv => View::NONE,
         };
+        let mut kept = crate::output::keep::Kept::open(&self.input()?, opts.keep, info.vertices)?;
         let sample = feats.is_none().then(|| (n as usize).div_ceil(1 << 20).max(1));
-        let vals = Reporting { inner, progress, n, first_field, nan: vec![Default::default(); ns], sample, samples: Default::default() };
+        let prefix = if opts.scalar_prefix { crate::store::schema::SCALAR_PREFIX } else { "" };
+        let names = inner.names().iter().map(|n| format!("{prefix}{n}")).collect();
+        let vals =
+            Reporting { inner, names, progress, n, first_field, nan: vec![Default::default(); ns], sample, samples: Default::default() };
         let header = ResultHeader {
             estimators: cfg.estimators.clone(),
             integrator: cfg.integrator,
@@ -1115,8 +1134,8 @@ impl Job {
             polygons: mapped.polygons(),
         };
         out.write(|w| match opts.format {
-            Format::Ply => ply::write_ply(w, src, &vals, &view, &header.comments(), opts.ascii),
-            Format::Csv => csv::write_csv(w, src.positions, &vals),
+            Format::Ply => ply::write_ply(w, src, &vals, &view, &mut kept, &header.comments(), opts.ascii),
+            Format::Csv => csv::write_csv(w, src.positions, &vals, &mut kept),
         })?;
         progress.report(Stage::Output, n, n);
         summary.nan = vals.nan.iter().map(std::cell::Cell::get).collect();
@@ -1209,6 +1228,8 @@ fn plan_config(params: &Params, tile_columns: Option<i64>, diag: f64, size: &bud
 /// field), so that the output pass is the only read of the records.
 struct Reporting<'a> {
     inner: &'a dyn VertexValues,
+    /// The names written: the inner ones, with the prefix asked for.
+    names: Vec<String>,
     progress: &'a dyn Progress,
     n: u64,
     /// Offset of each scale's first k1 in a vertex's values.
@@ -1246,7 +1267,7 @@ impl Reporting<'_> {
 
 impl VertexValues for Reporting<'_> {
     fn names(&self) -> &[String] {
-        self.inner.names()
+        &self.names
     }
     fn values(&self, v: usize, out: &mut [f32]) {
         self.inner.values(v, out);

@@ -13,6 +13,7 @@
 pub mod compressed;
 pub mod obj_read;
 pub mod off_read;
+pub mod ply_props;
 pub mod ply_read;
 pub mod shapes;
 pub mod stl_read;

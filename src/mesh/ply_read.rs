@@ -142,19 +142,41 @@ impl ReadStats {
     }
 }
 
-#[derive(Clone, Copy, Debug, PartialEq)]
-enum Scalar {
+/// A PLY scalar type.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Scalar {
+    /// `char`, `int8`.
     I8,
+    /// `uchar`, `uint8`.
     U8,
+    /// `short`, `int16`.
     I16,
+    /// `ushort`, `uint16`.
     U16,
+    /// `int`, `int32`.
     I32,
+    /// `uint`, `uint32`.
     U32,
+    /// `float`, `float32`.
     F32,
+    /// `double`, `float64`.
     F64,
 }
 
 impl Scalar {
+    /// The type's PLY name, as written in a header.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scalar::I8 => "char",
+            Scalar::U8 => "uchar",
+            Scalar::I16 => "short",
+            Scalar::U16 => "ushort",
+            Scalar::I32 => "int",
+            Scalar::U32 => "uint",
+            Scalar::F32 => "float",
+            Scalar::F64 => "double",
+        }
+    }
     fn parse(s: &str) -> Option<Scalar> {
         Some(match s {
             "char" | "int8" => Scalar::I8,
@@ -168,7 +190,8 @@ impl Scalar {
             _ => return None,
         })
     }
-    fn size(self) -> usize {
+    /// Bytes per value.
+    pub fn size(self) -> usize {
         match self {
             Scalar::I8 | Scalar::U8 => 1,
             Scalar::I16 | Scalar::U16 => 2,
@@ -178,7 +201,7 @@ impl Scalar {
     }
     /// Reads one value, big-endian if `be`; the caller has checked the bounds.
     #[inline]
-    fn read(self, b: &[u8], be: bool) -> f64 {
+    pub fn read(self, b: &[u8], be: bool) -> f64 {
         macro_rules! get {
             ($t:ty, $n:expr) => {{
                 let a: [u8; $n] = b[..$n].try_into().unwrap();
@@ -199,18 +222,18 @@ impl Scalar {
 }
 
 #[derive(Clone, Debug)]
-struct PropDef {
-    name: String,
+pub(super) struct PropDef {
+    pub(super) name: String,
     /// `Some(count type)` for a list property.
-    list: Option<Scalar>,
-    ty: Scalar,
+    pub(super) list: Option<Scalar>,
+    pub(super) ty: Scalar,
 }
 
 #[derive(Clone, Debug)]
-struct ElemDef {
-    name: String,
-    count: usize,
-    props: Vec<PropDef>,
+pub(super) struct ElemDef {
+    pub(super) name: String,
+    pub(super) count: usize,
+    pub(super) props: Vec<PropDef>,
     /// The header line that declares it.
     line: usize,
 }
@@ -224,24 +247,24 @@ impl ElemDef {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
-enum Format {
+pub(super) enum Format {
     Ascii,
     BinaryLe,
     BinaryBe,
 }
 
-struct Header {
-    format: Format,
+pub(super) struct Header {
+    pub(super) format: Format,
     /// `comment` lines, without the keyword.
-    comments: Vec<String>,
-    elements: Vec<ElemDef>,
+    pub(super) comments: Vec<String>,
+    pub(super) elements: Vec<ElemDef>,
     /// Byte offset of the first data byte.
-    data_start: usize,
+    pub(super) data_start: usize,
     /// Number of header lines (the data's first line in ASCII is `lines + 1`).
-    lines: usize,
+    pub(super) lines: usize,
 }
 
-fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
+pub(super) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
     let err = |line: usize, msg: String| MeshError::Header { path: path.to_owned(), line, msg };
     let mut pos = 0usize;
     let mut line_no = 0usize;
@@ -334,110 +357,6 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
         }
     }
     Ok(Header { format, comments, elements, data_start: pos, lines: line_no })
-}
-
-/// The names of the scalar vertex properties of a PLY file, in order.
-pub fn vertex_property_names(path: &Path) -> Result<Vec<String>, MeshError> {
-    let (b, ..) = super::map_input(path)?;
-    let h = parse_header(path, &b)?;
-    let e = h
-        .elements
-        .iter()
-        .find(|e| e.name == "vertex")
-        .ok_or_else(|| MeshError::Missing { path: path.to_owned(), msg: "no vertex element".into() })?;
-    Ok(e.props.iter().filter(|p| p.list.is_none()).map(|p| p.name.clone()).collect())
-}
-
-/// The header comments and the named scalar vertex properties of a PLY file (such as a result
-/// written by `iicurv curvature`), one column per name, in vertex order (no names: the header
-/// only, without reading the data). Errors name the file,
-/// the missing property (with the ones there are), or the vertex record and its byte or line.
-pub fn read_vertex_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
-    let (b, ..) = super::map_input(path)?;
-    let h = parse_header(path, &b)?;
-    let missing = |msg: String| MeshError::Missing { path: path.to_owned(), msg };
-    let ve = h.elements.iter().position(|e| e.name == "vertex").ok_or_else(|| missing("no vertex element".into()))?;
-    let e = &h.elements[ve];
-    let want: Vec<usize> = names
-        .iter()
-        .map(|n| {
-            e.props.iter().position(|p| &p.name == n && p.list.is_none()).ok_or_else(|| {
-                missing(format!(
-                    "no vertex property '{n}' (it has: {})",
-                    e.props.iter().map(|p| p.name.as_str()).collect::<Vec<_>>().join(" ")
-                ))
-            })
-        })
-        .collect::<Result<_, _>>()?;
-    if names.is_empty() {
-        return Ok((h.comments, Vec::new()));
-    }
-    let mut cols = vec![Vec::with_capacity(e.count); names.len()];
-    let mut vals = vec![0f64; e.props.len()];
-    if h.format == Format::Ascii {
-        let text = std::str::from_utf8(&b[h.data_start..]).map_err(|_| MeshError::Parse {
-            path: path.to_owned(),
-            element: "vertex".into(),
-            msg: "data is not text".into(),
-        })?;
-        let skip: usize = h.elements[..ve].iter().map(|e| e.count).sum();
-        let mut lines = text.lines().skip(skip);
-        for i in 0..e.count {
-            let line_no = h.lines + skip + i + 1;
-            let bad = || MeshError::Parse {
-                path: path.to_owned(),
-                element: "vertex".into(),
-                msg: format!("record {i} (line {line_no}) is missing or not numbers"),
-            };
-            let mut words = lines.next().ok_or_else(bad)?.split_whitespace();
-            for v in vals.iter_mut() {
-                *v = words.next().and_then(|w| w.parse().ok()).ok_or_else(bad)?;
-            }
-            for (c, &k) in cols.iter_mut().zip(&want) {
-                c.push(vals[k] as f32);
-            }
-        }
-        return Ok((h.comments, cols));
-    }
-    let be = h.format == Format::BinaryBe;
-    let mut pos = h.data_start;
-    for (k, el) in h.elements.iter().enumerate().take(ve + 1) {
-        if k == ve && el.props.iter().all(|p| p.list.is_none()) {
-            // Fixed-size records: read the wanted properties at their offsets only.
-            let size: usize = el.props.iter().map(|p| p.ty.size()).sum();
-            let data = b.get(pos..).filter(|d| d.len() >= size * el.count);
-            if let Some(data) = data.filter(|_| size > 0) {
-                let at: Vec<(usize, Scalar)> =
-                    want.iter().map(|&w| (el.props[..w].iter().map(|p| p.ty.size()).sum(), el.props[w].ty)).collect();
-                for rec in data.chunks_exact(size).take(el.count) {
-                    for (c, &(o, ty)) in cols.iter_mut().zip(&at) {
-                        c.push(ty.read(&rec[o..o + ty.size()], be) as f32);
-                    }
-                }
-                break;
-            }
-        }
-        for i in 0..el.count {
-            let start = pos;
-            for (pi, p) in el.props.iter().enumerate() {
-                let v = step_property(&b, &mut pos, p, be).ok_or_else(|| MeshError::Truncated {
-                    path: path.to_owned(),
-                    element: el.name.clone(),
-                    index: i,
-                    offset: start,
-                })?;
-                if k == ve {
-                    vals[pi] = v;
-                }
-            }
-            if k == ve {
-                for (c, &w) in cols.iter_mut().zip(&want) {
-                    c.push(vals[w] as f32);
-                }
-            }
-        }
-    }
-    Ok((h.comments, cols))
 }
 
 /// Reads a PLY file into a [`Mesh`], with statistics about the read.
@@ -806,7 +725,7 @@ fn read_mapped(path: &Path, b: &[u8], h: &Header, be: bool, bld: &mut impl MeshS
 
 /// Steps over one (scalar or list) property at `pos`, returning the scalar value or the list
 /// length; `None` when the data ends first.
-fn step_property(b: &[u8], pos: &mut usize, p: &PropDef, be: bool) -> Option<f64> {
+pub(super) fn step_property(b: &[u8], pos: &mut usize, p: &PropDef, be: bool) -> Option<f64> {
     match p.list {
         None => {
             let v = p.ty.read(b.get(*pos..*pos + p.ty.size())?, be);
@@ -1155,8 +1074,7 @@ mod tests {
     fn fast_path_errors_name_face_and_byte() {
         let m = crate::mesh::shapes::icosphere(1.0, 1);
         let mut b = Vec::new();
-        crate::output::ply::write_ply(&mut b, m.polygon_mesh(), &crate::store::NoValues, &crate::output::view::View::NONE, &[], false)
-            .unwrap();
+        crate::output::ply::write_mesh(&mut b, m.polygon_mesh(), false).unwrap();
         let (back, _) = read_ply(write_tmp(&b).path()).unwrap();
         assert_eq!(back.triangles, m.triangles);
         let hdr = b.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
@@ -1182,40 +1100,6 @@ mod tests {
             let f = write_tmp(h.as_bytes());
             let e = read_ply(f.path()).unwrap_err();
             assert!(matches!(e, MeshError::Header { .. } | MeshError::Missing { .. }), "{h:?}: {e}");
-        }
-    }
-
-    /// Vertex columns of fixed-size records (read at their offsets) are the values of the
-    /// record-by-record walk (taken when a vertex property is a list), both endians, with an
-    /// element before the vertices; a cut file names the vertex
-    /// record, or the short element (fixed records are checked against the size up front).
-    #[test]
-    fn vertex_columns_fixed_records_match_the_walk() {
-        for le in [true, false] {
-            for list in [false, true] {
-                let fmt = if le { "binary_little_endian" } else { "binary_big_endian" };
-                let junk = if list { "property list uchar uchar junk\n" } else { "" };
-                let mut b = format!("ply\nformat {fmt} 1.0\nelement camera 1\nproperty float view_px\nelement vertex 3\nproperty float x\nproperty uchar q\nproperty double k1\n{junk}property float k2\nend_header\n").into_bytes();
-                b.extend(if le { 7f32.to_le_bytes() } else { 7f32.to_be_bytes() });
-                for i in 0..3 {
-                    let f = i as f32;
-                    b.extend(if le { f.to_le_bytes() } else { f.to_be_bytes() });
-                    b.push(200 + i);
-                    b.extend(if le { (0.5 + f as f64).to_le_bytes() } else { (0.5 + f as f64).to_be_bytes() });
-                    if list {
-                        b.extend([1u8, 9]);
-                    }
-                    b.extend(if le { (-f).to_le_bytes() } else { (-f).to_be_bytes() });
-                }
-                let names: Vec<String> = ["k2", "q", "k1"].map(String::from).to_vec();
-                let f = write_tmp(&b);
-                let (_, cols) = read_vertex_columns(f.path(), &names).unwrap();
-                assert_eq!(cols, vec![vec![0.0, -1.0, -2.0], vec![200.0, 201.0, 202.0], vec![0.5, 1.5, 2.5]], "le {le}, list {list}");
-                let f = write_tmp(&b[..b.len() - 2]);
-                let e = read_vertex_columns(f.path(), &names).unwrap_err().to_string();
-                let at = if list { "vertex 2" } else { "'vertex' declares 3 records" };
-                assert!(e.contains(at) && e.contains("truncated"), "le {le}, list {list}: {e}");
-            }
         }
     }
 }

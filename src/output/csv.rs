@@ -1,14 +1,15 @@
-//! The per-vertex CSV table: `vertex,x,y,z,<names…>`, one line per vertex; NaN is written as
-//! `nan`.
+//! The per-vertex CSV table: `vertex,x,y,z,<names…>,<kept input properties…>`, one line per
+//! vertex; NaN is written as `nan`.
 
+use super::keep::{self, Kept};
 use crate::store::VertexValues;
 use glam::DVec3;
 use std::io::{self, Write};
 
-/// Writes the table of `vals` at `positions`.
-pub fn write_csv<W: Write + ?Sized>(w: &mut W, positions: &[DVec3], vals: &dyn VertexValues) -> io::Result<()> {
+/// Writes the table of `vals` and the kept input properties at `positions`.
+pub fn write_csv<W: Write + ?Sized>(w: &mut W, positions: &[DVec3], vals: &dyn VertexValues, kept: &mut Kept) -> io::Result<()> {
     write!(w, "vertex,x,y,z")?;
-    for n in vals.names() {
+    for n in vals.names().iter().chain(kept.props().iter().map(|p| &p.name)) {
         write!(w, ",{n}")?;
     }
     writeln!(w)?;
@@ -27,6 +28,10 @@ pub fn write_csv<W: Write + ?Sized>(w: &mut W, positions: &[DVec3], vals: &dyn V
             for x in &rec {
                 if x.is_nan() { write!(w, ",nan")? } else { write!(w, ",{x}")? }
             }
+        }
+        let (props, row) = kept.next_row()?;
+        for (p, &x) in props.iter().zip(row) {
+            keep::put_text(w, ',', p.ty, x)?;
         }
         writeln!(w)?;
     }

@@ -79,7 +79,7 @@ pub fn read_polylines(path: &std::path::Path) -> Result<Vec<Vec<glam::DVec3>>, c
     }
     // The vertices come curve by curve; a closed curve's straightness is NaN.
     let names = ["x", "y", "z", "curve", "straightness"].map(String::from);
-    let (_, c) = crate::mesh::ply_read::read_vertex_columns(path, &names)?;
+    let (_, c) = crate::mesh::ply_props::read_vertex_columns(path, &names)?;
     let mut out: Vec<Vec<glam::DVec3>> = Vec::new();
     for v in 0..c[0].len() {
         let p = glam::DVec3::new(c[0][v] as f64, c[1][v] as f64, c[2][v] as f64);

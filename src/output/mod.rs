@@ -1,7 +1,7 @@
 //! The last stage: writing results. [`OutputFile`] checks the path before any work and writes
 //! through a temporary sibling that is renamed over the target only when complete; [`ply`],
-//! [`csv`] and [`curves`] are the writers, [`view`] the standard properties viewers read, [`render`]
-//! the PNG preview.
+//! [`csv`] and [`curves`] are the writers, [`view`] the standard properties viewers read, [`keep`]
+//! the input properties carried along, [`render`] the PNG preview.
 //!
 //! An output path is refused when its directory does not exist (it is never created), when it
 //! is a directory, or when it is the input itself. A symbolic link is written through: the
@@ -11,6 +11,7 @@
 
 pub mod csv;
 pub mod curves;
+pub mod keep;
 pub mod ply;
 pub mod render;
 pub mod view;

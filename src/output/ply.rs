@@ -4,20 +4,23 @@
 //! as `double` when the input used doubles. Each extra property is a `float` scalar on the
 //! `vertex` element (`double` when the values need it, [`VertexValues::needs_double`]);
 //! `comment` lines record what the properties mean. Before them come the standard properties of
-//! a [`View`]: `nx ny nz` and `quality` (`float`) and `red green blue` (`uchar`).
+//! a [`View`]: `nx ny nz` and `quality` (`float`) and `red green blue` (`uchar`); after them,
+//! the input properties kept on request ([`Kept`]), each with its own type.
 
+use super::keep::{self, Kept};
 use super::view::View;
 use crate::mesh::PolygonMesh;
 use crate::store::VertexValues;
 use std::io::{self, Write};
 
 /// Writes `mesh` with the standard properties of `view`, the extra per-vertex properties of
-/// `vals` and the given header comments.
+/// `vals`, the kept input properties and the given header comments.
 pub fn write_ply<'a, W: Write + ?Sized>(
     w: &mut W,
     mesh: PolygonMesh<'a, impl Iterator<Item = &'a [u32]>>,
     vals: &dyn VertexValues,
     view: &View,
+    kept: &mut Kept,
     comments: &[String],
     ascii: bool,
 ) -> io::Result<()> {
@@ -45,6 +48,9 @@ pub fn write_ply<'a, W: Write + ?Sized>(
     }
     for n in vals.names() {
         writeln!(w, "property {} {n}", if double { "double" } else { "float" })?;
+    }
+    for p in kept.props() {
+        writeln!(w, "property {} {}", p.ty.name(), p.name)?;
     }
     writeln!(w, "element face {}", mesh.polygon_count)?;
     writeln!(w, "property list uchar int vertex_indices")?;
@@ -92,6 +98,10 @@ pub fn write_ply<'a, W: Write + ?Sized>(
             for x in rec.iter().filter(|_| !double) {
                 if x.is_nan() { buf.extend_from_slice(b" nan") } else { write!(buf, " {x}")? }
             }
+            let (props, row) = kept.next_row()?;
+            for (p, &x) in props.iter().zip(row) {
+                keep::put_text(&mut buf, ' ', p.ty, x)?;
+            }
             buf.push(b'\n');
         } else {
             for c in p.to_array() {
@@ -118,6 +128,10 @@ pub fn write_ply<'a, W: Write + ?Sized>(
             for x in rec.iter().filter(|_| !double) {
                 buf.extend(x.to_le_bytes());
             }
+            let (props, row) = kept.next_row()?;
+            for (p, &x) in props.iter().zip(row) {
+                keep::put_binary(&mut buf, p.ty, x);
+            }
         }
         w.write_all(&buf)?;
     }
@@ -142,6 +156,11 @@ pub fn write_ply<'a, W: Write + ?Sized>(
         w.write_all(&buf)?;
     }
     Ok(())
+}
+
+/// Writes `mesh` alone: no fields, no standard properties, no comments.
+pub fn write_mesh<'a, W: Write + ?Sized>(w: &mut W, mesh: PolygonMesh<'a, impl Iterator<Item = &'a [u32]>>, ascii: bool) -> io::Result<()> {
+    write_ply(w, mesh, &crate::store::NoValues, &View::NONE, &mut Kept::none(), &[], ascii)
 }
 
 #[cfg(test)]
@@ -173,7 +192,7 @@ mod tests {
         let vals = Two(vec!["ball_k1_r0".into(), "ball_k2_r0".into()], false);
         for ascii in [false, true] {
             let mut out = Vec::new();
-            write_ply(&mut out, m.polygon_mesh(), &vals, &View::NONE, &["iicurv test".into()], ascii).unwrap();
+            write_ply(&mut out, m.polygon_mesh(), &vals, &View::NONE, &mut Kept::none(), &["iicurv test".into()], ascii).unwrap();
             let text = String::from_utf8_lossy(&out);
             let header: String = text.split("end_header").next().unwrap().into();
             let golden = format!(

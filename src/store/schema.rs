@@ -247,12 +247,38 @@ pub enum ResultError {
     },
 }
 
+/// The prefix `--scalar-prefix` puts before every field name: CloudCompare loads a PLY vertex
+/// property whose name starts with it as a scalar field (shown without it), without asking.
+/// Readers of results accept names with or without it.
+pub const SCALAR_PREFIX: &str = "scalar_";
+
+/// The field names of a result file, without [`SCALAR_PREFIX`].
+pub fn result_names(path: &Path) -> Result<Vec<String>, MeshError> {
+    let (_, _, props) = crate::mesh::ply_props::vertex_properties(path)?;
+    Ok(props.into_iter().map(|p| p.name.strip_prefix(SCALAR_PREFIX).map_or(p.name.clone(), str::to_owned)).collect())
+}
+
+/// The named fields of a result file as columns (see
+/// [`crate::mesh::ply_props::read_vertex_columns`]), each found under its name or under
+/// [`SCALAR_PREFIX`] and its name.
+pub fn result_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
+    let (_, _, props) = crate::mesh::ply_props::vertex_properties(path)?;
+    let stored: Vec<String> = names
+        .iter()
+        .map(|n| {
+            let prefixed = format!("{SCALAR_PREFIX}{n}");
+            if props.iter().any(|p| p.name == *n) || !props.iter().any(|p| p.name == prefixed) { n.clone() } else { prefixed }
+        })
+        .collect();
+    crate::mesh::ply_props::read_vertex_columns(path, &stored)
+}
+
 /// Reads a result PLY written by `iicurv curvature` back as a field: the scale whose header
 /// radius is `radius` (`radius_of(diagonal)` in world units), and the first estimator with full
 /// records among ballsurface, ballrobust, ball, sphere, spheretri, patch, curve.
 pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<ResultField, ResultError> {
     let (mesh, _) = crate::mesh::read_mesh(path)?;
-    let (comments, _) = crate::mesh::ply_read::read_vertex_columns(path, &[])?;
+    let (comments, _) = crate::mesh::ply_props::read_vertex_columns(path, &[])?;
     let want = radius_of(mesh.bbox_diagonal());
     let scales = ResultHeader::parse_scales(&comments);
     let Some(&(s, r)) = scales.iter().find(|(_, r)| (r - want).abs() <= 1e-6 * want) else {
@@ -269,8 +295,8 @@ pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<Re
     ] {
         // The reliability fields are optional (files written before they existed).
         let names = record_names(est, s);
-        let Ok((_, cols)) = crate::mesh::ply_read::read_vertex_columns(path, &names[..11]) else { continue };
-        let extra = crate::mesh::ply_read::read_vertex_columns(path, &names[11..]).map(|r| r.1).ok();
+        let Ok((_, cols)) = result_columns(path, &names[..11]) else { continue };
+        let extra = result_columns(path, &names[11..]).map(|r| r.1).ok();
         let mut store = super::ResultStore::new(mesh.positions.len(), 1, &[est], Units::of_diagonal(mesh.bbox_diagonal()));
         for v in 0..mesh.positions.len() {
             let at = |k: usize| if k < 11 { cols[k][v] as f64 } else { extra.as_ref().map_or(f64::NAN, |x| x[k - 11][v] as f64) };

@@ -69,8 +69,7 @@ pub fn shared_mesh(name: &str) -> Option<std::path::PathBuf> {
 /// Writes `mesh` as a plain PLY file.
 pub fn write_mesh(mesh: &Mesh, path: &std::path::Path, ascii: bool) {
     let mut f = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
-    iicurv::output::ply::write_ply(&mut f, mesh.polygon_mesh(), &iicurv::store::NoValues, &iicurv::output::view::View::NONE, &[], ascii)
-        .unwrap();
+    iicurv::output::ply::write_mesh(&mut f, mesh.polygon_mesh(), ascii).unwrap();
 }
 
 /// RMS errors of k1 and k2 in slot `slot` of `store` against a shape's exact curvature,

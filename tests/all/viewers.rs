@@ -2,7 +2,7 @@
 //! hold the named fields they come from, the format follows the output's extension, `-o -`
 //! streams the CSV, and bad field names or extensions fail before any work.
 use super::util::{bin, iicurv, write_mesh};
-use iicurv::mesh::ply_read::read_vertex_columns;
+use iicurv::mesh::ply_props::read_vertex_columns;
 use iicurv::mesh::shapes::Shape;
 use std::process::Command;
 
@@ -176,4 +176,118 @@ fn render_colours_the_field_and_greys_missing_values() {
         let err = failing(&a);
         assert!(err.contains(want), "{want}: {err}");
     }
+}
+
+/// A PLY input with a scan's colours, a `ushort` confidence and a signed `int` beside `x y z`
+/// (interleaved with them), binary or ASCII.
+fn scan_with_properties(mesh: &iicurv::mesh::Mesh, path: &std::path::Path, ascii: bool) -> Vec<[f64; 5]> {
+    use std::io::Write;
+    let props: Vec<[f64; 5]> = (0..mesh.positions.len())
+        .map(|v| [(v % 256) as f64, (v * 7 % 256) as f64, 255.0, (v * 13 % 65536) as f64, v as f64 - 5e4])
+        .collect();
+    let mut b = format!(
+        "ply\nformat {} 1.0\nelement vertex {}\nproperty float x\nproperty uchar red\nproperty float y\nproperty uchar green\nproperty uchar blue\nproperty float z\nproperty ushort confidence\nproperty int id\nelement face {}\nproperty list uchar int vertex_indices\nend_header\n",
+        if ascii { "ascii" } else { "binary_little_endian" },
+        mesh.positions.len(),
+        mesh.triangles.len()
+    )
+    .into_bytes();
+    for (p, q) in mesh.positions.iter().zip(&props) {
+        let (x, y, z) = (p.x as f32, p.y as f32, p.z as f32);
+        if ascii {
+            writeln!(b, "{x} {} {y} {} {} {z} {} {}", q[0], q[1], q[2], q[3], q[4]).unwrap();
+        } else {
+            b.extend(x.to_le_bytes());
+            b.push(q[0] as u8);
+            b.extend(y.to_le_bytes());
+            b.extend([q[1] as u8, q[2] as u8]);
+            b.extend(z.to_le_bytes());
+            b.extend((q[3] as u16).to_le_bytes());
+            b.extend((q[4] as i32).to_le_bytes());
+        }
+    }
+    for t in &mesh.triangles {
+        if ascii {
+            writeln!(b, "3 {} {} {}", t[0], t[1], t[2]).unwrap();
+        } else {
+            b.push(3);
+            t.iter().for_each(|&i| b.extend((i as i32).to_le_bytes()));
+        }
+    }
+    std::fs::write(path, b).unwrap();
+    props
+}
+
+#[test]
+fn input_properties_are_kept_on_request() {
+    let dir = tempfile::tempdir().unwrap();
+    let mesh = Shape::Torus { major: 1.0, minor: 0.5 }.mesh(0.06);
+    let header = |p: &std::path::Path| {
+        let b = std::fs::read(p).unwrap();
+        String::from_utf8_lossy(&b[..b.windows(10).position(|w| w == b"end_header").unwrap()]).into_owned()
+    };
+    for input_ascii in [false, true] {
+        let input = dir.path().join(format!("scan-{input_ascii}.ply"));
+        let want = scan_with_properties(&mesh, &input, input_ascii);
+        for out in ["k.ply", "k-ascii.ply", "k.csv"] {
+            let out = dir.path().join(out);
+            let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+                vec![&"curvature", &input, &"-o", &out, &"--radius", &"0.2", &"--progress", &"none", &"--keep", &"color,confidence,id"];
+            if out.ends_with("k-ascii.ply") {
+                args.push(&"--ascii");
+            }
+            iicurv(&args);
+            let got: Vec<Vec<f32>> = if out.extension().unwrap() == "csv" {
+                let text = std::fs::read_to_string(&out).unwrap();
+                let mut lines = text.lines();
+                let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+                assert_eq!(&head[head.len() - 5..], ["red", "green", "blue", "confidence", "id"], "kept columns last");
+                let rows: Vec<Vec<f32>> = lines.map(|l| l.rsplitn(6, ',').take(5).map(|x| x.parse().unwrap()).collect()).collect();
+                (0..5).map(|k| rows.iter().map(|r| r[4 - k]).collect()).collect()
+            } else {
+                let h = header(&out);
+                for p in [
+                    "property uchar red",
+                    "property uchar green",
+                    "property uchar blue",
+                    "property ushort confidence",
+                    "property int id",
+                    "property float quality",
+                ] {
+                    assert_eq!(h.matches(p).count(), 1, "{p} once in\n{h}");
+                }
+                assert!(!h.contains("comment red green blue"), "the kept colours replace the colour map:\n{h}");
+                columns(&out, &["red", "green", "blue", "confidence", "id"])
+            };
+            for (k, col) in got.iter().enumerate() {
+                assert_eq!(col.len(), want.len());
+                for (v, (&g, w)) in col.iter().zip(&want).enumerate() {
+                    assert_eq!(g as f64, w[k], "{}: column {k} of vertex {v}", out.display());
+                }
+            }
+        }
+    }
+    // `all` keeps every property but x y z; a name the input lacks, a kept colour against
+    // --color, or a non-PLY input fail at once, naming the property or the file, with no
+    // output and no job left behind.
+    let input = dir.path().join("scan-false.ply");
+    let out = dir.path().join("all.ply");
+    iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"0.2", &"--progress", &"none", &"--keep", &"all"]);
+    let h = header(&out);
+    assert_eq!(h.matches("property float x").count(), 1);
+    assert!(h.contains("property ushort confidence\nproperty int id\nelement face"), "{h}");
+    let before: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    let bad = dir.path().join("bad.ply");
+    let e = failing(&[&"curvature", &input, &"-o", &bad, &"--radius", &"0.2", &"--keep", &"color,intensity"]);
+    assert!(e.contains("intensity") && e.contains(&input.display().to_string()) && e.contains("confidence id"), "{e}");
+    let e = failing(&[&"curvature", &input, &"-o", &bad, &"--radius", &"0.2", &"--keep", &"color", &"--color", &"k1"]);
+    assert!(e.contains("--color"), "{e}");
+    let obj = dir.path().join("t.obj");
+    let text: String = mesh.positions.iter().map(|p| format!("v {} {} {}\n", p.x, p.y, p.z)).collect::<String>()
+        + &mesh.triangles.iter().map(|t| format!("f {} {} {}\n", t[0] + 1, t[1] + 1, t[2] + 1)).collect::<String>();
+    std::fs::write(&obj, text).unwrap();
+    let e = failing(&[&"curvature", &obj, &"-o", &bad, &"--radius", &"0.2", &"--keep", &"all"]);
+    assert!(e.contains("PLY input") && e.contains("t.obj"), "{e}");
+    let after: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(before.len() + 1, after.len(), "only t.obj was added: {after:?}");
 }
