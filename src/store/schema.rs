@@ -258,27 +258,29 @@ pub fn result_names(path: &Path) -> Result<Vec<String>, MeshError> {
     Ok(props.into_iter().map(|p| p.name.strip_prefix(SCALAR_PREFIX).map_or(p.name.clone(), str::to_owned)).collect())
 }
 
+/// The names under which `names` are stored among a result's vertex properties `props`: each
+/// its own, or [`SCALAR_PREFIX`] and it; `None` when one is under neither.
+fn stored_names(props: &[crate::mesh::ply_props::VertexProperty], names: &[String]) -> Option<Vec<String>> {
+    let has = |n: &str| props.iter().any(|p| p.name == n);
+    names.iter().map(|n| if has(n) { Some(n.clone()) } else { Some(format!("{SCALAR_PREFIX}{n}")).filter(|p| has(p)) }).collect()
+}
+
 /// The named fields of a result file as columns (see
 /// [`crate::mesh::ply_props::read_vertex_columns`]), each found under its name or under
-/// [`SCALAR_PREFIX`] and its name.
+/// [`SCALAR_PREFIX`] and its name; an error names a field under neither.
 pub fn result_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
     let (_, _, props) = crate::mesh::ply_props::vertex_properties(path)?;
-    let stored: Vec<String> = names
-        .iter()
-        .map(|n| {
-            let prefixed = format!("{SCALAR_PREFIX}{n}");
-            if props.iter().any(|p| p.name == *n) || !props.iter().any(|p| p.name == prefixed) { n.clone() } else { prefixed }
-        })
-        .collect();
-    crate::mesh::ply_props::read_vertex_columns(path, &stored)
+    crate::mesh::ply_props::read_vertex_columns(path, &stored_names(&props, names).unwrap_or_else(|| names.to_vec()))
 }
 
 /// Reads a result PLY written by `iicurv curvature` back as a field: the scale whose header
 /// radius is `radius` (`radius_of(diagonal)` in world units), and the first estimator with full
-/// records among ballsurface, ballrobust, ball, sphere, spheretri, patch, curve.
+/// records among ballsurface, ballrobust, ball, sphere, spheretri, patch, curve. The file is
+/// read three times: its header, the mesh, the record's columns (each a decompression, for a
+/// compressed one).
 pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<ResultField, ResultError> {
+    let (comments, _, props) = crate::mesh::ply_props::vertex_properties(path)?;
     let (mesh, _) = crate::mesh::read_mesh(path)?;
-    let (comments, _) = crate::mesh::ply_props::read_vertex_columns(path, &[])?;
     let want = radius_of(mesh.bbox_diagonal());
     let scales = ResultHeader::parse_scales(&comments);
     let Some(&(s, r)) = scales.iter().find(|(_, r)| (r - want).abs() <= 1e-6 * want) else {
@@ -295,11 +297,13 @@ pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<Re
     ] {
         // The reliability fields are optional (files written before they existed).
         let names = record_names(est, s);
-        let Ok((_, cols)) = result_columns(path, &names[..11]) else { continue };
-        let extra = result_columns(path, &names[11..]).map(|r| r.1).ok();
+        let Some(mut stored) = stored_names(&props, &names[..11]) else { continue };
+        let reliability = stored_names(&props, &names[11..]);
+        stored.extend(reliability.iter().flatten().cloned());
+        let (_, cols) = crate::mesh::ply_props::read_vertex_columns(path, &stored)?;
         let mut store = super::ResultStore::new(mesh.positions.len(), 1, &[est], Units::of_diagonal(mesh.bbox_diagonal()));
         for v in 0..mesh.positions.len() {
-            let at = |k: usize| if k < 11 { cols[k][v] as f64 } else { extra.as_ref().map_or(f64::NAN, |x| x[k - 11][v] as f64) };
+            let at = |k: usize| cols.get(k).map_or(f64::NAN, |c| c[v] as f64);
             store.put_world(v as u32, 0, &std::array::from_fn(at));
         }
         return Ok(ResultField { mesh, store, radius_world: r, estimator: est });

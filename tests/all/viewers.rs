@@ -291,3 +291,37 @@ fn input_properties_are_kept_on_request() {
     let after: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(before.len() + 1, after.len(), "only t.obj was added: {after:?}");
 }
+
+/// `--scalar-prefix` names every field `scalar_<name>` (what CloudCompare loads as a scalar
+/// field) and nothing else; iicurv's own readers give the same curves and the same preview from
+/// it as from the plain names.
+#[test]
+fn scalar_prefixed_results_read_back_as_the_plain_ones() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("torus.ply");
+    write_mesh(&Shape::Torus { major: 1.0, minor: 0.5 }.mesh(0.06), &input, false);
+    let (plain, prefixed) = (dir.path().join("k.ply"), dir.path().join("k-cc.ply"));
+    for (out, extra) in [(&plain, None), (&prefixed, Some("--scalar-prefix"))] {
+        let mut args: Vec<&dyn AsRef<std::ffi::OsStr>> =
+            vec![&"curvature", &input, &"-o", out, &"--radius", &"0.25", &"--progress", &"none"];
+        args.extend(extra.iter().map(|e| e as &dyn AsRef<std::ffi::OsStr>));
+        iicurv(&args);
+    }
+    let names =
+        |p: &std::path::Path| iicurv::mesh::ply_props::vertex_properties(p).unwrap().2.into_iter().map(|p| p.name).collect::<Vec<_>>();
+    let (a, b) = (names(&plain), names(&prefixed));
+    assert_eq!(a.len(), b.len());
+    for (a, b) in a.iter().zip(&b) {
+        let field = a.starts_with("ball_");
+        assert_eq!(*b, if field { format!("scalar_{a}") } else { a.clone() }, "{a} / {b}");
+    }
+    assert!(same(&columns(&plain, &["ball_k1_r0"])[0], &columns(&prefixed, &["scalar_ball_k1_r0"])[0]));
+    let mut outs = Vec::new();
+    for r in [&plain, &prefixed] {
+        let (c, png) = (dir.path().join("c.ply"), dir.path().join("v.png"));
+        iicurv(&[&"curves", r, &"--from-result", &"--radius", &"0.25", &"-o", &c, &"--progress", &"none"]);
+        iicurv(&[&"render", r, &"-o", &png, &"--field", &"k1"]);
+        outs.push((std::fs::read(&c).unwrap(), std::fs::read(&png).unwrap()));
+    }
+    assert!(outs[0] == outs[1], "curves and preview differ between the plain and the prefixed result");
+}
