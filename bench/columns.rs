@@ -49,7 +49,9 @@ fn main() {
         pts.sort_by_key(|g| ((g.y as i64 / 4) << 20) + g.x as i64 / 4);
         let k = BallKernel::new(n);
         let raw = time(&pts, |b| k.raw(&cols, b)[0].v);
-        let ctl = time(&pts, |b| k.control(b, &[(DVec3::new(0.3, 0.2, 0.93).normalize(), 0.5 / n); LANES])[0].v);
+        let ctl = time(&pts, |b| {
+            k.control(b, &[iicurv::integrate::columns::Control::sphere(DVec3::new(0.3, 0.2, 0.93).normalize(), 0.5 / n); LANES])[0].v
+        });
         let cor = time(&pts, |b| k.corrected(&cols, b)[0].v);
         println!("| {n} | {raw:.0} | {ctl:.0} | {cor:.0} | {:.0} |", 1e9 / cor);
     }

@@ -9,12 +9,20 @@
 //! **Control variate.** The xy rule's error comes mostly from the disc rim, where the chord
 //! vanishes like a square root (a lattice, Gauss-circle, error), and is nearly the same for D and
 //! for a control solid C that follows D near p. We return
-//! `M(D) = M_disc(D) − M_disc(C) + M_exact(C)` with C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0}, the
-//! ball of radius 1/κ tangent at p (its complement for κ < 0, the half-space for κ = 0), n the
-//! outward direction opposite the raw barycenter and κ the raw volume's H_ball (eq. 28). The
-//! same discrete rule is used for both terms, so its bias cancels to first order in the
-//! deviation of D from C. A half-space control (κ = 0) leaves the rim jump κr²/2 of the lens
-//! between plane and surface, which is why C is curved.
+//! `M(D) = M_disc(D) − M_disc(C) + M_exact(C)` with C = {x : (x − p)ᵀS(x − p) + 2 n·(x − p) ≤ 0}
+//! ([`Control`]), the quadric tangent at p with principal curvatures k1, k2 along d1, d2:
+//! S = k1 d1d1ᵀ + k2 d2d2ᵀ + H nnᵀ, H = (k1 + k2)/2, a ball of radius 1/H where k1 = k2. n is
+//! the outward direction opposite the barycenter, H the volume's H_ball (eq. 28), k1 − k2 and
+//! d1, d2 the tangential second moments' (eqs. 11–12); its exact moments are tabulated
+//! ([`super::quadric`]). The same discrete rule is used for both terms, so its bias cancels to
+//! first order in the deviation of D from C. Two passes (`PASSES`): the first control is
+//! read from the raw moments, the second from the first's corrected ones, since the raw
+//! moments' own lattice error shows as an anisotropy (on spheres). Measured on the sphere,
+//! ellipsoid and torus at r = 0.1: the max RMS error of k1 and k2 at r/h = 8 went from
+//! 1.19 / 1.09 / 2.69% with the sphere control to 0.40 / 0.59 / 0.43% (`tests/all/accuracy.rs`);
+//! a whole `ball` job from 0.91 to 1.24 s (164k-vertex ellipsoid, one thread, r/h = 16). A
+//! half-space control (κ = 0) leaves the rim jump κr²/2 of the lens between plane and surface,
+//! which is why C is curved.
 //!
 //! **One-sided solid.** On a surface that is not closed, each ball integrates the solid bounded
 //! by the sheet through p alone ([`Sheet`]), read from the crossings within r + h of p
@@ -35,6 +43,9 @@ use super::{Moments, half_ball_exact};
 use crate::brick::floor_i;
 use crate::occupancy::{BIG, ColumnSet};
 use glam::DVec3;
+
+/// Control passes per ball: each builds its control from the moments the one before corrected.
+const PASSES: usize = 2;
 
 /// Balls evaluated together, one per lane.
 pub const LANES: usize = 8;
@@ -483,13 +494,19 @@ impl BallKernel {
                     }
                 }
             }
-            let ctl: [Option<(DVec3, f64)>; LANES] = raw.map(|m| normal_from(&m).map(|n| (n, h_ball(m.v, r))));
-            let disc = self.control(&batch, &ctl.map(|c| c.unwrap_or((DVec3::Z, 0.0))));
+            let mut m = raw;
+            for _ in 0..PASSES {
+                let ctl: [Option<(Control, Moments)>; LANES] = m.map(|m| control_of(&m, r));
+                let disc = self.control(&batch, &ctl.map(|c| c.map_or(Control::sphere(DVec3::Z, 0.0), |c| c.0)));
+                for l in 0..LANES {
+                    m[l] = match &ctl[l] {
+                        Some((_, exact)) => raw[l].add_scaled(&disc[l], -1.0).add_scaled(exact, 1.0),
+                        None => raw[l],
+                    };
+                }
+            }
             for l in 0..chunk.len() {
-                let m = match ctl[l] {
-                    Some((n, kappa)) => raw[l].add_scaled(&disc[l], -1.0).add_scaled(&control_exact(r, n, kappa), 1.0),
-                    None => raw[l],
-                };
+                let m = m[l];
                 out.push((m, cover[l]));
             }
         }
@@ -528,23 +545,49 @@ impl BallKernel {
     }
 
     /// Discrete moments, with the same columns and chords as [`BallKernel::raw`], of the
-    /// control solids C = {x : κ|x − p|² + 2 n·(x − p) ≤ 0} inside B(r, p), for one (n, κ) per
-    /// point: a ball of radius 1/κ tangent to the plane n·(x − p) = 0 at p (κ > 0, convex), its
-    /// complement (κ < 0) or the half-space (κ = 0). `κ` is in grid units.
-    pub fn control(&self, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [Moments; LANES] {
-        // κ = 0 (the half-space) is the limit of tiny κ of either sign; use the κ > 0 form.
-        let ctl = ctl.map(|(n, k)| (n, if k == 0.0 { 1e-30 } else { k }));
-        let outside = ctl.iter().any(|c| c.1 < 0.0);
+    /// control solids C = {x : (x − p)ᵀS(x − p) + 2 n·(x − p) ≤ 0} inside B(r, p), one
+    /// [`Control`] per point (grid units).
+    pub fn control(&self, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [Moments; LANES] {
+        // S_zz = 0 (a column meets C's surface once) is the limit of a tiny S_zz of either
+        // sign; use the positive form.
+        let ctl = ctl.map(|c| Control { s: [c.s[0], c.s[1], if c.s[2] == 0.0 { 1e-30 } else { c.s[2] }, c.s[3], c.s[4], c.s[5]], ..c });
+        let outside = ctl.iter().any(|c| c.s[2] < 0.0);
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             #[target_feature(enable = "avx2")]
-            fn avx2(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES], outside: bool) -> [Moments; LANES] {
+            fn avx2(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES], outside: bool) -> [Moments; LANES] {
                 if outside { control_batch::<A8, true>(pat, pts, ctl) } else { control_batch::<A8, false>(pat, pts, ctl) }
             }
             // SAFETY: the feature was detected at run time.
             return unsafe { avx2(&self.pat, pts, &ctl, outside) };
         }
         if outside { control_batch::<P8, true>(&self.pat, pts, &ctl) } else { control_batch::<P8, false>(&self.pat, pts, &ctl) }
+    }
+}
+
+/// A control solid C = {x : (x − p)ᵀS(x − p) + 2 n·(x − p) ≤ 0} (grid units): through p,
+/// tangent there to the plane n·(x − p) = 0, with the curvatures of S across it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Control {
+    /// Outward unit normal at p.
+    pub n: DVec3,
+    /// S: xx, yy, zz, xy, xz, yz.
+    pub s: [f64; 6],
+}
+
+impl Control {
+    /// The ball of radius 1/κ tangent at p (κ > 0, convex), its complement (κ < 0) or the
+    /// half-space (κ = 0): S = κI.
+    pub fn sphere(n: DVec3, kappa: f64) -> Control {
+        Control { n, s: [kappa, kappa, kappa, 0.0, 0.0, 0.0] }
+    }
+
+    /// The quadric of [`quadric`](super::quadric) with curvatures k1 along d1 and k2 along d2
+    /// (n, d1, d2 orthonormal): S = k1 d1d1ᵀ + k2 d2d2ᵀ + (k1 + k2)/2 nnᵀ.
+    pub fn quadric(n: DVec3, d1: DVec3, d2: DVec3, k1: f64, k2: f64) -> Control {
+        let h = (k1 + k2) / 2.0;
+        let e = |a: usize, b: usize| k1 * d1[a] * d1[b] + k2 * d2[a] * d2[b] + h * n[a] * n[b];
+        Control { n, s: [e(0, 0), e(1, 1), e(2, 2), e(0, 1), e(0, 2), e(1, 2)] }
     }
 }
 
@@ -800,31 +843,37 @@ fn sheet_segments(
     }
 }
 
-/// The control pass: each lane's C between the roots of κz² + 2n_z z + c = 0, clipped to the
-/// chord [−w, w] (κ > 0), or the rest of the chord (κ < 0; only looked at when `OUTSIDE`, some
-/// lane has κ < 0).
+/// The control pass: along each column, C is where q(z) = S_zz z² + 2b z + c ≤ 0 (b and c from
+/// the column's dx, dy): between the roots clipped to the chord [−w, w] (S_zz > 0), or the rest
+/// of the chord (S_zz < 0; only looked at when `OUTSIDE`, some lane has S_zz < 0).
 #[inline(always)]
-fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [Moments; LANES] {
+fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [Moments; LANES] {
     let c = cell::<S>(pts);
-    let lanes = |f: fn(DVec3, f64) -> f64| S::from_array(ctl.map(|(n, k)| f(n, k) as f32));
-    let (kap, inv) = (lanes(|_, k| k), lanes(|_, k| 1.0 / k));
-    let (two_nx, two_ny, nz, nz2) = (lanes(|n, _| 2.0 * n.x), lanes(|n, _| 2.0 * n.y), lanes(|n, _| n.z), lanes(|n, _| n.z * n.z));
+    let lanes = |f: fn(&Control) -> f64| S::from_array(ctl.map(|k| f(&k) as f32));
+    let (szz, inv) = (lanes(|k| k.s[2]), lanes(|k| 1.0 / k.s[2]));
+    let (sxx, syy, two_sxy, sxz, syz) =
+        (lanes(|k| k.s[0]), lanes(|k| k.s[1]), lanes(|k| 2.0 * k.s[3]), lanes(|k| k.s[4]), lanes(|k| k.s[5]));
+    let (two_nx, two_ny, nz) = (lanes(|k| 2.0 * k.n.x), lanes(|k| 2.0 * k.n.y), lanes(|k| k.n.z));
     let zero = S::splat(0.0);
     let mut sums = Sums::<S::W>::new();
     for run in &pat.runs {
         let mut acc = [zero; 6];
         let (dy, row) = run_row(&c, run);
-        // C's c = κ(dx² + dy²) + 2n·(dx, dy): the row's part.
-        let c_row = kap.mul(dy.mul(dy)).add(two_ny.mul(dy));
+        // c = S_xx dx² + (2S_xy dy + 2n_x) dx + (S_yy dy² + 2n_y dy), b = n_z + S_xz dx + S_yz dy:
+        // the row's parts.
+        let c_row = syy.mul(dy.mul(dy)).add(two_ny.mul(dy));
+        let lin_row = two_nx.add(two_sxy.mul(dy));
+        let b_row = nz.add(syz.mul(dy));
         for o in &pat.offs[run.offs.clone()] {
             let ch = chord(&c, row, o);
             let [dx, dx2, w] = ch;
             let neg_w = zero.sub(w);
-            let cc = kap.mul(dx2).add(two_nx.mul(dx)).add(c_row);
-            let disc = nz2.sub(kap.mul(cc));
+            let cc = sxx.mul(dx2).add(lin_row.mul(dx)).add(c_row);
+            let b = b_row.add(sxz.mul(dx));
+            let disc = b.mul(b).sub(szz.mul(cc));
             let sd = disc.max(zero).sqrt();
-            // Roots without cancellation: t = −(n_z + sign(n_z)√D), z = t/κ and c/t.
-            let t = zero.sub(nz.add(sd.with_sign_of(nz)));
+            // Roots without cancellation: t = −(b + sign(b)√D), z = t/S_zz and c/t.
+            let t = zero.sub(b.add(sd.with_sign_of(b)));
             let (z1, z2) = (t.mul(inv), cc.div(t));
             let lo = z1.min(z2).max(neg_w);
             let hi = S::select_ge(disc, zero, z1.max(z2).min(w).max(lo), lo);
@@ -832,7 +881,7 @@ fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LA
             let seg = if OUTSIDE {
                 // The rest of the chord: [−w, w] minus the segment, [−w, w] being (2w, 0, 2w³).
                 let w2 = w.add(w);
-                let pick = |f: S, s: S| S::select_lt(kap, zero, f.sub(s), s);
+                let pick = |f: S, s: S| S::select_lt(szz, zero, f.sub(s), s);
                 (pick(w2, seg.0), pick(zero, seg.1), pick(w2.mul(w).mul(w), seg.2))
             } else {
                 seg
@@ -851,8 +900,8 @@ pub fn ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
 }
 
 /// The control solid's discrete moments at one point; see [`BallKernel::control`].
-pub fn control_moments(p: DVec3, r: f64, n: DVec3, kappa: f64) -> Moments {
-    BallKernel::new(r).control(&[p; LANES], &[(n, kappa); LANES])[0]
+pub fn control_moments(p: DVec3, r: f64, ctl: Control) -> Moments {
+    BallKernel::new(r).control(&[p; LANES], &[ctl; LANES])[0]
 }
 
 /// Bias-corrected moments at one point; see [`BallKernel::corrected`].
@@ -911,6 +960,28 @@ pub fn control_exact(r: f64, n: DVec3, kappa: f64) -> Moments {
     Moments { v, m1: (n * mz).to_array(), m2: [t(0, 0), t(1, 1), t(2, 2), t(0, 1), t(0, 2), t(1, 2)] }
 }
 
+/// The control solid for the raw moments `m` of a ball of radius `r` and its exact moments: C
+/// tangent at p with the raw normal ([`normal_from`]), the raw volume's mean curvature H_ball
+/// (eq. 28) and the raw tangential anisotropy (eqs. 11–12: (k1 − k2)/2 = 12(λ2 − λ1)/(πr⁶), λ
+/// the eigenvalues of the second moments across n, k1 along λ1's eigenvector), each curvature
+/// clamped to |k| ≤ 1/r. `None` when there is no normal.
+fn control_of(m: &Moments, r: f64) -> Option<(Control, Moments)> {
+    let n = normal_from(m)?;
+    let h = h_ball(m.v, r);
+    let e1 = n.any_orthonormal_vector();
+    let e2 = n.cross(e1);
+    let j = m.second();
+    let (a, b, c) = (e1.dot(j * e1), e1.dot(j * e2), e2.dot(j * e2));
+    // The 2×2 eigen-decomposition: λ2 − λ1 = 2·half, λ2's eigenvector at angle θ from e1.
+    let half = ((a - c) / 2.0).hypot(b);
+    let theta = 0.5 * (2.0 * b).atan2(a - c);
+    let d2 = e1 * theta.cos() + e2 * theta.sin();
+    let d1 = n.cross(d2);
+    let g = 24.0 * half / (std::f64::consts::PI * r.powi(6));
+    let (k1, k2) = ((h + g).clamp(-1.0 / r, 1.0 / r), (h - g).clamp(-1.0 / r, 1.0 / r));
+    Some((Control::quadric(n, d1, d2, k1, k2), super::quadric::exact(r, n, d1, d2, k1, k2)))
+}
+
 /// Outward unit normal guess from raw moments: opposite the barycenter offset; `None` when the
 /// barycenter coincides with p (a ball entirely inside or outside, or degenerate).
 pub fn normal_from(m: &Moments) -> Option<DVec3> {
@@ -951,7 +1022,7 @@ mod tests {
     }
 
     /// AVX2 and portable passes give the same bits, on one-, two- and no-interval columns, near
-    /// the rectangle's edge, and for controls of both signs of κ.
+    /// the rectangle's edge, and for spheres and quadrics of either sign as controls.
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn kernels_agree_bit_for_bit() {
@@ -959,7 +1030,7 @@ mod tests {
             return;
         }
         #[target_feature(enable = "avx2")]
-        fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[(DVec3, f64); LANES]) -> [[Moments; LANES]; 3] {
+        fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 3] {
             [
                 raw_batch::<A8, false>(pat, cols, None, pts, &NO_SHEETS).0,
                 control_batch::<A8, false>(pat, pts, ctl),
@@ -974,8 +1045,15 @@ mod tests {
                 b[3].x = 125.0 + rng.uniform() * 10.0; // the pattern crosses the rectangle's edge
             }
             let pat = DiscPattern::new(4.0 + 14.0 * rng.uniform());
-            let ctl =
-                std::array::from_fn(|_| (DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize(), rng.normal() * 0.05));
+            let ctl = std::array::from_fn(|l| {
+                let n = DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize();
+                let (k1, k2) = (rng.normal() * 0.05, rng.normal() * 0.05);
+                if l % 2 == 0 {
+                    Control::sphere(n, k1)
+                } else {
+                    Control::quadric(n, n.any_orthonormal_vector(), n.cross(n.any_orthonormal_vector()), k1, k2)
+                }
+            });
             let portable = [
                 raw_batch::<P8, false>(&pat, &cols, None, &b, &NO_SHEETS).0,
                 control_batch::<P8, false>(&pat, &b, &ctl),
@@ -1013,7 +1091,7 @@ mod tests {
             for b in pts.chunks_exact(LANES).take(12) {
                 let b: [DVec3; LANES] = b.try_into().unwrap();
                 let (n, kap) = (DVec3::new(0.3, -0.2, 0.9).normalize(), 0.02);
-                let (raw, ctl) = (k.raw(&cols, &b), k.control(&b, &[(n, kap); LANES]));
+                let (raw, ctl) = (k.raw(&cols, &b), k.control(&b, &[Control::sphere(n, kap); LANES]));
                 for (l, p) in b.iter().enumerate() {
                     let (mut want_raw, mut want_ctl) = (Moments::default(), Moments::default());
                     for j in (p.y - r).floor() as i64..=(p.y + r).ceil() as i64 {

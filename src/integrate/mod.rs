@@ -2,7 +2,8 @@
 //! (10 numbers, eq. 3's ingredients), in grid units and centred on p.
 //!
 //! - [`columns`]: exact-in-z column sums, O((r/h)²) per point, with a curved control variate
-//!   that cancels the discrete rule's bias (default).
+//!   that cancels the discrete rule's bias (default); [`quadric`]: the exact moments of its
+//!   anisotropic control solid.
 //! - [`fft`]: the paper's Section 4.1: 10 convolutions of the voxel occupancy by FFT, read at the
 //!   vertices by trilinear interpolation, with exact sub-voxel kernel taps.
 //! - [`brute`]: slow fine-voxel sums straight from the triangles, used only by tests.
@@ -15,6 +16,7 @@ pub mod brute;
 pub mod columns;
 pub mod fft;
 mod lanes;
+pub mod quadric;
 pub mod sphere_tri;
 pub mod surface;
 
@@ -157,7 +159,7 @@ mod tests {
         let n = DVec3::new(0.3, -0.4, 0.8).normalize();
         let r = 1.0;
         let e = half_ball_exact(r, n);
-        let m = columns::control_moments(DVec3::ZERO, r * 400.0, n, 0.0).to_world(1.0 / 400.0);
+        let m = columns::control_moments(DVec3::ZERO, r * 400.0, columns::Control::sphere(n, 0.0)).to_world(1.0 / 400.0);
         assert!(m.rel_diff(&e, r) < 1e-4, "{m:?} vs {e:?}");
     }
 
@@ -166,12 +168,27 @@ mod tests {
         let n = DVec3::new(-0.5, 0.2, 0.6).normalize();
         for kappa in [0.9, 0.3, 1e-4, 0.0, -1e-4, -0.4, -0.95] {
             let e = columns::control_exact(1.0, n, kappa);
-            let m = columns::control_moments(DVec3::ZERO, 500.0, n, kappa / 500.0).to_world(1.0 / 500.0);
+            let m = columns::control_moments(DVec3::ZERO, 500.0, columns::Control::sphere(n, kappa / 500.0)).to_world(1.0 / 500.0);
             assert!(m.rel_diff(&e, 1.0) < 1e-4, "{kappa}: {m:?} vs {e:?}");
         }
         // κ → 0 is continuous with the half ball.
         assert!(columns::control_exact(1.0, n, 1e-9).rel_diff(&half_ball_exact(1.0, n), 1.0) < 1e-8);
         assert!(columns::control_exact(1.0, n, -1e-9).rel_diff(&half_ball_exact(1.0, n), 1.0) < 1e-8);
+    }
+
+    /// The anisotropic control's discrete moments (the kernel's roots of the quadric along each
+    /// column) converge to its tabulated exact ones, in a frame tilted against the grid.
+    #[test]
+    fn quadric_controls_exact_moments_match_fine_quadrature() {
+        let n = DVec3::new(-0.5, 0.2, 0.6).normalize();
+        let d1 = n.cross(DVec3::new(0.3, 1.0, -0.2)).normalize();
+        let d2 = n.cross(d1);
+        for (k1, k2) in [(0.9, 0.2), (0.6, -0.5), (-0.3, -0.8), (0.05, -0.02), (-0.9, 0.9)] {
+            let e = quadric::exact(1.0, n, d1, d2, k1, k2);
+            let m = columns::control_moments(DVec3::ZERO, 500.0, columns::Control::quadric(n, d1, d2, k1 / 500.0, k2 / 500.0))
+                .to_world(1.0 / 500.0);
+            assert!(m.rel_diff(&e, 1.0) < 1e-4, "({k1}, {k2}): {m:?} vs {e:?}");
+        }
     }
 
     #[test]

@@ -1,8 +1,11 @@
 //! Error against the exact smooth curvature on analytic shapes, shrinking with refinement.
 //!
-//! Bounds: the targets for r = 0.1 on the unit sphere and the 1 × 0.7 × 0.5 ellipsoid
-//! (RMS of k1 and k2 ≤ 3% of max|k| at r/h = 16, ≤ 1% at r/h = 32), and for r/h = 8 the
-//! measured error with a margin (measured: sphere 0.35%, ellipsoid 1.1%, torus 2.7%). Meshes have edges of 0.01 (sagitta 1.3e-5, far
+//! Bounds: the measured errors with a margin, far inside the targets for r = 0.1 on the
+//! unit sphere and the 1 × 0.7 × 0.5 ellipsoid (RMS of k1 and k2 ≤ 3% of max|k| at r/h = 16,
+//! ≤ 1% at r/h = 32). With the anisotropic control of the `columns` integrator (measured, max
+//! of k1 and k2 at r/h = 8 / 16 / 32): sphere 0.40 / 0.29 / 0.28%, ellipsoid 0.59 / 0.58 /
+//! 0.58%, torus 0.43 / 0.41 / 0.41% (before it: 1.19 / 0.34 / 0.28, 1.09 / 0.65 / 0.59, 2.69 /
+//! 0.88 / 0.48): the grid's error is below eq. 27's own bias from r/h = 8 on. Meshes have edges of 0.01 (sagitta 1.3e-5, far
 //! below h/32 = 3e-3) so that the discretization of the kernel, not the facets, is measured.
 use super::util::{rms_error, run, subset};
 use iicurv::integrate::Integrator;
@@ -18,27 +21,27 @@ fn table(shape: Shape, integrator: Integrator, ns: &[f64], bounds: &[f64], radiu
         eprintln!("{shape:?} {integrator:?} r={radius} r/h={n}: RMS k1 {:.3}% k2 {:.3}% ({count} vertices)", 100.0 * e1, 100.0 * e2);
         assert!(count > 1000);
         assert!(e1 <= bound && e2 <= bound, "{shape:?} {integrator:?} r/h={n}: {e1} {e2} above {bound}");
-        // Below 0.5% the floor is reached (eq. 27's own O(r) bias and the facets), so only
-        // errors above it must shrink.
+        // Below 0.6% the floor is reached (eq. 27's own O(r) bias, 0.58% on the ellipsoid, and
+        // the facets), so only errors above it must shrink.
         let e = e1.max(e2);
-        assert!(e < prev || e < 0.005, "error must shrink with refinement: {e} after {prev}");
+        assert!(e < prev || e < 0.006, "error must shrink with refinement: {e} after {prev}");
         prev = e;
     }
 }
 
 #[test]
 fn sphere_columns_meets_targets() {
-    table(Shape::Sphere { radius: 1.0 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.02, 0.03, 0.01], 0.1, 0.0);
+    table(Shape::Sphere { radius: 1.0 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.006, 0.004, 0.004], 0.1, 0.0);
 }
 
 #[test]
 fn ellipsoid_columns_meets_targets() {
-    table(Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.03, 0.03, 0.01], 0.1, 0.0);
+    table(Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.008, 0.008, 0.008], 0.1, 0.0);
 }
 
 #[test]
 fn torus_columns_converges() {
-    table(Shape::Torus { major: 1.0, minor: 0.4 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.04, 0.015, 0.01], 0.1, 0.0);
+    table(Shape::Torus { major: 1.0, minor: 0.4 }, Integrator::Columns, &[8.0, 16.0, 32.0], &[0.006, 0.006, 0.006], 0.1, 0.0);
 }
 
 #[test]
@@ -80,7 +83,8 @@ fn cylinder_directions_and_values() {
             100.0 * e2
         );
         assert!(count > 1000);
-        assert!(e1 < 0.02 && e2 < 0.02, "{e1} {e2}");
+        // Measured: 0.13% / 0.32% at r/h = 16 and 32.
+        assert!(e1 < 0.005 && e2 < 0.005, "{e1} {e2}");
         assert!(worst_dir > 0.99, "d1 must follow the circle: {worst_dir}");
     }
 }
@@ -93,11 +97,11 @@ fn cylinder_directions_and_values() {
 fn sphere_estimator_converges() {
     use super::util::run_ball_and_sphere;
     for (shape, bounds) in [
-        // Measured at r/h = 16 / 32: sphere 1.96/2.33% → 0.43/0.47%, ellipsoid 1.22/0.72% →
-        // 0.88/0.24%, torus 1.61/2.01% → 0.73/1.04% (the ball: 0.34/0.23% → 0.28/0.27% etc.).
-        (Shape::Sphere { radius: 1.0 }, [0.03, 0.012]),
-        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.03, 0.012]),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, [0.03, 0.012]),
+        // Measured at r/h = 16 / 32: sphere 2.12/2.16% → 0.42/0.45%, ellipsoid 1.05/0.46% →
+        // 0.85/0.09%, torus 0.88/0.71% → 0.38/0.14% (the ball: 0.29/0.26% → 0.28/0.27% etc.).
+        (Shape::Sphere { radius: 1.0 }, [0.025, 0.008]),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.013, 0.01]),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, [0.011, 0.005]),
     ] {
         let mesh = shape.mesh(0.01);
         let eval = subset(&mesh, 0.1, 12);
@@ -211,9 +215,10 @@ fn patch_and_curve_converge() {
 fn ball_robust_converges() {
     use iicurv::estimate::Estimator;
     for (shape, bounds) in [
-        (Shape::Sphere { radius: 1.0 }, [0.01, 0.006]),
-        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.015, 0.012]),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, [0.02, 0.015]),
+        // Measured at r/h = 16 and 32: sphere 0.26%, ellipsoid 1.05%, torus 0.61% (max of k1, k2).
+        (Shape::Sphere { radius: 1.0 }, [0.004, 0.004]),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, [0.012, 0.012]),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, [0.008, 0.008]),
     ] {
         let mesh = shape.mesh(0.01);
         let eval = subset(&mesh, 0.1, 21);
@@ -235,18 +240,18 @@ fn ball_robust_converges() {
 /// The ball on the surface seen at scale r (`ball-surface`): exact on the sphere at every r < R,
 /// so its error does not grow with r there, and unbiased on a coarse mesh, whose vertices sit
 /// outside the inscribed facets. On a 50k-triangle mesh (edge 0.024), r/h = 16, measured RMS
-/// k1/k2 (% of max|k|): sphere r = 0.1 (4 edges) 0.11, r = 0.2 0.05, r = 0.4 0.02 (`ball`:
-/// 1.29 / 0.10 / 0.92); ellipsoid 1 × 0.7 × 0.5 r = 0.05 0.42 / 0.41; torus 1, 0.4 r = 0.1
-/// 0.82 / 1.00 (0.89 / 0.99 with the sphere's inversion and the leading-order anisotropy).
+/// k1/k2 (% of max|k|): sphere r = 0.1 (4 edges) 0.066 / 0.048, r = 0.2 0.023 / 0.018, r = 0.4
+/// 0.010 / 0.004; ellipsoid 1 × 0.7 × 0.5 r = 0.05 0.14 / 0.04; torus 1, 0.4 r = 0.1 0.13 / 0.15
+/// (before the anisotropic control: 0.13 / 0.06 / 0.03, 0.42, 0.82 / 1.00).
 #[test]
 fn ball_surface_is_exact_on_spheres_and_coarse_meshes() {
     use iicurv::estimate::Estimator;
     for (shape, r, bound) in [
-        (Shape::Sphere { radius: 1.0 }, 0.1, 0.0025),
-        (Shape::Sphere { radius: 1.0 }, 0.2, 0.001),
-        (Shape::Sphere { radius: 1.0 }, 0.4, 0.001),
-        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.05, 0.007),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, 0.012),
+        (Shape::Sphere { radius: 1.0 }, 0.1, 0.001),
+        (Shape::Sphere { radius: 1.0 }, 0.2, 0.0004),
+        (Shape::Sphere { radius: 1.0 }, 0.4, 0.0002),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.05, 0.002),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, 0.002),
     ] {
         let mesh = shape.mesh(0.024);
         let eval = subset(&mesh, 3000.0 / mesh.positions.len() as f64, 31);
