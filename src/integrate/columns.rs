@@ -20,7 +20,7 @@
 //! moments' own lattice error shows as an anisotropy (on spheres). Measured on the sphere,
 //! ellipsoid and torus at r = 0.1: the max RMS error of k1 and k2 at r/h = 8 went from
 //! 1.19 / 1.09 / 2.69% with the sphere control to 0.40 / 0.59 / 0.43% (`tests/all/accuracy.rs`);
-//! a whole `ball` job from 0.91 to 1.24 s (164k-vertex ellipsoid, one thread, r/h = 16). A
+//! a whole `ball` job from 0.91 to 1.11 s (164k-vertex ellipsoid, one thread, r/h = 16). A
 //! half-space control (κ = 0) leaves the rim jump κr²/2 of the lens between plane and surface,
 //! which is why C is curved.
 //!
@@ -972,10 +972,13 @@ fn control_of(m: &Moments, r: f64) -> Option<(Control, Moments)> {
     let e2 = n.cross(e1);
     let j = m.second();
     let (a, b, c) = (e1.dot(j * e1), e1.dot(j * e2), e2.dot(j * e2));
-    // The 2×2 eigen-decomposition: λ2 − λ1 = 2·half, λ2's eigenvector at angle θ from e1.
+    // The 2×2 eigen-decomposition: λ2 − λ1 = 2·half; λ2's eigenvector (λ2 − c, b) or
+    // (b, λ2 − a), whichever is the longer (any direction where λ1 = λ2).
     let half = ((a - c) / 2.0).hypot(b);
-    let theta = 0.5 * (2.0 * b).atan2(a - c);
-    let d2 = e1 * theta.cos() + e2 * theta.sin();
+    let l2 = (a + c) / 2.0 + half;
+    let (x, y) = if a >= c { (l2 - c, b) } else { (b, l2 - a) };
+    let len = x.hypot(y);
+    let d2 = if len > 0.0 { (e1 * x + e2 * y) / len } else { e1 };
     let d1 = n.cross(d2);
     let g = 24.0 * half / (std::f64::consts::PI * r.powi(6));
     let (k1, k2) = ((h + g).clamp(-1.0 / r, 1.0 / r), (h - g).clamp(-1.0 / r, 1.0 / r));

@@ -87,17 +87,10 @@ fn quadrature(k1: f64, k2: f64, gl: &[(f64, f64)]) -> Local {
                 let q = kappa * rho * rho;
                 -q / (1.0 + (1.0 - h * q).max(0.0).sqrt())
             };
-            // φ* where the sheet leaves the chord: |f(sin φ)| = cos φ (bisection; |f| − cos φ
-            // increases from −1 at 0).
-            let (mut lo, mut hi) = (0.0, PI / 2.0);
-            if kappa != 0.0 {
-                for _ in 0..60 {
-                    let mid = (lo + hi) / 2.0;
-                    if f(mid.sin()).abs() < mid.cos() { lo = mid } else { hi = mid }
-                }
-            } else {
-                lo = PI / 2.0;
-            }
+            // φ* where the sheet leaves the chord, cos φ* = |z*|: on the unit sphere ρ² = 1 − z²
+            // turns the quadric into (H − κ)z² + 2z + κ = 0, whose root inside the ball is
+            // z* = −κ / (1 + √(1 − κ(H − κ))) (κ(H − κ) ≤ ¼ for |k| ≤ 1).
+            let lo = (kappa / (1.0 + (1.0 - kappa * (h - kappa)).sqrt())).abs().min(1.0).acos();
             // Inside: the chord from −w to the sheet, then (past φ*) empty for κ > 0 or the
             // whole chord for κ < 0. Per column: length, ∫z, ∫z², each × ρ dρ = sin φ cos φ dφ.
             let column = |phi: f64, top: Option<f64>| {
