@@ -90,7 +90,7 @@ fn quadrature(k1: f64, k2: f64, gl: &[(f64, f64)]) -> Local {
             // φ* where the sheet leaves the chord, cos φ* = |z*|: on the unit sphere ρ² = 1 − z²
             // turns the quadric into (H − κ)z² + 2z + κ = 0, whose root inside the ball is
             // z* = −κ / (1 + √(1 − κ(H − κ))) (κ(H − κ) ≤ ¼ for |k| ≤ 1).
-            let lo = (kappa / (1.0 + (1.0 - kappa * (h - kappa)).sqrt())).abs().min(1.0).acos();
+            let exit = (kappa / (1.0 + (1.0 - kappa * (h - kappa)).sqrt())).abs().min(1.0).acos();
             // Inside: the chord from −w to the sheet, then (past φ*) empty for κ > 0 or the
             // whole chord for κ < 0. Per column: length, ∫z, ∫z², each × ρ dρ = sin φ cos φ dφ.
             let column = |phi: f64, top: Option<f64>| {
@@ -100,9 +100,9 @@ fn quadrature(k1: f64, k2: f64, gl: &[(f64, f64)]) -> Local {
                 let a = rho * w;
                 [a * len, a * z, a * zz, a * len * rho * rho * c2, a * len * rho * rho * s2]
             };
-            let mut s = integrate(gl, 0.0, lo, |phi| column(phi, Some(f(phi.sin()))));
+            let mut s = integrate(gl, 0.0, exit, |phi| column(phi, Some(f(phi.sin()))));
             if kappa < 0.0 {
-                let tail = integrate(gl, lo, PI / 2.0, |phi| column(phi, None));
+                let tail = integrate(gl, exit, PI / 2.0, |phi| column(phi, None));
                 for k in 0..5 {
                     s[k] += tail[k];
                 }
