@@ -32,8 +32,8 @@ fn lens(kappa: f64) -> Local {
     [m.v, m.m1[2], m.m2[2], m.m2[0], m.m2[1]]
 }
 
-/// Gauss–Legendre nodes and weights on [−1, 1].
-fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
+/// Gauss–Legendre nodes and weights on [−1, 1] (Newton on the Legendre recurrence).
+pub(crate) fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
     (0..n)
         .map(|i| {
             let mut x = (PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
