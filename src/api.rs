@@ -126,7 +126,7 @@ impl<'m> Curvature<'m> {
         })?;
         let auto = self.params.auto.then(|| {
             let view = self.mesh.view();
-            AutoScale::new(&store, &cfg.radii_world, view.area() / view.referenced().max(1) as f64)
+            AutoScale::new(&store, &cfg.radii_world, view.area() / view.referenced().iter().filter(|&&u| u).count().max(1) as f64)
         });
         Ok(CurvatureField { store, scales, auto })
     }

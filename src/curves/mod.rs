@@ -994,14 +994,7 @@ pub fn trace_all(
     alloc: Option<crate::brick::Alloc>,
     progress: &dyn crate::progress::Progress,
 ) -> Result<(Vec<Curve>, Params), CurvesError> {
-    let area: f64 = mesh
-        .triangles
-        .par_iter()
-        .map(|t| {
-            let [a, b, c] = t.map(|v| mesh.positions[v as usize]);
-            0.5 * (b - a).cross(c - a).length()
-        })
-        .sum();
+    let area = mesh.area();
     let p = Params { max_length: p.max_length.min(2.0 * area / p.spacing), ..p };
     let (peak, kept) = bytes(mesh.triangles.len(), mesh.positions.len(), alloc.is_some());
     let half = memory as f64 / 2.0;

@@ -1107,7 +1107,7 @@ impl Job {
             }
             Format::Csv => View::NONE,
         };
-        let mut kept = crate::output::keep::Kept::open(&self.input()?, opts.keep, info.vertices)?;
+        let mut kept = crate::output::keep::Kept::open(&m.input.path, opts.keep, info.vertices)?;
         let sample = feats.is_none().then(|| (n as usize).div_ceil(1 << 20).max(1));
         let prefix = if opts.scalar_prefix { crate::store::schema::SCALAR_PREFIX } else { "" };
         let names = inner.names().iter().map(|n| format!("{prefix}{n}")).collect();

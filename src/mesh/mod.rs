@@ -184,17 +184,24 @@ impl MeshView<'_> {
             .reduce(empty, |a, b| (a.0.min(b.0), a.1.max(b.1)))
     }
 
-    /// Number of vertices some triangle references.
-    pub fn referenced(&self) -> usize {
+    /// Marks the vertices that some triangle uses.
+    pub fn referenced(&self) -> Vec<bool> {
         let mut used = vec![false; self.positions.len()];
         self.triangles.iter().flatten().for_each(|&v| used[v as usize] = true);
-        used.iter().filter(|&&u| u).count()
+        used
     }
 
-    /// The triangles' total area, world units².
+    /// The triangles' total area, world units²: summed in parallel over fixed runs of
+    /// triangles, the runs' sums added in order, so that it is the same for any threads.
     pub fn area(&self) -> f64 {
+        use rayon::prelude::*;
         let p = |i: u32| self.positions[i as usize];
-        self.triangles.iter().map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length()).sum()
+        let runs: Vec<f64> = self
+            .triangles
+            .par_chunks(1 << 16)
+            .map(|run| run.iter().map(|t| 0.5 * (p(t[1]) - p(t[0])).cross(p(t[2]) - p(t[0])).length()).sum())
+            .collect();
+        runs.iter().sum()
     }
 }
 
@@ -255,15 +262,9 @@ impl Mesh {
         }
     }
 
-    /// Marks the vertices that some triangle uses.
+    /// Marks the vertices that some triangle uses ([`MeshView::referenced`]).
     pub fn referenced(&self) -> Vec<bool> {
-        let mut used = vec![false; self.positions.len()];
-        for t in &self.triangles {
-            for &v in t {
-                used[v as usize] = true;
-            }
-        }
-        used
+        self.view().referenced()
     }
 
     /// Area-weighted vertex normals (unit, outward for an outward-oriented mesh; zero for

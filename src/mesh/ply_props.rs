@@ -136,6 +136,11 @@ impl VertexRows {
         self.count
     }
 
+    /// The properties asked for, with their types, in the order they were named.
+    pub fn properties(&self) -> Vec<VertexProperty> {
+        self.want.iter().map(|&w| VertexProperty { name: self.props[w].name.clone(), ty: self.props[w].ty }).collect()
+    }
+
     /// Whether the file has no vertex records.
     pub fn is_empty(&self) -> bool {
         self.count == 0

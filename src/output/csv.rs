@@ -1,7 +1,8 @@
 //! The per-vertex CSV table: `vertex,x,y,z,<names…>,<kept input properties…>`, one line per
 //! vertex; NaN is written as `nan`.
 
-use super::keep::{self, Kept};
+use super::keep::Kept;
+use crate::mesh::ply_read::Scalar;
 use crate::store::VertexValues;
 use glam::DVec3;
 use std::io::{self, Write};
@@ -20,18 +21,18 @@ pub fn write_csv<W: Write + ?Sized>(w: &mut W, positions: &[DVec3], vals: &dyn V
         write!(w, "{v},{},{},{}", p.x, p.y, p.z)?;
         if double {
             vals.values_f64(v, &mut rec64);
-            for x in &rec64 {
-                if x.is_nan() { write!(w, ",nan")? } else { write!(w, ",{x}")? }
+            for &x in &rec64 {
+                super::put_text(w, ',', Scalar::F64, x)?;
             }
         } else {
             vals.values(v, &mut rec);
-            for x in &rec {
-                if x.is_nan() { write!(w, ",nan")? } else { write!(w, ",{x}")? }
+            for &x in &rec {
+                super::put_text(w, ',', Scalar::F32, x as f64)?;
             }
         }
         let (props, row) = kept.next_row()?;
         for (p, &x) in props.iter().zip(row) {
-            keep::put_text(w, ',', p.ty, x)?;
+            super::put_text(w, ',', p.ty, x)?;
         }
         writeln!(w)?;
     }

@@ -11,9 +11,8 @@
 
 use crate::mesh::MeshError;
 use crate::mesh::ply_props::{VertexProperty, VertexRows, vertex_properties};
-use crate::mesh::ply_read::Scalar;
 use crate::output::view::{Pick, View};
-use std::io::{self, Write};
+use std::io;
 use std::path::{Path, PathBuf};
 
 /// What `--keep` asks for: every scalar vertex property, or these names (`color` stands for
@@ -157,16 +156,15 @@ impl Kept {
         if props.is_empty() {
             return Ok(Kept::none());
         }
-        let (_, count, now) = vertex_properties(input)?;
-        let changed = |what: String| KeepError::Changed { path: input.to_owned(), what };
-        if count != vertices {
-            return Err(changed(format!("{count} vertices, the job has {vertices}")));
-        }
-        if let Some(p) = props.iter().find(|p| !now.contains(p)) {
-            return Err(changed(format!("no {} property {}", p.ty.name(), p.name)));
-        }
         let names: Vec<String> = props.iter().map(|p| p.name.clone()).collect();
-        let rows = VertexRows::open(input, &names)?;
+        let changed = |what: String| KeepError::Changed { path: input.to_owned(), what };
+        let rows = VertexRows::open(input, &names).map_err(|e| changed(e.to_string()))?;
+        if rows.len() != vertices {
+            return Err(changed(format!("{} vertices, the job has {vertices}", rows.len())));
+        }
+        if let Some((p, now)) = props.iter().zip(rows.properties()).find(|(p, now)| *p != now) {
+            return Err(changed(format!("{} is {}, was {}", p.name, now.ty.name(), p.ty.name())));
+        }
         Ok(Kept { row: vec![0.0; props.len()], props, rows: Some(rows) })
     }
 
@@ -184,34 +182,11 @@ impl Kept {
     }
 }
 
-/// Writes `v` as a binary little-endian value of type `ty` (exact: `v` was read as one).
-pub fn put_binary(buf: &mut Vec<u8>, ty: Scalar, v: f64) {
-    match ty {
-        Scalar::I8 => buf.push(v as i8 as u8),
-        Scalar::U8 => buf.push(v as u8),
-        Scalar::I16 => buf.extend((v as i16).to_le_bytes()),
-        Scalar::U16 => buf.extend((v as u16).to_le_bytes()),
-        Scalar::I32 => buf.extend((v as i32).to_le_bytes()),
-        Scalar::U32 => buf.extend((v as u32).to_le_bytes()),
-        Scalar::F32 => buf.extend((v as f32).to_le_bytes()),
-        Scalar::F64 => buf.extend(v.to_le_bytes()),
-    }
-}
-
-/// Writes `v` as text for type `ty`: integers as integers, floats by shortest round trip,
-/// NaN as `nan`; `sep` before it.
-pub fn put_text<W: Write + ?Sized>(w: &mut W, sep: char, ty: Scalar, v: f64) -> io::Result<()> {
-    match ty {
-        _ if v.is_nan() => write!(w, "{sep}nan"),
-        Scalar::F32 => write!(w, "{sep}{}", v as f32),
-        Scalar::F64 => write!(w, "{sep}{v}"),
-        _ => write!(w, "{sep}{}", v as i64),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mesh::ply_read::Scalar;
+    use std::io::Write;
 
     fn input() -> tempfile::NamedTempFile {
         let mut f = tempfile::NamedTempFile::new().unwrap();

@@ -16,6 +16,7 @@ pub mod ply;
 pub mod render;
 pub mod view;
 
+use crate::mesh::ply_read::Scalar;
 use crate::temp::TempPath;
 use std::fs::File;
 use std::io::{self, BufWriter, Write};
@@ -187,6 +188,33 @@ impl OutputFile {
 /// Writes `path` through `f` into a temporary sibling, then renames it into place.
 pub fn write_atomic(path: &Path, f: impl FnOnce(&mut dyn Write) -> io::Result<()>) -> Result<(), OutputError> {
     OutputFile::create(path, &[])?.write(f)
+}
+
+/// Writes `v` as a binary little-endian value of type `ty` (exact where `v` was read as one:
+/// the kept input properties).
+pub fn put_binary(buf: &mut Vec<u8>, ty: Scalar, v: f64) {
+    match ty {
+        Scalar::I8 => buf.push(v as i8 as u8),
+        Scalar::U8 => buf.push(v as u8),
+        Scalar::I16 => buf.extend((v as i16).to_le_bytes()),
+        Scalar::U16 => buf.extend((v as u16).to_le_bytes()),
+        Scalar::I32 => buf.extend((v as i32).to_le_bytes()),
+        Scalar::U32 => buf.extend((v as u32).to_le_bytes()),
+        Scalar::F32 => buf.extend((v as f32).to_le_bytes()),
+        Scalar::F64 => buf.extend(v.to_le_bytes()),
+    }
+}
+
+/// Writes `v` as text for type `ty`, `sep` before it: integers as integers, floats by shortest
+/// round trip, NaN as `nan` (C's strtod reads it; Rust would print `NaN`). The writers use it
+/// for every field value of the ASCII PLY and the CSV, kept or computed.
+pub fn put_text<W: Write + ?Sized>(w: &mut W, sep: char, ty: Scalar, v: f64) -> io::Result<()> {
+    match ty {
+        _ if v.is_nan() => write!(w, "{sep}nan"),
+        Scalar::F32 => write!(w, "{sep}{}", v as f32),
+        Scalar::F64 => write!(w, "{sep}{v}"),
+        _ => write!(w, "{sep}{}", v as i64),
+    }
 }
 
 #[cfg(test)]

@@ -7,9 +7,10 @@
 //! a [`View`]: `nx ny nz` and `quality` (`float`) and `red green blue` (`uchar`); after them,
 //! the input properties kept on request ([`Kept`]), each with its own type.
 
-use super::keep::{self, Kept};
+use super::keep::Kept;
 use super::view::View;
 use crate::mesh::PolygonMesh;
+use crate::mesh::ply_read::Scalar;
 use crate::store::VertexValues;
 use std::io::{self, Write};
 
@@ -82,25 +83,23 @@ pub fn write_ply<'a, W: Write + ?Sized>(
             if view.normal.is_some() {
                 write!(buf, " {} {} {}", normal[0], normal[1], normal[2])?;
             }
-            match quality {
-                Some(q) if q.is_nan() => buf.extend_from_slice(b" nan"),
-                Some(q) if double => write!(buf, " {q}")?,
-                Some(q) => write!(buf, " {}", q as f32)?,
-                None => {}
+            let field = if double { Scalar::F64 } else { Scalar::F32 };
+            if let Some(q) = quality {
+                super::put_text(&mut buf, ' ', field, q)?;
             }
             if view.color.is_some() {
                 write!(buf, " {} {} {}", colour[0], colour[1], colour[2])?;
             }
             // C's strtod (MeshLab, CloudCompare) reads "nan"; Rust would print "NaN".
-            for x in &rec64 {
-                if x.is_nan() { buf.extend_from_slice(b" nan") } else { write!(buf, " {x}")? }
+            for &x in &rec64 {
+                super::put_text(&mut buf, ' ', field, x)?;
             }
-            for x in rec.iter().filter(|_| !double) {
-                if x.is_nan() { buf.extend_from_slice(b" nan") } else { write!(buf, " {x}")? }
+            for &x in rec.iter().filter(|_| !double) {
+                super::put_text(&mut buf, ' ', field, x as f64)?;
             }
             let (props, row) = kept.next_row()?;
             for (p, &x) in props.iter().zip(row) {
-                keep::put_text(&mut buf, ' ', p.ty, x)?;
+                super::put_text(&mut buf, ' ', p.ty, x)?;
             }
             buf.push(b'\n');
         } else {
@@ -130,7 +129,7 @@ pub fn write_ply<'a, W: Write + ?Sized>(
             }
             let (props, row) = kept.next_row()?;
             for (p, &x) in props.iter().zip(row) {
-                keep::put_binary(&mut buf, p.ty, x);
+                super::put_binary(&mut buf, p.ty, x);
             }
         }
         w.write_all(&buf)?;

@@ -251,11 +251,11 @@ pub enum RenderError {
 /// file `result`, with the curves of the file `curves` (`iicurv curves` output, PLY or OBJ) over
 /// it, in views of `size` pixels.
 pub fn render_result(result: &std::path::Path, field: &str, curves: Option<&std::path::Path>, size: usize) -> Result<Image, RenderError> {
-    let names = crate::store::schema::result_names(result)?;
+    let (props, names) = crate::store::schema::result_names(result)?;
     let name = names[super::view::find(&names, "field", field)?].clone();
     let cover = super::view::cover_of(&name).filter(|c| names.contains(c));
     let wanted: Vec<String> = std::iter::once(name.clone()).chain(cover.clone()).collect();
-    let (_, cols) = crate::store::schema::result_columns(result, &wanted)?;
+    let (_, cols) = crate::store::schema::result_columns(result, &props, &wanted)?;
     let flagged: Vec<bool> = match cols.get(1) {
         Some(c) => c.iter().map(|&x| (x as f64) < crate::store::schema::COVERED).collect(),
         None => vec![false; cols[0].len()],

@@ -252,10 +252,11 @@ pub enum ResultError {
 /// Readers of results accept names with or without it.
 pub const SCALAR_PREFIX: &str = "scalar_";
 
-/// The field names of a result file, without [`SCALAR_PREFIX`].
-pub fn result_names(path: &Path) -> Result<Vec<String>, MeshError> {
+/// The vertex properties of a result file, and their field names without [`SCALAR_PREFIX`].
+pub fn result_names(path: &Path) -> Result<(Vec<crate::mesh::ply_props::VertexProperty>, Vec<String>), MeshError> {
     let (_, _, props) = crate::mesh::ply_props::vertex_properties(path)?;
-    Ok(props.into_iter().map(|p| p.name.strip_prefix(SCALAR_PREFIX).map_or(p.name.clone(), str::to_owned)).collect())
+    let names = props.iter().map(|p| p.name.strip_prefix(SCALAR_PREFIX).unwrap_or(&p.name).to_owned()).collect();
+    Ok((props, names))
 }
 
 /// The names under which `names` are stored among a result's vertex properties `props`: each
@@ -265,12 +266,15 @@ fn stored_names(props: &[crate::mesh::ply_props::VertexProperty], names: &[Strin
     names.iter().map(|n| if has(n) { Some(n.clone()) } else { Some(format!("{SCALAR_PREFIX}{n}")).filter(|p| has(p)) }).collect()
 }
 
-/// The named fields of a result file as columns (see
+/// The named fields of a result file whose vertex properties are `props` as columns (see
 /// [`crate::mesh::ply_props::read_vertex_columns`]), each found under its name or under
 /// [`SCALAR_PREFIX`] and its name; an error names a field under neither.
-pub fn result_columns(path: &Path, names: &[String]) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
-    let (_, _, props) = crate::mesh::ply_props::vertex_properties(path)?;
-    crate::mesh::ply_props::read_vertex_columns(path, &stored_names(&props, names).unwrap_or_else(|| names.to_vec()))
+pub fn result_columns(
+    path: &Path,
+    props: &[crate::mesh::ply_props::VertexProperty],
+    names: &[String],
+) -> Result<(Vec<String>, Vec<Vec<f32>>), MeshError> {
+    crate::mesh::ply_props::read_vertex_columns(path, &stored_names(props, names).unwrap_or_else(|| names.to_vec()))
 }
 
 /// Reads a result PLY written by `iicurv curvature` back as a field: the scale whose header

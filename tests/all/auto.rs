@@ -42,15 +42,7 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
         let mut cfg = JobConfig::ball(radii.clone(), 16.0, Integrator::Columns, 192);
         cfg.estimators = vec![Estimator::BallSurface];
         let store = job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
-        let t = &mesh.triangles;
-        let area: f64 = t
-            .iter()
-            .map(|f| {
-                0.5 * (mesh.positions[f[1] as usize] - mesh.positions[f[0] as usize])
-                    .cross(mesh.positions[f[2] as usize] - mesh.positions[f[0] as usize])
-                    .length()
-            })
-            .sum();
+        let area = mesh.view().area();
         let auto = AutoScale::new(&store, &radii, area / mesh.positions.len() as f64);
         let fixed: Vec<f64> =
             (0..radii.len()).map(|s| rms(&shape, &clean, &eval, |v| Some(store.get(v, s)).map(|r| (r[0] as f64, r[1] as f64)))).collect();
