@@ -96,7 +96,7 @@ fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter, json: boo
                 "event": "summary", "output": out.display().to_string(), "vertices": s.vertices, "unreferenced": s.unreferenced,
                 "scales": scales, "stages_s": stages, "seconds": num(t0.elapsed().as_secs_f64()),
                 "peak_resident_bytes": peak, "peak_anonymous_bytes": rep.peak_anonymous(),
-                "closed": s.topology.closed(), "warnings": s.warnings().len(),
+                "closed": s.topology.closed(), "turned_faces": s.turned.faces, "warnings": s.warnings().len(),
             })
         );
         return;

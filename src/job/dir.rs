@@ -30,7 +30,7 @@ use super::{JobConfig, ScalePlan, TileResult, run_tiles};
 use crate::brick::{BIN_PARTS, Binning, Buf, TilePlan};
 use crate::mesh::topology::Topology;
 use crate::occupancy::Solid;
-use crate::occupancy::orientation::orientation;
+use crate::occupancy::orientation::Oriented;
 use crate::output::view::{Pick, View};
 use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
@@ -278,6 +278,8 @@ pub struct OutputSummary {
     pub flagged: Vec<usize>,
     /// The surface's topology.
     pub topology: Topology,
+    /// The faces turned to agree with the rest.
+    pub turned: crate::occupancy::orientation::Turned,
     /// The scanner's viewpoint from the input's `camera` element.
     pub viewpoint: Option<[f64; 3]>,
     /// How the input was read where that is worth telling ([`crate::mesh::ReadStats::note`]).
@@ -324,6 +326,9 @@ impl OutputSummary {
                 "the surface is not closed: {} boundary edges in {} loops (holes, open rims), {} non-manifold edges, {} pieces; the solid is read one-sided, {side}",
                 t.boundary_edges, t.boundary_loops, t.nonmanifold_edges, t.pieces
             ));
+        }
+        if self.turned != Default::default() {
+            w.push(format!("faces wound against the rest of the surface: {}; the solid is read from the faces as turned (the output keeps the input's)", self.turned));
         }
         for (s, &n) in self.nan.iter().enumerate() {
             if n > 0 {
@@ -546,6 +551,7 @@ impl Job {
             units: None,
             topology: None,
             orientation: None,
+            turned: None,
             config: None,
             scales: Vec::new(),
         };
@@ -746,9 +752,25 @@ impl Job {
             self.register(m, &names.iter().map(String::as_str).collect::<Vec<_>>())?;
             let (info, files, _) = ingest::ingest(&input, &self.dir, &|d, t| progress.report(Stage::Ingest, d, t))?;
             m.mesh = Some(MeshRecord { info, files });
+            // The faces are as the input has them again: turned again below.
+            (m.orientation, m.turned) = (None, None);
             m.write(&self.dir)?;
         }
-        let mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
+        let mut mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
+        if m.orientation.is_none() && !mapped.view().triangles.is_empty() {
+            let mesh = mapped.view();
+            let (topology, patches) = Topology::with_patches(mesh.triangles, mesh.positions.len(), self.memory as usize);
+            let o = Oriented::of(mesh.positions, mesh.triangles, &patches);
+            if o.turned.faces > 0 {
+                let sum = ingest::turn_triangles(&self.dir, mesh.triangles, |f| o.turns(&patches, f))?;
+                let files = &mut m.mesh.as_mut().expect("ingested above").files;
+                files.retain(|f| f.name != sum.name);
+                files.push(sum);
+                mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
+            }
+            (m.topology, m.orientation, m.turned) = (Some(topology), Some(o.orient), Some(o.turned));
+            m.write(&self.dir)?;
+        }
         let mesh = mapped.view();
         if mesh.triangles.is_empty() {
             return Err(JobError::NoFaces { path: m.input.path.clone() });
@@ -766,12 +788,6 @@ impl Job {
             return Err(JobError::NoVolume { path: m.input.path.clone(), diagonal: diag });
         }
         m.units.get_or_insert(Units::of_diagonal(diag));
-        if m.topology.is_none() {
-            m.topology = Some(Topology::of(mesh.triangles, mesh.positions.len(), self.memory as usize));
-        }
-        if m.orientation.is_none() {
-            m.orientation = Some(orientation(mesh.positions, mesh.triangles));
-        }
         if let Some(t) = m.topology.filter(|t| !t.closed() && m.params.integrator == crate::integrate::Integrator::Fft) {
             return Err(JobError::FftOpen {
                 path: m.input.path.clone(),
@@ -1060,6 +1076,7 @@ impl Job {
         summary.unbalanced = per_scale(|e| e.counts.unbalanced);
         summary.flagged = per_scale(|e| e.counts.flagged);
         summary.topology = m.topology.unwrap_or_default();
+        summary.turned = m.turned.unwrap_or_default();
         summary.viewpoint = m.mesh.as_ref().and_then(|r| r.info.viewpoint);
         summary.read_note = m.mesh.as_ref().and_then(|r| r.info.read_note.clone());
         summary.overlapping = per_scale(|e| e.counts.overlapping);

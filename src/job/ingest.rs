@@ -200,6 +200,29 @@ pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(Me
     Ok((w.info, sums, stats))
 }
 
+/// Writes `dir`'s triangles again with those `turn` names turned (their winding reversed), under
+/// a temporary name renamed when complete (the mapped `triangles`, the file's current contents,
+/// stay valid), and returns the new file's checksum.
+pub fn turn_triangles(dir: &Path, triangles: &[[u32; 3]], turn: impl Fn(usize) -> bool) -> Result<FileSum, IngestError> {
+    let (tmp, path) = (dir.join(tmp_name(TRIANGLES)), dir.join(TRIANGLES));
+    let werr = |path: &Path| {
+        let path = path.to_owned();
+        move |cause| IngestError::Write { path, cause }
+    };
+    let write = || -> io::Result<FileSum> {
+        let mut w = Hashed { w: BufWriter::with_capacity(1 << 20, File::create(&tmp)?), h: xxhash_rust::xxh3::Xxh3::new(), n: 0 };
+        for (f, &t) in triangles.iter().enumerate() {
+            w.write_all(bytemuck::cast_slice(&if turn(f) { [t[0], t[2], t[1]] } else { t }))?;
+        }
+        let sum = FileSum { name: TRIANGLES.to_owned(), bytes: w.n, xxh3: format!("{:016x}", w.h.digest()) };
+        w.w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
+        Ok(sum)
+    };
+    let sum = write().inspect_err(|_| drop(std::fs::remove_file(&tmp))).map_err(werr(&tmp))?;
+    std::fs::rename(&tmp, &path).map_err(werr(&path))?;
+    Ok(sum)
+}
+
 /// The ingested mesh, memory-mapped read-only. [`MappedMesh::open`] checks that the files have
 /// whole records and that every index is in range, so that what the pipeline reads is a valid
 /// mesh even if a file was damaged after its checksum was verified.

@@ -180,6 +180,10 @@ pub struct Manifest {
     /// The faces' orientation (+1 outward, −1 inward), voted once for the whole mesh.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub orientation: Option<i8>,
+    /// The faces turned to agree with the rest when the orientation was decided, in the
+    /// ingested triangles (the output keeps the input's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub turned: Option<crate::occupancy::orientation::Turned>,
     /// The resolved configuration, fixed when the job is planned.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub config: Option<JobConfig>,
@@ -261,6 +265,7 @@ mod tests {
             units: Some(Units { exp: -3 }),
             topology: None,
             orientation: None,
+            turned: None,
             config: None,
             scales: vec![],
         }

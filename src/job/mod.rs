@@ -31,7 +31,7 @@ use crate::integrate::{Integrator, fft};
 use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, MeshView};
 use crate::occupancy::Solid;
-use crate::occupancy::orientation::orientation;
+use crate::occupancy::orientation::Oriented;
 use crate::store::{RECORD, ResultStore, Units};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -231,11 +231,18 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     let ne = cfg.estimators.len();
     let mut reports = Vec::new();
     let bbox = mesh.bbox();
-    let solid = Solid::new(
-        Topology::of(&mesh.triangles, mesh.positions.len(), usize::MAX).closed(),
-        orientation(&mesh.positions, &mesh.triangles),
-        mesh.viewpoint,
-    );
+    let (topology, patches) = Topology::with_patches(&mesh.triangles, mesh.positions.len(), usize::MAX);
+    let oriented = Oriented::of(&mesh.positions, &mesh.triangles, &patches);
+    let turned;
+    let mesh = if oriented.turned.faces == 0 {
+        mesh
+    } else {
+        let triangles = mesh.triangles.iter().enumerate().map(|(f, &t)| oriented.apply(&patches, f, t)).collect();
+        turned = Mesh { triangles, ..mesh.clone() };
+        &turned
+    };
+    drop(patches);
+    let solid = Solid::new(topology.closed(), oriented.orient, mesh.viewpoint);
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let t0 = Instant::now();
         let sp = ScalePlan::new(bbox, r, cfg);

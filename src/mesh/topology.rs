@@ -1,9 +1,11 @@
 //! The mesh's topology as a surface: boundary edges and loops, non-manifold edges, connected
-//! pieces. It decides how the solid is read (`occupancy`): a closed mesh (no boundary edge)
-//! bounds a solid whose even-odd parity is exact, any other surface is read one-sided from the
-//! orientation of its crossings. Computed once per mesh, with memory bounded by a budget: edges are counted in
-//! passes over ranges of their lower vertex, each pass sorting the keys of its range. Faces with
-//! the same three corners count once, as in the occupancy.
+//! pieces, and the patches its faces form across edges shared by exactly two of them. It decides
+//! how the solid is read (`occupancy`): a closed mesh (no boundary edge) bounds a solid whose
+//! even-odd parity is exact, any other surface is read one-sided from the orientation of its
+//! crossings, which the patches let `occupancy::orientation` make consistent. Computed once per
+//! mesh, with memory bounded by a budget: edges are counted in passes over ranges of their lower
+//! vertex, each pass sorting the keys of its range. Faces with the same three corners count once,
+//! as in the occupancy.
 
 /// What the surface is, counted over the whole mesh.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
@@ -28,64 +30,186 @@ impl Topology {
     /// The topology of `triangles` over `vertices` vertices, using about `budget` bytes for the
     /// edge keys beyond three words per vertex.
     pub fn of(triangles: &[[u32; 3]], vertices: usize, budget: usize) -> Topology {
-        let mut pieces = UnionFind::new(vertices);
-        let mut used = vec![false; vertices];
-        for t in triangles {
-            for &v in t {
-                used[v as usize] = true;
-            }
-            pieces.union(t[0], t[1]);
-            pieces.union(t[0], t[2]);
-        }
-        let mut rims = UnionFind::new(vertices);
-        let mut on_rim = vec![false; vertices];
-        let (mut boundary_edges, mut nonmanifold_edges) = (0, 0);
-        // Edges per lower vertex, to size the ranges.
-        let mut degree = vec![0u32; vertices];
-        for t in triangles {
-            for k in 0..3 {
-                degree[t[k].min(t[(k + 1) % 3]) as usize] += 1;
-            }
-        }
-        let per_pass = (budget / 16).max(1 << 16);
-        let mut lo = 0;
-        while lo < vertices {
-            let (mut hi, mut n) = (lo, 0usize);
-            while hi < vertices && (n == 0 || n + (degree[hi] as usize) <= per_pass) {
-                n += degree[hi] as usize;
-                hi += 1;
-            }
-            // Each edge with its face's third corner, so that a duplicated face (which the
-            // occupancy drops) is counted once.
-            let mut keys: Vec<(u64, u32)> = Vec::with_capacity(n);
-            for t in triangles {
-                for k in 0..3 {
-                    let (a, b) = (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]));
-                    if (lo..hi).contains(&(a as usize)) {
-                        keys.push(((a as u64) << 32 | b as u64, t[(k + 2) % 3]));
-                    }
-                }
-            }
-            keys.sort_unstable();
-            keys.dedup();
-            for run in keys.chunk_by(|x, y| x.0 == y.0) {
-                let (a, b) = ((run[0].0 >> 32) as u32, run[0].0 as u32);
-                match run.len() {
-                    1 => {
-                        boundary_edges += 1;
-                        rims.union(a, b);
-                        on_rim[a as usize] = true;
-                        on_rim[b as usize] = true;
-                    }
-                    2 => {}
-                    _ => nonmanifold_edges += 1,
-                }
-            }
-            lo = hi;
-        }
-        let roots = |uf: &mut UnionFind, keep: &[bool]| (0..vertices as u32).filter(|&v| keep[v as usize] && uf.find(v) == v).count();
-        Topology { boundary_edges, boundary_loops: roots(&mut rims, &on_rim), nonmanifold_edges, pieces: roots(&mut pieces, &used) }
+        scan(triangles, vertices, budget, None)
     }
+
+    /// The topology and the faces' [`Patches`] (five more bytes per face).
+    pub fn with_patches(triangles: &[[u32; 3]], vertices: usize, budget: usize) -> (Topology, Patches) {
+        let mut sets = FaceSets::new(triangles.len());
+        let t = scan(triangles, vertices, budget, Some(&mut sets));
+        (t, sets.patches())
+    }
+}
+
+/// The faces joined across every edge that exactly two of them share, each with its winding
+/// relative to the first face of its patch: through such an edge the two faces agree when they
+/// run along it in opposite directions. Where sheets touch along a non-manifold edge, as many
+/// of its faces running along it one way as the other, they are joined as they are.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Patches {
+    /// Per face, its patch (numbered in the order of their first faces).
+    pub patch: Vec<u32>,
+    /// Per face, whether its winding is the reverse of its patch's first face's.
+    pub reversed: Vec<bool>,
+    /// Per patch, whether it is a closed surface on its own: no edge of its faces is a boundary
+    /// or non-manifold edge. Faces that repeat an earlier face (ignored everywhere) are patches
+    /// of their own, not closed.
+    pub closed: Vec<bool>,
+    /// Edges shared by two faces that cannot be made to agree (a Möbius band's).
+    pub unorientable_edges: usize,
+}
+
+/// Sets of faces with their parity to the set's root (union by lower index, path compression).
+struct FaceSets {
+    parent: Vec<u32>,
+    /// Per face: [`ODD`] (parity to the parent), [`OPEN`], [`SEEN`].
+    flags: Vec<u8>,
+    conflicts: usize,
+}
+
+const ODD: u8 = 1;
+/// An edge of the face is a boundary or non-manifold edge.
+const OPEN: u8 = 2;
+/// An edge of the face survived the removal of repeated faces.
+const SEEN: u8 = 4;
+
+impl FaceSets {
+    fn new(n: usize) -> Self {
+        FaceSets { parent: (0..n as u32).collect(), flags: vec![0; n], conflicts: 0 }
+    }
+
+    /// The root of `f` and the parity of `f` to it.
+    fn find(&mut self, f: u32) -> (u32, u8) {
+        let (mut r, mut p) = (f, 0);
+        while self.parent[r as usize] != r {
+            p ^= self.flags[r as usize] & ODD;
+            r = self.parent[r as usize];
+        }
+        let (mut x, mut px) = (f, p);
+        while self.parent[x as usize] != x {
+            let (next, nx) = (self.parent[x as usize], px ^ (self.flags[x as usize] & ODD));
+            self.parent[x as usize] = r;
+            self.flags[x as usize] = (self.flags[x as usize] & !ODD) | px;
+            (x, px) = (next, nx);
+        }
+        (r, p)
+    }
+
+    /// Joins `a` and `b` with parity `odd` between them (counted as a conflict when they are
+    /// joined already with the other parity).
+    fn join(&mut self, a: u32, b: u32, odd: u8) {
+        let ((ra, pa), (rb, pb)) = (self.find(a), self.find(b));
+        if ra == rb {
+            self.conflicts += usize::from(pa ^ pb != odd);
+        } else {
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            self.parent[hi as usize] = lo;
+            self.flags[hi as usize] = (self.flags[hi as usize] & !ODD) | (pa ^ pb ^ odd);
+        }
+    }
+
+    fn patches(mut self) -> Patches {
+        let n = self.parent.len();
+        let mut reversed = vec![false; n];
+        for f in 0..n {
+            reversed[f] = self.find(f as u32).1 == ODD;
+        }
+        // Every face now points at its root, which is no higher: number the roots in order.
+        let mut closed: Vec<bool> = Vec::new();
+        for f in 0..n {
+            let (r, open) = (self.parent[f] as usize, self.flags[f] & OPEN != 0 || self.flags[f] & SEEN == 0);
+            if r == f {
+                self.parent[f] = closed.len() as u32;
+                closed.push(!open);
+            } else {
+                self.parent[f] = self.parent[r];
+                closed[self.parent[f] as usize] &= !open;
+            }
+        }
+        Patches { patch: self.parent, reversed, closed, unorientable_edges: self.conflicts }
+    }
+}
+
+/// The counts of [`Topology`], and `sets` joined across the manifold edges.
+fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option<&mut FaceSets>) -> Topology {
+    let mut pieces = UnionFind::new(vertices);
+    let mut used = vec![false; vertices];
+    for t in triangles {
+        for &v in t {
+            used[v as usize] = true;
+        }
+        pieces.union(t[0], t[1]);
+        pieces.union(t[0], t[2]);
+    }
+    let mut rims = UnionFind::new(vertices);
+    let mut on_rim = vec![false; vertices];
+    let (mut boundary_edges, mut nonmanifold_edges) = (0, 0);
+    // Edges per lower vertex, to size the ranges.
+    let mut degree = vec![0u32; vertices];
+    for t in triangles {
+        for k in 0..3 {
+            degree[t[k].min(t[(k + 1) % 3]) as usize] += 1;
+        }
+    }
+    let per_pass = (budget / 16).max(1 << 16);
+    let mut lo = 0;
+    while lo < vertices {
+        let (mut hi, mut n) = (lo, 0usize);
+        while hi < vertices && (n == 0 || n + (degree[hi] as usize) <= per_pass) {
+            n += degree[hi] as usize;
+            hi += 1;
+        }
+        // Each edge with its face's third corner, so that a duplicated face (which the
+        // occupancy drops) is counted once, and with the face (its top bit: the face runs along
+        // the edge from the higher corner to the lower).
+        let mut keys: Vec<(u64, u32, u32)> = Vec::with_capacity(n);
+        for (f, t) in triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (a, b) = (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]));
+                if (lo..hi).contains(&(a as usize)) {
+                    let back = u32::from(t[k] > t[(k + 1) % 3]) << 31;
+                    keys.push(((a as u64) << 32 | b as u64, t[(k + 2) % 3], f as u32 | back));
+                }
+            }
+        }
+        keys.sort_unstable();
+        keys.dedup_by_key(|k| (k.0, k.1));
+        for run in keys.chunk_by(|x, y| x.0 == y.0) {
+            let (a, b) = ((run[0].0 >> 32) as u32, run[0].0 as u32);
+            match run.len() {
+                1 => {
+                    boundary_edges += 1;
+                    rims.union(a, b);
+                    on_rim[a as usize] = true;
+                    on_rim[b as usize] = true;
+                }
+                2 => {}
+                _ => nonmanifold_edges += 1,
+            }
+            if let Some(s) = sets.as_deref_mut() {
+                const FACE: u32 = (1 << 31) - 1;
+                for k in run {
+                    s.flags[(k.2 & FACE) as usize] |= SEEN | if run.len() == 2 { 0 } else { OPEN };
+                }
+                if let [x, y] = run {
+                    // Running along the edge the same way, the two faces disagree.
+                    s.join(x.2 & FACE, y.2 & FACE, u8::from(x.2 >> 31 == y.2 >> 31));
+                } else if run.len() > 2 {
+                    // Sheets that touch along the edge, as many running along it each way,
+                    // agree as they are: each face running one way joins one running the other.
+                    let (back, ahead): (Vec<_>, Vec<_>) = run.iter().map(|k| k.2).partition(|f| f >> 31 == 1);
+                    if back.len() == ahead.len() {
+                        for (x, y) in back.iter().zip(&ahead) {
+                            s.join(x & FACE, y & FACE, 0);
+                        }
+                    }
+                }
+            }
+        }
+        lo = hi;
+    }
+    let roots = |uf: &mut UnionFind, keep: &[bool]| (0..vertices as u32).filter(|&v| keep[v as usize] && uf.find(v) == v).count();
+    Topology { boundary_edges, boundary_loops: roots(&mut rims, &on_rim), nonmanifold_edges, pieces: roots(&mut pieces, &used) }
 }
 
 impl std::fmt::Display for Topology {
@@ -144,5 +268,14 @@ mod tests {
         let want = Topology::of(&all, 2 * n as usize + 1, 1 << 30);
         assert_eq!(want, Topology { boundary_edges: 8, boundary_loops: 3, nonmanifold_edges: 1, pieces: 2 });
         assert_eq!(Topology::of(&all, 2 * n as usize + 1, 1), want, "one pass per vertex range gives the same counts");
+        let (_, patches) = Topology::with_patches(&all, 2 * n as usize + 1, 1 << 30);
+        assert_eq!(Topology::with_patches(&all, 2 * n as usize + 1, 1).1, patches, "and the same patches");
+        // The first sphere is cut by the fin's edge (non-manifold) but stays one patch through
+        // its other edges; the second, the fin and the repeated face are patches of their own.
+        assert_eq!(patches.closed, [false, false, false, false]);
+        assert_eq!(patches.patch[9], 0);
+        assert_eq!((patches.patch[all.len() - 2], patches.patch[all.len() - 1]), (2, 3));
+        assert!(patches.reversed.iter().all(|&r| !r), "{:?}", patches.reversed.iter().filter(|&&r| r).count());
+        assert_eq!(patches.unorientable_edges, 0);
     }
 }

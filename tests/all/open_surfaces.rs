@@ -181,32 +181,12 @@ fn a_range_maps_viewpoint_orients_its_faces() {
         let got = run(&m, &eval, r, 16.0, Integrator::Columns, 192);
         assert_eq!(differing(&want, &got, &eval), 0, "{name}, seen from the scanner");
     }
-    let n = eval.iter().filter(|&&e| e).count();
-    eprintln!("range map, a third of its faces flipped: without the viewpoint {without} of {n} vertices differ");
-    assert!(without > n / 2, "{without} of {n}");
+    // Without it, the flipped faces are turned back to agree with their neighbours.
+    assert_eq!(without, 0, "a third flipped, without the viewpoint");
     // The same through a PLY file and a job directory: the camera element is read, kept in the
     // job and reported.
     let d = tempfile::tempdir().unwrap();
-    let ply = |m: &Mesh, camera: bool| {
-        let mut t = format!(
-            "ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\n",
-            m.positions.len()
-        );
-        if camera {
-            t += "element camera 1\nproperty float view_px\nproperty float view_py\nproperty float view_pz\n";
-        }
-        t += &format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", m.triangles.len());
-        for p in &m.positions {
-            t += &format!("{} {} {}\n", p.x, p.y, p.z);
-        }
-        if camera {
-            t += "0.2 -0.1 10\n";
-        }
-        for f in &m.triangles {
-            t += &format!("3 {} {} {}\n", f[0], f[1], f[2]);
-        }
-        t
-    };
+    let ply = |m: &Mesh, camera: bool| ascii_ply(m, camera.then_some("0.2 -0.1 10"));
     let outs: Vec<(Vec<u8>, String)> = [(ply(&good, false), "good"), (ply(&a_third_flipped(&good), true), "mixed")]
         .into_iter()
         .map(|(text, name)| {
@@ -220,6 +200,85 @@ fn a_range_maps_viewpoint_orients_its_faces() {
     assert!(outs[0].0 == outs[1].0, "the viewpoint turns the flipped faces back");
     let (text, _) = iicurv(&[&"curvature", &d.path().join("mixed.ply"), &"-o", &d.path().join("plan.csv"), &"--radius", &"0.1", &"--plan"]);
     assert!(text.contains("scanner's viewpoint (camera element): (0.2"), "{text}");
+}
+
+/// `m` as an ASCII PLY, with a `camera` element of viewpoint `camera` ("x y z") when given.
+fn ascii_ply(m: &Mesh, camera: Option<&str>) -> String {
+    let mut t =
+        format!("ply\nformat ascii 1.0\nelement vertex {}\nproperty double x\nproperty double y\nproperty double z\n", m.positions.len());
+    if camera.is_some() {
+        t += "element camera 1\nproperty float view_px\nproperty float view_py\nproperty float view_pz\n";
+    }
+    t += &format!("element face {}\nproperty list uchar int vertex_indices\nend_header\n", m.triangles.len());
+    for p in &m.positions {
+        t += &format!("{} {} {}\n", p.x, p.y, p.z);
+    }
+    if let Some(c) = camera {
+        t += &format!("{c}\n");
+    }
+    for f in &m.triangles {
+        t += &format!("3 {} {} {}\n", f[0], f[1], f[2]);
+    }
+    t
+}
+
+/// Faces and pieces wound against the rest, with no scanner's viewpoint to turn them: a unit
+/// sphere with ten holes, a third of its faces flipped at random, beside a smaller holed sphere
+/// wound inward throughout. Both are read as the consistently oriented pair is, bit for bit, in
+/// memory and through a job directory, which reports the faces it turned.
+#[test]
+fn faces_and_pieces_wound_against_the_rest_are_turned() {
+    let r = 0.15;
+    let holed = |radius: f64, shift: DVec3| {
+        let m = Shape::Sphere { radius }.mesh(0.02);
+        let mut m = punch(&m, &holes(&m, r));
+        m.positions.iter_mut().for_each(|p| *p += shift);
+        m
+    };
+    let join = |a: &Mesh, b: &Mesh| {
+        let n = a.positions.len() as u32;
+        let positions = a.positions.iter().chain(&b.positions).copied().collect();
+        Mesh::from_triangles(positions, a.triangles.iter().copied().chain(b.triangles.iter().map(|t| t.map(|v| v + n))).collect())
+    };
+    let (big, small) = (holed(1.0, DVec3::ZERO), holed(0.6, DVec3::new(2.5, 0.0, 0.0)));
+    let inward = Mesh::from_triangles(small.positions.clone(), small.triangles.iter().map(|&t| [t[0], t[2], t[1]]).collect());
+    let (good, bad) = (join(&big, &small), join(&a_third_flipped(&big), &inward));
+    let eval = subset(&good, 0.3, 5);
+    let want = run(&good, &eval, r, 16.0, Integrator::Columns, 192);
+    let got = run(&bad, &eval, r, 16.0, Integrator::Columns, 192);
+    let n = eval.iter().filter(|&&e| e).count();
+    assert_eq!(differing(&want, &got, &eval), 0, "of {n} vertices");
+    // The small sphere's trusted vertices read 1/0.6, convex.
+    let small_k: Vec<f64> = (big.positions.len()..good.positions.len())
+        .filter(|&v| eval[v])
+        .filter_map(|v| value(&got, v))
+        .filter(|o| o.2 >= COVERED)
+        .map(|o| (o.0 + o.1) / 2.0)
+        .collect();
+    let worst = small_k.iter().map(|k| (k * 0.6 - 1.0).abs()).fold(0.0, f64::max);
+    assert!(
+        small_k.len() > 100 && worst < 0.02,
+        "{} trusted vertices of the small sphere, worst mean curvature error {worst}",
+        small_k.len()
+    );
+    let d = tempfile::tempdir().unwrap();
+    let outs: Vec<(Vec<u8>, String)> = [(&good, "good"), (&bad, "bad")]
+        .into_iter()
+        .map(|(m, name)| {
+            let (input, out) = (d.path().join(format!("{name}.ply")), d.path().join(format!("{name}.csv")));
+            std::fs::write(&input, ascii_ply(m, None)).unwrap();
+            let (_, err) = iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"0.15", &"--format", &"csv", &"--progress", &"none"]);
+            (std::fs::read(&out).unwrap(), err)
+        })
+        .collect();
+    assert!(!outs[0].1.contains("wound against"), "{}", outs[0].1);
+    let turned = good.triangles.iter().zip(&bad.triangles).filter(|(a, b)| a != b).count();
+    assert!(
+        outs[1].1.contains(&format!("faces wound against the rest of the surface: {turned} faces in 2 patches turned")),
+        "{}",
+        outs[1].1
+    );
+    assert!(outs[0].0 == outs[1].0, "the job directory reads the turned faces as the good ones");
 }
 
 /// `good` with a third of its faces flipped at random (seeded).

@@ -1,5 +1,6 @@
 //! The streaming job through the real binary: byte-identical output whatever the tiling, thread
-//! count, memory budget or shard count; resume after `kill -9` at several points; concurrent
+//! count, memory budget or shard count; resume after `kill -9` at several points (faces turned by
+//! the job included); concurrent
 //! shards; locks; refusal of a changed input or parameter.
 use super::util::{bin, write_mesh};
 use iicurv::mesh::shapes::Shape;
@@ -11,6 +12,20 @@ use std::process::{Child, Command, Stdio};
 fn torus(dir: &Path) -> PathBuf {
     let p = dir.join("torus.ply");
     write_mesh(&Shape::Torus { major: 1.0, minor: 0.3 }.mesh(0.02), &p, false);
+    p
+}
+
+/// The torus of [`torus`] with a third of its faces wound the other way (seeded), which the job
+/// turns back in its copy of the triangles.
+fn mixed_torus(dir: &Path) -> PathBuf {
+    let p = dir.join("mixed.ply");
+    let mut m = Shape::Torus { major: 1.0, minor: 0.3 }.mesh(0.02);
+    let mut rng = iicurv::mesh::shapes::SplitMix(7);
+    m = iicurv::mesh::Mesh::from_triangles(
+        m.positions,
+        m.triangles.iter().map(|&t| if rng.uniform() < 1.0 / 3.0 { [t[0], t[2], t[1]] } else { t }).collect(),
+    );
+    write_mesh(&m, &p, false);
     p
 }
 
@@ -76,7 +91,7 @@ fn kill_when(c: &mut Command, stop: &dyn Fn(&serde_json::Value) -> bool) -> bool
 #[test]
 fn resume_after_kill_is_byte_identical() {
     let d = tempfile::tempdir().unwrap();
-    let input = torus(d.path());
+    let input = mixed_torus(d.path());
     let reference = d.path().join("ref.ply");
     ok(&mut cmd(&input, &reference, &["--tile-columns", "12"]));
     let want = std::fs::read(&reference).unwrap();
@@ -101,6 +116,7 @@ fn resume_after_kill_is_byte_identical() {
         kill_when(with_job(&mut cmd(&input, &out, &["--threads", "1"]), &job), stop);
         let err = ok(with_job(&mut cmd(&input, &out, &[]), &job));
         assert!(std::fs::read(&out).unwrap() == want, "killed {name}: output differs from the uninterrupted run; {err}");
+        assert!(err.contains("faces wound against the rest of the surface"), "{err}");
     }
     assert!(killed >= 4, "only {killed} of {} runs were killed before finishing", points.len());
 }
