@@ -212,7 +212,7 @@ mod tests {
     fn neighbours_match_a_sort_of_the_edge_keys() {
         let positions: Vec<DVec3> = (0..10).map(|i| DVec3::new(i as f64, (i * i % 5) as f64, (i % 3) as f64)).collect();
         let triangles = vec![[0, 1, 2], [2, 1, 3], [4, 5, 6], [6, 5, 7], [5, 6, 8], [0, 0, 1], [1, 3, 3]];
-        let mesh = MeshView { positions: &positions, triangles: &triangles };
+        let mesh = MeshView { positions: &positions, triangles: &triangles, pieces: &[] };
         let mut keys: Vec<(u64, u32)> = Vec::new();
         for (t, tri) in triangles.iter().enumerate() {
             for k in 0..3 {

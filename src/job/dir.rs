@@ -6,7 +6,9 @@
 //!   job's and lists every file the job creates, before it creates it;
 //! - `job.lock` (held shared by every process using the job, exclusively by `--restart`),
 //!   `setup.lock`, `merge.lock`, `shard-<K>of<N>.lock`: advisory locks (flock);
-//! - `positions.f64`, `triangles.u32`, `polygons.u32`: the ingested mesh (`ingest`);
+//! - `positions.f64`, `triangles.u32`, `polygons.u32`: the ingested mesh (`ingest`), its
+//!   triangles turned where they are wound against the rest (`occupancy::orientation`), and
+//!   `pieces.u32`, each vertex's connected piece;
 //! - `bins-s<scale>/`: each scale's binning as mapped files;
 //! - `store-<K>of<N>.f32` and `journal-<K>of<N>.log`: each shard's records and journal
 //!   (`store`, `journal`); `store-repair.f32` and `journal-repair.log` for tiles recomputed
@@ -347,7 +349,7 @@ impl OutputSummary {
             }
             // An open surface is read one-sided, which leaves overlaps alone.
             if let Some(&ov) = self.overlapping.get(s).filter(|&&ov| ov > 0 && t.closed()) {
-                w.push(format!("scale {s}: {ov} grid columns pass through overlapping or nested pieces of the surface, read as their union (winding number at least 1); vertices inside another piece are flagged, or have no value where their ball lies wholly inside"));
+                w.push(format!("scale {s}: {ov} grid columns pass through overlapping or nested pieces of the surface, read as their union (winding number at least 1); vertices inside another piece are read on their own piece"));
             }
         }
         if self.duplicate_faces > 0 {
@@ -399,7 +401,7 @@ fn is_own_name(name: &str) -> bool {
     let tagged = |prefix: &str, suffix: &str| {
         name.strip_prefix(prefix).and_then(|r| r.strip_suffix(suffix)).is_some_and(|r| shard_tag(r) || r == REPAIR)
     };
-    let plain = [JOB_LOCK, SETUP_LOCK, MERGE_LOCK, ingest::POSITIONS, ingest::TRIANGLES, ingest::POLYGONS];
+    let plain = [JOB_LOCK, SETUP_LOCK, MERGE_LOCK, ingest::POSITIONS, ingest::TRIANGLES, ingest::POLYGONS, ingest::PIECES];
     let base = name.strip_suffix(".tmp").unwrap_or(name);
     plain.contains(&base)
         || base.strip_prefix("bins-s").is_some_and(|r| r.parse::<usize>().is_ok())
@@ -754,6 +756,7 @@ impl Job {
             m.mesh = Some(MeshRecord { info, files });
             // The faces are as the input has them again: turned again below.
             (m.orientation, m.turned) = (None, None);
+            let _ = std::fs::remove_file(self.dir.join(ingest::PIECES));
             m.write(&self.dir)?;
         }
         let mut mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
@@ -761,13 +764,15 @@ impl Job {
             let mesh = mapped.view();
             let (topology, patches) = Topology::with_patches(mesh.triangles, mesh.positions.len(), self.memory as usize);
             let o = Oriented::of(mesh.positions, mesh.triangles, &patches);
+            self.register(m, &[ingest::PIECES, &ingest::tmp_name(ingest::PIECES)])?;
+            let mut sums = vec![ingest::write_pieces(&self.dir, &patches.pieces)?];
             if o.turned.faces > 0 {
-                let sum = ingest::turn_triangles(&self.dir, mesh.triangles, |f| o.turns(&patches, f))?;
-                let files = &mut m.mesh.as_mut().expect("ingested above").files;
-                files.retain(|f| f.name != sum.name);
-                files.push(sum);
-                mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
+                sums.push(ingest::turn_triangles(&self.dir, mesh.triangles, |f| o.turns(&patches, f))?);
             }
+            let files = &mut m.mesh.as_mut().expect("ingested above").files;
+            files.retain(|f| sums.iter().all(|s| s.name != f.name));
+            files.extend(sums);
+            mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
             (m.topology, m.orientation, m.turned) = (Some(topology), Some(o.orient), Some(o.turned));
             m.write(&self.dir)?;
         }
@@ -1308,6 +1313,7 @@ mod tests {
         for n in [
             "positions.f64",
             "positions.f64.tmp",
+            "pieces.u32",
             "bins-s0",
             "bins-s12.tmp",
             "store-2of8.f32",

@@ -22,6 +22,9 @@ pub const POSITIONS: &str = "positions.f64";
 pub const TRIANGLES: &str = "triangles.u32";
 /// The ingested polygons.
 pub const POLYGONS: &str = "polygons.u32";
+/// Each vertex's connected piece, `u32` each: written with the faces' orientation, once the
+/// topology is known (read where closed pieces overlap).
+pub const PIECES: &str = "pieces.u32";
 /// The three, in the order of [`ingest`]'s checksums.
 pub const FILES: [&str; 3] = [POSITIONS, TRIANGLES, POLYGONS];
 
@@ -200,26 +203,37 @@ pub fn ingest(input: &Path, dir: &Path, report: &dyn Fn(u64, u64)) -> Result<(Me
     Ok((w.info, sums, stats))
 }
 
-/// Writes `dir`'s triangles again with those `turn` names turned (their winding reversed), under
-/// a temporary name renamed when complete (the mapped `triangles`, the file's current contents,
-/// stay valid), and returns the new file's checksum.
+/// Writes `dir`'s triangles again with those `turn` names turned (their winding reversed), and
+/// returns the new file's checksum. The mapped `triangles`, the file's current contents, stay
+/// valid.
 pub fn turn_triangles(dir: &Path, triangles: &[[u32; 3]], turn: impl Fn(usize) -> bool) -> Result<FileSum, IngestError> {
-    let (tmp, path) = (dir.join(tmp_name(TRIANGLES)), dir.join(TRIANGLES));
-    let werr = |path: &Path| {
-        let path = path.to_owned();
-        move |cause| IngestError::Write { path, cause }
-    };
-    let write = || -> io::Result<FileSum> {
-        let mut w = Hashed { w: BufWriter::with_capacity(1 << 20, File::create(&tmp)?), h: xxhash_rust::xxh3::Xxh3::new(), n: 0 };
+    write_hashed(dir, TRIANGLES, |w| {
         for (f, &t) in triangles.iter().enumerate() {
             w.write_all(bytemuck::cast_slice(&if turn(f) { [t[0], t[2], t[1]] } else { t }))?;
         }
-        let sum = FileSum { name: TRIANGLES.to_owned(), bytes: w.n, xxh3: format!("{:016x}", w.h.digest()) };
+        Ok(())
+    })
+}
+
+/// Writes each vertex's connected piece ([`crate::mesh::topology::Patches::pieces`]) to `dir`'s
+/// [`PIECES`], and returns its checksum.
+pub fn write_pieces(dir: &Path, pieces: &[u32]) -> Result<FileSum, IngestError> {
+    write_hashed(dir, PIECES, |w| w.write_all(bytemuck::cast_slice(pieces)))
+}
+
+/// Writes `dir/name` with `fill`, under its [`tmp_name`] renamed when complete (removed on
+/// failure), and returns its checksum.
+fn write_hashed(dir: &Path, name: &str, fill: impl FnOnce(&mut Hashed) -> io::Result<()>) -> Result<FileSum, IngestError> {
+    let (tmp, path) = (dir.join(tmp_name(name)), dir.join(name));
+    let write = || -> io::Result<FileSum> {
+        let mut w = Hashed { w: BufWriter::with_capacity(1 << 20, File::create(&tmp)?), h: xxhash_rust::xxh3::Xxh3::new(), n: 0 };
+        fill(&mut w)?;
+        let sum = FileSum { name: name.to_owned(), bytes: w.n, xxh3: format!("{:016x}", w.h.digest()) };
         w.w.into_inner().map_err(|e| e.into_error())?.sync_all()?;
         Ok(sum)
     };
-    let sum = write().inspect_err(|_| drop(std::fs::remove_file(&tmp))).map_err(werr(&tmp))?;
-    std::fs::rename(&tmp, &path).map_err(werr(&path))?;
+    let sum = write().inspect_err(|_| drop(std::fs::remove_file(&tmp))).map_err(|cause| IngestError::Write { path: tmp.clone(), cause })?;
+    std::fs::rename(&tmp, &path).map_err(|cause| IngestError::Write { path, cause })?;
     Ok(sum)
 }
 
@@ -230,6 +244,7 @@ pub struct MappedMesh {
     positions: Option<memmap2::Mmap>,
     triangles: Option<memmap2::Mmap>,
     polygons: Option<memmap2::Mmap>,
+    pieces: Option<memmap2::Mmap>,
 }
 
 fn map(path: &Path) -> io::Result<Option<memmap2::Mmap>> {
@@ -259,6 +274,10 @@ impl MappedMesh {
             positions: map(&dir.join(POSITIONS))?,
             triangles: map(&dir.join(TRIANGLES))?,
             polygons: map(&dir.join(POLYGONS))?,
+            pieces: match map(&dir.join(PIECES)) {
+                Err(e) if e.kind() == io::ErrorKind::NotFound => None,
+                m => m?,
+            },
         };
         let bad = |what: &str| io::Error::other(format!("{}: {what}; the job directory is damaged (rerun with --restart)", dir.display()));
         let (Some(p), Some(t), Some(q)) =
@@ -267,6 +286,9 @@ impl MappedMesh {
             return Err(bad("a mesh file is not a whole number of records"));
         };
         let nv = p.len();
+        if cast::<u32>(bytes(&m.pieces)).is_none_or(|c| !c.is_empty() && c.len() != nv) {
+            return Err(bad("the pieces file does not have one record per vertex"));
+        }
         if t.iter().flatten().any(|&v| v as usize >= nv) {
             return Err(bad("a triangle refers past the vertices"));
         }
@@ -282,7 +304,11 @@ impl MappedMesh {
 
     /// The positions and triangles.
     pub fn view(&self) -> MeshView<'_> {
-        MeshView { positions: cast::<DVec3>(bytes(&self.positions)).unwrap_or(&[]), triangles: cast(bytes(&self.triangles)).unwrap_or(&[]) }
+        MeshView {
+            positions: cast::<DVec3>(bytes(&self.positions)).unwrap_or(&[]),
+            triangles: cast(bytes(&self.triangles)).unwrap_or(&[]),
+            pieces: cast(bytes(&self.pieces)).unwrap_or(&[]),
+        }
     }
 
     /// The original polygons, in file order.

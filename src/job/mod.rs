@@ -241,12 +241,12 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
         turned = Mesh { triangles, ..mesh.clone() };
         &turned
     };
-    drop(patches);
+    let view = MeshView { pieces: &patches.pieces, ..mesh.view() };
     let solid = Solid::new(topology.closed(), oriented.orient, mesh.viewpoint);
     for (s, &r) in cfg.radii_world.iter().enumerate() {
         let t0 = Instant::now();
         let sp = ScalePlan::new(bbox, r, cfg);
-        let bin = Binning::new(&sp.plan, mesh.view(), eval, &mem_alloc).expect("anonymous buffers do not fail");
+        let bin = Binning::new(&sp.plan, view, eval, &mem_alloc).expect("anonymous buffers do not fail");
         let mut rep = ScaleReport {
             radius_world: r,
             h_world: sp.plan.frame.h,
@@ -257,7 +257,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
         };
         let todo: Vec<usize> = (0..bin.len()).collect();
         let mut done = 0;
-        let _ = run_tiles(&sp, mesh.view(), solid, &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
+        let _ = run_tiles(&sp, view, solid, &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
             for (rank, &v) in bin.vertices(t.k).iter().enumerate() {
                 for e in 0..ne {
                     let o = (rank * ne + e) * RECORD;

@@ -3,7 +3,9 @@
 //! integrates the ball moments at the tile's own vertices (parallel over vertices, or one FFT
 //! brick set per tile), computes once each further moment set the chosen estimators request
 //! ([`Request`]: balls at neighbouring radii, the sphere triangulation, the mesh's patch and
-//! curve), and hands each estimator its inputs (the inversions are in `estimate`).
+//! curve), and hands each estimator its inputs (the inversions are in `estimate`). Where closed
+//! pieces overlap, the vertices that are not on the union's boundary are evaluated again, each
+//! on its own piece ([`own_pieces`]).
 //!
 //! Everything a vertex's value depends on (its grid coordinates, its column axis, the columns
 //! that its ball meets) is computed in the global grid frame from the triangles in global order,
@@ -38,6 +40,9 @@ pub struct Gathered {
     grid: Vec<DVec3>,
     tris: Vec<[u32; 3]>,
     order: [Vec<(u32, u32)>; 3],
+    /// Each local vertex's connected piece of the mesh, on a closed surface whose pieces are
+    /// known (else empty).
+    piece: Vec<u32>,
 }
 
 /// A tile ready to evaluate: its owned vertices in evaluation order and the occupancy their
@@ -67,6 +72,12 @@ pub struct Prepared {
     /// Local vertices that lie inside another piece of a closed surface ([`buried`]); empty
     /// where no column passes through overlapping pieces.
     buried: Vec<bool>,
+    /// As in [`Gathered`].
+    piece: Vec<u32>,
+    /// Whether every ball leaves the sheets other than its own out, as in a thin wall.
+    thin: bool,
+    /// The tile's extended rectangle of columns.
+    ext: ColumnRect,
     counts: TileCounts,
 }
 
@@ -74,7 +85,8 @@ pub struct Prepared {
 /// pieces overlap: along each of the four columns around the vertex, the winding number 1.5
 /// columns below and above it is at least 1, and along one of them 2 (inside both pieces), so
 /// the vertex is not on the boundary of the solid (their union). Their balls see the solid all
-/// around; they are flagged. (On a surface without overlaps the winding number never reaches 2;
+/// around: [`evaluate`] reads them on their own piece ([`own_pieces`]; the FFT integrator flags
+/// them). (On a surface without overlaps the winding number never reaches 2;
 /// four columns, because the nearest one may pass beside a sharp edge's sheet.)
 fn buried(order: &[Vec<(u32, u32)>; 3], grids: &[Vec<DVec3>; 3], cols: &[Option<ColumnSet>; 3], n: usize) -> Vec<bool> {
     let mut out = vec![false; n];
@@ -381,20 +393,82 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
     let mut open = vec![[false; 2]; grid.len()];
     near_boundary(&grid, &normal, &boundary, &order, plan.radius_vox, columns::window(plan.radius_vox), &mut open);
     let counts = TileCounts { duplicate_faces: duplicates, ..Default::default() };
-    Gathered { k, owned: owned.len(), ext, core: plan.core(bin.tile(k)), solid, counts, normal, open, grid, tris, order }
+    let piece = if solid.closed && !mesh.pieces.is_empty() { ids.iter().map(|&v| mesh.pieces[v as usize]).collect() } else { Vec::new() };
+    Gathered { k, owned: owned.len(), ext, core: plan.core(bin.tile(k)), solid, counts, normal, open, grid, tris, order, piece }
 }
 
 /// Builds the occupancy a gathered tile needs: z-columns over its extended rectangle, and
 /// columns along x and y for the vertices that integrate along them.
 pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
-    let Gathered { k, owned, ext, core, solid, mut counts, normal, open, grid, tris, order } = g;
+    let Gathered { k, owned, ext, core, solid, mut counts, normal, open, grid, tris, order, piece } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
     let zcols = ColumnSet::build(&grid, &tris, &all, ext, solid.orient);
-    // Parity holds on a closed surface only; any other is read one-sided.
-    let zcols = if solid.closed { zcols } else { zcols.one_sided() };
     let defects = zcols.defects_in(core);
     (counts.unbalanced, counts.overlapping) = (defects.odd, defects.overlapping);
-    // The two side frames are independent: built in parallel.
+    // Overlaps are read as the union on a closed surface only (one-sided, each sheet is read
+    // alone). A point inside two pieces lies on a z-column of the tile through both, so tiles
+    // without such a column need no test.
+    let overlaps = solid.closed && zcols.overlaps();
+    // Parity holds on a closed surface only; any other is read one-sided.
+    let zcols = if solid.closed { zcols } else { zcols.one_sided() };
+    let (grids, cols) = columns(plan, ext, grid, &tris, &all, &order, zcols);
+    let buried = if overlaps { buried(&order, &grids, &cols, normal.len()) } else { Vec::new() };
+    Prepared { k, owned, order, normal, open, grids, cols, tris, solid, buried, piece, thin: false, ext, counts }
+}
+
+/// The vertices marked in `redo` read on their own pieces: for each connected piece of the mesh
+/// they lie on, one [`Prepared`] of those vertices (owned in the order of `each`'s ranks) over
+/// the piece's faces alone, on compact vertex ids, read one-sided with the other sheets left out.
+/// A tile holds every face of a piece that comes within a ball's reach of its vertices, as it
+/// does every face, so the reading does not depend on the tiling.
+fn own_pieces(p: &Prepared, plan: &TilePlan, redo: &[bool], mut each: impl FnMut(&[u32], Prepared)) {
+    let mut todo: Vec<(u32, usize, u32, u32)> = p
+        .order
+        .iter()
+        .enumerate()
+        .flat_map(|(a, o)| o.iter().map(move |&(rank, l)| (a, rank, l)))
+        .filter(|&(_, _, l)| redo[l as usize])
+        .map(|(a, rank, l)| (p.piece[l as usize], a, rank, l))
+        .collect();
+    todo.sort_unstable();
+    for group in todo.chunk_by(|x, y| x.0 == y.0) {
+        let piece = group[0].0;
+        let faces: Vec<[u32; 3]> = p.tris.iter().filter(|t| p.piece[t[0] as usize] == piece).copied().collect();
+        let mut ids: Vec<u32> = faces.iter().flatten().chain(group.iter().map(|x| &x.3)).copied().collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let id = |v: u32| ids.binary_search(&v).expect("a vertex of the piece") as u32;
+        let tris: Vec<[u32; 3]> = faces.iter().map(|t| t.map(id)).collect();
+        let mut order: [Vec<(u32, u32)>; 3] = Default::default();
+        for (i, &(_, a, _, l)) in group.iter().enumerate() {
+            order[a].push((i as u32, id(l)));
+        }
+        let pick = |v: &[DVec3]| ids.iter().map(|&i| v[i as usize]).collect::<Vec<DVec3>>();
+        let (grid, normal, open) = (pick(&p.grids[2]), pick(&p.normal), ids.iter().map(|&i| p.open[i as usize]).collect());
+        let all: Vec<u32> = (0..tris.len() as u32).collect();
+        let zcols = ColumnSet::build(&grid, &tris, &all, p.ext, p.solid.orient).one_sided();
+        let (grids, cols) = columns(plan, p.ext, grid, &tris, &all, &order, zcols);
+        let ranks: Vec<u32> = group.iter().map(|x| x.2).collect();
+        let solid = Solid { closed: false, ..p.solid };
+        let (buried, piece, thin, counts) = (Vec::new(), Vec::new(), true, TileCounts::default());
+        each(
+            &ranks,
+            Prepared { k: p.k, owned: group.len(), order, normal, open, grids, cols, tris, solid, buried, piece, thin, ext: p.ext, counts },
+        );
+    }
+}
+
+/// The grids and columns of the axes `order` uses: the z-columns `zcols` and, built from them
+/// in parallel, the columns along x and y.
+fn columns(
+    plan: &TilePlan,
+    ext: ColumnRect,
+    grid: Vec<DVec3>,
+    tris: &[[u32; 3]],
+    all: &[u32],
+    order: &[Vec<(u32, u32)>; 3],
+    zcols: ColumnSet,
+) -> ([Vec<DVec3>; 3], [Option<ColumnSet>; 3]) {
     let side = |axis: usize| -> (Vec<DVec3>, Option<ColumnSet>) {
         if order[axis].is_empty() {
             return (Vec::new(), None);
@@ -402,23 +476,11 @@ pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
         let s = SIGMA[axis];
         let pg: Vec<DVec3> = grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
         let vs: Vec<u32> = order[axis].iter().map(|&(_, l)| l).collect();
-        let c = axes::side_columns(axis, &vs, &pg, &zcols, ext, plan.radius_vox, &tris, &all);
+        let c = axes::side_columns(axis, &vs, &pg, &zcols, ext, plan.radius_vox, tris, all);
         (pg, Some(c))
     };
     let ((g0, c0), (g1, c1)) = rayon::join(|| side(0), || side(1));
-    let mut grids = [g0, g1, Vec::new()];
-    let mut cols = [c0, c1, None];
-    grids[2] = grid;
-    cols[2] = Some(zcols);
-    // Overlaps are read as the union on a closed surface only (one-sided, each sheet is read
-    // alone). A point inside two pieces lies on a z-column of the tile through both, so tiles
-    // without such a column need no test.
-    let buried = if solid.closed && cols[2].as_ref().is_some_and(ColumnSet::overlaps) {
-        buried(&order, &grids, &cols, normal.len())
-    } else {
-        Vec::new()
-    };
-    Prepared { k, owned, order, normal, open, grids, cols, tris, solid, buried, counts }
+    ([g0, g1, grid], [c0, c1, Some(zcols)])
 }
 
 /// Evaluates a prepared tile: the ball moments, the moment sets the estimators `est` request,
@@ -431,6 +493,50 @@ pub fn evaluate(
     est: &[Estimator],
     units: Units,
 ) -> TileResult {
+    // On a closed surface (columns integrator), the vertices inside another piece where pieces
+    // overlap, and those whose ball lies wholly inside the solid (no value: a face inside it),
+    // are read again on their own piece: the solid has no boundary there.
+    let again = kernels.is_none() && p.solid.closed && !p.piece.is_empty();
+    let buried = |l: u32| p.buried.get(l as usize).is_some_and(|&b| b);
+    let skip = |l: u32| again && buried(l);
+    let (mut block, mut status) = evaluate_points(p, &skip, plan, kernels, work, est, units);
+    let n = est.len() * RECORD;
+    if again {
+        let mut redo: Vec<bool> = (0..p.normal.len() as u32).map(buried).collect();
+        for &(rank, l) in p.order.iter().flatten() {
+            redo[l as usize] |= status[rank as usize] & EVALUATED == 0;
+        }
+        if redo.contains(&true) {
+            own_pieces(p, plan, &redo, |ranks, b| {
+                let (sub, sub_status) = evaluate_points(&b, &|_| false, plan, None, None, est, units);
+                for (i, &rank) in ranks.iter().enumerate() {
+                    block[rank as usize * n..][..n].copy_from_slice(&sub[i * n..][..n]);
+                    status[rank as usize] = sub_status[i];
+                }
+            });
+        }
+    }
+    let evaluated = status.iter().filter(|&&s| s & EVALUATED != 0).count();
+    let counts = TileCounts { flagged: status.iter().filter(|&&s| s & FLAGGED != 0).count(), ..p.counts };
+    TileResult { k: p.k, block, evaluated, counts }
+}
+
+/// A point's [`evaluate_points`] status: its first estimator gave a value.
+const EVALUATED: u8 = 1;
+/// A point's [`evaluate_points`] status: its cover is below [`COVERED`].
+const FLAGGED: u8 = 2;
+
+/// The records of `p`'s points but those `skip` names (local ids), in the tile's block, and
+/// each owned vertex's status ([`EVALUATED`], [`FLAGGED`]).
+fn evaluate_points(
+    p: &Prepared,
+    skip: &dyn Fn(u32) -> bool,
+    plan: &TilePlan,
+    kernels: Option<&fft::FftKernels>,
+    work: Option<&mut fft::BrickWork>,
+    est: &[Estimator],
+    units: Units,
+) -> (Vec<f32>, Vec<u8>) {
     let r = plan.radius_vox;
     // Every point in evaluation order: (axis, rank, local id).
     let points: Vec<(usize, u32, u32)> = (0..3).flat_map(|a| p.order[a].iter().map(move |&(rank, l)| (a, rank, l))).collect();
@@ -438,7 +544,10 @@ pub fn evaluate(
     let sheets: [Vec<Sheet>; 3] = std::array::from_fn(|axis| match p.cols[axis].as_ref() {
         Some(cols) if kernels.is_none() => p.order[axis]
             .iter()
-            .map(|&(_, l)| sheet(cols, axis, p.grids[axis][l as usize], p.normal[l as usize], p.open[l as usize], r))
+            .map(|&(_, l)| Sheet {
+                thin: p.thin,
+                ..sheet(cols, axis, p.grids[axis][l as usize], p.normal[l as usize], p.open[l as usize], r)
+            })
             .collect(),
         _ => Vec::new(),
     });
@@ -543,14 +652,16 @@ pub fn evaluate(
         est.iter().map(|e| e.imp().requests().iter().map(|q| requests.iter().position(|x| x == q).unwrap()).collect()).collect();
     let ne = est.len();
     let mut block = vec![f32::NAN; p.owned * ne * RECORD];
-    let mut evaluated = 0;
+    let mut status = vec![0u8; p.owned];
     let mut ex: Vec<&Moments> = Vec::with_capacity(4);
-    let mut counts = p.counts;
     for (i, (&(_, rank, l), (m, rel))) in points.iter().zip(&ball).enumerate() {
         // A vertex inside another piece is not on the solid's boundary: no part of its disc is
-        // covered by the surface of the solid.
+        // covered by the surface of the solid (where it is not read on its own piece).
+        if skip(l) {
+            continue;
+        }
         let reliability = if p.buried.get(l as usize).is_some_and(|&b| b) { [0.0, rel[1]] } else { *rel };
-        counts.flagged += (reliability[0] < COVERED) as usize;
+        status[rank as usize] |= if reliability[0] < COVERED { FLAGGED } else { 0 };
         // The surface's own outward side where it is read one-sided (unit, grid frame = world
         // axes).
         let surface_out = if p.solid.closed { DVec3::ZERO } else { (p.normal[l as usize] * p.solid.orient as f64).normalize_or_zero() };
@@ -566,13 +677,13 @@ pub fn evaluate(
                 moved: moved.get(i).copied().unwrap_or_default(),
             };
             if let Some(c) = kind.imp().estimate(&inputs, plan.frame.h) {
-                evaluated += (e == 0) as usize;
+                status[rank as usize] |= if e == 0 { EVALUATED } else { 0 };
                 let o = (rank as usize * ne + e) * RECORD;
                 block[o..o + RECORD].copy_from_slice(&units.store(kind, &c, reliability));
             }
         }
     }
-    TileResult { k: p.k, block, evaluated, counts }
+    (block, status)
 }
 
 #[cfg(test)]

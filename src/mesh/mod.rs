@@ -168,6 +168,8 @@ pub struct MeshView<'a> {
     pub positions: &'a [DVec3],
     /// Fan triangles, indices into `positions`.
     pub triangles: &'a [[u32; 3]],
+    /// Per vertex, its connected piece ([`topology::Patches::pieces`]); empty where not known.
+    pub pieces: &'a [u32],
 }
 
 impl MeshView<'_> {
@@ -237,7 +239,7 @@ impl Mesh {
 
     /// The positions and triangles, as the pipeline reads them.
     pub fn view(&self) -> MeshView<'_> {
-        MeshView { positions: &self.positions, triangles: &self.triangles }
+        MeshView { positions: &self.positions, triangles: &self.triangles, pieces: &[] }
     }
 
     /// Axis-aligned bounding box (world units) of the vertices referenced by a triangle.

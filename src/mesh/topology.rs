@@ -30,14 +30,14 @@ impl Topology {
     /// The topology of `triangles` over `vertices` vertices, using about `budget` bytes for the
     /// edge keys beyond three words per vertex.
     pub fn of(triangles: &[[u32; 3]], vertices: usize, budget: usize) -> Topology {
-        scan(triangles, vertices, budget, None)
+        scan(triangles, vertices, budget, None).0
     }
 
     /// The topology and the faces' [`Patches`] (five more bytes per face).
     pub fn with_patches(triangles: &[[u32; 3]], vertices: usize, budget: usize) -> (Topology, Patches) {
         let mut sets = FaceSets::new(triangles.len());
-        let t = scan(triangles, vertices, budget, Some(&mut sets));
-        (t, sets.patches())
+        let (t, pieces) = scan(triangles, vertices, budget, Some(&mut sets));
+        (t, Patches { pieces, ..sets.patches() })
     }
 }
 
@@ -57,6 +57,8 @@ pub struct Patches {
     pub closed: Vec<bool>,
     /// Edges shared by two faces that cannot be made to agree (a Möbius band's).
     pub unorientable_edges: usize,
+    /// Per vertex, its connected piece (by shared vertices): the piece's lowest vertex.
+    pub pieces: Vec<u32>,
 }
 
 /// Sets of faces with their parity to the set's root (union by lower index, path compression).
@@ -126,12 +128,13 @@ impl FaceSets {
                 closed[self.parent[f] as usize] &= !open;
             }
         }
-        Patches { patch: self.parent, reversed, closed, unorientable_edges: self.conflicts }
+        Patches { patch: self.parent, reversed, closed, unorientable_edges: self.conflicts, pieces: Vec::new() }
     }
 }
 
-/// The counts of [`Topology`], and `sets` joined across the manifold edges.
-fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option<&mut FaceSets>) -> Topology {
+/// The counts of [`Topology`], and `sets` joined across the manifold edges; with `sets`, also
+/// each vertex's piece ([`Patches::pieces`]).
+fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option<&mut FaceSets>) -> (Topology, Vec<u32>) {
     let mut pieces = UnionFind::new(vertices);
     let mut used = vec![false; vertices];
     for t in triangles {
@@ -209,7 +212,9 @@ fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option
         lo = hi;
     }
     let roots = |uf: &mut UnionFind, keep: &[bool]| (0..vertices as u32).filter(|&v| keep[v as usize] && uf.find(v) == v).count();
-    Topology { boundary_edges, boundary_loops: roots(&mut rims, &on_rim), nonmanifold_edges, pieces: roots(&mut pieces, &used) }
+    let t = Topology { boundary_edges, boundary_loops: roots(&mut rims, &on_rim), nonmanifold_edges, pieces: roots(&mut pieces, &used) };
+    let of = if sets.is_some() { (0..vertices as u32).map(|v| pieces.find(v)).collect() } else { Vec::new() };
+    (t, of)
 }
 
 impl std::fmt::Display for Topology {

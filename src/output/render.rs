@@ -282,7 +282,7 @@ mod tests {
     fn missing_and_flagged_values_are_grey() {
         let positions = [DVec3::ZERO, DVec3::X, DVec3::Y, DVec3::new(1.0, 1.0, 0.0)];
         let triangles = [[0, 1, 2], [1, 3, 2]];
-        let mesh = MeshView { positions: &positions, triangles: &triangles };
+        let mesh = MeshView { positions: &positions, triangles: &triangles, pieces: &[] };
         for (values, flagged, grey) in [([f32::NAN; 4], [false; 4], true), ([1.0; 4], [true; 4], true), ([1.0; 4], [false; 4], false)] {
             let scene = Scene { mesh, values: &values, flagged: &flagged, range: 1.0, title: "t".into(), curves: &[] };
             let img = render(&scene, 128);

@@ -454,8 +454,8 @@ fn fft_refuses_an_open_surface() {
 
 /// Two closed unit spheres overlapping (centres 0.8 apart), read as their union, as the
 /// generalized winding number reads them (w ≥ 1), not the even-odd lens between them:
-/// - every vertex inside the other sphere (by more than 2h) is flagged: it is not on the
-///   solid's boundary;
+/// - every vertex inside the other sphere (by more than 2h), which is not on the solid's
+///   boundary, reads its own sphere (k1 = k2 = 1), within the accuracy far from the crease;
 /// - every other vertex's H* (eq. 28, from the ball's volume) is that of the union's exact
 ///   volume in its ball (a 48³ quadrature), within 0.015/r, also where the ball reaches the
 ///   crease between the spheres. (By parity the lens was outside: off by up to 1.08/r there.)
@@ -476,6 +476,7 @@ fn overlapping_spheres_read_as_their_union() {
     let m = 48;
     let cell = 2.0 * r / m as f64;
     let (mut buried, mut crease, mut worst, mut far) = (0, 0, 0.0f64, Vec::new());
+    let (mut deep, mut shallow, mut deep_nan, mut deep_flagged) = (Vec::new(), Vec::new(), 0, 0);
     for v in (0..mesh.positions.len()).filter(|&v| eval[v]) {
         let p = mesh.positions[v];
         // Signed distance to the other sphere (negative inside it).
@@ -483,7 +484,18 @@ fn overlapping_spheres_read_as_their_union() {
         let rec = store.get(v, 0);
         let flagged = rec[0].is_nan() || (rec[11] as f64) < COVERED;
         if other < -2.0 * r / n {
-            assert!(flagged, "vertex {v} at {p} lies inside the other sphere ({other}) but is not flagged: {rec:?}");
+            // On its own sphere, read with the other left out.
+            if rec[0].is_nan() {
+                deep_nan += 1;
+            } else if !flagged {
+                if other < -r {
+                    deep.push((rec[0] as f64, rec[1] as f64, 1.0, 1.0))
+                } else {
+                    shallow.push((rec[0] as f64, rec[1] as f64, 1.0, 1.0))
+                }
+            } else {
+                deep_flagged += 1;
+            }
             buried += 1;
             continue;
         }
@@ -512,10 +524,17 @@ fn overlapping_spheres_read_as_their_union() {
         crease += 1;
     }
     let rms_far = rms(&far, 1.0);
+    let worst_in = deep.iter().chain(&shallow).map(|&(a, b, _, _)| (a - 1.0).abs().max((b - 1.0).abs())).fold(0.0, f64::max);
+    let (rms_deep, rms_shallow) = (rms(&deep, 1.0), rms(&shallow, 1.0));
     eprintln!(
-        "two spheres: {buried} buried vertices flagged; {crease} near the crease, worst |H* - truth|·r {worst:.4}; far from it RMS {rms_far:.4}"
+        "two spheres: {crease} near the crease, worst |H* - truth|·r {worst:.4}; far from it RMS {rms_far:.4}; {buried} inside the other: {} deeper than r RMS {rms_deep:.4}, {} within r RMS {rms_shallow:.4}, worst {worst_in:.4}; {deep_nan} NaN, {deep_flagged} flagged",
+        deep.len(),
+        shallow.len()
     );
     assert!(buried > 500 && crease > 300 && far.len() > 2000, "{buried} {crease} {}", far.len());
     assert!(worst <= 0.015, "worst {worst}");
     assert!(rms_far <= 0.01, "far RMS {rms_far}");
+    // Inside the other sphere, each vertex reads its own, as accurately as far from the crease.
+    assert_eq!((deep_nan, deep_flagged), (0, 0));
+    assert!(rms_deep.max(rms_shallow) <= 0.01 && worst_in <= 0.01, "inside the other: RMS {rms_deep} / {rms_shallow}, worst {worst_in}");
 }

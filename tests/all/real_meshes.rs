@@ -102,8 +102,6 @@ struct Row {
     interior: f64,
     /// Whether the mesh has no boundary edge.
     closed: bool,
-    /// Whether some column passes through overlapping or nested pieces.
-    overlaps: bool,
 }
 
 /// The estimators measured: the default and the one for scans.
@@ -137,16 +135,8 @@ fn measure(input: &std::path::Path) -> [Row; 2] {
         .collect();
     let hull = hull_vertices(&mesh, &used, 4000);
     ESTIMATORS.map(|est| {
-        let mut row = Row {
-            nan: [0.0; 2],
-            flagged: [0.0; 2],
-            hull_concave: 0.0,
-            near: 0.0,
-            near_n: 0,
-            interior: 0.0,
-            closed: rim.is_empty(),
-            overlaps: false,
-        };
+        let mut row =
+            Row { nan: [0.0; 2], flagged: [0.0; 2], hull_concave: 0.0, near: 0.0, near_n: 0, interior: 0.0, closed: rim.is_empty() };
         for s in 0..2 {
             let r = field.scales()[s].radius_world;
             let (mut nan, mut flagged, mut kn, mut ki) = (0, 0, Vec::new(), Vec::new());
@@ -161,7 +151,6 @@ fn measure(input: &std::path::Path) -> [Row; 2] {
                 }
             }
             row.nan[s] = nan as f64 / n_used;
-            row.overlaps |= field.scales()[s].overlapping_columns > 0;
             row.flagged[s] = flagged as f64 / n_used;
             if s == 1 {
                 (row.near_n, row.near, row.interior) = (kn.len(), median(kn), median(ki));
@@ -177,9 +166,8 @@ fn measure(input: &std::path::Path) -> [Row; 2] {
 /// The table, asserted: every shared mesh has a value at (nearly) every vertex, no
 /// trusted (unflagged) convex-hull vertex reads concave at 3% of the diagonal, and trusted values
 /// within 3% of the diagonal of a boundary are not inflated against the rest (the ball sees the
-/// boundary there; untrusted ones are flagged, which closed meshes never are, but for vertices
-/// inside another piece where pieces overlap: those have no value where their ball lies wholly
-/// inside the union, so NaN is bounded by 0.5% there). For `ball` and for `ball-surface`; the
+/// boundary there; untrusted ones are flagged, which closed meshes never are: vertices inside
+/// another piece, where pieces overlap, are read on their own piece). For `ball` and for `ball-surface`; the
 /// latter fits a sphere on the surface seen at scale r, which features thinner than r do not
 /// have (blade edges, thin fins and spikes of CAD parts and fine scans), and reads some of
 /// their convex tips as nearly flat or concave: measured up to 6.1% of the trusted hull
@@ -211,8 +199,7 @@ fn shared_meshes_have_values_or_flags() {
                 r.interior
             );
             let name = format!("{name} ({est})");
-            let nan_bound = if r.overlaps { 0.005 } else { 0.001 };
-            assert!(r.nan.iter().all(|&x| x <= nan_bound), "{name}: NaN share {:?}", r.nan);
+            assert!(r.nan.iter().all(|&x| x <= 0.001), "{name}: NaN share {:?}", r.nan);
             assert!(
                 r.hull_concave <= if est == iicurv::Estimator::Ball { 0.02 } else { 0.07 },
                 "{name}: {} of the trusted convex-hull vertices have H < 0",
@@ -223,11 +210,8 @@ fn shared_meshes_have_values_or_flags() {
             if r.near_n >= 50 && !r.interior.is_nan() {
                 assert!(r.near <= 1.3 * r.interior, "{name}: near a boundary {:.2}, elsewhere {:.2}", r.near, r.interior);
             }
-            if r.closed && !r.overlaps {
-                assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
-            }
             if r.closed {
-                assert!(r.flagged.iter().all(|&f| f <= 0.05), "{name}: flagged {:?}", r.flagged);
+                assert_eq!(r.flagged, [0.0; 2], "{name}: a closed mesh has flagged vertices");
             }
         }
     }
