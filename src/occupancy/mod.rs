@@ -37,7 +37,7 @@ pub struct Solid {
     /// Closed, read by even-odd parity, or read one-sided
     /// ([`crate::mesh::topology::Topology::closed`]).
     pub closed: bool,
-    /// The faces' orientation: +1 outward, −1 inward ([`orientation::orientation`]).
+    /// The faces' orientation: +1 outward, −1 inward ([`orientation::Oriented`]).
     pub orient: i8,
     /// The scanner's viewpoint (world units) of a surface that is not closed: each face is
     /// turned to face it ([`Solid::facing`]), as a scanner sees the outside of what it scans.
@@ -325,7 +325,7 @@ fn runs(cr: &[(f64, i8)], w0: i32, step: impl Fn(i8) -> i32, inside: impl Fn(i32
 impl ColumnSet {
     /// Builds the intervals of every column in `rect` from the triangles `tris` (indices into
     /// `grid`, the vertices' grid coordinates), whose faces have the orientation `orient` (+1
-    /// outward, −1 inward: [`orientation::orientation`] of the whole mesh).
+    /// outward, −1 inward: [`orientation::Oriented`] of the whole mesh).
     pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, orient: i8) -> ColumnSet {
         let mut unbalanced = 0;
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
