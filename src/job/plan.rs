@@ -163,9 +163,10 @@ impl Plan {
             .collect();
         let (v, t, f) = (sc.n as f64, sc.tris as f64, sc.polys as f64);
         let slots = (config.radii_world.len() * config.estimators.len()) as f64;
-        // positions (24 B), triangles (12 B), polygons (a count and three corners, 16 B); per
-        // scale: tiles, vertex lists and slots, offsets, ~1.5 triangle entries per triangle.
-        let disk = (24.0 * v + 12.0 * t + 16.0 * f, 8.0 * v + 6.0 * t, 4.0 * RECORD as f64 * slots * v);
+        // positions (24 B) and pieces (4 B) per vertex, triangles (12 B), polygons (a count and
+        // three corners, 16 B); per scale: tiles, vertex lists and slots, offsets, ~1.5 triangle
+        // entries per triangle.
+        let disk = (28.0 * v + 12.0 * t + 16.0 * f, 8.0 * v + 6.0 * t, 4.0 * RECORD as f64 * slots * v);
         let in_flight = budget::tiles_in_flight(batch);
         let tile_max = scales.iter().map(|s| s.tile_bytes).fold(0.0, f64::max);
         let mut anon = in_flight * tile_max + budget::FIXED_BYTES as f64;

@@ -131,7 +131,7 @@ fn damaged_job_files_are_recomputed_never_written_out() {
         std::fs::remove_file(j.join("store-repair.f32")).unwrap();
     });
     merge_after(&job, &out, &want, "a flipped store byte", |j| flip(&j.join("store-repair.f32"), 777));
-    for f in ["positions.f64", "polygons.u32", "triangles.u32", "bins-s0/tris.bin", "bins-s0/vert_slot.bin"] {
+    for f in ["positions.f64", "polygons.u32", "triangles.u32", "pieces.u32", "bins-s0/tris.bin", "bins-s0/vert_slot.bin"] {
         let err = merge_after(&job, &out, &want, f, |j| flip(&j.join(f), 1000));
         assert!(err.contains("damaged or missing"), "{f}: {err}");
     }
