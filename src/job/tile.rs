@@ -498,8 +498,17 @@ pub fn evaluate(
     // are read again on their own piece: the solid has no boundary there.
     let again = kernels.is_none() && p.solid.closed && !p.piece.is_empty();
     let buried = |l: u32| p.buried.get(l as usize).is_some_and(|&b| b);
-    let skip = |l: u32| again && buried(l);
-    let (mut block, mut status) = evaluate_points(p, &skip, plan, kernels, work, est, units);
+    let kept;
+    let order = if again && p.buried.contains(&true) {
+        kept = p.order.clone().map(|mut o| {
+            o.retain(|&(_, l)| !buried(l));
+            o
+        });
+        &kept
+    } else {
+        &p.order
+    };
+    let (mut block, mut status) = evaluate_points(p, order, plan, kernels, work, est, units);
     let n = est.len() * RECORD;
     if again {
         let mut redo: Vec<bool> = (0..p.normal.len() as u32).map(buried).collect();
@@ -508,7 +517,7 @@ pub fn evaluate(
         }
         if redo.contains(&true) {
             own_pieces(p, plan, &redo, |ranks, b| {
-                let (sub, sub_status) = evaluate_points(&b, &|_| false, plan, None, None, est, units);
+                let (sub, sub_status) = evaluate_points(&b, &b.order, plan, None, None, est, units);
                 for (i, &rank) in ranks.iter().enumerate() {
                     block[rank as usize * n..][..n].copy_from_slice(&sub[i * n..][..n]);
                     status[rank as usize] = sub_status[i];
@@ -526,11 +535,11 @@ const EVALUATED: u8 = 1;
 /// A point's [`evaluate_points`] status: its cover is below [`COVERED`].
 const FLAGGED: u8 = 2;
 
-/// The records of `p`'s points but those `skip` names (local ids), in the tile's block, and
-/// each owned vertex's status ([`EVALUATED`], [`FLAGGED`]).
+/// The records of the points `order` (of `p`'s) in the tile's block, and each owned vertex's
+/// status ([`EVALUATED`], [`FLAGGED`]).
 fn evaluate_points(
     p: &Prepared,
-    skip: &dyn Fn(u32) -> bool,
+    order: &[Vec<(u32, u32)>; 3],
     plan: &TilePlan,
     kernels: Option<&fft::FftKernels>,
     work: Option<&mut fft::BrickWork>,
@@ -539,10 +548,10 @@ fn evaluate_points(
 ) -> (Vec<f32>, Vec<u8>) {
     let r = plan.radius_vox;
     // Every point in evaluation order: (axis, rank, local id).
-    let points: Vec<(usize, u32, u32)> = (0..3).flat_map(|a| p.order[a].iter().map(move |&(rank, l)| (a, rank, l))).collect();
+    let points: Vec<(usize, u32, u32)> = (0..3).flat_map(|a| order[a].iter().map(move |&(rank, l)| (a, rank, l))).collect();
     // Each point's sheet (columns integrator): the one-sided solid's boundary through it.
     let sheets: [Vec<Sheet>; 3] = std::array::from_fn(|axis| match p.cols[axis].as_ref() {
-        Some(cols) if kernels.is_none() => p.order[axis]
+        Some(cols) if kernels.is_none() => order[axis]
             .iter()
             .map(|&(_, l)| Sheet {
                 thin: p.thin,
@@ -562,7 +571,7 @@ fn evaluate_points(
             let z = (axis != 2).then(|| columns::ZColumns { cols: p.cols[2].as_ref().expect("z-columns"), axis });
             let s = SIGMA[axis];
             let base = all.len();
-            let part: Vec<(Moments, Cover)> = p.order[axis]
+            let part: Vec<(Moments, Cover)> = order[axis]
                 .par_chunks(256)
                 .zip(sheets[axis].par_chunks(256))
                 .enumerate()
@@ -586,7 +595,7 @@ fn evaluate_points(
     let columns_moments = |kernel: &columns::BallKernel| columns_moments_at(kernel, None);
     let (ball, r_used): (Vec<(Moments, [f64; 2])>, f64) = match (kernels, work) {
         (Some(kern), Some(w)) => {
-            let pts: Vec<DVec3> = p.order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
+            let pts: Vec<DVec3> = order[2].iter().map(|&(_, l)| p.grids[2][l as usize]).collect();
             (
                 fft::tile_moments(kern, p.cols[2].as_ref().unwrap(), &pts, w).into_iter().map(|m| (m, [f64::NAN; 2])).collect(),
                 kern.radius_eff(),
@@ -657,9 +666,6 @@ fn evaluate_points(
     for (i, (&(_, rank, l), (m, rel))) in points.iter().zip(&ball).enumerate() {
         // A vertex inside another piece is not on the solid's boundary: no part of its disc is
         // covered by the surface of the solid (where it is not read on its own piece).
-        if skip(l) {
-            continue;
-        }
         let reliability = if p.buried.get(l as usize).is_some_and(|&b| b) { [0.0, rel[1]] } else { *rel };
         status[rank as usize] |= if reliability[0] < COVERED { FLAGGED } else { 0 };
         // The surface's own outward side where it is read one-sided (unit, grid frame = world
