@@ -36,6 +36,31 @@ impl Compression {
     }
 }
 
+/// The start of `bytes` (of `path`, compressed with `c`) decompressed, through the first line
+/// that starts with `end` (a PLY header's `end_header`) or all of it when there is none, so that
+/// a header is read without decompressing the data behind it.
+pub fn decompress_head(path: &Path, bytes: &[u8], c: Compression, end: &[u8]) -> Result<Vec<u8>, MeshError> {
+    let damaged = |e: std::io::Error| MeshError::Parse {
+        path: path.to_owned(),
+        element: format!("{} stream", c.name()),
+        msg: format!("damaged or truncated: {e}"),
+    };
+    let mut r: Box<dyn Read> = match c {
+        Compression::Gzip => Box::new(flate2::read::MultiGzDecoder::new(bytes)),
+        Compression::Zstd => Box::new(zstd::stream::read::Decoder::with_buffer(bytes).map_err(damaged)?),
+    };
+    let (mut out, mut chunk) = (Vec::new(), vec![0u8; 1 << 16]);
+    loop {
+        let n = r.read(&mut chunk).map_err(damaged)?;
+        let from = out.len().saturating_sub(end.len() + 1);
+        out.extend_from_slice(&chunk[..n]);
+        let found = out[from..].windows(end.len() + 1).position(|w| w[0] == b'\n' && &w[1..] == end);
+        if n == 0 || found.is_some_and(|k| out[from + k + 1..].contains(&b'\n')) {
+            return Ok(out);
+        }
+    }
+}
+
 /// `bytes` (of `path`, compressed with `c`) decompressed into an unnamed temporary file, mapped.
 pub fn decompress(path: &Path, bytes: &[u8], c: Compression) -> Result<memmap2::Mmap, MeshError> {
     let io = |cause| MeshError::Io { path: path.to_owned(), cause };

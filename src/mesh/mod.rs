@@ -115,6 +115,37 @@ pub fn map_input(path: &Path) -> Result<(memmap2::Mmap, u64, Option<compressed::
     })
 }
 
+/// The bytes of input `path` through its PLY header's `end_header` line at least: all of it
+/// mapped when it is not compressed, else only as much as the header needs decompressed.
+pub fn input_head(path: &Path) -> Result<Head, MeshError> {
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let file = open_input(path)?;
+    // SAFETY: as in [`map_input`].
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    Ok(match compressed::Compression::of(&map) {
+        Some(c) => Head::Read(compressed::decompress_head(path, &map, c, b"end_header")?),
+        None => Head::Mapped(map),
+    })
+}
+
+/// The start of an input ([`input_head`]).
+pub enum Head {
+    /// The whole input, mapped.
+    Mapped(memmap2::Mmap),
+    /// Its start, decompressed.
+    Read(Vec<u8>),
+}
+
+impl std::ops::Deref for Head {
+    type Target = [u8];
+    fn deref(&self) -> &[u8] {
+        match self {
+            Head::Mapped(m) => m,
+            Head::Read(v) => v,
+        }
+    }
+}
+
 /// Streams a mesh file into `sink` without building a mesh (see [`MeshSink`]): the one reader
 /// dispatch every command goes through. The format is told from the content: PLY, OBJ, OFF or
 /// STL (binary or ASCII), each optionally compressed with gzip or zstd ([`compressed`]).

@@ -7,7 +7,7 @@
 //! anywhere among the elements, list properties on it stepped over. Errors name the file, the
 //! property (with the ones there are), or the vertex record and its byte or line.
 
-use super::ply_read::{Format, MeshError, PropDef, Scalar, parse_header, step_property};
+use super::ply_read::{Format, MeshError, PropDef, Scalar, parse_header, parse_header_of, step_property};
 use std::path::{Path, PathBuf};
 
 /// A scalar vertex property: its name and its PLY type.
@@ -22,8 +22,8 @@ pub struct VertexProperty {
 /// The header comments, the vertex count and the scalar vertex properties of a PLY file, in
 /// order, without reading its data.
 pub fn vertex_properties(path: &Path) -> Result<(Vec<String>, usize, Vec<VertexProperty>), MeshError> {
-    let (b, ..) = super::map_input(path)?;
-    let h = parse_header(path, &b)?;
+    let b = super::input_head(path)?;
+    let h = parse_header_of(path, &b, matches!(b, super::Head::Mapped(_)))?;
     let e = h.elements.iter().find(|e| e.name == "vertex").ok_or_else(|| no_vertex(path))?;
     let props = e.props.iter().filter(|p| p.list.is_none()).map(|p| VertexProperty { name: p.name.clone(), ty: p.ty }).collect();
     Ok((h.comments, e.count, props))
@@ -215,6 +215,29 @@ mod tests {
         let mut f = tempfile::NamedTempFile::new().unwrap();
         f.write_all(bytes).unwrap();
         f
+    }
+
+    /// A compressed file's header is read from its start alone: the same properties as the
+    /// plain file's, with a fraction of the 8 MB behind it decompressed.
+    #[test]
+    fn headers_of_compressed_files_read_only_their_start() {
+        let n = 1 << 20;
+        let mut plain = format!("ply\nformat binary_little_endian 1.0\ncomment made by a test\nelement vertex {n}\nproperty double x\nproperty float quality\nend_header\n").into_bytes();
+        let end = plain.len();
+        plain.extend((0..n).flat_map(|v| [(v as f64).to_le_bytes().to_vec(), (v as f32).to_le_bytes().to_vec()].concat()));
+        let want = vertex_properties(file(&plain).path()).unwrap();
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());
+        gz.write_all(&plain).unwrap();
+        for packed in [zstd::encode_all(&plain[..], 3).unwrap(), gz.finish().unwrap()] {
+            let f = file(&packed);
+            let got = vertex_properties(f.path()).unwrap();
+            assert_eq!(
+                (&got.0, got.1, got.2.iter().map(|p| (&p.name, p.ty)).collect::<Vec<_>>()),
+                (&want.0, want.1, want.2.iter().map(|p| (&p.name, p.ty)).collect::<Vec<_>>())
+            );
+            let head = crate::mesh::input_head(f.path()).unwrap();
+            assert!(head.len() >= end && head.len() < plain.len() / 8, "{} bytes decompressed for a header of {end}", head.len());
+        }
     }
 
     /// The same records read from ASCII, little- and big-endian files, with the vertex element

@@ -265,6 +265,12 @@ pub(super) struct Header {
 }
 
 pub(super) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshError> {
+    parse_header_of(path, bytes, true)
+}
+
+/// [`parse_header`], where `whole` says whether `bytes` hold the whole file (else its start:
+/// the counts are then not checked against the data, which is not there).
+pub(super) fn parse_header_of(path: &Path, bytes: &[u8], whole: bool) -> Result<Header, MeshError> {
     let err = |line: usize, msg: String| MeshError::Header { path: path.to_owned(), line, msg };
     let mut pos = 0usize;
     let mut line_no = 0usize;
@@ -337,7 +343,7 @@ pub(super) fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, MeshErro
     // No count may promise more records than the file can hold: every allocation sized from a
     // count is then bounded by the file's length.
     let mut need = 0usize;
-    let data = bytes.len() - pos;
+    let data = if whole { bytes.len() - pos } else { usize::MAX };
     for e in &elements {
         let min = e.min_record_bytes(format == Format::Ascii);
         need = e.count.checked_mul(min).and_then(|b| need.checked_add(b)).filter(|&n| n <= data).ok_or_else(|| {
