@@ -252,7 +252,8 @@ fn map(path: &Path) -> io::Result<Option<memmap2::Mmap>> {
     if f.metadata()?.len() == 0 {
         return Ok(None);
     }
-    // SAFETY: job files are written once by the ingest and only read afterwards; the job lock
+    // SAFETY: job files are written once by the ingest (the triangles and pieces once more by
+    // the orientation, under a temporary name renamed over them) and only read afterwards; the job lock
     // keeps other iicurv processes from rewriting them while mapped.
     Ok(Some(unsafe { memmap2::Mmap::map(&f)? }))
 }
@@ -302,7 +303,7 @@ impl MappedMesh {
         Ok(m)
     }
 
-    /// The positions and triangles.
+    /// The positions, triangles and pieces.
     pub fn view(&self) -> MeshView<'_> {
         MeshView {
             positions: cast::<DVec3>(bytes(&self.positions)).unwrap_or(&[]),

@@ -9,6 +9,7 @@ use super::{JobConfig, ScalePlan};
 use crate::integrate::Integrator;
 use crate::mesh::topology::Topology;
 use crate::mesh::{MeshError, MeshSink};
+use crate::occupancy::orientation::{Oriented, Turned};
 use crate::store::RECORD;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -37,9 +38,9 @@ pub struct Plan {
     pub input: PathBuf,
     /// Vertices, triangles and polygons of the input.
     pub counts: (usize, usize, usize),
-    /// The surface's topology (`None` when the mesh's triangles do not fit in half the budget:
-    /// the run counts it).
-    pub topology: Option<Topology>,
+    /// The surface's topology and the faces the run would turn (`None` when the mesh does not
+    /// fit in half the budget: the run counts them).
+    pub surface: Option<(Topology, Turned)>,
     /// The scanner's viewpoint from the input's `camera` element.
     pub viewpoint: Option<DVec3>,
     /// Diagonal of the vertices' bounding box, world units.
@@ -68,8 +69,10 @@ struct Scan {
     hi: DVec3,
     tris: usize,
     polys: usize,
-    /// The fan triangles, kept while they fit in `keep` triangles (for the topology).
+    /// The fan triangles and the positions, kept while they fit in `keep` triangles and `keep`
+    /// vertices (for the topology and the faces' orientation).
     triangles: Vec<[u32; 3]>,
+    positions: Vec<DVec3>,
     keep: usize,
     viewpoint: Option<DVec3>,
 }
@@ -82,6 +85,11 @@ impl MeshSink for Scan {
         self.n += 1;
         self.lo = self.lo.min(p);
         self.hi = self.hi.max(p);
+        if self.n <= self.keep {
+            self.positions.push(p);
+        } else {
+            self.positions = Vec::new();
+        }
     }
     fn polygon(&mut self, idx: &[u32]) {
         self.polys += (idx.len() >= 3) as usize;
@@ -127,8 +135,9 @@ impl Plan {
     /// `threads` worker threads, the same way [`super::dir::Job::run`] does.
     pub fn for_input(input: &Path, params: &Params, opts: &JobOptions, threads: usize) -> Result<Plan, PlanError> {
         params.validate()?;
-        // The triangles are kept for the topology while they take at most half the budget.
-        let mut sc = Scan { keep: (opts.memory / 2 / 12) as usize, ..Default::default() };
+        // The triangles and positions are kept for the topology while they take at most half
+        // the budget (12 and 24 bytes, and the topology's ~20 per triangle).
+        let mut sc = Scan { keep: (opts.memory / 2 / 56) as usize, ..Default::default() };
         crate::mesh::stream_mesh(input, &mut sc)?;
         if sc.tris == 0 {
             return Err(PlanError::NoFaces { path: input.to_owned() });
@@ -177,7 +186,10 @@ impl Plan {
         Ok(Plan {
             input: input.to_owned(),
             counts: (sc.n, sc.tris, sc.polys),
-            topology: (sc.tris <= sc.keep).then(|| Topology::of(&sc.triangles, sc.n, (opts.memory / 4) as usize)),
+            surface: (sc.tris <= sc.keep && sc.n <= sc.keep).then(|| {
+                let (t, patches) = Topology::with_patches(&sc.triangles, sc.n, (opts.memory / 4) as usize);
+                (t, Oriented::of(&sc.positions, &sc.triangles, &patches).turned)
+            }),
             viewpoint: sc.viewpoint,
             diagonal,
             memory: opts.memory,
@@ -201,8 +213,13 @@ impl std::fmt::Display for Plan {
             "  mesh: {} vertices, {} triangles ({} polygons), bbox diagonal {:.6}",
             self.counts.0, self.counts.1, self.counts.2, self.diagonal
         )?;
-        match &self.topology {
-            Some(t) => writeln!(f, "  surface: {t}")?,
+        match &self.surface {
+            Some((t, turned)) => {
+                writeln!(f, "  surface: {t}")?;
+                if *turned != Turned::default() {
+                    writeln!(f, "  faces wound against the rest of the surface: {turned}")?;
+                }
+            }
             None => writeln!(f, "  surface: not counted here (the triangles exceed half the memory budget); the run reports it")?,
         }
         if let Some(v) = self.viewpoint {
@@ -220,7 +237,7 @@ impl std::fmt::Display for Plan {
             c.integrator,
             c.voxels_per_radius
         )?;
-        if c.integrator == Integrator::Fft && self.topology.is_some_and(|t| !t.closed()) {
+        if c.integrator == Integrator::Fft && self.surface.is_some_and(|(t, _)| !t.closed()) {
             writeln!(f, "  the run will refuse --integrator fft: it needs a closed surface; use --integrator columns")?;
         }
         for (s, l) in self.scales.iter().enumerate() {

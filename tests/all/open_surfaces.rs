@@ -273,11 +273,11 @@ fn faces_and_pieces_wound_against_the_rest_are_turned() {
         .collect();
     assert!(!outs[0].1.contains("wound against"), "{}", outs[0].1);
     let turned = good.triangles.iter().zip(&bad.triangles).filter(|(a, b)| a != b).count();
-    assert!(
-        outs[1].1.contains(&format!("faces wound against the rest of the surface: {turned} faces in 2 patches turned")),
-        "{}",
-        outs[1].1
-    );
+    let said = format!("faces wound against the rest of the surface: {turned} faces in 2 patches turned");
+    assert!(outs[1].1.contains(&said), "{}", outs[1].1);
+    // --plan says so before any work.
+    let (text, _) = iicurv(&[&"curvature", &d.path().join("bad.ply"), &"-o", &d.path().join("plan.csv"), &"--radius", &"0.15", &"--plan"]);
+    assert!(text.contains(&said), "{text}");
     assert!(outs[0].0 == outs[1].0, "the job directory reads the turned faces as the good ones");
 }
 
