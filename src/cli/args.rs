@@ -101,8 +101,7 @@ pub struct RunArgs {
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
     /// Tile width in grid columns (columns integrator; default: the widest up to 192 that fits
-    /// --memory). Results do not depend on it, except on flat faces lying on grid planes (CAD
-    /// parts) and unoriented soups (docs/method.md).
+    /// --memory). Results do not depend on it (byte for byte, tested on every shared mesh).
     #[arg(long, value_parser = clap::value_parser!(i64).range(1..=1 << 20))]
     pub tile_columns: Option<i64>,
 }

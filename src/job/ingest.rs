@@ -129,8 +129,9 @@ impl MeshSink for Writers<'_> {
                 r = tri.write_all(bytemuck::cast_slice(&t));
             }
         });
-        if self.info.triangles + n >= u32::MAX as usize {
-            r = r.and(Err(io::Error::other("the mesh has more than 2³² − 1 triangles, which iicurv does not support")));
+        // (The faces' patches keep a face's index in 31 bits: `mesh::topology`.)
+        if self.info.triangles + n >= 1 << 31 {
+            r = r.and(Err(io::Error::other("the mesh has more than 2³¹ − 1 triangles, which iicurv does not support")));
         }
         self.info.triangles += n;
         self.keep(TRIANGLES, r);

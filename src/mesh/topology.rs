@@ -33,8 +33,10 @@ impl Topology {
         scan(triangles, vertices, budget, None).0
     }
 
-    /// The topology and the faces' [`Patches`] (five more bytes per face).
+    /// The topology and the faces' [`Patches`] (five more bytes per face; fewer than 2³¹ faces,
+    /// as the ingest allows).
     pub fn with_patches(triangles: &[[u32; 3]], vertices: usize, budget: usize) -> (Topology, Patches) {
+        assert!(triangles.len() < 1 << 31, "{} faces: the patches keep a face's index in 31 bits", triangles.len());
         let mut sets = FaceSets::new(triangles.len());
         let (t, pieces) = scan(triangles, vertices, budget, Some(&mut sets));
         (t, Patches { pieces, ..sets.patches() })
