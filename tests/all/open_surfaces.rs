@@ -248,6 +248,7 @@ fn faces_and_pieces_wound_against_the_rest_are_turned() {
     let got = run(&bad, &eval, r, 16.0, Integrator::Columns, 192);
     let n = eval.iter().filter(|&&e| e).count();
     assert_eq!(differing(&want, &got, &eval), 0, "of {n} vertices");
+    assert_eq!(differing(&got, &run(&bad, &eval, r, 16.0, Integrator::Columns, 24), &eval), 0, "tiles of 24 columns");
     // The small sphere's trusted vertices read 1/0.6, convex.
     let small_k: Vec<f64> = (big.positions.len()..good.positions.len())
         .filter(|&v| eval[v])
@@ -472,6 +473,8 @@ fn overlapping_spheres_read_as_their_union() {
     let mesh = Mesh::from_triangles(pos, tris);
     let eval = subset(&mesh, 0.25, 7);
     let store = run(&mesh, &eval, r, n, Integrator::Columns, 192);
+    // The vertices read on their own sphere as the others, whatever the tiling.
+    assert_eq!(differing(&store, &run(&mesh, &eval, r, n, Integrator::Columns, 24), &eval), 0, "tiles of 24 columns");
     let inside = |q: DVec3| q.length() <= 1.0 || q.distance(c2) <= 1.0;
     let m = 48;
     let cell = 2.0 * r / m as f64;
