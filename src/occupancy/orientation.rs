@@ -79,6 +79,8 @@ impl Oriented {
         // Each crossing's vote, in its face's winding as it is (+1: as parity says), and whether
         // the other patches' crossings below it are odd in number (+1) or even (−1).
         let (mut votes, mut nested, mut all) = (vec![0i64; np], vec![0i64; np], 0i64);
+        // Each crossing's patch and place along the column, sorted by patch: a crossing's rank
+        // in its run is the number of its own patch's crossings below it.
         let mut own: Vec<(u32, usize)> = Vec::new();
         for col in crossings(positions, triangles, lo, hi).chunk_by(|x, y| x.0 == y.0).filter(|col| col.len() % 2 == 0) {
             own.clear();
@@ -86,17 +88,13 @@ impl Oriented {
                 let (p, v) = (patches.patch[f as usize], i64::from(d) * if i % 2 == 0 { 1 } else { -1 });
                 all += v;
                 votes[p as usize] += if patches.reversed[f as usize] { -v } else { v };
-                let below = match own.iter_mut().find(|(q, _)| *q == p) {
-                    Some((_, n)) => {
-                        *n += 1;
-                        *n - 1
-                    }
-                    None => {
-                        own.push((p, 1));
-                        0
-                    }
-                };
-                nested[p as usize] += if (i - below) % 2 == 1 { 1 } else { -1 };
+                own.push((p, i));
+            }
+            own.sort_unstable();
+            for run in own.chunk_by(|x, y| x.0 == y.0) {
+                for (below, &(p, i)) in run.iter().enumerate() {
+                    nested[p as usize] += if (i - below) % 2 == 1 { 1 } else { -1 };
+                }
             }
         }
         let orient = if all >= 0 { 1 } else { -1 };
