@@ -431,9 +431,14 @@ fn own_pieces(p: &Prepared, plan: &TilePlan, redo: &[bool], mut each: impl FnMut
         .map(|(a, rank, l)| (p.piece[l as usize], a, rank, l))
         .collect();
     todo.sort_unstable();
+    // The faces by piece, each piece's in the tile's (global) order.
+    let mut by_piece: Vec<(u32, u32)> = p.tris.iter().enumerate().map(|(f, t)| (p.piece[t[0] as usize], f as u32)).collect();
+    by_piece.sort_unstable();
     for group in todo.chunk_by(|x, y| x.0 == y.0) {
         let piece = group[0].0;
-        let faces: Vec<[u32; 3]> = p.tris.iter().filter(|t| p.piece[t[0] as usize] == piece).copied().collect();
+        let from = by_piece.partition_point(|&(q, _)| q < piece);
+        let to = from + by_piece[from..].partition_point(|&(q, _)| q == piece);
+        let faces: Vec<[u32; 3]> = by_piece[from..to].iter().map(|&(_, f)| p.tris[f as usize]).collect();
         let mut ids: Vec<u32> = faces.iter().flatten().chain(group.iter().map(|x| &x.3)).copied().collect();
         ids.sort_unstable();
         ids.dedup();
