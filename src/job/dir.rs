@@ -32,7 +32,7 @@ use super::{JobConfig, ScalePlan, TileResult, run_tiles};
 use crate::brick::{BIN_PARTS, Binning, Buf, TilePlan};
 use crate::mesh::topology::Topology;
 use crate::occupancy::Solid;
-use crate::occupancy::orientation::Oriented;
+use crate::occupancy::orientation;
 use crate::output::view::{Pick, View};
 use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
@@ -762,8 +762,7 @@ impl Job {
         let mut mapped = MappedMesh::open(&self.dir).map_err(io_at(&self.dir))?;
         if m.orientation.is_none() && !mapped.view().triangles.is_empty() {
             let mesh = mapped.view();
-            let (topology, patches) = Topology::with_patches(mesh.triangles, mesh.positions.len(), self.memory as usize);
-            let o = Oriented::of(mesh.positions, mesh.triangles, &patches);
+            let (topology, patches, o) = orientation::orient(mesh, self.memory as usize);
             self.register(m, &[ingest::PIECES, &ingest::tmp_name(ingest::PIECES)])?;
             let mut sums = vec![ingest::write_pieces(&self.dir, &patches.pieces)?];
             if o.turned.faces > 0 {

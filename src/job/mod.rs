@@ -28,10 +28,9 @@ pub use tile::{TileCounts, TileResult};
 use crate::brick::{Binning, TilePlan, mem_alloc};
 use crate::estimate::Estimator;
 use crate::integrate::{Integrator, fft};
-use crate::mesh::topology::Topology;
 use crate::mesh::{Mesh, MeshView};
 use crate::occupancy::Solid;
-use crate::occupancy::orientation::Oriented;
+use crate::occupancy::orientation::orient;
 use crate::store::{RECORD, ResultStore, Units};
 use glam::DVec3;
 use rayon::prelude::*;
@@ -231,8 +230,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     let ne = cfg.estimators.len();
     let mut reports = Vec::new();
     let bbox = mesh.bbox();
-    let (topology, patches) = Topology::with_patches(&mesh.triangles, mesh.positions.len(), usize::MAX);
-    let oriented = Oriented::of(&mesh.positions, &mesh.triangles, &patches);
+    let (topology, patches, oriented) = orient(mesh.view(), usize::MAX);
     let turned;
     let mesh = if oriented.turned.faces == 0 {
         mesh

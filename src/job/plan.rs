@@ -7,9 +7,10 @@ use super::dir::JobOptions;
 use super::params::Params;
 use super::{JobConfig, ScalePlan};
 use crate::integrate::Integrator;
+use crate::mesh::MeshView;
 use crate::mesh::topology::Topology;
 use crate::mesh::{MeshError, MeshSink};
-use crate::occupancy::orientation::{Oriented, Turned};
+use crate::occupancy::orientation::{Turned, orient};
 use crate::store::RECORD;
 use glam::DVec3;
 use std::path::{Path, PathBuf};
@@ -187,8 +188,9 @@ impl Plan {
             input: input.to_owned(),
             counts: (sc.n, sc.tris, sc.polys),
             surface: (sc.tris <= sc.keep && sc.n <= sc.keep).then(|| {
-                let (t, patches) = Topology::with_patches(&sc.triangles, sc.n, (opts.memory / 4) as usize);
-                (t, Oriented::of(&sc.positions, &sc.triangles, &patches).turned)
+                let (t, _, o) =
+                    orient(MeshView { positions: &sc.positions, triangles: &sc.triangles, pieces: &[] }, (opts.memory / 4) as usize);
+                (t, o.turned)
             }),
             viewpoint: sc.viewpoint,
             diagonal,

@@ -81,6 +81,13 @@ pub struct Prepared {
     counts: TileCounts,
 }
 
+impl Prepared {
+    /// Whether local vertex `l` lies inside another piece ([`buried`]).
+    fn buried(&self, l: u32) -> bool {
+        self.buried.get(l as usize).is_some_and(|&b| b)
+    }
+}
+
 /// Which owned vertices (of `order`, local ids) lie inside another piece of the surface, where
 /// pieces overlap: along each of the four columns around the vertex, the winding number 1.5
 /// columns below and above it is at least 1, and along one of them 2 (inside both pieces), so
@@ -502,7 +509,7 @@ pub fn evaluate(
     // overlap, and those whose ball lies wholly inside the solid (no value: a face inside it),
     // are read again on their own piece: the solid has no boundary there.
     let again = kernels.is_none() && p.solid.closed && !p.piece.is_empty();
-    let buried = |l: u32| p.buried.get(l as usize).is_some_and(|&b| b);
+    let buried = |l: u32| p.buried(l);
     let kept;
     let order = if again && p.buried.contains(&true) {
         kept = p.order.clone().map(|mut o| {
@@ -671,7 +678,7 @@ fn evaluate_points(
     for (i, (&(_, rank, l), (m, rel))) in points.iter().zip(&ball).enumerate() {
         // A vertex inside another piece is not on the solid's boundary: no part of its disc is
         // covered by the surface of the solid (where it is not read on its own piece).
-        let reliability = if p.buried.get(l as usize).is_some_and(|&b| b) { [0.0, rel[1]] } else { *rel };
+        let reliability = if p.buried(l) { [0.0, rel[1]] } else { *rel };
         status[rank as usize] |= if reliability[0] < COVERED { FLAGGED } else { 0 };
         // The surface's own outward side where it is read one-sided (unit, grid frame = world
         // axes).

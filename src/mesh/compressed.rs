@@ -36,22 +36,27 @@ impl Compression {
     }
 }
 
+/// A reader of `bytes` decompressed with `c`.
+fn decoder(bytes: &[u8], c: Compression) -> std::io::Result<Box<dyn Read + '_>> {
+    Ok(match c {
+        Compression::Gzip => Box::new(flate2::read::MultiGzDecoder::new(bytes)),
+        Compression::Zstd => Box::new(zstd::stream::read::Decoder::with_buffer(bytes)?),
+    })
+}
+
+/// The error of a `c` stream of `path` that does not decompress.
+fn damaged(path: &Path, c: Compression, e: std::io::Error) -> MeshError {
+    MeshError::Parse { path: path.to_owned(), element: format!("{} stream", c.name()), msg: format!("damaged or truncated: {e}") }
+}
+
 /// The start of `bytes` (of `path`, compressed with `c`) decompressed, through the first line
 /// that starts with `end` (a PLY header's `end_header`) or all of it when there is none, so that
 /// a header is read without decompressing the data behind it.
 pub fn decompress_head(path: &Path, bytes: &[u8], c: Compression, end: &[u8]) -> Result<Vec<u8>, MeshError> {
-    let damaged = |e: std::io::Error| MeshError::Parse {
-        path: path.to_owned(),
-        element: format!("{} stream", c.name()),
-        msg: format!("damaged or truncated: {e}"),
-    };
-    let mut r: Box<dyn Read> = match c {
-        Compression::Gzip => Box::new(flate2::read::MultiGzDecoder::new(bytes)),
-        Compression::Zstd => Box::new(zstd::stream::read::Decoder::with_buffer(bytes).map_err(damaged)?),
-    };
+    let mut r = decoder(bytes, c).map_err(|e| damaged(path, c, e))?;
     let (mut out, mut chunk) = (Vec::new(), vec![0u8; 1 << 16]);
     loop {
-        let n = r.read(&mut chunk).map_err(damaged)?;
+        let n = r.read(&mut chunk).map_err(|e| damaged(path, c, e))?;
         let from = out.len().saturating_sub(end.len() + 1);
         out.extend_from_slice(&chunk[..n]);
         let found = out[from..].windows(end.len() + 1).position(|w| w[0] == b'\n' && &w[1..] == end);
@@ -65,15 +70,7 @@ pub fn decompress_head(path: &Path, bytes: &[u8], c: Compression, end: &[u8]) ->
 pub fn decompress(path: &Path, bytes: &[u8], c: Compression) -> Result<memmap2::Mmap, MeshError> {
     let io = |cause| MeshError::Io { path: path.to_owned(), cause };
     let mut out = std::io::BufWriter::with_capacity(1 << 20, tempfile::tempfile().map_err(io)?);
-    let copied = match c {
-        Compression::Gzip => std::io::copy(&mut flate2::read::MultiGzDecoder::new(bytes), &mut out),
-        Compression::Zstd => zstd::stream::read::Decoder::with_buffer(bytes).and_then(|mut d| std::io::copy(&mut d, &mut out)),
-    };
-    copied.map_err(|e| MeshError::Parse {
-        path: path.to_owned(),
-        element: format!("{} stream", c.name()),
-        msg: format!("damaged or truncated: {e}"),
-    })?;
+    decoder(bytes, c).and_then(|mut d| std::io::copy(&mut d, &mut out)).map_err(|e| damaged(path, c, e))?;
     let mut file = out.into_inner().map_err(|e| io(e.into_error()))?;
     file.flush().map_err(io)?;
     file.rewind().map_err(io)?;

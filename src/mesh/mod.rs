@@ -103,25 +103,27 @@ fn stem_extension(path: &Path) -> Option<String> {
 /// The bytes of input `path` mapped (decompressed first when it is gzip or zstd, see
 /// [`compressed`]), with the file's size and its compression.
 pub fn map_input(path: &Path) -> Result<(memmap2::Mmap, u64, Option<compressed::Compression>), MeshError> {
-    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
-    let file = open_input(path)?;
-    let size = file.metadata().map_err(io)?.len();
-    // SAFETY: the map is read-only and private to this call; a concurrent truncation of the
-    // input by another process is outside what any reader can defend against.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    let (map, size) = map_raw(path)?;
     Ok(match compressed::Compression::of(&map) {
         Some(c) => (compressed::decompress(path, &map, c)?, size, Some(c)),
         None => (map, size, None),
     })
 }
 
+/// The bytes of input `path` as they are on disk, mapped, and the file's size.
+fn map_raw(path: &Path) -> Result<(memmap2::Mmap, u64), MeshError> {
+    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
+    let file = open_input(path)?;
+    let size = file.metadata().map_err(io)?.len();
+    // SAFETY: the map is read-only and private to this call; a concurrent truncation of the
+    // input by another process is outside what any reader can defend against.
+    Ok((unsafe { memmap2::Mmap::map(&file) }.map_err(io)?, size))
+}
+
 /// The bytes of input `path` through its PLY header's `end_header` line at least: all of it
 /// mapped when it is not compressed, else only as much as the header needs decompressed.
 pub fn input_head(path: &Path) -> Result<Head, MeshError> {
-    let io = |cause| MeshError::Io { path: path.to_owned(), cause };
-    let file = open_input(path)?;
-    // SAFETY: as in [`map_input`].
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    let (map, _) = map_raw(path)?;
     Ok(match compressed::Compression::of(&map) {
         Some(c) => Head::Read(compressed::decompress_head(path, &map, c, b"end_header")?),
         None => Head::Mapped(map),

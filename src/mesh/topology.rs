@@ -39,7 +39,7 @@ impl Topology {
         assert!(triangles.len() < 1 << 31, "{} faces: the patches keep a face's index in 31 bits", triangles.len());
         let mut sets = FaceSets::new(triangles.len());
         let (t, pieces) = scan(triangles, vertices, budget, Some(&mut sets));
-        (t, Patches { pieces, ..sets.patches() })
+        (t, sets.patches(pieces))
     }
 }
 
@@ -112,7 +112,8 @@ impl FaceSets {
         }
     }
 
-    fn patches(mut self) -> Patches {
+    /// The patches, with the vertices' `pieces`.
+    fn patches(mut self, pieces: Vec<u32>) -> Patches {
         let n = self.parent.len();
         let mut reversed = vec![false; n];
         for f in 0..n {
@@ -130,7 +131,7 @@ impl FaceSets {
                 closed[self.parent[f] as usize] &= !open;
             }
         }
-        Patches { patch: self.parent, reversed, closed, unorientable_edges: self.conflicts, pieces: Vec::new() }
+        Patches { patch: self.parent, reversed, closed, unorientable_edges: self.conflicts, pieces }
     }
 }
 

@@ -29,7 +29,8 @@ use glam::DVec3;
 use rayon::prelude::*;
 
 use super::for_each_crossing;
-use crate::mesh::topology::Patches;
+use crate::mesh::MeshView;
+use crate::mesh::topology::{Patches, Topology};
 
 /// Most columns of the voting grid (about 256 × 256 over a square bounding box).
 pub const COLUMNS: f64 = 65536.0;
@@ -55,7 +56,7 @@ impl std::fmt::Display for Turned {
     }
 }
 
-/// The orientation of a mesh's faces ([`Oriented::of`]).
+/// The orientation of a mesh's faces ([`orient`]).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Oriented {
     /// +1 when the faces, as turned, point out of the solid they bound (or no column votes), −1
@@ -67,15 +68,20 @@ pub struct Oriented {
     turn: Vec<bool>,
 }
 
+/// The topology of `mesh` (world units), its faces' [`Patches`] and their orientation, the edge
+/// passes using about `budget` bytes ([`Topology::with_patches`]).
+pub fn orient(mesh: MeshView, budget: usize) -> (Topology, Patches, Oriented) {
+    let (topology, patches) = Topology::with_patches(mesh.triangles, mesh.positions.len(), budget);
+    let oriented = Oriented::of(mesh, &patches);
+    (topology, patches, oriented)
+}
+
 impl Oriented {
-    /// The orientation of `triangles` over `positions` (world units), whose [`Patches`] are
-    /// `patches`.
-    pub fn of(positions: &[DVec3], triangles: &[[u32; 3]], patches: &Patches) -> Oriented {
+    /// The orientation of `mesh`'s faces, whose [`Patches`] are `patches`.
+    fn of(mesh: MeshView, patches: &Patches) -> Oriented {
+        let (positions, triangles) = (mesh.positions, mesh.triangles);
         let np = patches.closed.len();
-        let (lo, hi) = triangles
-            .iter()
-            .flatten()
-            .fold((DVec3::INFINITY, DVec3::NEG_INFINITY), |(lo, hi), &v| (lo.min(positions[v as usize]), hi.max(positions[v as usize])));
+        let (lo, hi) = mesh.bbox();
         // Each crossing's vote, in its face's winding as it is (+1: as parity says), and whether
         // the other patches' crossings below it are odd in number (+1) or even (−1).
         let (mut votes, mut nested, mut all) = (vec![0i64; np], vec![0i64; np], 0i64);
@@ -182,12 +188,10 @@ fn crossings(positions: &[DVec3], triangles: &[[u32; 3]], lo: DVec3, hi: DVec3) 
 mod tests {
     use super::*;
     use crate::mesh::shapes::icosphere;
-    use crate::mesh::topology::Topology;
 
     /// The orientation of `triangles`, and the triangles as turned.
     fn turned(positions: &[DVec3], triangles: &[[u32; 3]]) -> (Oriented, Vec<[u32; 3]>) {
-        let (_, patches) = Topology::with_patches(triangles, positions.len(), 1 << 20);
-        let o = Oriented::of(positions, triangles, &patches);
+        let (_, patches, o) = orient(MeshView { positions, triangles, pieces: &[] }, 1 << 20);
         let t = triangles.iter().enumerate().map(|(f, &t)| o.apply(&patches, f, t)).collect();
         (o, t)
     }
