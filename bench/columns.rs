@@ -1,9 +1,11 @@
 //! The columns integrator's hot loop alone: per-vertex time of the raw disc pass, the control
 //! pass and the whole corrected moments, on one 64×64-column tile of the 655k-vertex ellipsoid
-//! at r/h = 8, 16, 32 (vertices in row-blocked order, eight per batch, one core). Run by `scripts/bench.sh`.
+//! at r/h = 8, 16, 32 (vertices in row-blocked order, eight per batch, one core), and the
+//! corrected moments of the one-sided solid as a closed mesh reads it (`corrected_sheets`, every
+//! sheet without a rim, the tangent plane from the ellipsoid's normal). Run by `scripts/bench.sh`.
 use glam::DVec3;
 use iicurv::brick::ColumnRect;
-use iicurv::integrate::columns::{BallKernel, LANES};
+use iicurv::integrate::columns::{BallKernel, LANES, Sheet, window};
 use iicurv::mesh::shapes::Shape;
 use iicurv::occupancy::ColumnSet;
 use std::hint::black_box;
@@ -26,8 +28,8 @@ fn time(pts: &[DVec3], f: impl Fn(&[DVec3; LANES]) -> f64) -> f64 {
 
 fn main() {
     let mesh = Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.005);
-    println!("| r/h | raw pass ns | control pass ns | corrected ns | vertices/s (one core) |");
-    println!("|---|---|---|---|---|");
+    println!("| r/h | raw pass ns | control pass ns | corrected ns | vertices/s (one core) | one-sided corrected ns |");
+    println!("|---|---|---|---|---|---|");
     for n in [8.0, 16.0, 32.0] {
         let r = 0.1;
         let h = r / n;
@@ -53,6 +55,14 @@ fn main() {
             k.control(b, &[iicurv::integrate::columns::Control::sphere(DVec3::new(0.3, 0.2, 0.93).normalize(), 0.5 / n); LANES])[0].v
         });
         let cor = time(&pts, |b| k.corrected(&cols, b)[0].v);
-        println!("| {n} | {raw:.0} | {ctl:.0} | {cor:.0} | {:.0} |", 1e9 / cor);
+        // The sheet through each point: the tangent plane z = gx·dx + gy·dy of the ellipsoid
+        // (x/a)² + (y/b)² + (z/c)² = 1, whose solid lies below on its upper side.
+        let sheet = |g: &DVec3| {
+            let q = *g * h - DVec3::splat(1.2);
+            let nrm = DVec3::new(q.x, q.y / 0.49, q.z / 0.25);
+            Sheet { gx: -nrm.x / nrm.z, gy: -nrm.y / nrm.z, window: window(n), ..Sheet::NONE }
+        };
+        let one_sided = time(&pts, |b| k.corrected_sheets(&cols, None, b, &b.each_ref().map(sheet))[0].0.v);
+        println!("| {n} | {raw:.0} | {ctl:.0} | {cor:.0} | {:.0} | {one_sided:.0} |", 1e9 / cor);
     }
 }

@@ -322,6 +322,11 @@ struct SheetLanes<S> {
     inner: S,
     /// How far from p along a column the sheet is looked for ([`REACH`]).
     reach: S,
+    /// Whether no lane is open, near a rim or thin (a closed surface, or an open one away
+    /// from its rims): the columns keep their intervals.
+    plain: bool,
+    /// Whether some lane is partial.
+    any_partial: bool,
 }
 
 impl<S: F8> SheetLanes<S> {
@@ -338,6 +343,8 @@ impl<S: F8> SheetLanes<S> {
             partial: f(&|s| s.partial as u8 as f32),
             inner: S::splat((INNER * r) as f32),
             reach: S::splat((r + REACH) as f32),
+            plain: sh.iter().all(|s| !(s.open || s.rim || s.thin)),
+            any_partial: sh.iter().any(|s| s.partial),
         }
     }
 }
@@ -366,13 +373,21 @@ fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext
     let dist = d.max(zero.sub(d));
     // found: a top within the window of the plane and within the reach of p.
     let found = S::select_ge(sh.reach, hi.max(zero.sub(hi)), S::select_ge(sh.win, dist, one, zero), zero);
-    // Where the plane crosses the chord but no end of the column's interval lies in it, the
-    // sheet is missing (a hole): the column's interval comes from other parts of the surface.
-    let crosses = S::select_lt(z0.max(zero.sub(z0)), w, one, zero);
+    // Another sheet: the found interval's bottom inside the chord, in the inner disc.
+    *other = other.add(found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero)));
     let within = |h: S| {
         let nh = zero.sub(h);
         S::select_lt(nh, lo, S::select_lt(lo, h, one, zero), zero).max(S::select_lt(nh, hi, S::select_lt(hi, h, one, zero), zero))
     };
+    if sh.plain {
+        // No lane open, near a rim or thin: the plane never stands in (below, missing = plane
+        // = 0), so the column keeps its interval, and only partial lanes can be `far`.
+        *far = if sh.any_partial { one.sub(within(sh.reach)).mul(sh.partial) } else { zero };
+        return (a.min(b), a.max(b));
+    }
+    // Where the plane crosses the chord but no end of the column's interval lies in it, the
+    // sheet is missing (a hole): the column's interval comes from other parts of the surface.
+    let crosses = S::select_lt(z0.max(zero.sub(z0)), w, one, zero);
     // Near a rim, a column with no crossing within the reach of p has lost its sheet too (the
     // surface ended before it), wherever the plane lies.
     let beyond = one.sub(within(sh.reach));
@@ -385,8 +400,6 @@ fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext
     // Extrapolated where the plane crosses the chord (elsewhere it only says which side of the
     // sheet the whole chord lies on).
     *ext = ext.add(missing.mul(crosses));
-    // Another sheet: the found interval's bottom inside the chord, in the inner disc.
-    *other = other.add(found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero)));
     let half = S::splat(0.5);
     let lo2 = S::select_ge(found.mul(sh.thin).max(plane), half, S::splat(-BIG as f32), lo);
     let hi2 = S::select_ge(plane, half, z0, hi);
