@@ -364,7 +364,7 @@ impl<S: F8> SheetLanes<S> {
 /// by one ([`sheet_segments`]). Unflipped afterwards.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext: &mut S, other: &mut S, far: &mut S) -> (S, S) {
+fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S) -> Sheeted<S> {
     let (zero, one) = (S::splat(0.0), S::splat(1.0));
     let (fa, fb) = (a.mul(sh.sgn), b.mul(sh.sgn));
     let (lo, hi) = (fa.min(fb), fa.max(fb));
@@ -374,16 +374,28 @@ fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext
     // found: a top within the window of the plane and within the reach of p.
     let found = S::select_ge(sh.reach, hi.max(zero.sub(hi)), S::select_ge(sh.win, dist, one, zero), zero);
     // Another sheet: the found interval's bottom inside the chord, in the inner disc.
-    *other = other.add(found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero)));
+    let other = found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero));
     let within = |h: S| {
         let nh = zero.sub(h);
         S::select_lt(nh, lo, S::select_lt(lo, h, one, zero), zero).max(S::select_lt(nh, hi, S::select_lt(hi, h, one, zero), zero))
     };
+    let half = S::splat(0.5);
+    // With `DUAL`, the reading of every lane as thin too (the same values as with `thin` set
+    // below): everything below the sheet, or below the plane where the sheet is not found (so
+    // no lane is `far`; the counters are the same).
+    let thin = |missing: S| {
+        if !DUAL {
+            return (zero, zero);
+        }
+        let hi2 = S::select_ge(missing.max(one.sub(found)), half, z0, hi);
+        let (ua, ub) = (S::splat(-BIG as f32).mul(sh.sgn), hi2.mul(sh.sgn));
+        (ua.min(ub), ua.max(ub))
+    };
     if sh.plain {
         // No lane open, near a rim or thin: the plane never stands in (below, missing = plane
         // = 0), so the column keeps its interval, and only partial lanes can be `far`.
-        *far = if sh.any_partial { one.sub(within(sh.reach)).mul(sh.partial) } else { zero };
-        return (a.min(b), a.max(b));
+        let far = if sh.any_partial { one.sub(within(sh.reach)).mul(sh.partial) } else { zero };
+        return Sheeted { ab: [(a.min(b), a.max(b)), thin(zero)], ext: zero, other, far };
     }
     // Where the plane crosses the chord but no end of the column's interval lies in it, the
     // sheet is missing (a hole): the column's interval comes from other parts of the surface.
@@ -396,16 +408,27 @@ fn sheet_interval<S: F8>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S, ext
     let plane = missing.max(one.sub(found).mul(sh.thin));
     // A partial column with no crossing within the reach, where the plane does not stand in:
     // it is read one by one, from the z-columns ([`sheet_segments`]).
-    *far = one.sub(plane).mul(beyond).mul(sh.partial);
+    let far = one.sub(plane).mul(beyond).mul(sh.partial);
     // Extrapolated where the plane crosses the chord (elsewhere it only says which side of the
     // sheet the whole chord lies on).
-    *ext = ext.add(missing.mul(crosses));
-    let half = S::splat(0.5);
+    let ext = missing.mul(crosses);
     let lo2 = S::select_ge(found.mul(sh.thin).max(plane), half, S::splat(-BIG as f32), lo);
     let hi2 = S::select_ge(plane, half, z0, hi);
     // Back to the lane's frame.
     let (ua, ub) = (lo2.mul(sh.sgn), hi2.mul(sh.sgn));
-    (ua.min(ub), ua.max(ub))
+    Sheeted { ab: [(ua.min(ub), ua.max(ub)), thin(missing)], ext, other, far }
+}
+
+/// What [`sheet_interval`] gives a column, lane by lane.
+struct Sheeted<S> {
+    /// The one-sided interval, and (with `DUAL`) the thin reading's.
+    ab: [(S, S); 2],
+    /// 1 where the plane stood in for the sheet across the chord (either reading).
+    ext: S,
+    /// 1 where another sheet crossed the chord in the inner disc (either reading).
+    other: S,
+    /// 1 for a partial lane with no crossing within the reach (never in the thin reading).
+    far: S,
 }
 
 /// Each lane's ten sums in `f64` (the order of [`Moments`]: V, ∫x, ∫y, ∫z, ∫x², ∫y², ∫z², ∫xy,
@@ -492,21 +515,33 @@ impl BallKernel {
         let r = self.pat.r;
         let mut out = Vec::with_capacity(pts.len());
         let none = Sheet::NONE;
+        // Whether the batch before had a ball in a thin wall: this one then reads its balls as
+        // thin too in the same pass (walls run on; the readings are the same either way).
+        let mut walls = false;
         for (ci, chunk) in pts.chunks(LANES).enumerate() {
             let batch: [DVec3; LANES] = std::array::from_fn(|l| chunk[l.min(chunk.len() - 1)]);
             let sh: [Sheet; LANES] = std::array::from_fn(|l| if SHEET { sheets[ci * LANES + l.min(chunk.len() - 1)] } else { none });
-            let (mut raw, mut cover) = self.raw_any::<SHEET>(cols, z, &batch, &sh);
-            // Balls in a thin wall: again, with the other sheets left out.
+            let [(mut raw, mut cover), as_thin] = if SHEET && walls {
+                self.raw_any::<SHEET, true>(cols, z, &batch, &sh)
+            } else {
+                self.raw_any::<SHEET, false>(cols, z, &batch, &sh)
+            };
+            // Balls in a thin wall: read with the other sheets left out.
             let thin: [bool; LANES] = std::array::from_fn(|l| SHEET && cover[l].thin(r, raw[l].v));
             if thin.iter().any(|&t| t) {
-                let thin: [Sheet; LANES] = std::array::from_fn(|l| Sheet { thin: thin[l], ..sh[l] });
-                let (raw2, cover2) = self.raw_any::<SHEET>(cols, z, &batch, &thin);
+                let (raw2, cover2) = if walls {
+                    as_thin
+                } else {
+                    let thin: [Sheet; LANES] = std::array::from_fn(|l| Sheet { thin: thin[l], ..sh[l] });
+                    self.raw_any::<SHEET, false>(cols, z, &batch, &thin)[0]
+                };
                 for l in 0..LANES {
-                    if thin[l].thin {
+                    if thin[l] {
                         (raw[l], cover[l]) = (raw2[l], cover2[l]);
                     }
                 }
             }
+            walls = thin.contains(&true);
             let mut m = raw;
             for _ in 0..PASSES {
                 let ctl: [Option<(Control, Moments)>; LANES] = m.map(|m| control_of(&m, r));
@@ -529,32 +564,33 @@ impl BallKernel {
     /// Raw discrete moments of B(r, p) ∩ D at eight points (grid units, centred on each p).
     pub fn raw(&self, cols: &ColumnSet, pts: &[DVec3; LANES]) -> [Moments; LANES] {
         let none = [Sheet::NONE; LANES];
-        self.raw_any::<false>(cols, None, pts, &none).0
+        self.raw_any::<false, false>(cols, None, pts, &none)[0].0
     }
 
-    fn raw_any<const SHEET: bool>(
+    /// The raw pass of [`raw_batch`].
+    fn raw_any<const SHEET: bool, const DUAL: bool>(
         &self,
         cols: &ColumnSet,
         z: Option<&ZColumns>,
         pts: &[DVec3; LANES],
         sheets: &[Sheet; LANES],
-    ) -> ([Moments; LANES], [Cover; LANES]) {
+    ) -> [([Moments; LANES], [Cover; LANES]); 2] {
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             #[target_feature(enable = "avx2")]
-            fn avx2<const SHEET: bool>(
+            fn avx2<const SHEET: bool, const DUAL: bool>(
                 pat: &DiscPattern,
                 cols: &ColumnSet,
                 z: Option<&ZColumns>,
                 pts: &[DVec3; LANES],
                 sheets: &[Sheet; LANES],
-            ) -> ([Moments; LANES], [Cover; LANES]) {
-                raw_batch::<A8, SHEET>(pat, cols, z, pts, sheets)
+            ) -> [([Moments; LANES], [Cover; LANES]); 2] {
+                raw_batch::<A8, SHEET, DUAL>(pat, cols, z, pts, sheets)
             }
             // SAFETY: the feature was detected at run time.
-            return unsafe { avx2::<SHEET>(&self.pat, cols, z, pts, sheets) };
+            return unsafe { avx2::<SHEET, DUAL>(&self.pat, cols, z, pts, sheets) };
         }
-        raw_batch::<P8, SHEET>(&self.pat, cols, z, pts, sheets)
+        raw_batch::<P8, SHEET, DUAL>(&self.pat, cols, z, pts, sheets)
     }
 
     /// Discrete moments, with the same columns and chords as [`BallKernel::raw`], of the
@@ -616,15 +652,17 @@ impl Control {
 /// parity intervals are). The one-sided pass gathers every lane whose ball reaches one
 /// interval of its column or none ([`ColumnSet::pairs`], then [`ColumnSet::near_one`]) and
 /// reads only the other lanes one by one (thin walls: the columns there have several
-/// intervals, of which a ball mostly reaches one).
+/// intervals, of which a ball mostly reaches one). With `DUAL` as well, the second result is
+/// every lane read as thin ([`Sheet::thin`]) over the same columns in the same pass, where a
+/// wall runs on from the batch before ([`BallKernel::corrected_sheets`]); else it is zero.
 #[inline(always)]
-fn raw_batch<S: F8, const SHEET: bool>(
+fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
     pat: &DiscPattern,
     cols: &ColumnSet,
     z: Option<&ZColumns>,
     pts: &[DVec3; LANES],
     sheets: &[Sheet; LANES],
-) -> ([Moments; LANES], [Cover; LANES]) {
+) -> [([Moments; LANES], [Cover; LANES]); 2] {
     let c = cell::<S>(pts);
     let single = cols.single();
     let rect = cols.rect;
@@ -637,27 +675,30 @@ fn raw_batch<S: F8, const SHEET: bool>(
     let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
     let pz = pts.map(|p| p.z);
     let sh = SheetLanes::<S>::new(sheets, pat.r);
+    // With `DUAL`, the second reading: every lane thin.
+    let thin_sheets: [Sheet; LANES] = sheets.map(|s| Sheet { thin: true, ..s });
     let partial = sheets.iter().any(|s| s.partial);
     let (inner, reach) = ((INNER * pat.r) as f32, (pat.r + REACH) as f32);
-    let (mut ext, mut other) = (S::splat(0.0), S::splat(0.0));
+    // Per reading: the counters, the sums, a run's sums.
+    let (mut ext, mut other) = ([S::splat(0.0); 2], [S::splat(0.0); 2]);
+    let mut sums = [Sums::<S::W>::new(), Sums::<S::W>::new()];
     let (far, nfar, big, nbig) = (S::splat(FAR), S::splat(-FAR), S::splat(BIG as f32), S::splat(-BIG as f32));
     let (zero, one, half, nan) = (S::splat(0.0), S::splat(1.0), S::splat(0.5), S::splat(f32::NAN));
     let (reach8, nreach) = (S::splat(reach), S::splat(-reach));
-    let mut sums = Sums::<S::W>::new();
     // Each lane's intervals of a column read one by one ([`ColumnSet::near_intervals`]).
     let mut bufs: [Vec<[f64; 2]>; LANES] = Default::default();
     let near = |l: usize, (i, j): (i64, i64), buf: &mut Vec<[f64; 2]>| {
         cols.near_intervals(i, j, |z| (z - pz[l]) as f32, reach, !sheets[l].partial, buf)
     };
     for run in &pat.runs {
-        let mut acc = [S::splat(0.0); 6];
+        let mut acc = [[S::splat(0.0); 6]; 2];
         let (dy, row) = run_row(&c, run);
         for o in &pat.offs[run.offs.clone()] {
             let ch = chord(&c, row, o);
             let col = |l: usize| (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64);
-            // Lanes whose column is read one by one: every lane outside the rectangle, else
-            // the lanes whose column the gathered values do not settle.
-            let (mut need, mut one_read) = ([true; LANES], [false; LANES]);
+            // Lanes whose column is read one by one, per reading: every lane outside the
+            // rectangle, else the lanes whose column the gathered values do not settle.
+            let (mut need, mut one_read) = ([[true; LANES]; 2], [false; LANES]);
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let at = S::index_add(base, run.dj * nx as i32 + o.di);
@@ -665,7 +706,7 @@ fn raw_batch<S: F8, const SHEET: bool>(
                 if !SHEET {
                     if !a.any_nan() {
                         // A single oriented crossing has no even-odd interval.
-                        clip_add(&mut acc, &ch, S::select_lt(a, nfar, big, a), S::select_ge(b, far, nbig, b));
+                        clip_add(&mut acc[0], &ch, S::select_lt(a, nfar, big, a), S::select_ge(b, far, nbig, b));
                         continue;
                     }
                 } else {
@@ -700,40 +741,48 @@ fn raw_batch<S: F8, const SHEET: bool>(
                         (a, b) = (S::from_array(aa), S::from_array(bb));
                     }
                     // Lanes still NaN, and partial lanes with no crossing within the reach
-                    // (`far`), are read one by one below, as an empty column here.
+                    // (`far`, never in the thin reading), are read one by one below, as an
+                    // empty column here.
                     let unset = a.any_nan();
                     let set = S::select_ge(a, a, one, zero);
                     if unset {
                         (a, b) = (S::select_ge(a, a, a, big), S::select_ge(a, a, b, big));
                     }
-                    let (mut e, mut ot, mut lanes_far) = (ext, other, zero);
-                    let (a, b) = sheet_interval(&sh, a, b, ch[0], dy, ch[2], &mut e, &mut ot, &mut lanes_far);
-                    if !(unset || (partial && lanes_far.to_array().iter().any(|&f| f > 0.5))) {
-                        (ext, other) = (e, ot);
-                        clip_add(&mut acc, &ch, a, b);
+                    let got = sheet_interval::<S, DUAL>(&sh, a, b, ch[0], dy, ch[2]);
+                    if !(unset || (partial && got.far.to_array().iter().any(|&f| f > 0.5))) {
+                        for k in 0..1 + DUAL as usize {
+                            (ext[k], other[k]) = (ext[k].add(got.ext), other[k].add(got.other));
+                            clip_add(&mut acc[k], &ch, got.ab[k].0, got.ab[k].1);
+                        }
                         continue;
                     }
-                    let keep = set.mul(one.sub(lanes_far));
-                    ext = S::select_ge(keep, half, e, ext);
-                    other = S::select_ge(keep, half, ot, other);
-                    clip_add(&mut acc, &ch, S::select_ge(keep, half, a, big), S::select_ge(keep, half, b, big));
-                    let (kept, set) = (keep.to_array(), set.to_array());
-                    need = std::array::from_fn(|l| kept[l] < 0.5);
+                    let keep = [set.mul(one.sub(got.far)), set];
+                    for k in 0..1 + DUAL as usize {
+                        ext[k] = S::select_ge(keep[k], half, ext[k].add(got.ext), ext[k]);
+                        other[k] = S::select_ge(keep[k], half, other[k].add(got.other), other[k]);
+                        let [a, b] = [got.ab[k].0, got.ab[k].1].map(|x| S::select_ge(keep[k], half, x, big));
+                        clip_add(&mut acc[k], &ch, a, b);
+                        let kept = keep[k].to_array();
+                        need[k] = std::array::from_fn(|l| kept[l] < 0.5);
+                    }
                     // A lane that read one interval or none, but no crossing within the reach,
                     // reads that alone below (the same solid as all it reaches, as gathered).
+                    let set = set.to_array();
                     one_read = std::array::from_fn(|l| set[l] > 0.5);
-                    if !need.contains(&true) {
+                    if !need[0].contains(&true) {
                         continue;
                     }
                 }
             }
             if SHEET {
+                // (A lane the thin reading reads one by one, the other reading does too.)
                 let (dxs, dys, ws) = (ch[0].to_array(), dy.to_array(), ch[2].to_array());
-                let (mut e, mut ot) = ([0.0f32; LANES], [0.0f32; LANES]);
-                let (mut seg_a, mut seg_b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
-                // Each lane's one-sided solid is at most one segment, or its even-odd intervals.
+                let (mut e, mut ot) = ([[0.0f32; LANES]; 2], [[0.0f32; LANES]; 2]);
+                let (mut seg_a, mut seg_b) = ([[BIG as f32; LANES]; 2], [[BIG as f32; LANES]; 2]);
+                // Each lane's one-sided solid is at most one segment, or its even-odd intervals
+                // (never in the thin reading).
                 let mut whole = [false; LANES];
-                for l in (0..LANES).filter(|&l| need[l]) {
+                for l in (0..LANES).filter(|&l| need[0][l]) {
                     let (i, j) = col(l);
                     match one_read[l].then(|| cols.near_one(i, j, |z| (z - pz[l]) as f32, reach)).flatten() {
                         Some(v) => {
@@ -742,26 +791,36 @@ fn raw_batch<S: F8, const SHEET: bool>(
                         }
                         None => near(l, col(l), &mut bufs[l]),
                     }
-                    let (seg, [o, x]) = sheet_segments(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], [inner, reach], z, &bufs[l]);
-                    whole[l] = o < 0.0;
-                    e[l] = x;
-                    ot[l] = if whole[l] { -1.0 - o } else { o };
-                    if !whole[l] {
-                        [seg_a[l], seg_b[l]] = seg;
+                    for (k, sheet) in [&sheets[l], &thin_sheets[l]].into_iter().enumerate().take(1 + DUAL as usize) {
+                        if !need[k][l] {
+                            continue;
+                        }
+                        let (seg, [o, x]) = sheet_segments(col(l), pz[l], sheet, dxs[l], dys[l], ws[l], [inner, reach], z, &bufs[l]);
+                        e[k][l] = x;
+                        if o < 0.0 {
+                            debug_assert_eq!(k, 0, "a thin reading is one segment");
+                            whole[l] = true;
+                            ot[k][l] = -1.0 - o;
+                        } else {
+                            ot[k][l] = o;
+                            [seg_a[k][l], seg_b[k][l]] = seg;
+                        }
                     }
                 }
-                ext = ext.add(S::from_array(e));
-                other = other.add(S::from_array(ot));
-                clip_add(&mut acc, &ch, S::from_array(seg_a), S::from_array(seg_b));
+                for k in 0..1 + DUAL as usize {
+                    ext[k] = ext[k].add(S::from_array(e[k]));
+                    other[k] = other[k].add(S::from_array(ot[k]));
+                    clip_add(&mut acc[k], &ch, S::from_array(seg_a[k]), S::from_array(seg_b[k]));
+                }
                 let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| if whole[l] { &bufs[l][..] } else { &[] });
-                for k in 0..ivs.iter().map(|v| v.len()).max().unwrap_or(0) {
+                for m in 0..ivs.iter().map(|v| v.len()).max().unwrap_or(0) {
                     let (mut a, mut b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
                     for l in 0..LANES {
-                        if let Some(&[x, y]) = ivs[l].get(k) {
+                        if let Some(&[x, y]) = ivs[l].get(m) {
                             (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
                         }
                     }
-                    clip_add(&mut acc, &ch, S::from_array(a), S::from_array(b));
+                    clip_add(&mut acc[0], &ch, S::from_array(a), S::from_array(b));
                 }
                 continue;
             }
@@ -774,13 +833,17 @@ fn raw_batch<S: F8, const SHEET: bool>(
                         (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
                     }
                 }
-                clip_add(&mut acc, &ch, S::from_array(a), S::from_array(b));
+                clip_add(&mut acc[0], &ch, S::from_array(a), S::from_array(b));
             }
         }
-        sums.add(&acc, run.dj, &c.fy64);
+        for k in 0..1 + DUAL as usize {
+            sums[k].add(&acc[k], run.dj, &c.fy64);
+        }
     }
-    let (e, ot) = (ext.to_array(), other.to_array());
-    (sums.moments(), std::array::from_fn(|l| Cover { extrapolated: e[l], other: ot[l] }))
+    std::array::from_fn(|k| {
+        let (e, ot) = (ext[k].to_array(), other[k].to_array());
+        (sums[k].moments(), std::array::from_fn(|l| Cover { extrapolated: e[l], other: ot[l] }))
+    })
 }
 
 /// The one-sided solid of column `col` for one ball (centre height `pz`, its [`Sheet`], offsets
@@ -1015,7 +1078,7 @@ fn h_ball(v: f64, r: f64) -> f64 {
 mod tests {
     use super::*;
     use crate::brick::ColumnRect;
-    use crate::mesh::shapes::{SplitMix, torus};
+    use crate::mesh::shapes::{Shape, SplitMix, torus};
 
     /// A torus lying in the xz plane (so z-columns through it have one, two or no intervals), in
     /// grid units with r = 12 voxels, its columns, and points on it and off it.
@@ -1048,7 +1111,7 @@ mod tests {
         #[target_feature(enable = "avx2")]
         fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 3] {
             [
-                raw_batch::<A8, false>(pat, cols, None, pts, &NO_SHEETS).0,
+                raw_batch::<A8, false, false>(pat, cols, None, pts, &NO_SHEETS)[0].0,
                 control_batch::<A8, false>(pat, pts, ctl),
                 control_batch::<A8, true>(pat, pts, ctl),
             ]
@@ -1071,7 +1134,7 @@ mod tests {
                 }
             });
             let portable = [
-                raw_batch::<P8, false>(&pat, &cols, None, &b, &NO_SHEETS).0,
+                raw_batch::<P8, false, false>(&pat, &cols, None, &b, &NO_SHEETS)[0].0,
                 control_batch::<P8, false>(&pat, &b, &ctl),
                 control_batch::<P8, true>(&pat, &b, &ctl),
             ];
@@ -1079,6 +1142,68 @@ mod tests {
             let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
         }
+    }
+
+    /// A closed spherical shell 2.4 voxels thick (radii 1 and 0.94, h = 0.025) in grid units,
+    /// its columns as a closed and as an open surface reads them, and balls of radius 12 on
+    /// both walls with their tangent planes as sheets, some of them open, near a rim or partial.
+    fn shell() -> ([ColumnSet; 2], Vec<DVec3>, Vec<Sheet>) {
+        let (outer, inner) = (Shape::Sphere { radius: 1.0 }.mesh(0.05), Shape::Sphere { radius: 0.94 }.mesh(0.05));
+        let n = outer.positions.len() as u32;
+        let world: Vec<DVec3> = outer.positions.iter().chain(&inner.positions).copied().collect();
+        let mut tris = outer.triangles.clone();
+        tris.extend(inner.triangles.iter().map(|t| [t[0] + n, t[2] + n, t[1] + n]));
+        let grid: Vec<DVec3> = world.iter().map(|&p| (p + DVec3::splat(1.6)) / 0.025).collect();
+        let all: Vec<u32> = (0..tris.len() as u32).collect();
+        let cols = ColumnSet::build(&grid, &tris, &all, ColumnRect { i0: 0, j0: 0, i1: 128, j1: 128 }, 1);
+        let mut rng = SplitMix(9);
+        let (mut pts, mut sheets) = (Vec::new(), Vec::new());
+        for (v, p) in world.iter().enumerate().filter(|(_, p)| p.z > 0.75) {
+            // The solid's outward normal: out of the outer sphere, into the inner one.
+            let nrm = if v < n as usize { p.normalize() } else { -p.normalize() };
+            let mut flag = |share: f64| rng.uniform() < share;
+            let (open, rim, partial) = (flag(0.1), flag(0.2), flag(0.2));
+            pts.push(grid[v]);
+            sheets.push(Sheet { gx: -nrm.x / nrm.z, gy: -nrm.y / nrm.z, window: window(12.0), below: nrm.z > 0.0, open, rim, partial, thin: false });
+        }
+        ([cols.clone(), cols.one_sided()], pts, sheets)
+    }
+
+    /// The thin reading taken in the same pass as the other (`DUAL`) is the thin pass's, bit
+    /// for bit, and leaves the other reading as it is; portable and AVX2 alike.
+    #[test]
+    fn thin_reading_in_the_same_pass_is_the_thin_pass() {
+        let (cols, pts, sheets) = shell();
+        #[allow(clippy::type_complexity)]
+        fn passes<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
+            let thin = sh.map(|s| Sheet { thin: true, ..s });
+            let dual = raw_batch::<S, true, true>(pat, cols, None, pts, sh);
+            let (one, as_thin) = (raw_batch::<S, true, false>(pat, cols, None, pts, sh)[0], raw_batch::<S, true, false>(pat, cols, None, pts, &thin)[0]);
+            assert_eq!(format!("{:?}", dual[0]), format!("{one:?}"));
+            assert_eq!(format!("{:?}", dual[1]), format!("{as_thin:?}"));
+            format!("{dual:?}")
+        }
+        let pat = DiscPattern::new(12.0);
+        let mut thin = 0;
+        for cols in &cols {
+            for (b, sh) in pts.chunks_exact(LANES).zip(sheets.chunks_exact(LANES)) {
+                let (b, sh): (&[DVec3; LANES], &[Sheet; LANES]) = (b.try_into().unwrap(), sh.try_into().unwrap());
+                let portable = passes::<P8>(&pat, cols, b, sh);
+                #[cfg(target_arch = "x86_64")]
+                if super::super::lanes::avx2_here() {
+                    #[target_feature(enable = "avx2")]
+                    fn avx2(pat: &DiscPattern, cols: &ColumnSet, b: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
+                        passes::<A8>(pat, cols, b, sh)
+                    }
+                    // SAFETY: AVX2 was detected.
+                    assert_eq!(portable, unsafe { avx2(&pat, cols, b, sh) });
+                }
+                let [(m, c), _] = raw_batch::<P8, true, false>(&pat, cols, None, b, sh);
+                thin += (0..LANES).filter(|&l| c[l].thin(12.0, m[l].v)).count();
+            }
+        }
+        // The walls are read as thin (the case the one-pass reading is for).
+        assert!(thin > pts.len(), "{thin} thin balls of {}", 2 * pts.len());
     }
 
     /// A ball's value does not depend on the other balls of its batch.
