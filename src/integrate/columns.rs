@@ -247,12 +247,11 @@ pub struct ZColumns<'a> {
 }
 
 impl ZColumns<'_> {
-    /// Whether the grid point of column (i, j) (permuted frame) nearest `along` on it lies
-    /// inside (just above, as a column's perturbation sees it), when the z-column through it
-    /// has a crossing within `reach` of it or is balanced ([`ColumnSet::balanced`]); else its
-    /// state could come through a hole far off.
-    fn state(&self, (i, j): (i64, i64), along: f64, reach: f64) -> Option<bool> {
-        let c = along.round() as i64;
+    /// Whether the grid point `c` along column (i, j) (permuted frame) lies inside (just above,
+    /// as a column's perturbation sees it), when the z-column through it has a crossing within
+    /// `reach` of it or is balanced ([`ColumnSet::balanced`]); else its state could come through
+    /// a hole far off.
+    fn state(&self, (i, j): (i64, i64), c: i64, reach: f64) -> Option<bool> {
         // Permuted (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
         let (x, y, h) = if self.axis == 0 { (c, i, j as f64) } else { (j, c, i as f64) };
         (self.cols.balanced(x, y) || self.cols.crossings(x, y).any(|(z, _)| (z - h).abs() < reach)).then(|| self.cols.inside_above(x, y, h))
@@ -263,8 +262,8 @@ impl ZColumns<'_> {
     /// same state.
     fn chord_state(&self, col: (i64, i64), along: f64, w: f64, reach: f64) -> Option<bool> {
         let n = w.floor() as i64;
-        let c = along.round();
-        std::iter::once(0).chain((1..=n).flat_map(|k| [-k, k])).find_map(|k| self.state(col, c + k as f64, reach))
+        let c = along.round() as i64;
+        std::iter::once(0).chain((1..=n).flat_map(|k| [-k, k])).find_map(|k| self.state(col, c + k, reach))
     }
 }
 
@@ -698,7 +697,7 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
             let col = |l: usize| (c.cx[l] + o.di as i64, c.cy[l] + run.dj as i64);
             // Lanes whose column is read one by one, per reading: every lane outside the
             // rectangle, else the lanes whose column the gathered values do not settle.
-            let (mut need, mut one_read) = ([[true; LANES]; 2], [false; LANES]);
+            let (mut need, mut gathered) = ([[true; LANES]; 2], [false; LANES]);
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let at = S::index_add(base, run.dj * nx as i32 + o.di);
@@ -765,10 +764,9 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                         let kept = keep[k].to_array();
                         need[k] = std::array::from_fn(|l| kept[l] < 0.5);
                     }
-                    // A lane that read one interval or none, but no crossing within the reach,
-                    // reads that alone below (the same solid as all it reaches, as gathered).
+                    // Lanes gathered but `far` (one interval or none, no end within the reach).
                     let set = set.to_array();
-                    one_read = std::array::from_fn(|l| set[l] > 0.5);
+                    gathered = std::array::from_fn(|l| set[l] > 0.5);
                     if !need[0].contains(&true) {
                         continue;
                     }
@@ -783,14 +781,14 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                 // (never in the thin reading).
                 let mut whole = [false; LANES];
                 for l in (0..LANES).filter(|&l| need[0][l]) {
-                    let (i, j) = col(l);
-                    match one_read[l].then(|| cols.near_one(i, j, |z| (z - pz[l]) as f32, reach)).flatten() {
-                        Some(v) => {
-                            bufs[l].clear();
-                            bufs[l].extend(v);
-                        }
-                        None => near(l, col(l), &mut bufs[l]),
+                    if gathered[l] {
+                        // `far`: its one interval or none has no end within the reach, which is
+                        // all [`sheet_segments`] would find of it.
+                        let (seg, [_, x]) = far_segment(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], reach, z);
+                        (e[0][l], [seg_a[0][l], seg_b[0][l]]) = (x, seg);
+                        continue;
                     }
+                    near(l, col(l), &mut bufs[l]);
                     for (k, sheet) in [&sheets[l], &thin_sheets[l]].into_iter().enumerate().take(1 + DUAL as usize) {
                         if !need[k][l] {
                             continue;
@@ -907,15 +905,27 @@ fn sheet_segments(
         }
         None if sh.open || (sh.rim && ((crosses > 0.0 && !end_in) || !near)) => (back(-BIG as f32, z0), [0.0, crosses]),
         None if sh.thin => (back(-BIG as f32, z0), [0.0; 2]),
-        // No crossing within the reach of a partial column: the chord lies wholly on one side,
-        // which the complete z-columns through it tell where one is trusted there; else the
-        // tangent plane tells it (counted where it crosses the chord).
-        None if sh.partial && !near => match z.and_then(|z| z.chord_state((i, j), pz, w as f64, reach as f64)) {
-            Some(true) => (back(-BIG as f32, BIG as f32), [0.0; 2]),
-            Some(false) => ([0.0; 2], [0.0; 2]),
-            None => (back(-BIG as f32, z0), [0.0, crosses]),
-        },
+        None if sh.partial && !near => far_segment((i, j), pz, sh, dx, dy, w, reach, z),
         None => ([0.0; 2], [-1.0, 0.0]),
+    }
+}
+
+/// [`sheet_segments`] of a partial column with no crossing within the reach of p (`far`), where
+/// the tangent plane does not stand in: the chord lies wholly on one side, which the complete
+/// z-columns through it tell where one is trusted there; else the tangent plane tells it
+/// (counted where it crosses the chord).
+#[allow(clippy::too_many_arguments)]
+fn far_segment(col: (i64, i64), pz: f64, sh: &Sheet, dx: f32, dy: f32, w: f32, reach: f32, z: Option<&ZColumns>) -> ([f32; 2], [f32; 2]) {
+    let sgn: f32 = if sh.below { 1.0 } else { -1.0 };
+    let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) * sgn;
+    let back = |lo: f32, hi: f32| {
+        let (a, b) = (sgn * lo, sgn * hi);
+        [a.min(b), a.max(b)]
+    };
+    match z.and_then(|z| z.chord_state(col, pz, w as f64, reach as f64)) {
+        Some(true) => (back(-BIG as f32, BIG as f32), [0.0; 2]),
+        Some(false) => ([0.0; 2], [0.0; 2]),
+        None => (back(-BIG as f32, z0), [0.0, (z0.abs() < w) as u8 as f32]),
     }
 }
 

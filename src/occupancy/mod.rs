@@ -155,6 +155,9 @@ fn orientation_intervals(crossings: impl Iterator<Item = (f64, bool)>, mut emit:
 /// ([`ColumnSet::near_intervals`]).
 pub const TANGLED: u8 = 8;
 
+/// Column flag: the crossings alternate from a bottom to a top ([`ColumnSet::balanced`]).
+const BALANCED: u8 = 16;
+
 /// Column flag: an odd number of crossings (the column passes through a hole).
 pub const ODD: u8 = 1;
 /// Column flag: the winding number reaches 2 and returns to 0 (overlapping or nested pieces).
@@ -493,9 +496,13 @@ impl ColumnSet {
         // stretch decided by one crossing alone, which may lie far from a ball: read one by one
         // ([`ColumnSet::near_intervals`]).
         for k in 0..n {
-            let alternating = self.xd[self.xrange(k)].windows(2).all(|w| w[0] != w[1]);
+            let xd = &self.xd[self.xrange(k)];
+            let alternating = xd.windows(2).all(|w| w[0] != w[1]);
             let tangled = self.flags[k] & DELTA != 0 && !alternating;
-            self.flags[k] = (self.flags[k] & !TANGLED) | if tangled { TANGLED } else { 0 };
+            // Bottom, top, bottom, top...: `top` is d·orient < 0 ([`ColumnSet::crossings`]).
+            let balanced = xd.len() % 2 == 0 && xd.iter().enumerate().all(|(m, &d)| (d * orient < 0) == (m % 2 == 1));
+            let set = if tangled { TANGLED } else { 0 } | if balanced { BALANCED } else { 0 };
+            self.flags[k] = (self.flags[k] & !(TANGLED | BALANCED)) | set;
         }
         let tangled = |k: usize| self.flags[k] & TANGLED != 0;
         let count = |k: usize| self.start[k + 1] - self.start[k];
@@ -635,14 +642,8 @@ impl ColumnSet {
     /// through a closed surface's solid does (also when it has none): its intervals hold
     /// whatever the surface does elsewhere.
     pub fn balanced(&self, i: i64, j: i64) -> bool {
-        let mut want_top = false;
-        for (_, top) in self.crossings(i, j) {
-            if top != want_top {
-                return false;
-            }
-            want_top = !want_top;
-        }
-        !want_top
+        // (Found when the set is finished; a column outside the rectangle has no crossings.)
+        self.index(i, j).is_none_or(|k| self.flags[k] & BALANCED != 0)
     }
 
     /// Whether column (i, j) reads its crossings' roles from their orientation ([`DELTA`]).
