@@ -1174,7 +1174,16 @@ mod tests {
             let mut flag = |share: f64| rng.uniform() < share;
             let (open, rim, partial) = (flag(0.1), flag(0.2), flag(0.2));
             pts.push(grid[v]);
-            sheets.push(Sheet { gx: -nrm.x / nrm.z, gy: -nrm.y / nrm.z, window: window(12.0), below: nrm.z > 0.0, open, rim, partial, thin: false });
+            sheets.push(Sheet {
+                gx: -nrm.x / nrm.z,
+                gy: -nrm.y / nrm.z,
+                window: window(12.0),
+                below: nrm.z > 0.0,
+                open,
+                rim,
+                partial,
+                thin: false,
+            });
         }
         ([cols.clone(), cols.one_sided()], pts, sheets)
     }
@@ -1188,7 +1197,8 @@ mod tests {
         fn passes<S: F8>(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
             let thin = sh.map(|s| Sheet { thin: true, ..s });
             let dual = raw_batch::<S, true, true>(pat, cols, None, pts, sh);
-            let (one, as_thin) = (raw_batch::<S, true, false>(pat, cols, None, pts, sh)[0], raw_batch::<S, true, false>(pat, cols, None, pts, &thin)[0]);
+            let (one, as_thin) =
+                (raw_batch::<S, true, false>(pat, cols, None, pts, sh)[0], raw_batch::<S, true, false>(pat, cols, None, pts, &thin)[0]);
             assert_eq!(format!("{:?}", dual[0]), format!("{one:?}"));
             assert_eq!(format!("{:?}", dual[1]), format!("{as_thin:?}"));
             format!("{dual:?}")

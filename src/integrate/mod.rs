@@ -17,6 +17,7 @@ pub mod columns;
 pub mod fft;
 mod lanes;
 pub mod quadric;
+mod quadric_table;
 pub mod sphere_tri;
 pub mod surface;
 

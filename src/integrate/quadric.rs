@@ -8,15 +8,15 @@
 //! (its other sheet lies beyond the ball). Its moments V, ∫x₃, ∫x₃², ∫x₁², ∫x₂² (the others
 //! vanish by symmetry) have no closed form; they are tabulated, minus the lens at κ = H (which
 //! they equal on the diagonal), over (k1 r, k2 r) ∈ [−1, 1]² at steps of 1/20 and interpolated
-//! bicubically. The table is built at first use (Gauss–Legendre quadrature in θ and in
-//! φ = asin ρ, split where the sheet leaves the ball's chord and where κ changes sign, so that
-//! each piece is smooth), in a few tens of milliseconds.
+//! bicubically. The table (`quadric_table.rs`) is computed by Gauss–Legendre quadrature in θ
+//! and in φ = asin ρ, split where the sheet leaves the ball's chord and where κ changes sign, so
+//! that each piece is smooth ([`quadrature`]); it is stored rather than built at each run (30 ms
+//! of one core), and a test checks it against the quadrature. To write it again:
+//! `cargo test --release --lib write_the_quadric_table -- --ignored`.
 
 use super::Moments;
 use glam::DVec3;
-use rayon::prelude::*;
 use std::f64::consts::PI;
-use std::sync::OnceLock;
 
 /// Table steps per unit of k·r.
 const STEPS: usize = 20;
@@ -57,6 +57,7 @@ pub(crate) fn gauss_legendre(n: usize) -> Vec<(f64, f64)> {
 }
 
 /// `f` integrated over [a, b] with the rule `gl`.
+#[cfg(test)]
 fn integrate(gl: &[(f64, f64)], a: f64, b: f64, mut f: impl FnMut(f64) -> Local) -> Local {
     let (m, h) = ((a + b) / 2.0, (b - a) / 2.0);
     let mut s = [0.0; 5];
@@ -70,6 +71,7 @@ fn integrate(gl: &[(f64, f64)], a: f64, b: f64, mut f: impl FnMut(f64) -> Local)
 }
 
 /// The moments of the unit ball cut by C, by quadrature.
+#[cfg(test)]
 fn quadrature(k1: f64, k2: f64, gl: &[(f64, f64)]) -> Local {
     let h = (k1 + k2) / 2.0;
     // Over a quarter of the disc (C is symmetric in x₁ and in x₂), split where κ(θ) = 0.
@@ -116,20 +118,25 @@ fn quadrature(k1: f64, k2: f64, gl: &[(f64, f64)]) -> Local {
     total
 }
 
-/// The table of the quadric's moments minus the lens's at κ = H, unit ball.
-fn table() -> &'static Vec<Local> {
-    static T: OnceLock<Vec<Local>> = OnceLock::new();
-    T.get_or_init(|| {
-        let gl = gauss_legendre(24);
-        (0..N * N)
-            .into_par_iter()
-            .map(|ij| {
-                let (k1, k2) = ((ij / N) as f64 / STEPS as f64 - 1.0, (ij % N) as f64 / STEPS as f64 - 1.0);
-                let (q, l) = (quadrature(k1, k2, &gl), lens((k1 + k2) / 2.0));
-                std::array::from_fn(|k| q[k] - l[k])
-            })
-            .collect()
-    })
+/// The table of the quadric's moments minus the lens's at κ = H, unit ball, by quadrature:
+/// row-major over (k1 r, k2 r) from −1 to 1 in steps of 1/[`STEPS`].
+#[cfg(test)]
+fn computed_table() -> Vec<Local> {
+    use rayon::prelude::*;
+    let gl = gauss_legendre(24);
+    (0..N * N)
+        .into_par_iter()
+        .map(|ij| {
+            let (k1, k2) = ((ij / N) as f64 / STEPS as f64 - 1.0, (ij % N) as f64 / STEPS as f64 - 1.0);
+            let (q, l) = (quadrature(k1, k2, &gl), lens((k1 + k2) / 2.0));
+            std::array::from_fn(|k| q[k] - l[k])
+        })
+        .collect()
+}
+
+/// The stored [`computed_table`].
+fn table() -> &'static [Local; N * N] {
+    &super::quadric_table::TABLE
 }
 
 /// Catmull–Rom weights at t ∈ [0, 1] for the points −1, 0, 1, 2.
@@ -194,6 +201,33 @@ pub fn exact(r: f64, n: DVec3, d1: DVec3, d2: DVec3, k1: f64, k2: f64) -> Moment
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The stored table is the quadrature's (to 1e-14; the quadrature's sines and cosines may
+    /// round differently on another system's math library).
+    #[test]
+    fn the_stored_table_is_the_quadrature() {
+        let worst = computed_table().iter().zip(table()).flat_map(|(a, b)| (0..5).map(move |k| (a[k] - b[k]).abs())).fold(0.0, f64::max);
+        assert!(worst < 1e-14, "worst {worst:e}");
+    }
+
+    /// Writes `quadric_table.rs` from [`computed_table`] (run by hand, see the module doc).
+    #[test]
+    #[ignore]
+    fn write_the_quadric_table() {
+        use std::fmt::Write;
+        let mut s = String::from(
+            "//! The table of `quadric`: the moments V, ∫x₃, ∫x₃², ∫x₁², ∫x₂² of the unit ball cut by the\n\
+             //! quadric control minus the lens's at κ = H, row-major over (k1 r, k2 r) from −1 to 1 in\n\
+             //! steps of 1/20. Written by `cargo test --release --lib write_the_quadric_table -- --ignored`.\n\n\
+             /// See the module doc.\n\
+             pub(super) static TABLE: [[f64; 5]; 41 * 41] = [\n",
+        );
+        for row in computed_table() {
+            writeln!(s, "    [{:?}, {:?}, {:?}, {:?}, {:?}],", row[0], row[1], row[2], row[3], row[4]).unwrap();
+        }
+        s.push_str("];\n");
+        std::fs::write(concat!(env!("CARGO_MANIFEST_DIR"), "/src/integrate/quadric_table.rs"), s).unwrap();
+    }
 
     /// On the diagonal the quadric is the lens, whose moments are closed-form: the quadrature
     /// meets them to 1e-12.

@@ -500,7 +500,7 @@ impl ColumnSet {
             let alternating = xd.windows(2).all(|w| w[0] != w[1]);
             let tangled = self.flags[k] & DELTA != 0 && !alternating;
             // Bottom, top, bottom, top...: `top` is d·orient < 0 ([`ColumnSet::crossings`]).
-            let balanced = xd.len() % 2 == 0 && xd.iter().enumerate().all(|(m, &d)| (d * orient < 0) == (m % 2 == 1));
+            let balanced = xd.len().is_multiple_of(2) && xd.iter().enumerate().all(|(m, &d)| (d * orient < 0) == (m % 2 == 1));
             let set = if tangled { TANGLED } else { 0 } | if balanced { BALANCED } else { 0 };
             self.flags[k] = (self.flags[k] & !(TANGLED | BALANCED)) | set;
         }
