@@ -61,6 +61,9 @@ struct Offset {
     two_x: f32,
     /// r² − di² − dj², exact in `f64`, then rounded.
     r0: f32,
+    /// Whether the column can lie in the inner disc ([`INNER`]) of a ball in the cell (with a
+    /// voxel to spare).
+    inner: bool,
 }
 
 /// A run of at most [`WIDEN`] offsets of one pattern row dj.
@@ -113,7 +116,8 @@ impl DiscPattern {
                 for &di in &row[k * row.len() / n..(k + 1) * row.len() / n] {
                     let x = di as f32;
                     let r0 = (r * r - (di as f64).powi(2) - (dj as f64).powi(2)) as f32;
-                    offs.push(Offset { di, x, two_x: 2.0 * x, r0 });
+                    let inner = near(di).powi(2) + near(dj).powi(2) < (r * (1.0 - INNER * INNER).sqrt() + 1.0).powi(2);
+                    offs.push(Offset { di, x, two_x: 2.0 * x, r0, inner });
                 }
                 runs.push(Run { dj, y: dj as f32, two_y: 2.0 * dj as f32, offs: first..offs.len() });
             }
@@ -374,22 +378,27 @@ fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S
     let found = S::select_ge(sh.reach, hi.max(zero.sub(hi)), S::select_ge(sh.win, dist, one, zero), zero);
     // Another sheet: the found interval's bottom inside the chord, in the inner disc.
     let other = found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero));
-    let within = |h: S| {
-        let nh = zero.sub(h);
+    // (Helpers as functions, not closures, so that they inline into the AVX2 kernels.)
+    #[inline(always)]
+    fn within<S: F8>(lo: S, hi: S, h: S) -> S {
+        let (zero, one, nh) = (S::splat(0.0), S::splat(1.0), S::splat(0.0).sub(h));
         S::select_lt(nh, lo, S::select_lt(lo, h, one, zero), zero).max(S::select_lt(nh, hi, S::select_lt(hi, h, one, zero), zero))
-    };
+    }
+    let within = |h: S| within(lo, hi, h);
     let half = S::splat(0.5);
     // With `DUAL`, the reading of every lane as thin too (the same values as with `thin` set
     // below): everything below the sheet, or below the plane where the sheet is not found (so
     // no lane is `far`; the counters are the same).
-    let thin = |missing: S| {
+    #[inline(always)]
+    fn thin<S: F8, const DUAL: bool>(sgn: S, missing: S, found: S, z0: S, hi: S) -> (S, S) {
         if !DUAL {
-            return (zero, zero);
+            return (S::splat(0.0), S::splat(0.0));
         }
-        let hi2 = S::select_ge(missing.max(one.sub(found)), half, z0, hi);
-        let (ua, ub) = (S::splat(-BIG as f32).mul(sh.sgn), hi2.mul(sh.sgn));
+        let hi2 = S::select_ge(missing.max(S::splat(1.0).sub(found)), S::splat(0.5), z0, hi);
+        let (ua, ub) = (S::splat(-BIG as f32).mul(sgn), hi2.mul(sgn));
         (ua.min(ub), ua.max(ub))
-    };
+    }
+    let thin = |missing: S| thin::<S, DUAL>(sh.sgn, missing, found, z0, hi);
     if sh.plain {
         // No lane open, near a rim or thin: the plane never stands in (below, missing = plane
         // = 0), so the column keeps its interval, and only partial lanes can be `far`.
@@ -747,7 +756,12 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                     if unset {
                         (a, b) = (S::select_ge(a, a, a, big), S::select_ge(a, a, b, big));
                     }
-                    let got = sheet_interval::<S, DUAL>(&sh, a, b, ch[0], dy, ch[2]);
+                    let got = if !DUAL && sh.plain && !partial && !o.inner {
+                        // Nothing to count outside the inner disc: the column keeps its interval.
+                        Sheeted { ab: [(a.min(b), a.max(b)); 2], ext: zero, other: zero, far: zero }
+                    } else {
+                        sheet_interval::<S, DUAL>(&sh, a, b, ch[0], dy, ch[2])
+                    };
                     if !(unset || (partial && got.far.to_array().iter().any(|&f| f > 0.5))) {
                         for k in 0..1 + DUAL as usize {
                             (ext[k], other[k]) = (ext[k].add(got.ext), other[k].add(got.other));
