@@ -409,15 +409,15 @@ pub fn gather(plan: &TilePlan, mesh: MeshView, bin: &Binning, k: usize, integ: I
 pub fn prepare(g: Gathered, plan: &TilePlan) -> Prepared {
     let Gathered { k, owned, ext, core, solid, mut counts, normal, open, grid, tris, order, piece } = g;
     let all: Vec<u32> = (0..tris.len() as u32).collect();
-    let zcols = ColumnSet::build(&grid, &tris, &all, ext, solid.orient);
+    // Parity holds on a closed surface only; any other is read one-sided.
+    let build = if solid.closed { ColumnSet::build } else { ColumnSet::build_one_sided };
+    let zcols = build(&grid, &tris, &all, ext, solid.orient);
     let defects = zcols.defects_in(core);
     (counts.unbalanced, counts.overlapping) = (defects.odd, defects.overlapping);
     // Overlaps are read as the union on a closed surface only (one-sided, each sheet is read
     // alone). A point inside two pieces lies on a z-column of the tile through both, so tiles
     // without such a column need no test.
     let overlaps = solid.closed && zcols.overlaps();
-    // Parity holds on a closed surface only; any other is read one-sided.
-    let zcols = if solid.closed { zcols } else { zcols.one_sided() };
     let (grids, cols) = columns(plan, ext, grid, &tris, &all, &order, zcols);
     let buried = if overlaps { buried(&order, &grids, &cols, normal.len()) } else { Vec::new() };
     Prepared { k, owned, order, normal, open, grids, cols, tris, solid, buried, piece, thin: false, ext, counts }
@@ -458,7 +458,7 @@ fn own_pieces(p: &Prepared, plan: &TilePlan, redo: &[bool], mut each: impl FnMut
         let pick = |v: &[DVec3]| ids.iter().map(|&i| v[i as usize]).collect::<Vec<DVec3>>();
         let (grid, normal, open) = (pick(&p.grids[2]), pick(&p.normal), ids.iter().map(|&i| p.open[i as usize]).collect());
         let all: Vec<u32> = (0..tris.len() as u32).collect();
-        let zcols = ColumnSet::build(&grid, &tris, &all, p.ext, p.solid.orient).one_sided();
+        let zcols = ColumnSet::build_one_sided(&grid, &tris, &all, p.ext, p.solid.orient);
         let (grids, cols) = columns(plan, p.ext, grid, &tris, &all, &order, zcols);
         let ranks: Vec<u32> = group.iter().map(|x| x.2).collect();
         let solid = Solid { closed: false, ..p.solid };

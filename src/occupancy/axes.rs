@@ -46,7 +46,14 @@ pub fn side_columns(
     // the column's own upward perturbation sees.
     let zs = (z0 - 3).max(along.0);
     let rect = ColumnRect { i0, i1: i1 + 1, j0, j1: j1 + 1 };
+    // Columns whose z-columns are all one-sided are read from their crossings' orientations
+    // alone: their start state is not needed (nor the winding there, which only a closed
+    // surface's buried vertices read).
+    let one_sided = zcols.all_one_sided();
     let pick = |point: &dyn Fn(i64) -> (i64, i64, f64)| {
+        if one_sided {
+            return Start { at: (z0 + 1) as f64, inside: false, winding: 0, trusted: false };
+        }
         let c = (zs..=z0 + 1).rev().find(|&c| {
             let (x, y, z) = point(c);
             !zcols.near_surface(x, y, z, 1e-6)

@@ -330,8 +330,22 @@ impl ColumnSet {
     /// `grid`, the vertices' grid coordinates), whose faces have the orientation `orient` (+1
     /// outward, −1 inward: [`orientation::Oriented`] of the whole mesh).
     pub fn build(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, orient: i8) -> ColumnSet {
+        Self::build_as(grid, triangles, tris, rect, orient, false)
+    }
+
+    /// [`ColumnSet::build`] then [`ColumnSet::one_sided`], the intervals found once.
+    pub fn build_one_sided(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, orient: i8) -> ColumnSet {
+        Self::build_as(grid, triangles, tris, rect, orient, true)
+    }
+
+    fn build_as(grid: &[DVec3], triangles: &[[u32; 3]], tris: &[u32], rect: ColumnRect, orient: i8, one_sided: bool) -> ColumnSet {
         let mut unbalanced = 0;
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, (f64::NEG_INFINITY, f64::INFINITY), |_, cr, iv| {
+            if one_sided {
+                // Every column's intervals come from its crossings' orientations ([`ColumnSet::finish`]).
+                unbalanced += cr.len() % 2;
+                return column_flags(cr) | DELTA;
+            }
             let n0 = iv.len();
             let even = crossings_to_intervals(cr, iv);
             unbalanced += !even as usize;
@@ -386,6 +400,10 @@ impl ColumnSet {
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
             let st = start(i, j);
             wstart.push((st.at, st.winding));
+            if !st.trusted {
+                // Its intervals come from its crossings' orientations ([`ColumnSet::finish`]).
+                return DELTA;
+            }
             let first = cr.partition_point(|c| c.0 <= st.at);
             // (Sorted already, so that parity_intervals' sort leaves it as it is.)
             let kept = &mut cr[first..];
@@ -394,12 +412,12 @@ impl ColumnSet {
                 w += (d * orient) as i32;
                 (lo, hi) = (lo.min(w), hi.max(w));
             }
-            if st.trusted && hi >= 2 && lo >= 0 {
+            if hi >= 2 && lo >= 0 {
                 winding_intervals(kept, st.winding, orient, (st.at, z_range.1), iv);
             } else {
                 parity_intervals(kept, st.inside as i32, 0, (st.at, z_range.1), iv);
             }
-            if st.trusted { 0 } else { DELTA }
+            0
         });
         cs.wstart = wstart;
         cs.finish(orient);
@@ -532,6 +550,11 @@ impl ColumnSet {
         }
         self.finish(self.orient);
         self
+    }
+
+    /// Whether every column is read one-sided ([`DELTA`]).
+    pub fn all_one_sided(&self) -> bool {
+        self.flags.iter().all(|f| f & DELTA != 0)
     }
 
     /// The crossing orientation of this set's faces: +1 outward, −1 inward.
