@@ -190,9 +190,11 @@ pub fn run_tiles<E: Send>(
         let prepare = |g: Vec<tile::Gathered>| -> Vec<tile::Prepared> { g.into_par_iter().map(|g| tile::prepare(g, plan)).collect() };
         let mut cur = prepare(next_batch());
         while !cur.is_empty() {
-            let incoming = next_batch();
+            // The next batch is received (the loader may still be gathering it) and prepared
+            // while this one is evaluated: a thread waiting for the loader leaves the evaluation
+            // to the others.
             let (next, done) = rayon::join(
-                || prepare(incoming),
+                || prepare(next_batch()),
                 || {
                     cur.par_iter()
                         .map_init(
