@@ -7,6 +7,8 @@
 //! vertex, each pass sorting the keys of its range. Faces with the same three corners count once,
 //! as in the occupancy.
 
+use rayon::slice::ParallelSliceMut;
+
 /// What the surface is, counted over the whole mesh.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Topology {
@@ -178,7 +180,8 @@ fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option
                 }
             }
         }
-        keys.sort_unstable();
+        // (Distinct keys: the order is the same whatever the sort and the threads.)
+        keys.par_sort_unstable();
         keys.dedup_by_key(|k| (k.0, k.1));
         for run in keys.chunk_by(|x, y| x.0 == y.0) {
             let (a, b) = ((run[0].0 >> 32) as u32, run[0].0 as u32);
