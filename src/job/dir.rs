@@ -986,30 +986,29 @@ impl Job {
             store.sync().map_err(io_at(&spath))?;
             journal.commit().map_err(io_at(&jpath))
         };
-        for (s, ((sp, b), todo)) in plans.iter().zip(bins).zip(todo).enumerate() {
+        progress.report(Stage::Tiles, finished, total as u64);
+        let todo: Vec<(usize, usize)> = todo.iter().enumerate().flat_map(|(s, t)| t.iter().map(move |&k| (s, k))).collect();
+        run_tiles(plans, mapped.view(), solid, bins, &todo, cfg, units, |s, t: TileResult| -> Result<(), JobError> {
+            let offset = store.append(&t.block).map_err(io_at(&spath))?;
+            journal.push(&Entry {
+                scale: s,
+                tile: t.k,
+                offset,
+                len: t.block.len() as u64,
+                hash: block_hash(&t.block),
+                evaluated: t.evaluated,
+                counts: t.counts,
+            });
+            if last.elapsed() >= COMMIT_EVERY {
+                commit(&mut store, &mut journal)?;
+                last = std::time::Instant::now();
+            }
+            finished += 1;
+            ran += 1;
             progress.report(Stage::Tiles, finished, total as u64);
-            run_tiles(sp, mapped.view(), solid, b, todo, cfg, units, |t: TileResult| -> Result<(), JobError> {
-                let offset = store.append(&t.block).map_err(io_at(&spath))?;
-                journal.push(&Entry {
-                    scale: s,
-                    tile: t.k,
-                    offset,
-                    len: t.block.len() as u64,
-                    hash: block_hash(&t.block),
-                    evaluated: t.evaluated,
-                    counts: t.counts,
-                });
-                if last.elapsed() >= COMMIT_EVERY {
-                    commit(&mut store, &mut journal)?;
-                    last = std::time::Instant::now();
-                }
-                finished += 1;
-                ran += 1;
-                progress.report(Stage::Tiles, finished, total as u64);
-                Ok(())
-            })?;
-            commit(&mut store, &mut journal)?;
-        }
+            Ok(())
+        })?;
+        commit(&mut store, &mut journal)?;
         Ok(ran)
     }
 

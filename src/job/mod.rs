@@ -3,7 +3,7 @@
 //! ([`run`]), and the out-of-core job directory ([`dir::Job`]: [`ingest`], [`manifest`],
 //! [`journal`], [`store`]).
 //!
-//! The tiled run of one scale is a bounded pipeline: a loader thread gathers each tile's local
+//! The tiled run of every scale is one bounded pipeline: a loader thread gathers each tile's local
 //! mesh (`tile::gather`), the rayon pool builds the next tiles' occupancy (`tile::prepare`)
 //! while it evaluates the current ones (`tile::evaluate`), and a writer thread hands finished
 //! tiles to a sink (the in-memory store for [`run`], the shard store and journal for a job).
@@ -126,7 +126,8 @@ pub struct ScaleReport {
     pub unbalanced_columns: usize,
     /// Tile-core columns through overlapping or nested pieces (read as their union).
     pub overlapping_columns: usize,
-    /// Wall time of the scale, seconds.
+    /// Wall time of the scale, seconds: its set-up, and the tiles from their start to its last
+    /// (the scales' tiles run in one pipeline).
     pub seconds: f64,
     /// Wall time of its serial set-up (plan and binning), seconds.
     pub setup_seconds: f64,
@@ -135,9 +136,11 @@ pub struct ScaleReport {
 /// Called after each finished tile with (scale index, tiles done, tiles total).
 pub type TileProgress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 
-/// Runs the tiles `todo` (indices into the binning's live tiles) of one scale through the
-/// loader → evaluator → writer pipeline; `sink` receives each finished tile on the writer
-/// thread, in completion order. A sink error stops the pipeline and is returned.
+/// Runs the tiles `todo`, (scale, index into that scale's binning's live tiles), of the
+/// scales `plans` and `bins` through one loader → evaluator → writer pipeline, so that a scale's
+/// first tiles overlap the last ones of the scale before; `sink` receives each finished tile
+/// with its scale on the writer thread, in completion order. A sink error stops the pipeline
+/// and is returned.
 ///
 /// The loader thread only reads (gathers local meshes from the possibly mapped binning); the
 /// occupancy of the next tiles is built on the rayon pool alongside the current tiles' vertices,
@@ -146,14 +149,14 @@ pub type TileProgress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 /// `solid` says how the solid is read.
 #[allow(clippy::too_many_arguments)]
 pub fn run_tiles<E: Send>(
-    sp: &ScalePlan,
+    plans: &[ScalePlan],
     mesh: MeshView,
     solid: Solid,
-    bin: &Binning,
-    todo: &[usize],
+    bins: &[Binning],
+    todo: &[(usize, usize)],
     cfg: &JobConfig,
     units: Units,
-    mut sink: impl FnMut(TileResult) -> Result<(), E> + Send,
+    mut sink: impl FnMut(usize, TileResult) -> Result<(), E> + Send,
 ) -> Result<(), E> {
     let integ = cfg.integrator;
     let est = &cfg.estimators;
@@ -162,32 +165,33 @@ pub fn run_tiles<E: Send>(
     // threads on one tile's vertices (the vertices are still split when a tile finishes early).
     let threads = rayon::current_num_threads();
     let batch = if cfg.max_batch > 0 { threads.min(cfg.max_batch) } else { threads };
-    let plan = &sp.plan;
     // The first tile's gather and occupancy cannot overlap anything: start with the smallest.
     let mut order = todo.to_vec();
-    if let Some(i) = (0..order.len()).min_by_key(|&i| bin.triangles(order[i]).len()) {
+    if let Some(i) = (0..order.len()).min_by_key(|&i| bins[order[i].0].triangles(order[i].1).len()) {
         let first = order.remove(i);
         order.insert(0, first);
     }
     let todo = &order;
     std::thread::scope(|sc| {
         let (gtx, grx) = crossbeam_channel::bounded(batch);
-        let (rtx, rrx) = crossbeam_channel::bounded::<TileResult>(batch);
+        let (rtx, rrx) = crossbeam_channel::bounded::<(usize, TileResult)>(batch);
         sc.spawn(move || {
-            for &k in todo {
-                if gtx.send(tile::gather(plan, mesh, bin, k, integ, solid)).is_err() {
+            for &(s, k) in todo {
+                if gtx.send((s, tile::gather(&plans[s].plan, mesh, &bins[s], k, integ, solid))).is_err() {
                     break;
                 }
             }
         });
         let writer = sc.spawn(move || {
-            for r in rrx {
-                sink(r)?;
+            for (s, r) in rrx {
+                sink(s, r)?;
             }
             Ok(())
         });
-        let next_batch = || -> Vec<tile::Gathered> { grx.iter().take(batch).collect() };
-        let prepare = |g: Vec<tile::Gathered>| -> Vec<tile::Prepared> { g.into_par_iter().map(|g| tile::prepare(g, plan)).collect() };
+        let next_batch = || -> Vec<(usize, tile::Gathered)> { grx.iter().take(batch).collect() };
+        let prepare = |g: Vec<(usize, tile::Gathered)>| -> Vec<(usize, tile::Prepared)> {
+            g.into_par_iter().map(|(s, g)| (s, tile::prepare(g, &plans[s].plan))).collect()
+        };
         let mut cur = prepare(next_batch());
         while !cur.is_empty() {
             // The next batch is received (the loader may still be gathering it) and prepared
@@ -196,10 +200,17 @@ pub fn run_tiles<E: Send>(
             let (next, done) = rayon::join(
                 || prepare(next_batch()),
                 || {
+                    // Each thread's FFT work space, made for the scale of its tile.
                     cur.par_iter()
                         .map_init(
-                            || sp.kernels.as_ref().map(fft::BrickWork::new),
-                            |w, p| tile::evaluate(p, plan, sp.kernels.as_ref(), w.as_mut(), est, units),
+                            || None::<(usize, fft::BrickWork)>,
+                            |w, (s, p)| {
+                                let sp = &plans[*s];
+                                if w.as_ref().is_none_or(|(ws, _)| ws != s) {
+                                    *w = sp.kernels.as_ref().map(|k| (*s, fft::BrickWork::new(k)));
+                                }
+                                (*s, tile::evaluate(p, &sp.plan, sp.kernels.as_ref(), w.as_mut().map(|(_, w)| w), est, units))
+                            },
                         )
                         .collect::<Vec<_>>()
                 },
@@ -243,37 +254,44 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     };
     let view = MeshView { pieces: &patches.pieces, ..mesh.view() };
     let solid = Solid::new(topology.closed(), oriented.orient, mesh.viewpoint);
-    for (s, &r) in cfg.radii_world.iter().enumerate() {
-        let t0 = Instant::now();
+    let t0 = Instant::now();
+    let (mut plans, mut bins) = (Vec::new(), Vec::new());
+    for &r in &cfg.radii_world {
+        let t = Instant::now();
         let sp = ScalePlan::new(bbox, r, cfg);
         let bin = Binning::new(&sp.plan, view, eval, &mem_alloc).expect("anonymous buffers do not fail");
-        let mut rep = ScaleReport {
+        reports.push(ScaleReport {
             radius_world: r,
             h_world: sp.plan.frame.h,
             radius_used_vox: sp.radius_used_vox(),
             tiles: bin.len(),
-            setup_seconds: t0.elapsed().as_secs_f64(),
+            setup_seconds: t.elapsed().as_secs_f64(),
             ..Default::default()
-        };
-        let todo: Vec<usize> = (0..bin.len()).collect();
-        let mut done = 0;
-        let _ = run_tiles(&sp, view, solid, &bin, &todo, cfg, units, |t: TileResult| -> Result<(), ()> {
-            for (rank, &v) in bin.vertices(t.k).iter().enumerate() {
-                for e in 0..ne {
-                    let o = (rank * ne + e) * RECORD;
-                    store.put(v, s * ne + e, &t.block[o..o + RECORD]);
-                }
-            }
-            rep.evaluated += t.evaluated;
-            rep.unbalanced_columns += t.counts.unbalanced;
-            rep.overlapping_columns += t.counts.overlapping;
-            done += 1;
-            progress(s, done, todo.len());
-            Ok(())
         });
+        plans.push(sp);
+        bins.push(bin);
+    }
+    let todo: Vec<(usize, usize)> = bins.iter().enumerate().flat_map(|(s, b)| (0..b.len()).map(move |k| (s, k))).collect();
+    let mut done = vec![0; bins.len()];
+    let _ = run_tiles(&plans, view, solid, &bins, &todo, cfg, units, |s, t: TileResult| -> Result<(), ()> {
+        for (rank, &v) in bins[s].vertices(t.k).iter().enumerate() {
+            for e in 0..ne {
+                let o = (rank * ne + e) * RECORD;
+                store.put(v, s * ne + e, &t.block[o..o + RECORD]);
+            }
+        }
+        let rep = &mut reports[s];
+        rep.evaluated += t.evaluated;
+        rep.unbalanced_columns += t.counts.unbalanced;
+        rep.overlapping_columns += t.counts.overlapping;
+        done[s] += 1;
+        // From the start of the tiles to the scale's last.
+        rep.seconds = rep.setup_seconds + t0.elapsed().as_secs_f64();
+        progress(s, done[s], bins[s].len());
+        Ok(())
+    });
+    for (s, rep) in reports.iter_mut().enumerate() {
         rep.nan = store.nan_count(s * ne);
-        rep.seconds = t0.elapsed().as_secs_f64();
-        reports.push(rep);
     }
     (store, reports)
 }
