@@ -50,19 +50,41 @@ pub fn side_columns(
     // alone: their start state is not needed (nor the winding there, which only a closed
     // surface's buried vertices read).
     let one_sided = zcols.all_one_sided();
-    let pick = |point: &dyn Fn(i64) -> (i64, i64, f64)| {
+    let (nx, ny) = (rect.nx(), rect.ny());
+    let mut starts = vec![Start { at: (z0 + 1) as f64, inside: false, winding: 0, trusted: false }; if one_sided { 0 } else { nx * ny }];
+    if !one_sided {
+        // Each z-column the starts read, swept once up the heights of the columns starting on
+        // it (rather than read at each start: along x they lie a row of the z-columns apart).
+        // Column (i, j) starts on z-column (c, i) at height j (axis 0) or (j, c) at height i (1).
+        let (outer, heights) = if axis == 0 { (i0..i1 + 1, j0..j1 + 1) } else { (j0..j1 + 1, i0..i1 + 1) };
+        let at = |o: i64, h: i64| {
+            if axis == 0 { ((h - j0) as usize) * nx + (o - i0) as usize } else { ((o - j0) as usize) * nx + (h - i0) as usize }
+        };
+        let mut chosen = vec![false; heights.clone().count()];
+        for o in outer {
+            chosen.fill(false);
+            for c in (zs..=z0 + 1).rev() {
+                if c < z0 + 1 && !chosen.contains(&false) {
+                    break;
+                }
+                let (x, y) = if axis == 0 { (c, o) } else { (o, c) };
+                let trusted = !zcols.is_delta(x, y);
+                zcols.states_above(x, y, heights.clone(), 1e-6, |h, near, inside, winding| {
+                    let n = (h - heights.start) as usize;
+                    // The first candidate away from the surface, else (all touching) z0 + 1.
+                    if c == z0 + 1 || (!chosen[n] && !near) {
+                        starts[at(o, h)] = Start { at: c as f64, inside, winding, trusted };
+                    }
+                    chosen[n] |= !near;
+                });
+            }
+        }
+    }
+    let start = |i: i64, j: i64| -> Start {
         if one_sided {
             return Start { at: (z0 + 1) as f64, inside: false, winding: 0, trusted: false };
         }
-        let c = (zs..=z0 + 1).rev().find(|&c| {
-            let (x, y, z) = point(c);
-            !zcols.near_surface(x, y, z, 1e-6)
-        });
-        let c = c.unwrap_or(z0 + 1);
-        let (x, y, z) = point(c);
-        Start { at: c as f64, inside: zcols.inside_above(x, y, z), winding: zcols.winding_above(x, y, z), trusted: !zcols.is_delta(x, y) }
+        starts[(j - j0) as usize * nx + (i - i0) as usize]
     };
-    let start: Box<dyn Fn(i64, i64) -> Start> =
-        if axis == 0 { Box::new(move |y, z| pick(&|c| (c, y, z as f64))) } else { Box::new(move |z, x| pick(&|c| (x, c, z as f64))) };
-    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), &*start)
+    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), &start)
 }

@@ -687,6 +687,42 @@ impl ColumnSet {
         self.intervals(i, j).iter().any(|&[a, b]| z >= a && z < b)
     }
 
+    /// [`ColumnSet::near_surface`] (within `tol` < ½), [`ColumnSet::inside_above`] and
+    /// [`ColumnSet::winding_above`] of column (i, j) at each integer height of `heights`, in one
+    /// pass up the column: `f(height, near, inside, winding)`.
+    pub fn states_above(&self, i: i64, j: i64, heights: std::ops::Range<i64>, tol: f64, mut f: impl FnMut(i64, bool, bool, i32)) {
+        let iv = self.intervals(i, j);
+        let (s, w0, xr) = match self.index(i, j) {
+            Some(k) => {
+                let (s, w0) = self.wstart.get(k).copied().unwrap_or((f64::NEG_INFINITY, 0));
+                (s, w0, self.xrange(k))
+            }
+            None => (f64::NEG_INFINITY, 0, 0..0),
+        };
+        let (xz, xd) = (&self.xz[xr.clone()], &self.xd[xr]);
+        // Interval ends in order (the intervals are sorted and disjoint); the first interval
+        // not ended at or below the height; the crossings counted so far.
+        let ends = |n: usize| iv[n / 2][n % 2];
+        let (mut e, mut q, mut x) = (0usize, 0usize, xz.partition_point(|&c| c <= s));
+        let mut w = w0;
+        for h in heights {
+            let z = h as f64;
+            while e < 2 * iv.len() && ends(e) < z - 1.0 {
+                e += 1;
+            }
+            let near = (e..2 * iv.len()).take_while(|&n| ends(n) <= z + 1.0).any(|n| (z - ends(n)).abs() <= tol);
+            while q < iv.len() && iv[q][1] <= z {
+                q += 1;
+            }
+            let inside = q < iv.len() && z >= iv[q][0] && z < iv[q][1];
+            while x < xz.len() && xz[x] <= z {
+                w += (xd[x] * self.orient) as i32;
+                x += 1;
+            }
+            f(h, near, inside, w);
+        }
+    }
+
     /// The winding number just above (i, j, z), in the faces' orientation (so 1 inside one
     /// piece, 2 where two overlap): the crossings' orientations summed from the column's start.
     pub fn winding_above(&self, i: i64, j: i64, z: f64) -> i32 {
@@ -796,6 +832,43 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// [`ColumnSet::states_above`] gives what the three queries give one by one, at integer
+    /// heights on and off the crossings, on nested spheres (parity and one-sided) and on layers
+    /// at integer heights (every height touching one: `near`).
+    #[test]
+    fn states_above_are_the_queries_one_by_one() {
+        let (outer, inner) = (icosphere(10.0, 4), icosphere(6.0, 4));
+        let n = outer.positions.len() as u32;
+        let pos: Vec<DVec3> = outer.positions.iter().chain(&inner.positions).copied().collect();
+        let mut tris = outer.triangles.clone();
+        tris.extend(inner.triangles.iter().map(|t| t.map(|v| v + n)));
+        let all: Vec<u32> = (0..tris.len() as u32).collect();
+        let rect = ColumnRect { i0: -11, j0: -11, i1: 12, j1: 12 };
+        let shells = ColumnSet::build(&pos, &tris, &all, rect, 1);
+        let layers = stacked_closed(&[(-2.0, true), (0.0, false), (1.0, true), (3.0, false)]);
+        let (mut seen, mut near) = (0, 0);
+        for cs in [shells.clone(), shells.one_sided(), layers] {
+            for j in -12..13 {
+                for i in -12..13 {
+                    let mut h0 = -13;
+                    cs.states_above(i, j, -13..14, 1e-6, |h, n, inside, w| {
+                        assert_eq!(h, h0);
+                        h0 += 1;
+                        let z = h as f64;
+                        assert_eq!(
+                            (n, inside, w),
+                            (cs.near_surface(i, j, z, 1e-6), cs.inside_above(i, j, z), cs.winding_above(i, j, z)),
+                            "({i}, {j}, {h})"
+                        );
+                        (seen, near) = (seen + inside as usize, near + n as usize);
+                    });
+                    assert_eq!(h0, 14);
+                }
+            }
+        }
+        assert!(seen > 1000 && near > 10, "{seen} inside, {near} near");
     }
 
     #[test]
