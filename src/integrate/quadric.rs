@@ -10,7 +10,7 @@
 //! they equal on the diagonal), over (k1 r, k2 r) ∈ [−1, 1]² at steps of 1/20 and interpolated
 //! bicubically. The table (`quadric_table.rs`) is computed by Gauss–Legendre quadrature in θ
 //! and in φ = asin ρ, split where the sheet leaves the ball's chord and where κ changes sign, so
-//! that each piece is smooth ([`quadrature`]); it is stored rather than built at each run (30 ms
+//! that each piece is smooth (`quadrature`); it is stored rather than built at each run (30 ms
 //! of one core), and a test checks it against the quadrature. To write it again:
 //! `cargo test --release --lib write_the_quadric_table -- --ignored`.
 
@@ -134,7 +134,7 @@ fn computed_table() -> Vec<Local> {
         .collect()
 }
 
-/// The stored [`computed_table`].
+/// The stored table (`computed_table`, by quadrature).
 fn table() -> &'static [Local; N * N] {
     &super::quadric_table::TABLE
 }
