@@ -133,7 +133,8 @@ pub struct ScaleReport {
     pub setup_seconds: f64,
 }
 
-/// Called after each finished tile with (scale index, tiles done, tiles total).
+/// Called after each finished tile with (its scale's index, tiles done, tiles total), the
+/// counts over every scale (their tiles run in one pipeline).
 pub type TileProgress<'a> = &'a (dyn Fn(usize, usize, usize) + Sync);
 
 /// Runs the tiles `todo`, (scale, index into that scale's binning's live tiles), of the
@@ -272,7 +273,7 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
         bins.push(bin);
     }
     let todo: Vec<(usize, usize)> = bins.iter().enumerate().flat_map(|(s, b)| (0..b.len()).map(move |k| (s, k))).collect();
-    let mut done = vec![0; bins.len()];
+    let (mut done, total) = (0, todo.len());
     let _ = run_tiles(&plans, view, solid, &bins, &todo, cfg, units, |s, t: TileResult| -> Result<(), ()> {
         for (rank, &v) in bins[s].vertices(t.k).iter().enumerate() {
             for e in 0..ne {
@@ -284,10 +285,10 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
         rep.evaluated += t.evaluated;
         rep.unbalanced_columns += t.counts.unbalanced;
         rep.overlapping_columns += t.counts.overlapping;
-        done[s] += 1;
+        done += 1;
         // From the start of the tiles to the scale's last.
         rep.seconds = rep.setup_seconds + t0.elapsed().as_secs_f64();
-        progress(s, done[s], bins[s].len());
+        progress(s, done, total);
         Ok(())
     });
     for (s, rep) in reports.iter_mut().enumerate() {
