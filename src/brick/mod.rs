@@ -207,7 +207,7 @@ impl Buf {
 }
 
 /// Makes a zeroed buffer of the given bytes, named by a file name in a job directory.
-pub type Alloc<'a> = &'a dyn Fn(&str, usize) -> std::io::Result<Buf>;
+pub type Alloc<'a> = &'a (dyn Fn(&str, usize) -> std::io::Result<Buf> + Sync);
 
 /// Anonymous-memory buffers, for in-memory runs.
 pub fn mem_alloc(_: &str, bytes: usize) -> std::io::Result<Buf> {

@@ -475,28 +475,11 @@ impl<'a> Tracer<'a> {
     /// A tracer reading records from `slot` of `store` (fields k1, k2, n, d1, and `cover`),
     /// copied once ([`BYTES_PER_VERTEX`] each); rounds as wide as the threads.
     pub fn new(mesh: MeshView<'a>, adj: &'a Adjacency, store: &dyn Records, slot: usize, p: Params) -> Tracer<'a> {
-        let field = (0..mesh.positions.len())
-            .into_par_iter()
-            .map(|v| {
-                let rec = store.record(v, slot);
-                // k1, k2, H, K, the fifth field (the offset of `denoise`), n, d1, cover; records
-                // without a cover (NaN) are not flagged.
-                let state = if rec[..11].iter().any(|x| x.is_nan()) {
-                    Some(Stop::NoValue)
-                } else if (rec[11] as f64) < p.min_cover {
-                    Some(Stop::Flagged)
-                } else {
-                    None
-                };
-                VertexField {
-                    k: [rec[0], rec[1]],
-                    offset: rec[4],
-                    n: Vec3::new(rec[5], rec[6], rec[7]),
-                    d1: Vec3::new(rec[8], rec[9], rec[10]),
-                    state,
-                }
-            })
-            .collect();
+        Tracer::with_field(mesh, adj, field_of(mesh, store, slot, p), p)
+    }
+
+    /// A tracer over the copy of the field `field` ([`field_of`]).
+    fn with_field(mesh: MeshView<'a>, adj: &'a Adjacency, field: Vec<VertexField>, p: Params) -> Tracer<'a> {
         let width = rayon::current_num_threads();
         Tracer { mesh, adj, field, p, step: p.radius / 8.0, budget: usize::MAX, width }
     }
@@ -1017,11 +1000,16 @@ pub fn trace_all(
             memory >> 20
         )));
     }
-    let adj = match alloc {
-        Some(a) => Adjacency::new_in(mesh, a)?,
-        None => Adjacency::new(mesh),
-    };
-    let tracer = Tracer::new(mesh, &adj, store, slot, p).with_point_budget(budget as usize);
+    // The adjacency (whose scatter does not scale with threads) built beside the field's copy.
+    let (adj, field) = rayon::join(
+        || match alloc {
+            Some(a) => Adjacency::new_in(mesh, a),
+            None => Ok(Adjacency::new(mesh)),
+        },
+        || field_of(mesh, store, slot, p),
+    );
+    let adj = adj?;
+    let tracer = Tracer::with_field(mesh, &adj, field, p).with_point_budget(budget as usize);
     let n = mesh.positions.len() as u64;
     let mut all = Vec::new();
     for &f in families {
@@ -1032,13 +1020,40 @@ pub fn trace_all(
     Ok((all, p))
 }
 
+/// The tracer's copy of the field: each vertex's record from `slot` of `store` (fields k1, k2,
+/// n, d1 and `cover`), [`BYTES_PER_VERTEX`] each.
+fn field_of(mesh: MeshView, store: &dyn Records, slot: usize, p: Params) -> Vec<VertexField> {
+    (0..mesh.positions.len())
+        .into_par_iter()
+        .map(|v| {
+            let rec = store.record(v, slot);
+            // k1, k2, H, K, the fifth field (the offset of `denoise`), n, d1, cover; records
+            // without a cover (NaN) are not flagged.
+            let state = if rec[..11].iter().any(|x| x.is_nan()) {
+                Some(Stop::NoValue)
+            } else if (rec[11] as f64) < p.min_cover {
+                Some(Stop::Flagged)
+            } else {
+                None
+            };
+            VertexField {
+                k: [rec[0], rec[1]],
+                offset: rec[4],
+                n: Vec3::new(rec[5], rec[6], rec[7]),
+                d1: Vec3::new(rec[8], rec[9], rec[10]),
+                state,
+            }
+        })
+        .collect()
+}
+
 /// Anonymous bytes of tracing over `triangles` triangles and `vertices` vertices before the
-/// curve points, while the adjacency is built and once it is ([`Adjacency::bytes`], its
-/// neighbours `mapped` or not), with the tracer's copy of the field.
+/// curve points, while the adjacency is built (beside the tracer's copy of the field) and once
+/// it is ([`Adjacency::bytes`], its neighbours `mapped` or not), with the field.
 pub fn bytes(triangles: usize, vertices: usize, mapped: bool) -> (f64, f64) {
     let (peak, kept) = Adjacency::bytes(triangles, vertices, mapped);
     let field = BYTES_PER_VERTEX * vertices as f64;
-    (peak.max(kept + field), kept + field)
+    (peak + field, kept + field)
 }
 
 #[cfg(test)]
