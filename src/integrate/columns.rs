@@ -685,7 +685,6 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
     let sh = SheetLanes::<S>::new(sheets, pat.r);
     // With `DUAL`, the second reading: every lane thin.
     let thin_sheets: [Sheet; LANES] = sheets.map(|s| Sheet { thin: true, ..s });
-    let partial = sheets.iter().any(|s| s.partial);
     let (inner, reach) = ((INNER * pat.r) as f32, (pat.r + REACH) as f32);
     // Per reading: the counters, the sums, a run's sums.
     let (mut ext, mut other) = ([S::splat(0.0); 2], [S::splat(0.0); 2]);
@@ -756,13 +755,13 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                     if unset {
                         (a, b) = (S::select_ge(a, a, a, big), S::select_ge(a, a, b, big));
                     }
-                    let got = if !DUAL && sh.plain && !partial && !o.inner {
+                    let got = if !DUAL && sh.plain && !sh.any_partial && !o.inner {
                         // Nothing to count outside the inner disc: the column keeps its interval.
                         Sheeted { ab: [(a.min(b), a.max(b)); 2], ext: zero, other: zero, far: zero }
                     } else {
                         sheet_interval::<S, DUAL>(&sh, a, b, ch[0], dy, ch[2])
                     };
-                    if !(unset || (partial && got.far.to_array().iter().any(|&f| f > 0.5))) {
+                    if !(unset || (sh.any_partial && got.far.to_array().iter().any(|&f| f > 0.5))) {
                         for k in 0..1 + DUAL as usize {
                             (ext[k], other[k]) = (ext[k].add(got.ext), other[k].add(got.other));
                             clip_add(&mut acc[k], &ch, got.ab[k].0, got.ab[k].1);

@@ -917,8 +917,12 @@ impl Job {
         let total: usize = bins.iter().map(Binning::len).sum();
         let mut out =
             RunOutcome { tiles_total: total, vertices: mapped.view().positions.len(), bad_journal_lines: bad_lines, ..Default::default() };
-        let todo: Vec<Vec<usize>> =
-            bins.iter().enumerate().map(|(s, b)| (0..b.len()).filter(|&k| shard.owns(k) && !done.contains(&(s, k))).collect()).collect();
+        let todo: Vec<(usize, usize)> = bins
+            .iter()
+            .enumerate()
+            .flat_map(|(s, b)| (0..b.len()).map(move |k| (s, k)))
+            .filter(|&(s, k)| shard.owns(k) && !done.contains(&(s, k)))
+            .collect();
         out.tiles_run = self.compute(&m, &cfg, &mapped, &plans, &bins, &todo, &store_name, &journal_name, done.len(), progress)?;
         // Other shards may have registered their journals since this process read the manifest.
         out.tiles_done = self.journalled(&self.manifest()?, &bins)?.0.len();
@@ -954,7 +958,7 @@ impl Job {
             .collect()
     }
 
-    /// Evaluates the tiles `todo` (per scale) into store `store_name` and journal
+    /// Evaluates the tiles `todo` ((scale, tile) pairs) into store `store_name` and journal
     /// `journal_name` (registered, and locked by the caller); returns how many it ran.
     #[allow(clippy::too_many_arguments)]
     fn compute(
@@ -964,7 +968,7 @@ impl Job {
         mapped: &MappedMesh,
         plans: &[ScalePlan],
         bins: &[Binning],
-        todo: &[Vec<usize>],
+        todo: &[(usize, usize)],
         store_name: &str,
         journal_name: &str,
         done_before: usize,
@@ -987,8 +991,7 @@ impl Job {
             journal.commit().map_err(io_at(&jpath))
         };
         progress.report(Stage::Tiles, finished, total as u64);
-        let todo: Vec<(usize, usize)> = todo.iter().enumerate().flat_map(|(s, t)| t.iter().map(move |&k| (s, k))).collect();
-        run_tiles(plans, mapped.view(), solid, bins, &todo, cfg, units, |s, t: TileResult| -> Result<(), JobError> {
+        run_tiles(plans, mapped.view(), solid, bins, todo, cfg, units, |s, t: TileResult| -> Result<(), JobError> {
             let offset = store.append(&t.block).map_err(io_at(&spath))?;
             journal.push(&Entry {
                 scale: s,
@@ -1052,11 +1055,7 @@ impl Job {
                     self.open_bins(&format!("bins-s{s}"), &mapped.view()).map_err(|e| JobError::Damaged { dir: self.dir.clone(), what: e })
                 })
                 .collect::<Result<_, _>>()?;
-            let mut todo = vec![Vec::new(); plans.len()];
-            for &(s, k) in &missing {
-                todo[s].push(k);
-            }
-            self.compute(&m, &cfg, &mapped, &plans, &bins2, &todo, &store_name, &journal_name, total - missing.len(), progress)?;
+            self.compute(&m, &cfg, &mapped, &plans, &bins2, &missing, &store_name, &journal_name, total - missing.len(), progress)?;
             records = open(bins2)?;
             if !records.missing().is_empty() {
                 return Err(JobError::Damaged {

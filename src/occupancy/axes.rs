@@ -51,7 +51,8 @@ pub fn side_columns(
     // surface's buried vertices read).
     let one_sided = zcols.all_one_sided();
     let (nx, ny) = (rect.nx(), rect.ny());
-    let mut starts = vec![Start { at: (z0 + 1) as f64, inside: false, winding: 0, trusted: false }; if one_sided { 0 } else { nx * ny }];
+    let untrusted = Start { at: (z0 + 1) as f64, inside: false, winding: 0, trusted: false };
+    let mut starts = vec![untrusted; if one_sided { 0 } else { nx * ny }];
     if !one_sided {
         // Each z-column the starts read, swept once up the heights of the columns starting on
         // it (rather than read at each start: along x they lie a row of the z-columns apart).
@@ -80,11 +81,6 @@ pub fn side_columns(
             }
         }
     }
-    let start = |i: i64, j: i64| -> Start {
-        if one_sided {
-            return Start { at: (z0 + 1) as f64, inside: false, winding: 0, trusted: false };
-        }
-        starts[(j - j0) as usize * nx + (i - i0) as usize]
-    };
+    let start = |i: i64, j: i64| if one_sided { untrusted } else { starts[(j - j0) as usize * nx + (i - i0) as usize] };
     ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), &start)
 }
