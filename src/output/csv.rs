@@ -18,21 +18,24 @@ pub fn write_csv<W: Write + ?Sized>(w: &mut W, positions: &[DVec3], vals: &dyn V
     let mut rec = vec![0f32; vals.names().len()];
     let mut rec64 = vec![0f64; vals.names().len()];
     for (v, p) in positions.iter().enumerate() {
-        write!(w, "{v},{},{},{}", p.x, p.y, p.z)?;
+        super::put_text(w, b"", Scalar::U32, v as f64)?;
+        for c in p.to_array() {
+            super::put_text(w, b",", Scalar::F64, c)?;
+        }
         if double {
             vals.values_f64(v, &mut rec64);
             for &x in &rec64 {
-                super::put_text(w, ',', Scalar::F64, x)?;
+                super::put_text(w, b",", Scalar::F64, x)?;
             }
         } else {
             vals.values(v, &mut rec);
             for &x in &rec {
-                super::put_text(w, ',', Scalar::F32, x as f64)?;
+                super::put_text(w, b",", Scalar::F32, x as f64)?;
             }
         }
         let (props, row) = kept.next_row()?;
         for (p, &x) in props.iter().zip(row) {
-            super::put_text(w, ',', p.ty, x)?;
+            super::put_text(w, b",", p.ty, x)?;
         }
         writeln!(w)?;
     }

@@ -205,21 +205,61 @@ pub fn put_binary(buf: &mut Vec<u8>, ty: Scalar, v: f64) {
     }
 }
 
-/// Writes `v` as text for type `ty`, `sep` before it: integers as integers, floats by shortest
-/// round trip, NaN as `nan` (C's strtod reads it; Rust would print `NaN`). The writers use it
-/// for every field value of the ASCII PLY and the CSV, kept or computed.
-pub fn put_text<W: Write + ?Sized>(w: &mut W, sep: char, ty: Scalar, v: f64) -> io::Result<()> {
-    match ty {
-        _ if v.is_nan() => write!(w, "{sep}nan"),
-        Scalar::F32 => write!(w, "{sep}{}", v as f32),
-        Scalar::F64 => write!(w, "{sep}{v}"),
-        _ => write!(w, "{sep}{}", v as i64),
-    }
+/// A whole number's shortest text without its `.0`, as Rust prints it.
+fn whole(text: &str) -> &str {
+    text.strip_suffix(".0").unwrap_or(text)
+}
+
+/// Writes `v` as text for type `ty`, `sep` (ASCII, may be empty) before it: integers as
+/// integers, floats by shortest round trip (zmij: `1e-7`, whole numbers without `.0`), NaN as
+/// `nan` (C's strtod reads it; Rust would print `NaN`). The writers use it for every field
+/// value of the ASCII PLY and the CSV, kept or computed.
+pub fn put_text<W: Write + ?Sized>(w: &mut W, sep: &[u8], ty: Scalar, v: f64) -> io::Result<()> {
+    let (mut line, mut float, mut int) = ([0u8; 48], zmij::Buffer::new(), itoa::Buffer::new());
+    line[..sep.len()].copy_from_slice(sep);
+    let text = match ty {
+        _ if v.is_nan() => "nan",
+        Scalar::F32 => whole(float.format(v as f32)),
+        Scalar::F64 => whole(float.format(v)),
+        _ => int.format(v as i64),
+    };
+    let end = sep.len() + text.len();
+    debug_assert!(end <= line.len());
+    line[sep.len()..end].copy_from_slice(text.as_bytes());
+    w.write_all(&line[..end])
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn text_values_read_back_exactly() {
+        let text = |ty, v| {
+            let mut b = Vec::new();
+            put_text(&mut b, b",", ty, v).unwrap();
+            String::from_utf8(b).unwrap()
+        };
+        assert_eq!(text(Scalar::F32, f64::NAN), ",nan");
+        assert_eq!(text(Scalar::F64, 1.0), ",1");
+        assert_eq!(text(Scalar::F32, -0.0), ",-0");
+        assert_eq!(text(Scalar::I32, -7.0), ",-7");
+        assert_eq!(text(Scalar::F64, f64::INFINITY), ",inf");
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..100_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let (d, f) = (f64::from_bits(x), f32::from_bits((x >> 32) as u32));
+            for (ty, v, back) in [(Scalar::F64, d, d), (Scalar::F32, f as f64, f as f64)] {
+                if v.is_finite() {
+                    let t = text(ty, v);
+                    let read = if ty == Scalar::F64 { t[1..].parse::<f64>().unwrap() } else { t[1..].parse::<f32>().unwrap() as f64 };
+                    assert_eq!(read.to_bits(), back.to_bits(), "{t}");
+                }
+            }
+        }
+    }
 
     #[test]
     fn refuses_missing_dirs_directories_and_the_input_and_writes_through_links() {

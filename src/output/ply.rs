@@ -75,31 +75,34 @@ pub fn write_ply<'a, W: Write + ?Sized>(
         let quality = view.quality.map(|q| if double { rec64[q] } else { rec[q] as f64 });
         buf.clear();
         if ascii {
-            if mesh.double_precision {
-                write!(buf, "{} {} {}", p.x, p.y, p.z)?;
-            } else {
-                write!(buf, "{} {} {}", p.x as f32, p.y as f32, p.z as f32)?;
+            let at = if mesh.double_precision { Scalar::F64 } else { Scalar::F32 };
+            for (i, c) in p.to_array().into_iter().enumerate() {
+                super::put_text(&mut buf, if i == 0 { b"" } else { b" " }, at, c)?;
             }
             if view.normal.is_some() {
-                write!(buf, " {} {} {}", normal[0], normal[1], normal[2])?;
+                for c in normal {
+                    super::put_text(&mut buf, b" ", Scalar::F32, c as f64)?;
+                }
             }
             let field = if double { Scalar::F64 } else { Scalar::F32 };
             if let Some(q) = quality {
-                super::put_text(&mut buf, ' ', field, q)?;
+                super::put_text(&mut buf, b" ", field, q)?;
             }
             if view.color.is_some() {
-                write!(buf, " {} {} {}", colour[0], colour[1], colour[2])?;
+                for c in colour {
+                    super::put_text(&mut buf, b" ", Scalar::U8, c as f64)?;
+                }
             }
             // C's strtod (MeshLab, CloudCompare) reads "nan"; Rust would print "NaN".
             for &x in &rec64 {
-                super::put_text(&mut buf, ' ', field, x)?;
+                super::put_text(&mut buf, b" ", field, x)?;
             }
             for &x in rec.iter().filter(|_| !double) {
-                super::put_text(&mut buf, ' ', field, x as f64)?;
+                super::put_text(&mut buf, b" ", field, x as f64)?;
             }
             let (props, row) = kept.next_row()?;
             for (p, &x) in props.iter().zip(row) {
-                super::put_text(&mut buf, ' ', p.ty, x)?;
+                super::put_text(&mut buf, b" ", p.ty, x)?;
             }
             buf.push(b'\n');
         } else {
