@@ -7,8 +7,6 @@
 //! vertex, each pass sorting the keys of its range. Faces with the same three corners count once,
 //! as in the occupancy.
 
-use rayon::slice::ParallelSliceMut;
-
 /// What the surface is, counted over the whole mesh.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Topology {
@@ -170,18 +168,29 @@ fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option
         // Each edge with its face's third corner, so that a duplicated face (which the
         // occupancy drops) is counted once, and with the face (its top bit: the face runs along
         // the edge from the higher corner to the lower).
-        let mut keys: Vec<(u64, u32, u32)> = Vec::with_capacity(n);
+        // Sorted: bucketed by the lower corner (the degrees are the buckets' sizes), then each
+        // bucket by the rest, which is a full sort's order (the keys are distinct).
+        let mut at: Vec<usize> = Vec::with_capacity(hi - lo + 1);
+        at.push(0);
+        for v in lo..hi {
+            at.push(at[v - lo] + degree[v] as usize);
+        }
+        let mut keys: Vec<(u64, u32, u32)> = vec![(0, 0, 0); n];
+        let mut fill = at[..hi - lo].to_vec();
         for (f, t) in triangles.iter().enumerate() {
             for k in 0..3 {
                 let (a, b) = (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]));
                 if (lo..hi).contains(&(a as usize)) {
                     let back = u32::from(t[k] > t[(k + 1) % 3]) << 31;
-                    keys.push(((a as u64) << 32 | b as u64, t[(k + 2) % 3], f as u32 | back));
+                    let slot = &mut fill[a as usize - lo];
+                    keys[*slot] = ((a as u64) << 32 | b as u64, t[(k + 2) % 3], f as u32 | back);
+                    *slot += 1;
                 }
             }
         }
-        // (Distinct keys: the order is the same whatever the sort and the threads.)
-        keys.par_sort_unstable();
+        for w in at.windows(2) {
+            keys[w[0]..w[1]].sort_unstable();
+        }
         keys.dedup_by_key(|k| (k.0, k.1));
         for run in keys.chunk_by(|x, y| x.0 == y.0) {
             let (a, b) = ((run[0].0 >> 32) as u32, run[0].0 as u32);
