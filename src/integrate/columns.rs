@@ -15,9 +15,9 @@
 //! the outward direction opposite the barycenter, H the volume's H_ball (eq. 28), k1 − k2 and
 //! d1, d2 the tangential second moments' (eqs. 11–12); its exact moments are tabulated
 //! ([`super::quadric`]). The same discrete rule is used for both terms, so its bias cancels to
-//! first order in the deviation of D from C. Two passes (`PASSES`): the first control is
-//! read from the raw moments, the second from the first's corrected ones, since the raw
-//! moments' own lattice error shows as an anisotropy (on spheres). Measured on the sphere,
+//! first order in the deviation of D from C. Two passes below r/h = 32 (`passes`): the first
+//! control is read from the raw moments, the second from the first's corrected ones, since the
+//! raw moments' own lattice error shows as an anisotropy (on spheres). Measured on the sphere,
 //! ellipsoid and torus at r = 0.1: the max RMS error of k1 and k2 at r/h = 8 went from
 //! 1.19 / 1.09 / 2.69% with the sphere control to 0.40 / 0.59 / 0.43% (`tests/all/accuracy.rs`);
 //! a whole `ball` job from 0.91 to 1.11 s (164k-vertex ellipsoid, one thread, r/h = 16). A
@@ -44,8 +44,15 @@ use crate::brick::floor_i;
 use crate::occupancy::{BIG, ColumnSet};
 use glam::DVec3;
 
-/// Control passes per ball: each builds its control from the moments the one before corrected.
-const PASSES: usize = 2;
+/// Control passes per ball of radius `r` (grid units): each builds its control from the moments
+/// the one before corrected. The second pass removes the raw moments' lattice anisotropy from
+/// the first control, which at r/h = 32 is below the estimators' own bias: measured max RMS of
+/// k1, k2 (r = 0.1, `tests/all/accuracy.rs`) with one pass / two, sphere 0.39 / 0.29% at
+/// r/h = 16, 0.30 / 0.28 at 24, 0.286 / 0.28 at 32; ellipsoid 0.58 / 0.58 and torus
+/// 0.41–0.43 / 0.41 at all three. One pass from r/h = 32 on saves a third of the kernel there.
+fn passes(r: f64) -> usize {
+    if r >= 31.5 { 1 } else { 2 }
+}
 
 /// Balls evaluated together, one per lane.
 pub const LANES: usize = 8;
@@ -551,7 +558,7 @@ impl BallKernel {
             }
             walls = thin.contains(&true);
             let mut m = raw;
-            for _ in 0..PASSES {
+            for _ in 0..passes(r) {
                 let ctl: [Option<(Control, Moments)>; LANES] = m.map(|m| control_of(&m, r));
                 let disc = self.control(&batch, &ctl.map(|c| c.map_or(Control::sphere(DVec3::Z, 0.0), |c| c.0)));
                 for l in 0..LANES {
