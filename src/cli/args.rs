@@ -100,6 +100,11 @@ pub struct RunArgs {
     /// Worker threads (default: all cores).
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
     pub threads: Option<u16>,
+    /// The scanner's viewpoint X,Y,Z (model units): on a surface that is not closed (a range
+    /// map) every face is turned to face it and the solid read behind it, as from a PLY `camera`
+    /// element, which it overrides. For a range map flipped as a whole.
+    #[arg(long, value_name = "X,Y,Z", allow_hyphen_values = true, value_parser = point)]
+    pub viewpoint: Option<[f64; 3]>,
     /// Tile width in grid columns (columns integrator; default: the widest up to 192 that fits
     /// --memory). Results do not depend on it (byte for byte, tested on every shared mesh).
     #[arg(long, value_parser = clap::value_parser!(i64).range(1..=1 << 20))]
@@ -116,7 +121,24 @@ impl RunArgs {
     /// [`RunArgs::params`] with `default` as the estimator when `--estimator` is not given.
     pub fn params_or(&self, radii: &[Radius], auto: bool, default: Estimator) -> Params {
         let estimators = if self.estimator.is_empty() { vec![default] } else { self.estimator.clone() };
-        Params { radii: radii.to_vec(), estimators, voxels_per_radius: self.voxels_per_radius, integrator: self.integrator, auto }
+        Params {
+            radii: radii.to_vec(),
+            estimators,
+            voxels_per_radius: self.voxels_per_radius,
+            integrator: self.integrator,
+            auto,
+            viewpoint: self.viewpoint,
+        }
+    }
+}
+
+/// A point `X,Y,Z` of three finite numbers.
+fn point(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s.split(',').map(|x| x.trim().parse::<f64>().map_err(|e| format!("{x:?}: {e}"))).collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        [_, _, _] => Err(format!("{s}: the coordinates must be finite")),
+        _ => Err(format!("{s}: give three coordinates X,Y,Z")),
     }
 }
 

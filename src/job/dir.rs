@@ -282,8 +282,9 @@ pub struct OutputSummary {
     pub topology: Topology,
     /// The faces turned to agree with the rest.
     pub turned: crate::occupancy::orientation::Turned,
-    /// The scanner's viewpoint from the input's `camera` element.
-    pub viewpoint: Option<[f64; 3]>,
+    /// The scanner's viewpoint, and whether `--viewpoint` gave it (else the input's `camera`
+    /// element).
+    pub viewpoint: Option<([f64; 3], bool)>,
     /// How the input was read where that is worth telling ([`crate::mesh::ReadStats::note`]).
     pub read_note: Option<String>,
     /// Columns through overlapping or nested pieces, per scale.
@@ -319,8 +320,9 @@ impl OutputSummary {
         let t = &self.topology;
         if !t.closed() {
             let side = match self.viewpoint {
-                Some([x, y, z]) => {
-                    format!("from the scanner's viewpoint ({x}, {y}, {z}) of the camera element, each face turned to face it")
+                Some(([x, y, z], given)) => {
+                    let from = if given { "--viewpoint" } else { "the camera element" };
+                    format!("from the scanner's viewpoint ({x}, {y}, {z}) of {from}, each face turned to face it")
                 }
                 None => "from the faces' orientation".into(),
             };
@@ -452,6 +454,10 @@ fn mismatch(old: &Manifest, id: &InputId, params: &Params) -> Option<String> {
     }
     if o.auto != n.auto {
         d.push(format!("automatic scale {} (now {})", o.auto, n.auto));
+    }
+    if o.viewpoint != n.viewpoint {
+        let show = |v: Option<[f64; 3]>| v.map_or("none".into(), |[x, y, z]| format!("({x}, {y}, {z})"));
+        d.push(format!("viewpoint {} (now {})", show(o.viewpoint), show(n.viewpoint)));
     }
     (!d.is_empty()).then(|| format!("it was made with {}", d.join(", ")))
 }
@@ -975,7 +981,7 @@ impl Job {
         progress: &dyn Progress,
     ) -> Result<usize, JobError> {
         let units = m.units.unwrap_or_default();
-        let viewpoint = m.mesh.as_ref().and_then(|r| r.info.viewpoint).map(DVec3::from);
+        let viewpoint = m.viewpoint().map(DVec3::from);
         let solid = Solid::new(m.topology.is_some_and(|t| t.closed()), m.orientation.unwrap_or(1), viewpoint);
         let (jpath, spath) = (self.path(journal_name), self.path(store_name));
         let mut journal = journal::Writer::open(&jpath).map_err(io_at(&jpath))?;
@@ -1079,7 +1085,7 @@ impl Job {
         summary.flagged = per_scale(|e| e.counts.flagged);
         summary.topology = m.topology.unwrap_or_default();
         summary.turned = m.turned.unwrap_or_default();
-        summary.viewpoint = m.mesh.as_ref().and_then(|r| r.info.viewpoint);
+        summary.viewpoint = m.viewpoint().map(|v| (v, m.params.viewpoint.is_some()));
         summary.read_note = m.mesh.as_ref().and_then(|r| r.info.read_note.clone());
         summary.overlapping = per_scale(|e| e.counts.overlapping);
         summary.duplicate_faces = per_scale(|e| e.counts.duplicate_faces).first().copied().unwrap_or(0);

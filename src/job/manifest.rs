@@ -193,6 +193,11 @@ pub struct Manifest {
 }
 
 impl Manifest {
+    /// The scanner's viewpoint: `--viewpoint`'s, else the input's `camera` element's.
+    pub fn viewpoint(&self) -> Option<[f64; 3]> {
+        self.params.viewpoint.or_else(|| self.mesh.as_ref().and_then(|r| r.info.viewpoint))
+    }
+
     /// The manifest of `dir`: `None` when there is none.
     pub fn read(dir: &Path) -> Result<Option<Manifest>, ManifestError> {
         let path = dir.join(MANIFEST);

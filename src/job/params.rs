@@ -82,6 +82,10 @@ pub struct Params {
     /// Also choose the radius per vertex among `radii` ([`crate::auto`]): `--radius auto`.
     #[serde(default)]
     pub auto: bool,
+    /// The scanner's viewpoint (world units), which decides the side of a surface that is not
+    /// closed as a range map's `camera` element does, and in its place: `--viewpoint`.
+    #[serde(default)]
+    pub viewpoint: Option<[f64; 3]>,
 }
 
 /// The ladder `--radius auto` stands for: 1% to 16% of the bounding-box diagonal.
@@ -126,6 +130,7 @@ impl Params {
             voxels_per_radius: DEFAULT_VOXELS_PER_RADIUS,
             integrator: Integrator::Columns,
             auto: false,
+            viewpoint: None,
         }
     }
 
@@ -135,6 +140,9 @@ impl Params {
     pub fn validate(&self) -> Result<(), ParamError> {
         if self.radii.is_empty() {
             return invalid("at least one radius is needed".into());
+        }
+        if let Some(v) = self.viewpoint.filter(|v| !v.iter().all(|x| x.is_finite())) {
+            return invalid(format!("the viewpoint ({}, {}, {}) must be finite", v[0], v[1], v[2]));
         }
         if let Some(r) = self.radii.iter().find(|r| !matches!(r, Radius::World(v) | Radius::Diag(v) if v.is_finite() && *v > 0.0)) {
             return invalid(format!("radius {r} must be positive and finite"));

@@ -42,8 +42,9 @@ pub struct Plan {
     /// The surface's topology and the faces the run would turn (`None` when the mesh does not
     /// fit in half the budget: the run counts them).
     pub surface: Option<(Topology, Turned)>,
-    /// The scanner's viewpoint from the input's `camera` element.
-    pub viewpoint: Option<DVec3>,
+    /// The scanner's viewpoint (`--viewpoint`'s, else the input's `camera` element's), and
+    /// whether `--viewpoint` gave it.
+    pub viewpoint: Option<(DVec3, bool)>,
     /// Diagonal of the vertices' bounding box, world units.
     pub diagonal: f64,
     /// Memory budget, bytes.
@@ -192,7 +193,7 @@ impl Plan {
                     orient(MeshView { positions: &sc.positions, triangles: &sc.triangles, pieces: &[] }, (opts.memory / 4) as usize);
                 (t, o.turned)
             }),
-            viewpoint: sc.viewpoint,
+            viewpoint: params.viewpoint.map(|v| (DVec3::from(v), true)).or(sc.viewpoint.map(|v| (v, false))),
             diagonal,
             memory: opts.memory,
             threads,
@@ -224,11 +225,14 @@ impl std::fmt::Display for Plan {
             }
             None => writeln!(f, "  surface: not counted here (the triangles exceed half the memory budget); the run reports it")?,
         }
-        if let Some(v) = self.viewpoint {
+        if let Some((v, given)) = self.viewpoint {
             writeln!(
                 f,
-                "  scanner's viewpoint (camera element): ({}, {}, {}); on a surface that is not closed every face is turned to face it",
-                v.x, v.y, v.z
+                "  scanner's viewpoint ({}): ({}, {}, {}); on a surface that is not closed every face is turned to face it",
+                if given { "--viewpoint" } else { "camera element" },
+                v.x,
+                v.y,
+                v.z
             )?;
         }
         writeln!(

@@ -174,7 +174,7 @@ fn a_range_maps_viewpoint_orients_its_faces() {
     let r = 0.1;
     let want = run(&good, &eval, r, 16.0, Integrator::Columns, 192);
     let mixed = a_third_flipped(&good);
-    let away = Mesh::from_triangles(good.positions.clone(), good.triangles.iter().map(|&t| [t[0], t[2], t[1]]).collect());
+    let away = away_of(&good);
     let without = differing(&want, &run(&mixed, &eval, r, 16.0, Integrator::Columns, 192), &eval);
     for (name, mut m) in [("a third flipped", mixed), ("all facing away", away)] {
         m.viewpoint = Some(DVec3::new(0.2, -0.1, 10.0));
@@ -200,6 +200,24 @@ fn a_range_maps_viewpoint_orients_its_faces() {
     assert!(outs[0].0 == outs[1].0, "the viewpoint turns the flipped faces back");
     let (text, _) = iicurv(&[&"curvature", &d.path().join("mixed.ply"), &"-o", &d.path().join("plan.csv"), &"--radius", &"0.1", &"--plan"]);
     assert!(text.contains("scanner's viewpoint (camera element): (0.2"), "{text}");
+    // A range map facing away as a whole, without a camera element: read from the other side
+    // unless `--viewpoint` gives the scanner's side, which then gives the good map's values.
+    let (input, out) = (d.path().join("away.ply"), d.path().join("away.csv"));
+    std::fs::write(&input, ply(&away_of(&good), false)).unwrap();
+    let base: [&dyn AsRef<std::ffi::OsStr>; 9] =
+        [&"curvature", &input, &"-o", &out, &"--radius", &"0.1", &"--format", &"csv", &"--progress"];
+    iicurv(&[&base[..], &[&"none"]].concat());
+    assert!(std::fs::read(&out).unwrap() != outs[0].0, "facing away, the other side is read");
+    let (_, err) = iicurv(&[&base[..], &[&"none", &"--viewpoint", &"0.2,-0.1,10"]].concat());
+    assert!(std::fs::read(&out).unwrap() == outs[0].0, "--viewpoint turns every face back");
+    assert!(err.contains("scanner's viewpoint (0.2, -0.1, 10) of --viewpoint"), "{err}");
+    let (text, _) = iicurv(&[&base[..4], &[&"--radius", &"0.1", &"--viewpoint", &"0.2,-0.1,10", &"--plan"]].concat());
+    assert!(text.contains("scanner's viewpoint (--viewpoint): (0.2"), "{text}");
+}
+
+/// `m` with every face wound the other way.
+fn away_of(m: &Mesh) -> Mesh {
+    Mesh::from_triangles(m.positions.clone(), m.triangles.iter().map(|&t| [t[0], t[2], t[1]]).collect())
 }
 
 /// `m` as an ASCII PLY, with a `camera` element of viewpoint `camera` ("x y z") when given.
