@@ -187,6 +187,10 @@ fn changed_input_or_parameters_are_refused_unless_restart() {
     assert_eq!(o.status.code(), Some(1));
     assert!(err.contains("different job") && err.contains("radii") && err.contains("--restart"), "{err}");
     assert!(std::fs::read(&out).unwrap() == first, "a refused run must not touch the output");
+    // Another viewpoint.
+    let o = with_job(&mut cmd(&input, &out, &["--viewpoint", "0,0,5"]), &job).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.code() == Some(1) && err.contains("viewpoint none (now (0, 0, 5))"), "{err}");
     // Another input under the same name.
     write_mesh(&Shape::Torus { major: 1.0, minor: 0.35 }.mesh(0.02), &input, false);
     let o = with_job(&mut cmd(&input, &out, &[]), &job).output().unwrap();
