@@ -107,8 +107,8 @@ pub fn ladder(a: Radius, b: Radius) -> Result<Vec<Radius>, String> {
 }
 
 /// Default grid resolution, chosen from the accuracy/speed table (`docs/benchmarks.md`): at
-/// r/h = 16 the columns integrator is within 1% RMS on the test shapes (0.2–0.9%) at 2.6× the
-/// speed of r/h = 32 (0.1–0.6%) and 0.6× that of r/h = 8 (0.6–2.7%).
+/// r/h = 16 the columns integrator is within 1% RMS on the test shapes (0.2–0.9%) at about twice
+/// the speed of r/h = 32 (0.1–0.6%) and 0.6× that of r/h = 8 (0.6–2.7%).
 pub const DEFAULT_VOXELS_PER_RADIUS: f64 = 16.0;
 
 /// Allowed grid steps per radius.
