@@ -204,14 +204,14 @@ fn a_range_maps_viewpoint_orients_its_faces() {
     // unless `--viewpoint` gives the scanner's side, which then gives the good map's values.
     let (input, out) = (d.path().join("away.ply"), d.path().join("away.csv"));
     std::fs::write(&input, ply(&away_of(&good), false)).unwrap();
-    let base: [&dyn AsRef<std::ffi::OsStr>; 9] =
-        [&"curvature", &input, &"-o", &out, &"--radius", &"0.1", &"--format", &"csv", &"--progress"];
-    iicurv(&[&base[..], &[&"none"]].concat());
+    let base: [&dyn AsRef<std::ffi::OsStr>; 10] =
+        [&"curvature", &input, &"-o", &out, &"--radius", &"0.1", &"--format", &"csv", &"--progress", &"none"];
+    iicurv(&base);
     assert!(std::fs::read(&out).unwrap() != outs[0].0, "facing away, the other side is read");
-    let (_, err) = iicurv(&[&base[..], &[&"none", &"--viewpoint", &"0.2,-0.1,10"]].concat());
+    let (_, err) = iicurv(&[&base[..], &[&"--viewpoint", &"0.2,-0.1,10"]].concat());
     assert!(std::fs::read(&out).unwrap() == outs[0].0, "--viewpoint turns every face back");
     assert!(err.contains("scanner's viewpoint (0.2, -0.1, 10) of --viewpoint"), "{err}");
-    let (text, _) = iicurv(&[&base[..4], &[&"--radius", &"0.1", &"--viewpoint", &"0.2,-0.1,10", &"--plan"]].concat());
+    let (text, _) = iicurv(&[&base[..6], &[&"--viewpoint", &"0.2,-0.1,10", &"--plan"]].concat());
     assert!(text.contains("scanner's viewpoint (--viewpoint): (0.2"), "{text}");
 }
 
