@@ -29,7 +29,9 @@
 //!   proposal is left, the mesh vertices are tried in order, so every region is covered.
 //!
 //! - **Parallel rounds** ([`Tracer::try_curves`]): seeds are traced several at once, and the
-//!   curves are exactly those of the sequential seed order, whatever the threads.
+//!   curves are exactly those of the sequential seed order, whatever the threads. The two
+//!   families, which never meet, are traced at once ([`trace_all`]): one's rounds fill the
+//!   other's idle threads.
 //!
 //! Tracing runs over the whole (memory-mapped) mesh and the per-vertex field, which the tiled
 //! job computes bit-identically whatever the tiling, so there are no seams: a curve crosses tile
@@ -965,7 +967,8 @@ impl<'a> Tracer<'a> {
 /// adjacency's neighbours go to a buffer from `alloc` when given (a mapped file of the job
 /// directory), else to anonymous memory. A curve is at most twice the area over the spacing
 /// long: longer, it must have come back within the spacing of itself (`p.max_length` is
-/// lowered to that; the returned parameters say so).
+/// lowered to that; the returned parameters say so). The families are traced at once (their
+/// curves never meet), and returned in the order of `families`.
 #[allow(clippy::too_many_arguments)]
 pub fn trace_all(
     mesh: MeshView,
@@ -1011,11 +1014,20 @@ pub fn trace_all(
     let adj = adj?;
     let tracer = Tracer::with_field(mesh, &adj, field, p).with_point_budget(budget as usize);
     let n = mesh.positions.len() as u64;
+    // The families at once (their curves never meet), kept in order.
+    let traced: Vec<Result<Vec<Curve>, CurvesError>> = families
+        .par_iter()
+        .with_max_len(1)
+        .map(|&f| {
+            let stage = if f == Family::One { crate::progress::Stage::Curves1 } else { crate::progress::Stage::Curves2 };
+            let curves = tracer.try_curves(f, &|d, t| progress.report(stage, d, t)).map_err(|(_, e)| e)?;
+            progress.report(stage, n, n);
+            Ok(curves)
+        })
+        .collect();
     let mut all = Vec::new();
-    for &f in families {
-        let stage = if f == Family::One { crate::progress::Stage::Curves1 } else { crate::progress::Stage::Curves2 };
-        all.extend(tracer.try_curves(f, &|d, t| progress.report(stage, d, t)).map_err(|(_, e)| e)?);
-        progress.report(stage, n, n);
+    for t in traced {
+        all.extend(t?);
     }
     Ok((all, p))
 }
