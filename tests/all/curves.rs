@@ -288,6 +288,19 @@ fn curves_command_writes_ply_and_obj() {
     let b2 = std::fs::read(&again).unwrap();
     let end2 = b2.windows(11).position(|w| w == b"end_header\n").unwrap() + 11;
     assert!(b2[end2..] == bytes[end..], "curves from the result PLY differ");
+    // The families are traced at once: one thread or three give the same bytes.
+    for threads in ["1", "3"] {
+        let out = Command::new(bin())
+            .arg("curves")
+            .arg(&result)
+            .arg("-o")
+            .arg(&again)
+            .args(["--from-result", "--radius", "0.1", "--spacing", "0.2", "--progress", "none", "--threads", threads])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(std::fs::read(&again).unwrap() == b2, "curves with {threads} threads differ");
+    }
     let wrong =
         Command::new(bin()).arg("curves").arg(&result).arg("-o").arg(&again).args(["--from-result", "--radius", "0.2"]).output().unwrap();
     assert!(!wrong.status.success() && String::from_utf8_lossy(&wrong.stderr).contains("no scale of radius"));
