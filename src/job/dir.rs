@@ -981,7 +981,7 @@ impl Job {
         progress: &dyn Progress,
     ) -> Result<usize, JobError> {
         let units = m.units.unwrap_or_default();
-        let viewpoint = m.viewpoint().map(DVec3::from);
+        let viewpoint = m.viewpoint().map(|(v, _)| DVec3::from(v));
         let solid = Solid::new(m.topology.is_some_and(|t| t.closed()), m.orientation.unwrap_or(1), viewpoint);
         let (jpath, spath) = (self.path(journal_name), self.path(store_name));
         let mut journal = journal::Writer::open(&jpath).map_err(io_at(&jpath))?;
@@ -1085,7 +1085,7 @@ impl Job {
         summary.flagged = per_scale(|e| e.counts.flagged);
         summary.topology = m.topology.unwrap_or_default();
         summary.turned = m.turned.unwrap_or_default();
-        summary.viewpoint = m.viewpoint().map(|v| (v, m.params.viewpoint.is_some()));
+        summary.viewpoint = m.viewpoint();
         summary.read_note = m.mesh.as_ref().and_then(|r| r.info.read_note.clone());
         summary.overlapping = per_scale(|e| e.counts.overlapping);
         summary.duplicate_faces = per_scale(|e| e.counts.duplicate_faces).first().copied().unwrap_or(0);

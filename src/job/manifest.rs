@@ -193,9 +193,9 @@ pub struct Manifest {
 }
 
 impl Manifest {
-    /// The scanner's viewpoint: `--viewpoint`'s, else the input's `camera` element's.
-    pub fn viewpoint(&self) -> Option<[f64; 3]> {
-        self.params.viewpoint.or_else(|| self.mesh.as_ref().and_then(|r| r.info.viewpoint))
+    /// The scanner's viewpoint ([`Params::viewpoint_over`] the input's `camera` element).
+    pub fn viewpoint(&self) -> Option<([f64; 3], bool)> {
+        self.params.viewpoint_over(self.mesh.as_ref().and_then(|r| r.info.viewpoint))
     }
 
     /// The manifest of `dir`: `None` when there is none.

@@ -122,6 +122,12 @@ pub const FFT_MAX_VOXELS_PER_RADIUS: f64 = 64.0;
 pub const MAX_GRID_STEPS: f64 = 1.0e6;
 
 impl Params {
+    /// The scanner's viewpoint: `--viewpoint`'s, else the input's `camera` element's
+    /// (`camera`), with whether `--viewpoint` gave it.
+    pub fn viewpoint_over(&self, camera: Option<[f64; 3]>) -> Option<([f64; 3], bool)> {
+        self.viewpoint.map(|v| (v, true)).or(camera.map(|v| (v, false)))
+    }
+
     /// The `ball` estimator at `radii`, r/h = 16, columns integrator.
     pub fn new(radii: &[Radius]) -> Params {
         Params {

@@ -193,7 +193,7 @@ impl Plan {
                     orient(MeshView { positions: &sc.positions, triangles: &sc.triangles, pieces: &[] }, (opts.memory / 4) as usize);
                 (t, o.turned)
             }),
-            viewpoint: params.viewpoint.map(|v| (DVec3::from(v), true)).or(sc.viewpoint.map(|v| (v, false))),
+            viewpoint: params.viewpoint_over(sc.viewpoint.map(|v| v.to_array())).map(|(v, given)| (DVec3::from(v), given)),
             diagonal,
             memory: opts.memory,
             threads,
