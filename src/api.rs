@@ -126,7 +126,12 @@ impl<'m> Curvature<'m> {
         })?;
         let auto = self.params.auto.then(|| {
             let view = self.mesh.view();
-            AutoScale::new(&store, &cfg.radii_world, view.area() / view.referenced().iter().filter(|&&u| u).count().max(1) as f64)
+            AutoScale::new(
+                &store,
+                &cfg.radii_world,
+                view.area() / view.referenced().iter().filter(|&&u| u).count().max(1) as f64,
+                view.positions,
+            )
         });
         Ok(CurvatureField { store, scales, auto })
     }
@@ -220,7 +225,7 @@ impl CurvatureField {
         if vertex >= self.vertex_count() {
             return None;
         }
-        let s = auto.choose(&self.store, vertex, e)?;
+        let s = auto.choose(vertex, e)?;
         Some((self.get(vertex, s, estimator)?, self.scales[s].radius_world))
     }
 

@@ -1,46 +1,78 @@
 //! The automatic scale (`--radius auto`, beyond the paper): per vertex, the radius of a ladder
-//! r₁ < … < rₘ up to which the estimates agree within their noise (after Lepski's method and
-//! Katkovnik's intersection of confidence intervals). It reads only the data: the records at
-//! every radius, the scan's noise level and its sampling density, never a truth.
+//! r₁ < … < rₘ (√2 apart) whose estimate has the least error as the data shows it, never past
+//! the radius where the estimates stop agreeing within their noise. It reads only the records
+//! at every radius, the scan's noise level and its sampling density, never a truth.
 //!
-//! **The spread of an estimate at radius r.** Noise that moves the vertices off the surface by
-//! N(0, σ²) moves a ball's volume and second moments by sums over the ≈ πr²/A vertices in its
-//! disc (A: area per vertex), each ∝ σ; inverted (eq. 27, [`crate::estimate::lens`]) that is a
-//! curvature spread C·σ·√(A/π)/r³. With the resolution of the grid and the facets, ε/r:
+//! **The error of an estimate at radius rⱼ** is its bias bⱼ and its noise. The bias of a smooth
+//! surface's estimate grows as r² (the curvature's change across the ball), so from one radius
+//! of the ladder to the next (q = (rⱼ₊₁/rⱼ)² = 2) it changes by (q − 1)·bⱼ: the change
+//! Δⱼ = kⱼ₊₁ − kⱼ is the bias of kⱼ plus the difference of the two noises, mostly kⱼ's own (noise
+//! falls as r⁻³). So E[Δⱼ²]/(q − 1)² estimates kⱼ's mean square error, bias and noise together
+//! (k1 and k2 summed). At the largest radius there is no next one: its bias is q times the one
+//! before (the noise taken out), its noise the model's below. The choice is the first minimum
+//! going up the ladder.
 //!
-//!   s(r) = C·σ·√(A/π)/r³ + ε/r,   C = [`NOISE_GAIN`], ε = [`FLOOR`].
+//! **Pooled, not per vertex.** One vertex's Δⱼ is as noisy as its estimate; deciding per vertex
+//! mixes radii at random. The squares are averaged over cells [`POOL`] × rₘ wide (estimates at
+//! rₘ are correlated over rₘ, so a cell holds several independent ones) over the vertices whose
+//! balls are trusted at both radii (`cover` ≥ [`COVERED`]), and interpolated trilinearly between
+//! cell centres, so the choice follows the change of curvature and noise over the scan,
+//! smoothly.
 //!
-//! C was measured with `ball-surface` on noisy spheres (the spread of k1, k2 at σ = 0.5% and 2%
-//! of the diagonal, r = 0.2–0.4; `tests/all/auto.rs`). σ is the scan's: 1.4826 × the median
-//! |offset| (the fifth field of `ball-surface` or `ball-robust`: the vertex's distance from the
-//! surface the ball sees) over the vertices, the median over the radii: at small radii the
-//! surface the ball sees follows the noise (offsets too small), at radii near the surface's own
-//! radii of curvature its shape moves them (too large). Measured on a sphere and a torus at
-//! σ = 0.5% of the diagonal: 0.0169 for 0.0173, 0.0198 for 0.0202.
+//! **The walk's bound.** The r² growth fails where the surface has features smaller than the
+//! ball: at a crease the estimate falls as 1/r, past a limb's size it reads the limb and stops
+//! changing, and the squared changes fall again. So the choice never goes past the last radius
+//! whose estimate agreed with the one before, per vertex (after Lepski's method): from the first
+//! radius whose noise spread is below [`INFORMATIVE`]/r (below it the estimates have heavy
+//! tails) up, k1 and k2 agree with the previous radius's when both differ by at most [`GAMMA`]
+//! spreads of the difference, s(r) = C·σ·√(A/π)/r³ + ε/r (ε = [`FLOOR`], the resolution); two
+//! disagreements in a row stop the walk (one alone is an outlier). Alone, the walk went past the
+//! best radius on clean and noisy tori (1.4–2.5× its error); the pooled error alone chose 11% of
+//! the diagonal on CAD parts and scans (`docs/method.md`).
 //!
-//! **The rule.** From the first radius whose noise spread is below [`INFORMATIVE`]/r (below
-//! it the noise moves the vertices by more than the ball averages, and the estimates have heavy
-//! tails) up, each estimate is compared with the one before: they agree when k1 and k2 both
-//! differ by at most [`GAMMA`] spreads of the difference. The chosen radius is the last that
-//! agreed: below it the estimates agree within their noise, so the larger radius, less noisy,
-//! is better; past it the bias has moved the estimate. Two disagreements in a row stop the walk
-//! (one alone is an outlier at that radius, not the bias). A vertex without a value at the
-//! first radius has none.
+//! **The noise model**: moving the vertices off the surface by N(0, σ²) moves a ball's volume
+//! and second moments by sums over the ≈ πr²/A vertices in its disc (A: area per vertex), each ∝
+//! σ; inverted that is a curvature spread C·σ·√(A/π)/r³, C = [`NOISE_GAIN`], measured with
+//! `ball-surface` on noisy spheres (σ = 0.5% and 2% of the diagonal, r = 0.2–0.4;
+//! `tests/all/auto.rs`). σ is the scan's: 1.4826 × the median |offset| (the fifth field of
+//! `ball-surface` or `ball-robust`: the vertex's distance from the surface the ball sees) over
+//! the vertices, the median over the radii: at small radii the surface the ball sees follows the
+//! noise (offsets too small), at radii near the surface's own radii of curvature its shape moves
+//! them (too large). Measured on a sphere and a torus at σ = 0.5% of the diagonal: 0.0169 for
+//! 0.0173, 0.0198 for 0.0202.
+//!
+//! Where no trusted vertex is near, the walk alone chooses; a vertex without a value at the
+//! walk's first radius takes the pooled choice, and one without a value at any radius has none.
 
+use crate::store::schema::COVERED;
 use crate::store::{RECORD, RecordColumns, Records, VertexValues, schema};
+use glam::DVec3;
+use rayon::prelude::*;
+use std::collections::HashMap;
 
-/// C of the spread's noise term (measured, module doc).
+/// C of the noise spread (measured, module doc).
 pub const NOISE_GAIN: f64 = 9.0;
 /// ε of the spread's resolution term: k·r to 0.02% (the clean sphere's error at r/h = 16).
 pub const FLOOR: f64 = 2e-4;
 /// How many spreads of their difference two estimates may differ by and agree.
 pub const GAMMA: f64 = 2.5;
-/// The largest noise spread, times r, of a radius the choice starts from: below it the noise
+/// The largest noise spread, times r, of a radius the walk starts from: below it the noise
 /// moves the vertices by more than the ball can average (estimates with heavy tails).
 pub const INFORMATIVE: f64 = 0.5;
+/// The width of a pooling cell in largest radii of the ladder. Measured on the 50k-triangle
+/// analytic shapes of `scripts/compare-peers` (all 12 cases, against the best fixed radius):
+/// cells of 1 × rₘ reach 1.36× on the noisy sphere, cells of 2 × rₘ at most 1.00×.
+pub const POOL: f64 = 2.0;
+/// Vertices per parallel run of the pooling: fixed, so that the sums are the same for any
+/// number of threads.
+const RUN: usize = 1 << 16;
 
-/// What the choice reads, measured once for the whole scan.
-#[derive(Clone, Debug)]
+/// Each cell's sums of squared changes Δⱼ² and their counts, per ladder step j, of one estimator.
+struct Pool {
+    cells: HashMap<[i64; 3], Vec<[f64; 2]>>,
+}
+
+/// What the choice reads, measured once for the whole scan, and the choice.
 pub struct AutoScale {
     /// The ladder, world units, ascending.
     radii: Vec<f64>,
@@ -48,12 +80,16 @@ pub struct AutoScale {
     pub sigma: f64,
     /// Surface area per vertex A, world units².
     pub area_per_vertex: f64,
+    /// The chosen scale per vertex and estimator slot (vertex major); `u16::MAX`: none.
+    chosen: Vec<u16>,
+    slots: usize,
 }
 
 impl AutoScale {
     /// Measures the noise level from `records` at `radii` (world units, ascending, in scale
-    /// order), whose estimators include one with offsets; `area_per_vertex` is the mesh's.
-    pub fn new(records: &dyn Records, radii: &[f64], area_per_vertex: f64) -> AutoScale {
+    /// order), whose estimators include one with offsets; `area_per_vertex` is the mesh's and
+    /// `positions` its vertices'. Chooses every vertex's scale for every estimator.
+    pub fn new(records: &dyn Records, radii: &[f64], area_per_vertex: f64, positions: &[DVec3]) -> AutoScale {
         let ne = records.estimators().len();
         let e = records.estimators().iter().position(|e| e.imp().fifth_field().name == "offset");
         let n = records.vertex_count();
@@ -74,31 +110,46 @@ impl AutoScale {
             per_scale.sort_by(f64::total_cmp);
             per_scale.get(per_scale.len() / 2).copied().unwrap_or(0.0)
         });
-        AutoScale { radii: radii.to_vec(), sigma: if sigma.is_finite() { sigma } else { 0.0 }, area_per_vertex }
+        let mut auto = AutoScale {
+            radii: radii.to_vec(),
+            sigma: if sigma.is_finite() { sigma } else { 0.0 },
+            area_per_vertex,
+            chosen: vec![u16::MAX; n * ne],
+            slots: ne,
+        };
+        let cell = POOL * radii.last().copied().unwrap_or(1.0);
+        let pools: Vec<Pool> = (0..ne).map(|e| auto.pool(records, e, positions, cell)).collect();
+        let mut chosen = std::mem::take(&mut auto.chosen);
+        chosen.par_chunks_mut(ne).enumerate().for_each(|(v, out)| {
+            for (e, o) in out.iter_mut().enumerate() {
+                *o = auto.pick(records, v, e, positions[v] / cell, &pools[e]).map_or(u16::MAX, |s| s as u16);
+            }
+        });
+        auto.chosen = chosen;
+        auto
     }
 
-    /// The noise part of the spread at radius `r`, C·σ·√(A/π)/r³.
-    fn noise(&self, r: f64) -> f64 {
+    /// The noise spread C·σ·√(A/π)/r³ at radius `r`.
+    pub fn noise(&self, r: f64) -> f64 {
         NOISE_GAIN * self.sigma * (self.area_per_vertex / std::f64::consts::PI).sqrt() / r.powi(3)
     }
 
-    /// The spread s(r) of an estimate at radius `r` (module doc).
+    /// The spread s(r) of an estimate at radius `r`: the noise and the resolution (module doc).
     pub fn spread(&self, r: f64) -> f64 {
         self.noise(r) + FLOOR / r
     }
 
-    /// The scale chosen for vertex `v` and estimator slot `e` (within a scale) of `records`.
-    pub fn choose(&self, records: &dyn Records, v: usize, e: usize) -> Option<usize> {
+    /// The walk's bound for vertex `v`, estimator slot `e` (module doc): the last scale whose
+    /// estimate agreed with the one before; `None` without a value at the first scale.
+    fn walk(&self, records: &dyn Records, v: usize, e: usize) -> Option<usize> {
         let ne = records.estimators().len();
         let k = |s: usize| {
             let rec = records.record(v, s * ne + e);
             (!rec[0].is_nan()).then(|| [rec[0] as f64, rec[1] as f64])
         };
-        // The first informative radius: its noise spread below 1/(2r).
         let j0 = self.radii.iter().position(|&r| self.noise(r) * r <= INFORMATIVE).unwrap_or(self.radii.len() - 1);
         let mut prev = k(j0)?;
-        let mut chosen = j0;
-        let mut strikes = 0;
+        let (mut chosen, mut strikes) = (j0, 0);
         for j in j0 + 1..self.radii.len() {
             let Some(cur) = k(j) else { break };
             let t = GAMMA * (self.spread(self.radii[j]).powi(2) + self.spread(self.radii[j - 1]).powi(2)).sqrt();
@@ -114,6 +165,97 @@ impl AutoScale {
             prev = cur;
         }
         Some(chosen)
+    }
+
+    /// The squared changes of estimator slot `e` from each radius to the next, summed over the
+    /// trusted vertices of each cell (`cell` wide).
+    fn pool(&self, records: &dyn Records, e: usize, positions: &[DVec3], cell: f64) -> Pool {
+        let (ne, m) = (records.estimators().len(), self.radii.len());
+        let steps = m.saturating_sub(1);
+        let runs: Vec<HashMap<[i64; 3], Vec<[f64; 2]>>> = (0..records.vertex_count().div_ceil(RUN))
+            .into_par_iter()
+            .map(|run| {
+                let trusted = |r: &[f32; RECORD]| r[0].is_finite() && r[1].is_finite() && r[11] as f64 >= COVERED;
+                let mut cells: HashMap<[i64; 3], Vec<[f64; 2]>> = HashMap::new();
+                for v in run * RUN..((run + 1) * RUN).min(records.vertex_count()) {
+                    let key = (positions[v] / cell).floor().as_i64vec3().to_array();
+                    let mut prev = records.record(v, e);
+                    for j in 0..steps {
+                        let cur = records.record(v, (j + 1) * ne + e);
+                        if trusted(&prev) && trusted(&cur) {
+                            let d2 = (cur[0] as f64 - prev[0] as f64).powi(2) + (cur[1] as f64 - prev[1] as f64).powi(2);
+                            let sums = cells.entry(key).or_insert_with(|| vec![[0.0; 2]; steps]);
+                            sums[j][0] += d2;
+                            sums[j][1] += 1.0;
+                        }
+                        prev = cur;
+                    }
+                }
+                cells
+            })
+            .collect();
+        // Merged in the runs' order: the same sums for any number of threads.
+        let mut cells: HashMap<[i64; 3], Vec<[f64; 2]>> = HashMap::new();
+        for run in runs {
+            for (key, sums) in run {
+                let to = cells.entry(key).or_insert_with(|| vec![[0.0; 2]; steps]);
+                for (t, s) in to.iter_mut().zip(sums) {
+                    t[0] += s[0];
+                    t[1] += s[1];
+                }
+            }
+        }
+        Pool { cells }
+    }
+
+    /// The scale for vertex `v` at `g` (its position in cell units): the first minimum of the
+    /// estimated mean square error (module doc) among the scales where it has a value, at most
+    /// the walk's bound.
+    fn pick(&self, records: &dyn Records, v: usize, e: usize, g: DVec3, pool: &Pool) -> Option<usize> {
+        let (ne, m) = (records.estimators().len(), self.radii.len());
+        let has = |s: usize| !records.record(v, s * ne + e)[0].is_nan();
+        let bound = self.walk(records, v, e);
+        // Trilinear weights of the eight cell centres around g.
+        let base = (g - 0.5).floor();
+        let f = g - 0.5 - base;
+        let mut num = vec![0.0; m.saturating_sub(1)];
+        let mut den = num.clone();
+        for c in 0..8 {
+            let corner = DVec3::new((c & 1) as f64, (c >> 1 & 1) as f64, (c >> 2) as f64);
+            let w = (corner * f + (DVec3::ONE - corner) * (DVec3::ONE - f)).element_product();
+            if let Some(sums) = pool.cells.get(&(base + corner).as_i64vec3().to_array()) {
+                for (j, s) in sums.iter().enumerate() {
+                    num[j] += w * s[0];
+                    den[j] += w * s[1];
+                }
+            }
+        }
+        let q = |j: usize| (self.radii[j + 1] / self.radii[j]).powi(2);
+        let mut mse: Vec<f64> =
+            (0..m.saturating_sub(1)).map(|j| if den[j] > 0.0 { num[j] / den[j] / (q(j) - 1.0).powi(2) } else { f64::INFINITY }).collect();
+        if m >= 2 {
+            let (a, b) = (self.noise(self.radii[m - 2]).powi(2), self.noise(self.radii[m - 1]).powi(2));
+            let qq = q(m - 2);
+            let bias2 = (mse[m - 2] - (a + b) / (qq - 1.0).powi(2)).max(0.0);
+            mse.push(qq * qq * bias2 + b);
+        } else {
+            mse.push(0.0);
+        }
+        // The first minimum going up: past the surface's features the estimates stop changing
+        // (a ball larger than a limb reads the limb), so later minima are the saturated bias.
+        let known: Vec<usize> = (0..m).filter(|&s| has(s) && mse[s].is_finite()).collect();
+        let first_min = known.windows(2).find(|w| mse[w[1]] >= mse[w[0]]).map(|w| w[0]).or(known.last().copied());
+        match (first_min, bound) {
+            (Some(f), Some(b)) => Some(f.min(b)),
+            (f, b) => f.or(b).or_else(|| (0..m).find(|&s| has(s))),
+        }
+    }
+
+    /// The scale chosen for vertex `v` and estimator slot `e` (within a scale); `None` where
+    /// the vertex has a value at no radius.
+    pub fn choose(&self, v: usize, e: usize) -> Option<usize> {
+        let s = self.chosen[v * self.slots + e];
+        (s != u16::MAX).then_some(s as usize)
     }
 }
 
@@ -137,7 +279,7 @@ impl<'a> AutoValues<'a> {
     fn fill<T: Copy>(&self, v: usize, out: &mut [T], nan: T, radius: impl Fn(f64) -> T, record: impl Fn(usize) -> [T; RECORD]) {
         let ne = self.records.estimators().len();
         for (e, o) in out.chunks_exact_mut(RECORD + 1).enumerate() {
-            match self.auto.choose(self.records, v, e) {
+            match self.auto.choose(v, e) {
                 Some(s) => {
                     o[..RECORD].copy_from_slice(&record(s * ne + e));
                     o[RECORD] = radius(self.auto.radii[s]);

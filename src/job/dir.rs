@@ -1117,7 +1117,11 @@ impl Job {
         let cols = RecordColumns::new(&records);
         let auto = (m.params.auto && feats.is_none()).then(|| {
             let used = (info.vertices - info.unreferenced).max(1) as f64;
-            crate::auto::AutoValues::new(&records, crate::auto::AutoScale::new(&records, &cfg.radii_world, mapped.view().area() / used))
+            let view = mapped.view();
+            crate::auto::AutoValues::new(
+                &records,
+                crate::auto::AutoScale::new(&records, &cfg.radii_world, view.area() / used, view.positions),
+            )
         });
         let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match (&feats, &auto) {
             (Some(f), _) => (f, (0..ns).map(|s| 3 * s).collect()),

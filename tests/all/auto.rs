@@ -16,23 +16,20 @@ fn rms(shape: &Shape, clean: &iicurv::mesh::Mesh, eval: &[bool], k: impl Fn(usiz
 }
 
 /// On the 50k-triangle shapes, `ball-surface` over the default ladder (1%..16% of the diagonal):
-/// the automatic choice is within a bound of the best fixed radius, and it reads the noise
-/// level. Measured here (auto / best fixed, RMS %): sphere σ 0.5% 1.62 / 1.35 (1.20×),
-/// ellipsoid clean 0.36 / 0.07 (5.0×), torus σ 0.5% 4.93 / 2.56 (1.92×), torus σ 2% 11.19 / 8.96
-/// (1.25×); noise read 0.0176 for 0.0173 on the sphere, 0.0200 for 0.0202 on the torus at σ 0.5%,
-/// 0.0536 for 0.0808 at σ 2%. On the clean ellipsoid the anisotropic control took the best fixed
-/// radius from 0.40% to 0.07% and the automatic one only from 0.47% to 0.36%: the walk reads the
-/// facets' offsets as noise and goes past the small radii (the issue's 1.25× is missed there; the
-/// absolute error is bounded below the one before).
+/// the automatic choice is near the best fixed radius of the same ladder (picked by the truth),
+/// and it reads the noise level. Measured here (auto / best fixed, RMS %): sphere σ 0.5% 1.62 /
+/// 1.35 (1.20×), ellipsoid clean 0.07 / 0.07, torus σ 0.5% 2.56 / 2.56, torus σ 2% 11.19 / 8.96
+/// (1.25×); before the pooled error (the walk alone) 1.20×, 5.0×, 1.92×, 1.25×. Where it
+/// misses, the walk's bound stops it: heavy noise is read low (0.054 for 0.081), which narrows
+/// the walk's intervals.
 #[test]
 fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
     let (a, b) = params::AUTO_RANGE;
     for (shape, sigma, bound) in [
         (Shape::Sphere { radius: 1.0 }, 0.005, 1.25),
-        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.0, 5.5),
-        // Issue 14's target is 1.25×; this one misses it (the walk goes past the best radius).
-        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.005, 2.0),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, 1.4),
+        (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.0, 1.05),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.005, 1.05),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, 1.3),
     ] {
         let clean = shape.mesh(0.024);
         let diag = clean.bbox_diagonal();
@@ -43,11 +40,11 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
         cfg.estimators = vec![Estimator::BallSurface];
         let store = job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
         let area = mesh.view().area();
-        let auto = AutoScale::new(&store, &radii, area / mesh.positions.len() as f64);
+        let auto = AutoScale::new(&store, &radii, area / mesh.positions.len() as f64, &mesh.positions);
         let fixed: Vec<f64> =
             (0..radii.len()).map(|s| rms(&shape, &clean, &eval, |v| Some(store.get(v, s)).map(|r| (r[0] as f64, r[1] as f64)))).collect();
         let best = fixed.iter().copied().fold(f64::INFINITY, f64::min);
-        let chosen = |v: usize| auto.choose(&store, v, 0);
+        let chosen = |v: usize| auto.choose(v, 0);
         let err = rms(&shape, &clean, &eval, |v| chosen(v).map(|s| store.get(v, s)).map(|r| (r[0] as f64, r[1] as f64)));
         eprintln!(
             "{shape:?} σ {sigma}: auto {err:.2}% against the best fixed {best:.2}% ({:.2}×); fixed {}; noise read {:.4} for {:.4}",
@@ -57,7 +54,7 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
             sigma * diag
         );
         assert!(err <= bound * best, "{shape:?} σ {sigma}: auto {err} against the best {best}");
-        assert!(sigma > 0.0 || err < 0.40, "{shape:?} clean: auto {err}%");
+        assert!(sigma > 0.0 || err < 0.10, "{shape:?} clean: auto {err}%");
         // Every evaluated vertex has a choice; the noise level read is near the one put in (heavy
         // noise is read low: the surface seen at the smaller radii follows part of it).
         assert!((0..mesh.positions.len()).filter(|&v| eval[v]).all(|v| chosen(v).is_some()));
