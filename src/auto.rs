@@ -7,7 +7,7 @@
 //! surface's estimate grows as r² (the curvature's change across the ball), so from one radius
 //! of the ladder to the next (q = (rⱼ₊₁/rⱼ)² = 2) it changes by (q − 1)·bⱼ: the change
 //! Δⱼ = kⱼ₊₁ − kⱼ is the bias of kⱼ plus the difference of the two noises, mostly kⱼ's own (noise
-//! falls as r⁻³). So E[Δⱼ²]/(q − 1)² estimates kⱼ's mean square error, bias and noise together
+//! falls as r⁻³). So E\[Δⱼ²\]/(q − 1)² estimates kⱼ's mean square error, bias and noise together
 //! (k1 and k2 summed). At the largest radius there is no next one: its bias is q times the one
 //! before (the noise taken out), its noise the model's below. The choice is the first minimum
 //! going up the ladder.
