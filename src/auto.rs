@@ -308,3 +308,78 @@ impl VertexValues for AutoValues<'_> {
         self.cols.needs_double()
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::estimate::Estimator;
+    use crate::mesh::shapes::SplitMix;
+    use crate::store::{ResultStore, Units};
+
+    /// Records on a flat patch whose estimates at radius r are k + b(r) + noise·s₀/r³ (k1 and
+    /// k2 alike, independent per vertex, correlated 0.7 from one radius to the next), with the offsets of noise σ such that the
+    /// model's spread is s₀/r³; the chosen scales and the RMS error of the chosen estimates
+    /// against every fixed rung's.
+    fn choose_on(bias: impl Fn(f64) -> f64, s0: f64) -> (Vec<usize>, f64, Vec<f64>) {
+        const RHO: f64 = 0.7;
+        let (side, k) = (120usize, 1.0);
+        let radii: Vec<f64> = (0..9).map(|j| 0.02 * 2f64.sqrt().powi(j)).collect();
+        let n = side * side;
+        let positions: Vec<DVec3> = (0..n).map(|v| DVec3::new((v % side) as f64, (v / side) as f64, 0.0) / side as f64).collect();
+        let area = 1.0 / n as f64;
+        let sigma = s0 / (NOISE_GAIN * (area / std::f64::consts::PI).sqrt());
+        let mut store = ResultStore::new(n, radii.len(), &[Estimator::BallSurface], Units::of_diagonal(1.0));
+        let mut rng = SplitMix(7);
+        for v in 0..n {
+            // Nested balls share most of their disc: the noise of neighbouring radii correlated.
+            let mut z = [rng.normal(), rng.normal()];
+            for (s, &r) in radii.iter().enumerate() {
+                let mut rec = [0.0; RECORD];
+                for f in 0..2 {
+                    z[f] = RHO * z[f] + (1.0 - RHO * RHO).sqrt() * rng.normal();
+                    rec[f] = k + bias(r) + z[f] * s0 / r.powi(3);
+                }
+                rec[4] = sigma * rng.normal();
+                rec[11] = 1.0;
+                store.put_world(v as u32, s, &rec);
+            }
+        }
+        let auto = AutoScale::new(&store, &radii, area, &positions);
+        let chosen: Vec<usize> = (0..n).map(|v| auto.choose(v, 0).expect("a value")).collect();
+        let rms = |pick: &dyn Fn(usize) -> usize| {
+            let sq: f64 = (0..n).map(|v| (0..2).map(|f| (store.get(v, pick(v))[f] as f64 - k).powi(2)).sum::<f64>()).sum();
+            (sq / (2 * n) as f64).sqrt()
+        };
+        let fixed = (0..radii.len()).map(|s| rms(&|_| s)).collect();
+        (chosen.clone(), rms(&|v| chosen[v]), fixed)
+    }
+
+    /// With a bias growing as r² the choice is the rung of least error: the pooled squared
+    /// changes see where noise stops falling faster than the bias grows.
+    #[test]
+    fn the_choice_is_the_rung_of_least_error() {
+        for (c, s0) in [(2.0, 2e-6), (0.5, 2e-6), (2.0, 2e-5)] {
+            let (chosen, err, fixed) = choose_on(|r| c * r * r, s0);
+            let best = fixed.iter().copied().fold(f64::INFINITY, f64::min);
+            let rung = fixed.iter().position(|&e| e == best).unwrap();
+            let at_best = chosen.iter().filter(|&&s| s == rung).count() as f64 / chosen.len() as f64;
+            // (A few vertices whose walk stops early, at much noisier radii, cost the rest.)
+            assert!(err <= 1.3 * best, "c {c}, s0 {s0}: {err} against the best fixed {best} ({fixed:?})");
+            assert!(at_best > 0.99, "c {c}, s0 {s0}: {at_best} at the best rung {rung}");
+        }
+    }
+
+    /// The bias grows as r² up to r = 0.1, where a feature entering the ball adds 0.02 (too
+    /// little, at these spreads, for the walk to stop), and past it the estimate stops changing
+    /// (the ball reads the whole feature): the squared changes fall to zero there, and the
+    /// choice stays at the first minimum, below the feature. (The least of them would be the
+    /// largest radius, 3× the best error: measured with that rule.)
+    #[test]
+    fn a_feature_past_the_best_radius_does_not_draw_the_choice_up() {
+        let (c, s0) = (2.0, 2e-6);
+        let (chosen, err, fixed) = choose_on(|r| c * r.min(0.1).powi(2) + 0.02 * (1.0 - (-(r - 0.1).max(0.0) / 0.02).exp()), s0);
+        let best = fixed.iter().copied().fold(f64::INFINITY, f64::min);
+        assert!(err <= 1.3 * best, "{err} against the best fixed {best} ({fixed:?})");
+        assert!(chosen.iter().all(|&s| s <= 4), "a radius past the feature: {:?}", chosen.iter().max());
+    }
+}
