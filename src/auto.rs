@@ -59,9 +59,10 @@ pub const GAMMA: f64 = 2.5;
 /// The largest noise spread, times r, of a radius the walk starts from: below it the noise
 /// moves the vertices by more than the ball can average (estimates with heavy tails).
 pub const INFORMATIVE: f64 = 0.5;
-/// The width of a pooling cell in largest radii of the ladder. Measured on the 50k-triangle
-/// analytic shapes of `scripts/compare-peers` (all 12 cases, against the best fixed radius):
-/// cells of 1 × rₘ reach 1.36× on the noisy sphere, cells of 2 × rₘ at most 1.00×.
+/// The width of a pooling cell in largest radii of the ladder. Measured with the rule replayed
+/// on the records of the 50k-triangle analytic shapes of `scripts/compare-peers` (all 12
+/// cases, against the best fixed radius, without the walk's bound): cells of 1 × rₘ reach 1.36×
+/// on the noisy sphere, cells of 2 × rₘ at most 1.00×.
 pub const POOL: f64 = 2.0;
 /// Vertices per parallel run of the pooling: fixed, so that the sums are the same for any
 /// number of threads.
@@ -114,12 +115,12 @@ impl AutoScale {
             radii: radii.to_vec(),
             sigma: if sigma.is_finite() { sigma } else { 0.0 },
             area_per_vertex,
-            chosen: vec![u16::MAX; n * ne],
+            chosen: Vec::new(),
             slots: ne,
         };
         let cell = POOL * radii.last().copied().unwrap_or(1.0);
         let pools: Vec<Pool> = (0..ne).map(|e| auto.pool(records, e, positions, cell)).collect();
-        let mut chosen = std::mem::take(&mut auto.chosen);
+        let mut chosen = vec![u16::MAX; n * ne];
         chosen.par_chunks_mut(ne).enumerate().for_each(|(v, out)| {
             for (e, o) in out.iter_mut().enumerate() {
                 *o = auto.pick(records, v, e, positions[v] / cell, &pools[e]).map_or(u16::MAX, |s| s as u16);
@@ -130,7 +131,7 @@ impl AutoScale {
     }
 
     /// The noise spread C·σ·√(A/π)/r³ at radius `r`.
-    pub fn noise(&self, r: f64) -> f64 {
+    fn noise(&self, r: f64) -> f64 {
         NOISE_GAIN * self.sigma * (self.area_per_vertex / std::f64::consts::PI).sqrt() / r.powi(3)
     }
 
