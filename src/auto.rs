@@ -252,6 +252,27 @@ impl AutoScale {
         }
     }
 
+    /// The 10th, 50th and 90th percentiles of the radius chosen for estimator slot `e` over
+    /// the vertices with a choice (world units; NaN without any).
+    pub fn chosen_radii(&self, e: usize) -> [f64; 3] {
+        let mut count = vec![0usize; self.radii.len()];
+        for c in self.chosen.iter().skip(e).step_by(self.slots.max(1)).filter(|&&c| c != u16::MAX) {
+            count[*c as usize] += 1;
+        }
+        let total: usize = count.iter().sum();
+        [0.1, 0.5, 0.9].map(|q| {
+            let rank = ((total as f64 - 1.0) * q).round() as usize;
+            let mut seen = 0;
+            count
+                .iter()
+                .position(|&c| {
+                    seen += c;
+                    seen > rank
+                })
+                .map_or(f64::NAN, |s| self.radii[s])
+        })
+    }
+
     /// The scale chosen for vertex `v` and estimator slot `e` (within a scale); `None` where
     /// the vertex has a value at no radius.
     pub fn choose(&self, v: usize, e: usize) -> Option<usize> {
@@ -274,6 +295,11 @@ impl<'a> AutoValues<'a> {
         let cols = RecordColumns::new(records);
         let names = cols.names().iter().cloned().chain(schema::auto_names(records.estimators())).collect();
         AutoValues { cols, records, auto, names }
+    }
+
+    /// The automatic scale read.
+    pub fn auto(&self) -> &AutoScale {
+        &self.auto
     }
 
     /// Fills `out` with the chosen record and radius of each estimator, from `record`.

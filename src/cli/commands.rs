@@ -97,9 +97,15 @@ fn summary(s: &OutputSummary, t0: Instant, out: &Path, rep: &Reporter, json: boo
                 "scales": scales, "stages_s": stages, "seconds": num(t0.elapsed().as_secs_f64()),
                 "peak_resident_bytes": peak, "peak_anonymous_bytes": rep.peak_anonymous(),
                 "closed": s.topology.closed(), "turned_faces": s.turned.faces, "warnings": s.warnings().len(),
+                "auto_radius": s.auto_radius.map(|[a, b, c]| serde_json::json!({ "p10": num(a), "p50": num(b), "p90": num(c) })),
             })
         );
         return;
+    }
+    if let Some(r) = s.auto_radius {
+        // Four significant digits, in model units.
+        let [a, b, c] = r.map(|x| format!("{x:.*}", (3 - x.abs().log10().floor() as i64).clamp(0, 12) as usize));
+        say!("iicurv: radius chosen per vertex: median {b} (10th–90th percentile {a}–{c}), model units");
     }
     say!(
         "iicurv: {} vertices, {} scales, NaN {:?}, flagged {:?}, {:.2} s, peak memory {} MiB resident, {} MiB anonymous -> {}",

@@ -299,6 +299,9 @@ pub struct OutputSummary {
     pub double: bool,
     /// Job files found damaged and remade.
     pub remade: Vec<String>,
+    /// With `--radius auto` or a range: the 10th, 50th and 90th percentiles of the radius chosen
+    /// for the first estimator (world units).
+    pub auto_radius: Option<[f64; 3]>,
     /// Per scale, the [`PERCENTILES`] of the first estimator's k1, k2 and H over the vertices
     /// with a value (up to 2²⁰ of them at a fixed stride; world units); empty for features.
     pub percentiles: Vec<[[f64; PERCENTILES.len()]; 3]>,
@@ -1123,6 +1126,7 @@ impl Job {
                 crate::auto::AutoScale::new(&records, &cfg.radii_world, view.area() / used, view.positions),
             )
         });
+        summary.auto_radius = auto.as_ref().map(|a| a.auto().chosen_radii(0));
         let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match (&feats, &auto) {
             (Some(f), _) => (f, (0..ns).map(|s| 3 * s).collect()),
             (None, Some(a)) => (a, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),

@@ -76,7 +76,7 @@ fn radius_ranges_on_the_command_line() {
     let input = dir.path().join("s.ply");
     write_mesh(&Shape::Sphere { radius: 1.0 }.mesh(0.05).with_normal_noise(0.005, 3), &input, false);
     let out = dir.path().join("o.csv");
-    iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"4%..16%", &"--progress", &"none"]);
+    let (_, err) = iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"4%..16%", &"--progress", &"none", &"--summary", &"json"]);
     let text = std::fs::read_to_string(&out).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     assert!(header.contains(&"ballsurface_k1_r4") && !header.contains(&"ballsurface_k1_r5"), "five scales: {header:?}");
@@ -84,11 +84,21 @@ fn radius_ranges_on_the_command_line() {
     let k1 = header.iter().position(|&h| h == "ballsurface_k1_auto").unwrap();
     let diag = 2.0 * 3f64.sqrt() * 1.0;
     let ladder: Vec<f64> = (0..5).map(|i| 0.04 * 2f64.powf(i as f64 / 2.0)).collect();
+    let mut chosen = Vec::new();
     for line in text.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         let r: f64 = f[col].parse().unwrap();
         assert!(ladder.iter().any(|&x| (r / (x * diag) - 1.0).abs() < 0.02), "radius {r} is not one of the ladder's");
         assert!((f[k1].parse::<f64>().unwrap() - 1.0).abs() < 0.2, "{line}");
+        chosen.push(r);
+    }
+    // The summary's percentiles of the chosen radius are the columns'.
+    chosen.sort_by(f64::total_cmp);
+    let summary: serde_json::Value = serde_json::from_str(err.lines().last().unwrap()).unwrap();
+    for (q, name) in [(0.1, "p10"), (0.5, "p50"), (0.9, "p90")] {
+        let want = chosen[((chosen.len() - 1) as f64 * q).round() as usize];
+        let got = summary["auto_radius"][name].as_f64().unwrap();
+        assert!((got / want - 1.0).abs() < 1e-6, "{name}: summary {got}, columns {want}");
     }
     // The library's range gives the same choice and values as the command line's columns.
     let (mesh, _) = iicurv::read_mesh(&input).unwrap();
