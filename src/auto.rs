@@ -297,11 +297,6 @@ impl<'a> AutoValues<'a> {
         AutoValues { cols, records, auto, names }
     }
 
-    /// The automatic scale read.
-    pub fn auto(&self) -> &AutoScale {
-        &self.auto
-    }
-
     /// Fills `out` with the chosen record and radius of each estimator, from `record`.
     fn fill<T: Copy>(&self, v: usize, out: &mut [T], nan: T, radius: impl Fn(f64) -> T, record: impl Fn(usize) -> [T; RECORD]) {
         let ne = self.records.estimators().len();

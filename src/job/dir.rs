@@ -1121,12 +1121,10 @@ impl Job {
         let auto = (m.params.auto && feats.is_none()).then(|| {
             let used = (info.vertices - info.unreferenced).max(1) as f64;
             let view = mapped.view();
-            crate::auto::AutoValues::new(
-                &records,
-                crate::auto::AutoScale::new(&records, &cfg.radii_world, view.area() / used, view.positions),
-            )
+            crate::auto::AutoScale::new(&records, &cfg.radii_world, view.area() / used, view.positions)
         });
-        summary.auto_radius = auto.as_ref().map(|a| a.auto().chosen_radii(0));
+        summary.auto_radius = auto.as_ref().map(|a| a.chosen_radii(0));
+        let auto = auto.map(|a| crate::auto::AutoValues::new(&records, a));
         let (inner, first_field): (&dyn VertexValues, Vec<usize>) = match (&feats, &auto) {
             (Some(f), _) => (f, (0..ns).map(|s| 3 * s).collect()),
             (None, Some(a)) => (a, (0..ns).map(|s| s * cfg.estimators.len() * RECORD).collect()),
