@@ -148,40 +148,27 @@ fn catmull_rom(t: f64) -> [f64; 4] {
 /// The unit ball's moments cut by C at (k1, k2) (k·r, clamped to [−1, 1]), in C's frame.
 fn local(k1: f64, k2: f64) -> Local {
     let t = table();
-    let at = |k: f64| {
+    // Per axis: the first of the four table points and their weights. Beyond the table's ends
+    // the missing point is extrapolated quadratically, 3p₀ − 3p₁ + p₂, which folds into the
+    // weights of the points inside.
+    let at = |k: f64| -> (usize, [f64; 4]) {
         let u = (k.clamp(-1.0, 1.0) + 1.0) * STEPS as f64;
         let i = (u.floor() as usize).min(N - 2);
-        (i, u - i as f64)
-    };
-    let ((i, ti), (j, tj)) = (at(k1), at(k2));
-    let (wi, wj) = (catmull_rom(ti), catmull_rom(tj));
-    // Beyond the table's ends the missing point is extrapolated quadratically: 3p₀ − 3p₁ + p₂.
-    let get = |a: isize, b: isize| {
-        let ends = |x: isize| -> [(usize, f64); 3] {
-            match x {
-                -1 => [(0, 3.0), (1, -3.0), (2, 1.0)],
-                x if x == N as isize => [(N - 1, 3.0), (N - 2, -3.0), (N - 3, 1.0)],
-                x => [(x as usize, 1.0), (0, 0.0), (0, 0.0)],
-            }
-        };
-        let mut out = [0.0; 5];
-        for (p, wp) in ends(a) {
-            for (q, wq) in ends(b) {
-                if wp * wq != 0.0 {
-                    for k in 0..5 {
-                        out[k] += wp * wq * t[p * N + q][k];
-                    }
-                }
-            }
+        let w = catmull_rom(u - i as f64);
+        match i {
+            0 => (0, [w[1] + 3.0 * w[0], w[2] - 3.0 * w[0], w[3] + w[0], 0.0]),
+            i if i == N - 2 => (N - 4, [0.0, w[0] + w[3], w[1] - 3.0 * w[3], w[2] + 3.0 * w[3]]),
+            i => (i - 1, w),
         }
-        out
     };
+    let ((i, wi), (j, wj)) = (at(k1), at(k2));
     let mut s = [0.0; 5];
-    for (di, wa) in wi.iter().enumerate() {
-        for (dj, wb) in wj.iter().enumerate() {
-            let v = get(i as isize + di as isize - 1, j as isize + dj as isize - 1);
+    for (a, wa) in wi.iter().enumerate() {
+        let row = &t[(i + a) * N + j..(i + a) * N + j + 4];
+        for (v, wb) in row.iter().zip(wj) {
+            let w = wa * wb;
             for k in 0..5 {
-                s[k] += wa * wb * v[k];
+                s[k] += w * v[k];
             }
         }
     }
