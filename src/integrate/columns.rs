@@ -616,6 +616,17 @@ impl BallKernel {
         // sign; use the positive form.
         let ctl = ctl.map(|c| Control { s: [c.s[0], c.s[1], if c.s[2] == 0.0 { 1e-30 } else { c.s[2] }, c.s[3], c.s[4], c.s[5]], ..c });
         let outside = ctl.iter().any(|c| c.s[2] < 0.0);
+        // The same AVX2 operations, with AVX-512's 32 registers where there are (the control's
+        // per-lane coefficients then stay in registers: 3% faster, `cargo bench --bench columns`).
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512vl") {
+            #[target_feature(enable = "avx2,avx512f,avx512vl")]
+            fn avx512(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES], outside: bool) -> [Moments; LANES] {
+                if outside { control_batch::<A8, true>(pat, pts, ctl) } else { control_batch::<A8, false>(pat, pts, ctl) }
+            }
+            // SAFETY: the feature was detected at run time.
+            return unsafe { avx512(&self.pat, pts, &ctl, outside) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             #[target_feature(enable = "avx2")]
@@ -1015,24 +1026,14 @@ pub fn corrected_ball_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
     BallKernel::new(r).corrected(cols, &[p])[0]
 }
 
-/// ∫_a^b z^m Σ c_k z^k dz.
-fn poly_int(c: &[f64], m: i32, a: f64, b: f64) -> f64 {
-    c.iter()
-        .enumerate()
-        .map(|(k, ck)| {
-            let e = k as i32 + m + 1;
-            ck * (b.powi(e) - a.powi(e)) / e as f64
-        })
-        .sum()
-}
-
 /// Exact moments of B(r, p) ∩ C (the control solid of [`control_moments`]), centred on p.
 ///
 /// In the frame with z along n, C is the ball of radius 1/κ centred at −n/κ (κ > 0). The two
 /// spheres meet at z₀ = −κr²/2; below it the cross-section is the ball's disc, a² = r² − z²,
-/// above it C's, a² = −z² − 2z/κ. Then V = ∫πa², ∫z = ∫πa²z, ∫z² = ∫πa²z², ∫x² = ∫πa⁴/4.
-/// For κ < 0, C is the complement of the mirrored κ > 0 solid: full ball minus mirrored lens.
-/// κ = 0 gives the half ball ([`half_ball_exact`]). Each term is O(1) as κ → 0 (no cancellation).
+/// above it C's, a² = −z² − 2z/κ. Then V = ∫πa², ∫z = ∫πa²z, ∫z² = ∫πa²z², ∫x² = ∫πa⁴/4,
+/// integrated in closed form piece by piece. For κ < 0, C is the complement of the mirrored
+/// κ > 0 solid: full ball minus mirrored lens. κ = 0 gives the half ball
+/// ([`half_ball_exact`]). Each term is O(1) as κ → 0 (no cancellation: u·z₀² = κr⁴/4).
 pub fn control_exact(r: f64, n: DVec3, kappa: f64) -> Moments {
     let k = kappa.abs();
     let (v, mz, mzz, mxx) = if k == 0.0 {
@@ -1040,24 +1041,20 @@ pub fn control_exact(r: f64, n: DVec3, kappa: f64) -> Moments {
         (h.v, h.m1[2], h.m2[2], h.m2[0])
     } else {
         let pi = std::f64::consts::PI;
-        let z0 = -k * r * r / 2.0;
-        let r2 = r * r;
-        // Piece 1: a² = r² − z², a⁴ = r⁴ − 2r²z² + z⁴ on [−r, z0].
-        let a2 = [r2, 0.0, -1.0];
-        let a4 = [r2 * r2, 0.0, -2.0 * r2, 0.0, 1.0];
-        // Piece 2: a² = −2z/κ − z², a⁴ = 4z²/κ² + 4z³/κ + z⁴ on [z0, 0].
-        let b2 = [0.0, -2.0 / k, -1.0];
-        let b4 = [0.0, 0.0, 4.0 / (k * k), 4.0 / k, 1.0];
-        let both = |c1: &[f64], c2: &[f64], m: i32| poly_int(c1, m, -r, z0) + poly_int(c2, m, z0, 0.0);
-        let v = pi * both(&a2, &b2, 0);
-        let mz = pi * both(&a2, &b2, 1);
-        let mzz = pi * both(&a2, &b2, 2);
-        let mxx = pi / 4.0 * both(&a4, &b4, 0);
+        let (r2, u, z) = (r * r, 1.0 / k, -k * r * r / 2.0);
+        let (r3, r4, r5) = (r2 * r, r2 * r2, r2 * r2 * r);
+        let (z2, z3, z4, z5) = (z * z, z * z * z, z * z * z * z, z * z * z * z * z);
+        // Piece 1, a² = r² − z² on [−r, z₀]; piece 2, a² = −2uz − z² on [z₀, 0].
+        let v = r2 * (z + r) - (z3 + r3) / 3.0 + u * z2 + z3 / 3.0;
+        let mz = r2 * (z2 - r2) / 2.0 - (z4 - r4) / 4.0 + 2.0 * u * z3 / 3.0 + z4 / 4.0;
+        let mzz = r2 * (z3 + r3) / 3.0 - (z5 + r5) / 5.0 + u * z4 / 2.0 + z5 / 5.0;
+        let mxx = r4 * (z + r) - 2.0 * r2 * (z3 + r3) / 3.0 + (z5 + r5) / 5.0 - 4.0 * u * u * z3 / 3.0 - u * z4 - z5 / 5.0;
+        let (v, mz, mzz, mxx) = (pi * v, pi * mz, pi * mzz, pi / 4.0 * mxx);
         if kappa > 0.0 {
             (v, mz, mzz, mxx)
         } else {
-            let full_v = 4.0 / 3.0 * pi * r.powi(3);
-            let full_2 = 4.0 / 15.0 * pi * r.powi(5);
+            let full_v = 4.0 / 3.0 * pi * r3;
+            let full_2 = 4.0 / 15.0 * pi * r5;
             (full_v - v, mz, full_2 - mzz, full_2 - mxx)
         }
     };
@@ -1080,10 +1077,10 @@ fn control_of(m: &Moments, r: f64) -> Option<(Control, Moments)> {
     let (a, b, c) = (e1.dot(j * e1), e1.dot(j * e2), e2.dot(j * e2));
     // The 2×2 eigen-decomposition: λ2 − λ1 = 2·half; λ2's eigenvector (λ2 − c, b) or
     // (b, λ2 − a), whichever is the longer (any direction where λ1 = λ2).
-    let half = ((a - c) / 2.0).hypot(b);
+    let half = ((a - c) * (a - c) / 4.0 + b * b).sqrt();
     let l2 = (a + c) / 2.0 + half;
     let (x, y) = if a >= c { (l2 - c, b) } else { (b, l2 - a) };
-    let len = x.hypot(y);
+    let len = (x * x + y * y).sqrt();
     let d2 = if len > 0.0 { (e1 * x + e2 * y) / len } else { e1 };
     let d1 = n.cross(d2);
     let g = 24.0 * half / (std::f64::consts::PI * r.powi(6));
@@ -1130,8 +1127,9 @@ mod tests {
         (cols, pts)
     }
 
-    /// AVX2 and portable passes give the same bits, on one-, two- and no-interval columns, near
-    /// the rectangle's edge, and for spheres and quadrics of either sign as controls.
+    /// AVX2 and portable passes give the same bits (and the control pass compiled for AVX-512's
+    /// registers), on one-, two- and no-interval columns, near the rectangle's edge, and for
+    /// spheres and quadrics of either sign as controls.
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn kernels_agree_bit_for_bit() {
@@ -1171,6 +1169,15 @@ mod tests {
             // SAFETY: AVX2 was detected above.
             let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
+            if std::is_x86_feature_detected!("avx512vl") {
+                #[target_feature(enable = "avx2,avx512f,avx512vl")]
+                fn avx512(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 2] {
+                    [control_batch::<A8, false>(pat, pts, ctl), control_batch::<A8, true>(pat, pts, ctl)]
+                }
+                // SAFETY: AVX-512 was detected.
+                let wide = unsafe { avx512(&pat, &b, &ctl) };
+                assert_eq!(format!("{:?}", &portable[1..]), format!("{wide:?}"), "the control compiled with AVX-512 registers");
+            }
         }
     }
 
