@@ -242,9 +242,30 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     let units = Units::of_diagonal(mesh.bbox_diagonal());
     let mut store = ResultStore::new(mesh.positions.len(), cfg.radii_world.len(), &cfg.estimators, units);
     let ne = cfg.estimators.len();
-    let mut reports = Vec::new();
     let bbox = mesh.bbox();
-    let (topology, patches, oriented) = orient(mesh.view(), usize::MAX);
+    // The plans and binnings (which read no face's winding) while the faces are oriented.
+    let ((topology, patches, oriented), (plans, bins, mut reports)) = rayon::join(
+        || orient(mesh.view(), usize::MAX),
+        || {
+            let (mut plans, mut bins, mut reports) = (Vec::new(), Vec::new(), Vec::new());
+            for &r in &cfg.radii_world {
+                let t = Instant::now();
+                let sp = ScalePlan::new(bbox, r, cfg);
+                let bin = Binning::new(&sp.plan, mesh.view(), eval, &mem_alloc).expect("anonymous buffers do not fail");
+                reports.push(ScaleReport {
+                    radius_world: r,
+                    h_world: sp.plan.frame.h,
+                    radius_used_vox: sp.radius_used_vox(),
+                    tiles: bin.len(),
+                    setup_seconds: t.elapsed().as_secs_f64(),
+                    ..Default::default()
+                });
+                plans.push(sp);
+                bins.push(bin);
+            }
+            (plans, bins, reports)
+        },
+    );
     let turned;
     let mesh = if oriented.turned.faces == 0 {
         mesh
@@ -256,22 +277,6 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
     let view = MeshView { pieces: &patches.pieces, ..mesh.view() };
     let solid = Solid::new(topology.closed(), oriented.orient, mesh.viewpoint);
     let t0 = Instant::now();
-    let (mut plans, mut bins) = (Vec::new(), Vec::new());
-    for &r in &cfg.radii_world {
-        let t = Instant::now();
-        let sp = ScalePlan::new(bbox, r, cfg);
-        let bin = Binning::new(&sp.plan, view, eval, &mem_alloc).expect("anonymous buffers do not fail");
-        reports.push(ScaleReport {
-            radius_world: r,
-            h_world: sp.plan.frame.h,
-            radius_used_vox: sp.radius_used_vox(),
-            tiles: bin.len(),
-            setup_seconds: t.elapsed().as_secs_f64(),
-            ..Default::default()
-        });
-        plans.push(sp);
-        bins.push(bin);
-    }
     let todo: Vec<(usize, usize)> = bins.iter().enumerate().flat_map(|(s, b)| (0..b.len()).map(move |k| (s, k))).collect();
     let (mut done, total) = (0, todo.len());
     let _ = run_tiles(&plans, view, solid, &bins, &todo, cfg, units, |s, t: TileResult| -> Result<(), ()> {

@@ -137,16 +137,33 @@ impl FaceSets {
 
 /// The counts of [`Topology`], and `sets` joined across the manifold edges; with `sets`, also
 /// each vertex's piece ([`Patches::pieces`]).
-fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option<&mut FaceSets>) -> (Topology, Vec<u32>) {
-    let mut pieces = UnionFind::new(vertices);
-    let mut used = vec![false; vertices];
-    for t in triangles {
-        for &v in t {
-            used[v as usize] = true;
-        }
-        pieces.union(t[0], t[1]);
-        pieces.union(t[0], t[2]);
-    }
+fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, sets: Option<&mut FaceSets>) -> (Topology, Vec<u32>) {
+    let sets_wanted = sets.is_some();
+    // The pieces (by shared vertices) are joined while the edges are matched.
+    let ((mut pieces, used), (mut rims, on_rim, boundary_edges, nonmanifold_edges)) = rayon::join(
+        || {
+            let mut pieces = UnionFind::new(vertices);
+            let mut used = vec![false; vertices];
+            for t in triangles {
+                for &v in t {
+                    used[v as usize] = true;
+                }
+                pieces.union(t[0], t[1]);
+                pieces.union(t[0], t[2]);
+            }
+            (pieces, used)
+        },
+        || edges(triangles, vertices, budget, sets),
+    );
+    let roots = |uf: &mut UnionFind, keep: &[bool]| (0..vertices as u32).filter(|&v| keep[v as usize] && uf.find(v) == v).count();
+    let t = Topology { boundary_edges, boundary_loops: roots(&mut rims, &on_rim), nonmanifold_edges, pieces: roots(&mut pieces, &used) };
+    let of = if sets_wanted { (0..vertices as u32).map(|v| pieces.find(v)).collect() } else { Vec::new() };
+    (t, of)
+}
+
+/// The edges of [`scan`]: the rims joined across the boundary edges, which vertices lie on one,
+/// the boundary and non-manifold edges counted, and `sets` joined across the manifold edges.
+fn edges(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option<&mut FaceSets>) -> (UnionFind, Vec<bool>, usize, usize) {
     let mut rims = UnionFind::new(vertices);
     let mut on_rim = vec![false; vertices];
     let (mut boundary_edges, mut nonmanifold_edges) = (0, 0);
@@ -226,10 +243,7 @@ fn scan(triangles: &[[u32; 3]], vertices: usize, budget: usize, mut sets: Option
         }
         lo = hi;
     }
-    let roots = |uf: &mut UnionFind, keep: &[bool]| (0..vertices as u32).filter(|&v| keep[v as usize] && uf.find(v) == v).count();
-    let t = Topology { boundary_edges, boundary_loops: roots(&mut rims, &on_rim), nonmanifold_edges, pieces: roots(&mut pieces, &used) };
-    let of = if sets.is_some() { (0..vertices as u32).map(|v| pieces.find(v)).collect() } else { Vec::new() };
-    (t, of)
+    (rims, on_rim, boundary_edges, nonmanifold_edges)
 }
 
 impl std::fmt::Display for Topology {

@@ -71,14 +71,20 @@ pub struct Oriented {
 /// The topology of `mesh` (world units), its faces' [`Patches`] and their orientation, the edge
 /// passes using about `budget` bytes ([`Topology::with_patches`]).
 pub fn orient(mesh: MeshView, budget: usize) -> (Topology, Patches, Oriented) {
-    let (topology, patches) = Topology::with_patches(mesh.triangles, mesh.positions.len(), budget);
-    let oriented = Oriented::of(mesh, &patches);
+    // The columns' crossings do not depend on the patches: found while the edges are matched.
+    let (lo, hi) = mesh.bbox();
+    let ((topology, patches), hits) = rayon::join(
+        || Topology::with_patches(mesh.triangles, mesh.positions.len(), budget),
+        || crossings(mesh.positions, mesh.triangles, lo, hi),
+    );
+    let oriented = Oriented::of(mesh, &patches, &hits);
     (topology, patches, oriented)
 }
 
 impl Oriented {
-    /// The orientation of `mesh`'s faces, whose [`Patches`] are `patches`.
-    fn of(mesh: MeshView, patches: &Patches) -> Oriented {
+    /// The orientation of `mesh`'s faces, whose [`Patches`] are `patches`, from the crossings
+    /// of the voting grid's columns ([`crossings`]).
+    fn of(mesh: MeshView, patches: &Patches, hits: &[(i64, f64, i8, u32)]) -> Oriented {
         let (positions, triangles) = (mesh.positions, mesh.triangles);
         let np = patches.closed.len();
         let (lo, hi) = mesh.bbox();
@@ -88,7 +94,7 @@ impl Oriented {
         // Each crossing's patch and place along the column, sorted by patch: a crossing's rank
         // in its run is the number of its own patch's crossings below it.
         let mut own: Vec<(u32, usize)> = Vec::new();
-        for col in crossings(positions, triangles, lo, hi).chunk_by(|x, y| x.0 == y.0).filter(|col| col.len() % 2 == 0) {
+        for col in hits.chunk_by(|x, y| x.0 == y.0).filter(|col| col.len() % 2 == 0) {
             own.clear();
             for (i, &(_, _, d, f)) in col.iter().enumerate() {
                 let (p, v) = (patches.patch[f as usize], i64::from(d) * if i % 2 == 0 { 1 } else { -1 });
