@@ -1177,6 +1177,8 @@ mod tests {
                 // SAFETY: AVX-512 was detected.
                 let wide = unsafe { avx512(&pat, &b, &ctl) };
                 assert_eq!(format!("{:?}", &portable[1..]), format!("{wide:?}"), "the control compiled with AVX-512 registers");
+            } else if k == 0 {
+                eprintln!("SKIPPED: no AVX-512 here, the control compiled for its registers is not compared");
             }
         }
     }
