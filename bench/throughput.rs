@@ -36,8 +36,6 @@ fn case(name: &str, mesh: &Mesh, shape: Option<&Shape>, radius: f64, integ: Inte
 }
 
 fn main() {
-    // As the `iicurv` binary runs.
-    iicurv::malloc::retain_freed_memory();
     let threads: usize = std::env::var("IICURV_BENCH_THREADS")
         .ok()
         .and_then(|s| s.parse().ok())

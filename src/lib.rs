@@ -54,7 +54,6 @@ pub mod estimate;
 pub mod features;
 pub mod integrate;
 pub mod job;
-pub mod malloc;
 pub mod mesh;
 pub mod occupancy;
 pub mod output;

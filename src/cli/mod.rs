@@ -25,7 +25,6 @@ macro_rules! say {
 
 /// Entry point of the binary: returns the process exit code.
 pub fn main() -> i32 {
-    crate::malloc::retain_freed_memory();
     let args = match Args::try_parse() {
         Ok(a) => a,
         Err(e) => {
