@@ -590,6 +590,23 @@ impl BallKernel {
         pts: &[DVec3; LANES],
         sheets: &[Sheet; LANES],
     ) -> [([Moments; LANES], [Cover; LANES]); 2] {
+        // The same operations with AVX-512's registers where there are: 3–4% faster at r/h = 16
+        // and 32 in `bench/throughput.rs`, the same at 8.
+        #[cfg(target_arch = "x86_64")]
+        if std::is_x86_feature_detected!("avx512vl") {
+            #[target_feature(enable = "avx2,avx512f,avx512vl")]
+            fn avx512<const SHEET: bool, const DUAL: bool>(
+                pat: &DiscPattern,
+                cols: &ColumnSet,
+                z: Option<&ZColumns>,
+                pts: &[DVec3; LANES],
+                sheets: &[Sheet; LANES],
+            ) -> [([Moments; LANES], [Cover; LANES]); 2] {
+                raw_batch::<A8, SHEET, DUAL>(pat, cols, z, pts, sheets)
+            }
+            // SAFETY: the feature was detected at run time.
+            return unsafe { avx512::<SHEET, DUAL>(&self.pat, cols, z, pts, sheets) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx2") {
             #[target_feature(enable = "avx2")]
@@ -617,7 +634,8 @@ impl BallKernel {
         let ctl = ctl.map(|c| Control { s: [c.s[0], c.s[1], if c.s[2] == 0.0 { 1e-30 } else { c.s[2] }, c.s[3], c.s[4], c.s[5]], ..c });
         let outside = ctl.iter().any(|c| c.s[2] < 0.0);
         // The same AVX2 operations, with AVX-512's 32 registers where there are (the control's
-        // per-lane coefficients then stay in registers: 3% faster, `cargo bench --bench columns`).
+        // per-lane coefficients then stay in registers: 3% faster, `cargo bench --bench columns`;
+        // so for the raw pass, below).
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx512vl") {
             #[target_feature(enable = "avx2,avx512f,avx512vl")]
@@ -1127,7 +1145,7 @@ mod tests {
         (cols, pts)
     }
 
-    /// AVX2 and portable passes give the same bits (and the control pass compiled for AVX-512's
+    /// AVX2 and portable passes give the same bits (and the passes compiled for AVX-512's
     /// registers), on one-, two- and no-interval columns, near the rectangle's edge, and for
     /// spheres and quadrics of either sign as controls.
     #[test]
@@ -1171,14 +1189,18 @@ mod tests {
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
             if std::is_x86_feature_detected!("avx512vl") {
                 #[target_feature(enable = "avx2,avx512f,avx512vl")]
-                fn avx512(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 2] {
-                    [control_batch::<A8, false>(pat, pts, ctl), control_batch::<A8, true>(pat, pts, ctl)]
+                fn avx512(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 3] {
+                    [
+                        raw_batch::<A8, false, false>(pat, cols, None, pts, &NO_SHEETS)[0].0,
+                        control_batch::<A8, false>(pat, pts, ctl),
+                        control_batch::<A8, true>(pat, pts, ctl),
+                    ]
                 }
                 // SAFETY: AVX-512 was detected.
-                let wide = unsafe { avx512(&pat, &b, &ctl) };
-                assert_eq!(format!("{:?}", &portable[1..]), format!("{wide:?}"), "the control compiled with AVX-512 registers");
+                let wide = unsafe { avx512(&pat, &cols, &b, &ctl) };
+                assert_eq!(format!("{portable:?}"), format!("{wide:?}"), "the passes compiled with AVX-512 registers");
             } else if k == 0 {
-                eprintln!("SKIPPED: no AVX-512 here, the control compiled for its registers is not compared");
+                eprintln!("SKIPPED: no AVX-512 here, the passes compiled for its registers are not compared");
             }
         }
     }
@@ -1218,7 +1240,7 @@ mod tests {
     }
 
     /// The thin reading taken in the same pass as the other (`DUAL`) is the thin pass's, bit
-    /// for bit, and leaves the other reading as it is; portable and AVX2 alike.
+    /// for bit, and leaves the other reading as it is; portable, AVX2 and AVX-512 alike.
     #[test]
     fn thin_reading_in_the_same_pass_is_the_thin_pass() {
         let (cols, pts, sheets) = shell();
@@ -1246,6 +1268,14 @@ mod tests {
                     }
                     // SAFETY: AVX2 was detected.
                     assert_eq!(portable, unsafe { avx2(&pat, cols, b, sh) });
+                    if std::is_x86_feature_detected!("avx512vl") {
+                        #[target_feature(enable = "avx2,avx512f,avx512vl")]
+                        fn avx512(pat: &DiscPattern, cols: &ColumnSet, b: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
+                            passes::<A8>(pat, cols, b, sh)
+                        }
+                        // SAFETY: AVX-512 was detected.
+                        assert_eq!(portable, unsafe { avx512(&pat, cols, b, sh) }, "with AVX-512 registers");
+                    }
                 }
                 let [(m, c), _] = raw_batch::<P8, true, false>(&pat, cols, None, b, sh);
                 thin += (0..LANES).filter(|&l| c[l].thin(12.0, m[l].v)).count();
