@@ -33,8 +33,9 @@
 //! list of column offsets from its cell, the [`DiscPattern`], so there is no per-ball row loop,
 //! no ragged row end and no sum across lanes. A lane's result therefore does not depend on which
 //! balls share its batch (nor would it on the lane width). Both passes run in `f32` with `f64` sums (the precision
-//! argument is at [`DiscPattern`]); the AVX2 version is chosen at run time, and the portable one
-//! runs the same operations in the same order (tested bit for bit).
+//! argument is at [`DiscPattern`]); the AVX2 version is chosen at run time (compiled with AVX-512's
+//! 32 registers where the CPU has them, the same operations), and the portable one runs the same
+//! operations in the same order (tested bit for bit).
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::avx2::A8;
@@ -635,7 +636,7 @@ impl BallKernel {
         let outside = ctl.iter().any(|c| c.s[2] < 0.0);
         // The same AVX2 operations, with AVX-512's 32 registers where there are (the control's
         // per-lane coefficients then stay in registers: 3% faster, `cargo bench --bench columns`;
-        // so for the raw pass, below).
+        // as for the raw pass, above).
         #[cfg(target_arch = "x86_64")]
         if std::is_x86_feature_detected!("avx512vl") {
             #[target_feature(enable = "avx2,avx512f,avx512vl")]
