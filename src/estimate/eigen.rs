@@ -90,7 +90,7 @@ fn isolated_vector(a: &[[f64; 3]; 3]) -> Option<DVec3> {
         + b(0, 2) * (b(0, 1) * b(1, 2) - b(1, 1) * b(0, 2));
     let phi = (det / 2.0).clamp(-1.0, 1.0).acos() / 3.0;
     // cos(φ + 2π/3) = −(cos φ + √3 sin φ)/2, with sin φ ≥ 0 for φ in [0, π/3].
-    let (c, s) = (phi.cos(), phi.sin());
+    let (s, c) = phi.sin_cos();
     let hi = q + 2.0 * p * c;
     let lo = q - p * (c + 3f64.sqrt() * s);
     let mid = 3.0 * q - hi - lo;
@@ -104,8 +104,8 @@ fn isolated_vector(a: &[[f64; 3]; 3]) -> Option<DVec3> {
         r
     };
     let (r0, r1, r2) = (row(0), row(1), row(2));
-    let c = [r0.cross(r1), r0.cross(r2), r1.cross(r2)];
-    let best = c.into_iter().max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()))?;
+    let crosses = [r0.cross(r1), r0.cross(r2), r1.cross(r2)];
+    let best = crosses.into_iter().max_by(|x, y| x.length_squared().total_cmp(&y.length_squared()))?;
     (best.length_squared() > 0.0 && best.is_finite()).then(|| best.normalize())
 }
 

@@ -490,6 +490,39 @@ impl<W: W4> Sums<W> {
     }
 }
 
+/// Evaluates `body` with the lane type `S` of the best build for this CPU: AVX2 compiled with
+/// AVX-512's 32 registers, AVX2, or portable. Each runs the same operations in the same order,
+/// so gives the same bits (tested); the SIMD builds are chosen by run-time detection, which is
+/// what makes them sound. Returns from the calling function.
+macro_rules! dispatch {
+    ($(<$(const $c:ident: $ct:ty),*>)? ($($arg:ident: $ty:ty = $val:expr),*) -> $ret:ty, $S:ident => $body:expr) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            #[target_feature(enable = "avx2,avx512f,avx512vl")]
+            fn avx512$(<$(const $c: $ct),*>)?($($arg: $ty),*) -> $ret {
+                type $S = A8;
+                $body
+            }
+            #[target_feature(enable = "avx2")]
+            fn avx2$(<$(const $c: $ct),*>)?($($arg: $ty),*) -> $ret {
+                type $S = A8;
+                $body
+            }
+            if std::is_x86_feature_detected!("avx512vl") {
+                // SAFETY: the features were detected at run time.
+                return unsafe { avx512$(::<$($c),*>)?($($val),*) };
+            }
+            if std::is_x86_feature_detected!("avx2") {
+                // SAFETY: the feature was detected at run time.
+                return unsafe { avx2$(::<$($c),*>)?($($val),*) };
+            }
+        }
+        type $S = P8;
+        $(let $arg: $ty = $val;)*
+        $body
+    }};
+}
+
 /// The columns integrator at one radius: the disc pattern, and the passes over it.
 pub struct BallKernel {
     pat: DiscPattern,
@@ -591,39 +624,10 @@ impl BallKernel {
         pts: &[DVec3; LANES],
         sheets: &[Sheet; LANES],
     ) -> [([Moments; LANES], [Cover; LANES]); 2] {
-        // The same operations with AVX-512's registers where there are: 3–4% faster at r/h = 16
-        // and 32 in `bench/throughput.rs`, the same at 8.
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512vl") {
-            #[target_feature(enable = "avx2,avx512f,avx512vl")]
-            fn avx512<const SHEET: bool, const DUAL: bool>(
-                pat: &DiscPattern,
-                cols: &ColumnSet,
-                z: Option<&ZColumns>,
-                pts: &[DVec3; LANES],
-                sheets: &[Sheet; LANES],
-            ) -> [([Moments; LANES], [Cover; LANES]); 2] {
-                raw_batch::<A8, SHEET, DUAL>(pat, cols, z, pts, sheets)
-            }
-            // SAFETY: the feature was detected at run time.
-            return unsafe { avx512::<SHEET, DUAL>(&self.pat, cols, z, pts, sheets) };
-        }
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            #[target_feature(enable = "avx2")]
-            fn avx2<const SHEET: bool, const DUAL: bool>(
-                pat: &DiscPattern,
-                cols: &ColumnSet,
-                z: Option<&ZColumns>,
-                pts: &[DVec3; LANES],
-                sheets: &[Sheet; LANES],
-            ) -> [([Moments; LANES], [Cover; LANES]); 2] {
-                raw_batch::<A8, SHEET, DUAL>(pat, cols, z, pts, sheets)
-            }
-            // SAFETY: the feature was detected at run time.
-            return unsafe { avx2::<SHEET, DUAL>(&self.pat, cols, z, pts, sheets) };
-        }
-        raw_batch::<P8, SHEET, DUAL>(&self.pat, cols, z, pts, sheets)
+        // AVX-512's registers: 3–4% faster at r/h = 16 and 32 in `bench/throughput.rs`, the same at 8.
+        dispatch!(<const SHEET: bool, const DUAL: bool> (pat: &DiscPattern = &self.pat, cols: &ColumnSet = cols, z: Option<&ZColumns> = z,
+            pts: &[DVec3; LANES] = pts, sheets: &[Sheet; LANES] = sheets) -> [([Moments; LANES], [Cover; LANES]); 2],
+            S => raw_batch::<S, SHEET, DUAL>(pat, cols, z, pts, sheets))
     }
 
     /// Discrete moments, with the same columns and chords as [`BallKernel::raw`], of the
@@ -634,28 +638,11 @@ impl BallKernel {
         // sign; use the positive form.
         let ctl = ctl.map(|c| Control { s: [c.s[0], c.s[1], if c.s[2] == 0.0 { 1e-30 } else { c.s[2] }, c.s[3], c.s[4], c.s[5]], ..c });
         let outside = ctl.iter().any(|c| c.s[2] < 0.0);
-        // The same AVX2 operations, with AVX-512's 32 registers where there are (the control's
-        // per-lane coefficients then stay in registers: 3% faster, `cargo bench --bench columns`;
-        // as for the raw pass, above).
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx512vl") {
-            #[target_feature(enable = "avx2,avx512f,avx512vl")]
-            fn avx512(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES], outside: bool) -> [Moments; LANES] {
-                if outside { control_batch::<A8, true>(pat, pts, ctl) } else { control_batch::<A8, false>(pat, pts, ctl) }
-            }
-            // SAFETY: the feature was detected at run time.
-            return unsafe { avx512(&self.pat, pts, &ctl, outside) };
-        }
-        #[cfg(target_arch = "x86_64")]
-        if std::is_x86_feature_detected!("avx2") {
-            #[target_feature(enable = "avx2")]
-            fn avx2(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES], outside: bool) -> [Moments; LANES] {
-                if outside { control_batch::<A8, true>(pat, pts, ctl) } else { control_batch::<A8, false>(pat, pts, ctl) }
-            }
-            // SAFETY: the feature was detected at run time.
-            return unsafe { avx2(&self.pat, pts, &ctl, outside) };
-        }
-        if outside { control_batch::<P8, true>(&self.pat, pts, &ctl) } else { control_batch::<P8, false>(&self.pat, pts, &ctl) }
+        // AVX-512's registers: the per-lane coefficients stay in registers, 3% faster (`cargo bench
+        // --bench columns`).
+        dispatch!((pat: &DiscPattern = &self.pat, pts: &[DVec3; LANES] = pts, ctl: &[Control; LANES] = &ctl, outside: bool = outside)
+            -> [Moments; LANES],
+            S => if outside { control_batch::<S, true>(pat, pts, ctl) } else { control_batch::<S, false>(pat, pts, ctl) })
     }
 }
 

@@ -77,17 +77,16 @@ pub fn orient(mesh: MeshView, budget: usize) -> (Topology, Patches, Oriented) {
         || Topology::with_patches(mesh.triangles, mesh.positions.len(), budget),
         || crossings(mesh.positions, mesh.triangles, lo, hi),
     );
-    let oriented = Oriented::of(mesh, &patches, &hits);
+    let oriented = Oriented::of(mesh, (lo, hi), &patches, &hits);
     (topology, patches, oriented)
 }
 
 impl Oriented {
-    /// The orientation of `mesh`'s faces, whose [`Patches`] are `patches`, from the crossings
-    /// of the voting grid's columns ([`crossings`]).
-    fn of(mesh: MeshView, patches: &Patches, hits: &[(i64, f64, i8, u32)]) -> Oriented {
+    /// The orientation of `mesh`'s faces (bounding box `(lo, hi)`), whose [`Patches`] are
+    /// `patches`, from the crossings of the voting grid's columns ([`crossings`]).
+    fn of(mesh: MeshView, (lo, hi): (DVec3, DVec3), patches: &Patches, hits: &[(i64, f64, i8, u32)]) -> Oriented {
         let (positions, triangles) = (mesh.positions, mesh.triangles);
         let np = patches.closed.len();
-        let (lo, hi) = mesh.bbox();
         // Each crossing's vote, in its face's winding as it is (+1: as parity says), and whether
         // the other patches' crossings below it are odd in number (+1) or even (−1).
         let (mut votes, mut nested, mut all) = (vec![0i64; np], vec![0i64; np], 0i64);
