@@ -372,7 +372,7 @@ impl<S: F8> SheetLanes<S> {
 /// tangent plane stands in, counted where it crosses the chord; in a thin ball it stands in
 /// uncounted (the interval would bring the other wall back). `far` marks the lanes of a
 /// partial column with no end within the reach otherwise: they take the z-columns' state, one
-/// by one ([`sheet_segments`]). Unflipped afterwards.
+/// by one ([`far_segment`]). Unflipped afterwards.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
 fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S) -> Sheeted<S> {
@@ -423,7 +423,7 @@ fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S
     let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(lost)));
     let plane = missing.max(one.sub(found).mul(sh.thin));
     // A partial column with no crossing within the reach, where the plane does not stand in:
-    // it is read one by one, from the z-columns ([`sheet_segments`]).
+    // it is read one by one, from the z-columns ([`far_segment`]).
     let far = one.sub(plane).mul(beyond).mul(sh.partial);
     // Extrapolated where the plane crosses the chord (elsewhere it only says which side of the
     // sheet the whole chord lies on).
@@ -679,12 +679,14 @@ impl Control {
 /// the same results.
 ///
 /// With `SHEET`, each lane integrates its ball's one-sided solid instead ([`sheet_interval`],
-/// [`sheet_segments`] for the columns read one by one) and counts its [`Cover`]; without, the
+/// [`sheet_many`] for the columns read one by one) and counts its [`Cover`]; without, the
 /// solid of the even-odd intervals (a column of one oriented crossing is then empty, as its
 /// parity intervals are). The one-sided pass gathers every lane whose ball reaches one
-/// interval of its column or none ([`ColumnSet::pairs`], then [`ColumnSet::near_one`]) and
-/// reads only the other lanes one by one (thin walls: the columns there have several
-/// intervals, of which a ball mostly reaches one). With `DUAL` as well, the second result is
+/// interval of its column or none ([`ColumnSet::pairs`], then what
+/// [`ColumnSet::near_intervals`] reads) and sheets the others, read one by one, together
+/// (thin walls: the columns there have several intervals, of which a ball mostly reaches one;
+/// on counter.ply 12% of the lanes' columns are read so, a third of them with five or more
+/// intervals within the reach). With `DUAL` as well, the second result is
 /// every lane read as thin ([`Sheet::thin`]) over the same columns in the same pass, where a
 /// wall runs on from the batch before ([`BallKernel::corrected_sheets`]); else it is zero.
 #[inline(always)]
@@ -707,9 +709,7 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
     let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
     let pz = pts.map(|p| p.z);
     let sh = SheetLanes::<S>::new(sheets, pat.r);
-    // With `DUAL`, the second reading: every lane thin.
-    let thin_sheets: [Sheet; LANES] = sheets.map(|s| Sheet { thin: true, ..s });
-    let (inner, reach) = ((INNER * pat.r) as f32, (pat.r + REACH) as f32);
+    let reach = (pat.r + REACH) as f32;
     // Per reading: the counters, the sums, a run's sums.
     let (mut ext, mut other) = ([S::splat(0.0); 2], [S::splat(0.0); 2]);
     let mut sums = [Sums::<S::W>::new(), Sums::<S::W>::new()];
@@ -721,6 +721,8 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
     let near = |l: usize, (i, j): (i64, i64), buf: &mut Vec<[f64; 2]>| {
         cols.near_intervals(i, j, |z| (z - pz[l]) as f32, reach, !sheets[l].partial, buf)
     };
+    // Their intervals across lanes, relative to p.
+    let mut ivs: Vec<(S, S)> = Vec::new();
     for run in &pat.runs {
         let mut acc = [[S::splat(0.0); 6]; 2];
         let (dy, row) = run_row(&c, run);
@@ -730,6 +732,8 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
             // Lanes whose column is read one by one, per reading: every lane outside the
             // rectangle, else the lanes whose column the gathered values do not settle.
             let (mut need, mut gathered) = ([[true; LANES]; 2], [false; LANES]);
+            // Lanes whose intervals are read (into `bufs`) one by one.
+            let mut read = [false; LANES];
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let at = S::index_add(base, run.dj * nx as i32 + o.di);
@@ -760,11 +764,24 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                     }
                     if a.any_nan() {
                         // Lanes of more intervals: gathered all the same where the ball reaches
-                        // one of them or none.
+                        // one of them or none, as `near_intervals` reads them (kept for the
+                        // lanes read one by one below), or as `near_one` does where it reads
+                        // nothing of a partial one-sided column (no crossing within the reach:
+                        // then at most one).
                         let (mut aa, mut bb) = (a.to_array(), b.to_array());
                         for l in 0..LANES {
+                            if !aa[l].is_nan() {
+                                continue;
+                            }
                             let (i, j) = col(l);
-                            if let Some(v) = aa[l].is_nan().then(|| cols.near_one(i, j, |z| (z - pz[l]) as f32, reach)).flatten() {
+                            near(l, col(l), &mut bufs[l]);
+                            let one = if sheets[l].partial && bufs[l].is_empty() && cols.is_delta(i, j) {
+                                cols.near_one(i, j, |z| (z - pz[l]) as f32, reach)
+                            } else {
+                                (bufs[l].len() <= 1).then(|| bufs[l].first().copied())
+                            };
+                            read[l] = one.is_none();
+                            if let Some(v) = one {
                                 let [x, y] = v.unwrap_or([BIG; 2]);
                                 (aa[l], bb[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
                             }
@@ -810,52 +827,68 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                 }
             }
             if SHEET {
-                // (A lane the thin reading reads one by one, the other reading does too.)
                 let (dxs, dys, ws) = (ch[0].to_array(), dy.to_array(), ch[2].to_array());
                 let (mut e, mut ot) = ([[0.0f32; LANES]; 2], [[0.0f32; LANES]; 2]);
                 let (mut seg_a, mut seg_b) = ([[BIG as f32; LANES]; 2], [[BIG as f32; LANES]; 2]);
-                // Each lane's one-sided solid is at most one segment, or its even-odd intervals
-                // (never in the thin reading).
-                let mut whole = [false; LANES];
+                // The lanes whose intervals are read, lane by lane, and then sheeted together.
                 for l in (0..LANES).filter(|&l| need[0][l]) {
                     if gathered[l] {
                         // `far`: its one interval or none has no end within the reach, which is
-                        // all [`sheet_segments`] would find of it.
+                        // all [`sheet_many`] would find of it.
                         let (seg, [_, x]) = far_segment(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], reach, z);
                         (e[0][l], [seg_a[0][l], seg_b[0][l]]) = (x, seg);
                         continue;
                     }
-                    near(l, col(l), &mut bufs[l]);
-                    for (k, sheet) in [&sheets[l], &thin_sheets[l]].into_iter().enumerate().take(1 + DUAL as usize) {
-                        if !need[k][l] {
-                            continue;
-                        }
-                        let (seg, [o, x]) = sheet_segments(col(l), pz[l], sheet, dxs[l], dys[l], ws[l], [inner, reach], z, &bufs[l]);
-                        e[k][l] = x;
-                        if o < 0.0 {
-                            debug_assert_eq!(k, 0, "a thin reading is one segment");
-                            whole[l] = true;
-                            ot[k][l] = -1.0 - o;
-                        } else {
-                            ot[k][l] = o;
-                            [seg_a[k][l], seg_b[k][l]] = seg;
+                    debug_assert!(!DUAL || need[1][l], "a lane read one by one is read so in both readings");
+                    if !read[l] {
+                        near(l, col(l), &mut bufs[l]);
+                        read[l] = true;
+                    }
+                }
+                // Each read lane's intervals relative to p, padded with empty ones.
+                let n = (0..LANES).filter(|&l| read[l]).map(|l| bufs[l].len()).max().unwrap_or(0);
+                ivs.clear();
+                for m in 0..n {
+                    let (mut a, mut b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
+                    for l in (0..LANES).filter(|&l| read[l]) {
+                        if let Some(&[x, y]) = bufs[l].get(m) {
+                            (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
                         }
                     }
+                    ivs.push((S::from_array(a), S::from_array(b)));
+                }
+                let mut whole = S::splat(0.0);
+                if !DUAL && sh.plain && !sh.any_partial && !o.inner {
+                    // As for the gathered lanes: the column keeps its intervals.
+                    whole = S::from_array(read.map(|r| r as u8 as f32));
+                } else if read.contains(&true) {
+                    let got = sheet_many::<S, DUAL>(&sh, &ivs, ch[0], dy, ch[2]);
+                    let (far_l, whole_l) = (got.far.to_array(), got.whole.to_array());
+                    let (ext_l, other_l) = (got.ext.to_array(), got.other.to_array());
+                    let segs = got.seg.map(|(a, b)| (a.to_array(), b.to_array()));
+                    for l in (0..LANES).filter(|&l| read[l]) {
+                        for k in 0..1 + DUAL as usize {
+                            (e[k][l], ot[k][l]) = (ext_l[l], other_l[l]);
+                            (seg_a[k][l], seg_b[k][l]) = (segs[k].0[l], segs[k].1[l]);
+                        }
+                        if far_l[l] > 0.5 {
+                            let (seg, [_, x]) = far_segment(col(l), pz[l], &sheets[l], dxs[l], dys[l], ws[l], reach, z);
+                            (e[0][l], [seg_a[0][l], seg_b[0][l]]) = (x, seg);
+                        }
+                        debug_assert!(whole_l[l] < 0.5 || far_l[l] < 0.5);
+                    }
+                    whole = S::from_array(std::array::from_fn(|l| if read[l] { whole_l[l] } else { 0.0 }));
                 }
                 for k in 0..1 + DUAL as usize {
                     ext[k] = ext[k].add(S::from_array(e[k]));
                     other[k] = other[k].add(S::from_array(ot[k]));
                     clip_add(&mut acc[k], &ch, S::from_array(seg_a[k]), S::from_array(seg_b[k]));
                 }
-                let ivs: [&[[f64; 2]]; LANES] = std::array::from_fn(|l| if whole[l] { &bufs[l][..] } else { &[] });
-                for m in 0..ivs.iter().map(|v| v.len()).max().unwrap_or(0) {
-                    let (mut a, mut b) = ([BIG as f32; LANES], [BIG as f32; LANES]);
-                    for l in 0..LANES {
-                        if let Some(&[x, y]) = ivs[l].get(m) {
-                            (a[l], b[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
-                        }
+                // Lanes whose one-sided solid is their intervals (never in the thin reading).
+                if whole.to_array().iter().any(|&w| w > 0.5) {
+                    for &(a, b) in ivs.iter() {
+                        clip_add(&mut acc[0], &ch, S::select_ge(whole, half, a, big), S::select_ge(whole, half, b, big));
                     }
-                    clip_add(&mut acc[0], &ch, S::from_array(a), S::from_array(b));
                 }
                 continue;
             }
@@ -881,73 +914,91 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
     })
 }
 
-/// The one-sided solid of column `col` for one ball (centre height `pz`, its [`Sheet`], offsets
-/// dx, dy and half-chord w), the column read one by one: `iv`, the intervals the ball reads of
-/// it ([`ColumnSet::near_intervals`], in `f32` relative to p as the gathered path compares), and
-/// of these the top nearest the tangent plane within the window as the sheet (in the frame
-/// where the solid lies below). Returns the segment relative to p and (other, extrapolated): `other`
-/// is negative when the intervals `iv` are to be used instead (a column without the sheet, or
-/// not thin), −1 − the number of other sheets in the chord of an inner-disc column (half-chord
-/// beyond `inner`), else that number; `extrapolated` is 1 when the tangent plane stood in.
-#[allow(clippy::too_many_arguments)]
-fn sheet_segments(
-    (i, j): (i64, i64),
-    pz: f64,
-    sh: &Sheet,
-    dx: f32,
-    dy: f32,
-    w: f32,
-    [inner, reach]: [f32; 2],
-    z: Option<&ZColumns>,
-    iv: &[[f64; 2]],
-) -> ([f32; 2], [f32; 2]) {
-    // In `f32`, as [`sheet_interval`] computes, so that a column gives the same solid on either
-    // path (which path a column takes depends on its neighbours, and so on the tiling).
-    let sgn: f32 = if sh.below { 1.0 } else { -1.0 };
-    let z0 = (sh.gx as f32 * dx + sh.gy as f32 * dy) * sgn;
-    let (win, far) = (sh.window as f32, FAR);
-    // Each interval relative to p in the frame where the solid lies below: (bottom, top).
-    let flipped = |k: usize| {
-        let [a, b] = iv[k];
-        let (x, y) = (((a - pz) as f32) * sgn, ((b - pz) as f32) * sgn);
+/// The one-sided solid of a column read one by one, lane by lane: `iv`, the intervals each
+/// ball reads of it ([`ColumnSet::near_intervals`], relative to p in `f32`, padded with empty
+/// [`BIG`] ones), and of these the top nearest the tangent plane within the window and the
+/// reach as the sheet (in each lane's frame flipped so that the solid lies below). As
+/// [`sheet_interval`] does for one interval: with the sheet found, a thin ball takes everything
+/// below it (another sheet counted where the sheet's own interval ends inside the chord with
+/// nothing solid just below it: a wall's other face, not the folds of a noisy surface, which
+/// have more solid just below), any other ball its intervals (`whole`); without it, the tangent
+/// plane stands in where the sheet is missing (an open ball; near a rim, where the plane
+/// crosses the chord but no end does, or no end lies within the reach) and in a thin ball, and
+/// a partial column with no end within the reach is `far` ([`far_segment`]); else the
+/// intervals. (In `f32`, with the operations of [`sheet_interval`], so that a column gives the
+/// same solid on either path: which path it takes depends on its neighbours, and so on the
+/// tiling.)
+#[inline(always)]
+fn sheet_many<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, iv: &[(S, S)], dx: S, dy: S, w: S) -> Many<S> {
+    let (zero, one, half) = (S::splat(0.0), S::splat(1.0), S::splat(0.5));
+    let (nw, nbig, inf, ninf) = (zero.sub(w), S::splat(-BIG as f32), S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY));
+    // (Helpers as functions, not closures, so that they inline into the AVX2 kernels.)
+    #[inline(always)]
+    fn abs<S: F8>(x: S) -> S {
+        x.max(S::splat(0.0).sub(x))
+    }
+    #[inline(always)]
+    fn flipped<S: F8>((a, b): (S, S), sgn: S) -> (S, S) {
+        let (x, y) = (a.mul(sgn), b.mul(sgn));
         (x.min(y), x.max(y))
-    };
-    let finite = |z: f32| z.abs() < far;
-    // The sheet: the top nearest the plane within the window and the reach.
-    let (mut best, mut end_in, mut near) = (None::<(usize, f32)>, false, false);
+    }
+    // 1 where z is finite and within ±h.
+    #[inline(always)]
+    fn within<S: F8>(z: S, h: S) -> S {
+        let (zero, one) = (S::splat(0.0), S::splat(1.0));
+        S::select_lt(abs(z), S::splat(FAR), S::select_lt(zero.sub(h), z, S::select_lt(z, h, one, zero), zero), zero)
+    }
+    let z0 = sh.gx.mul(dx).add(sh.gy.mul(dy)).mul(sh.sgn);
+    // The sheet's distance from the plane (∞ while none), top and bottom, and the top of the
+    // interval just below it in the flipped frame (−∞ for none): the one before where the
+    // solid lies below unflipped, the one after otherwise (padding flips below everything).
+    let (mut best, mut top, mut bottom, mut under) = (inf, zero, zero, ninf);
+    let (mut end_in, mut near, mut prev) = (zero, zero, ninf);
     for k in 0..iv.len() {
-        let (lo, hi) = flipped(k);
-        end_in |= (finite(lo) && lo.abs() < w) || (finite(hi) && hi.abs() < w);
-        near |= (finite(lo) && lo.abs() < reach) || (finite(hi) && hi.abs() < reach);
-        let d = (hi - z0).abs();
-        if finite(hi) && hi.abs() <= reach && d <= win && best.is_none_or(|(_, b)| d < (b - z0).abs()) {
-            best = Some((k, hi));
-        }
+        let (lo, hi) = flipped(iv[k], sh.sgn);
+        let next = if k + 1 < iv.len() { flipped(iv[k + 1], sh.sgn).1 } else { ninf };
+        end_in = end_in.max(within(lo, w)).max(within(hi, w));
+        near = near.max(within(lo, sh.reach)).max(within(hi, sh.reach));
+        let d = abs(hi.sub(z0));
+        let cand = S::select_ge(sh.reach, abs(hi), S::select_ge(sh.win, d, S::select_lt(d, best, one, zero), zero), zero);
+        best = S::select_ge(cand, half, d, best);
+        top = S::select_ge(cand, half, hi, top);
+        bottom = S::select_ge(cand, half, lo, bottom);
+        under = S::select_ge(cand, half, S::select_ge(sh.sgn, zero, prev, next), under);
+        prev = hi;
     }
-    let back = |lo: f32, hi: f32| {
-        let (a, b) = (sgn * lo, sgn * hi);
-        [a.min(b), a.max(b)]
-    };
-    let crosses = (z0.abs() < w) as u8 as f32;
-    match best {
-        Some((k, top)) => {
-            // Another sheet: the bottom of the sheet's own interval inside the chord with nothing
-            // solid just below it (a wall's other face, not the folds of a noisy surface, which
-            // have more solid just below).
-            let (lo, _) = flipped(k);
-            let below = if sgn > 0.0 { k.checked_sub(1) } else { Some(k + 1).filter(|&n| n < iv.len()) };
-            let wall = finite(lo) && lo > -w && !below.is_some_and(|n| flipped(n).1 > -w);
-            let other = (wall && w > inner) as u8 as f32;
-            if sh.thin { (back(-BIG as f32, top), [other, 0.0]) } else { ([0.0; 2], [-1.0 - other, 0.0]) }
-        }
-        None if sh.open || (sh.rim && ((crosses > 0.0 && !end_in) || !near)) => (back(-BIG as f32, z0), [0.0, crosses]),
-        None if sh.thin => (back(-BIG as f32, z0), [0.0; 2]),
-        None if sh.partial && !near => far_segment((i, j), pz, sh, dx, dy, w, reach, z),
-        None => ([0.0; 2], [-1.0, 0.0]),
-    }
+    let found = S::select_lt(best, inf, one, zero);
+    let wall = S::select_lt(abs(bottom), S::splat(FAR), S::select_lt(nw, bottom, S::select_lt(nw, under, zero, one), zero), zero);
+    let other = found.mul(wall).mul(S::select_lt(sh.inner, w, one, zero));
+    let crosses = S::select_lt(abs(z0), w, one, zero);
+    let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(crosses.mul(one.sub(end_in)).max(one.sub(near)))));
+    let plane = missing.max(one.sub(found).mul(sh.thin));
+    let far = one.sub(found).mul(one.sub(plane)).mul(sh.partial).mul(one.sub(near));
+    let whole = one.sub(found.mul(sh.thin)).mul(one.sub(plane)).mul(one.sub(far));
+    let (big, sheet) = (S::splat(BIG as f32), S::select_ge(found, half, top, z0));
+    // Everything below the sheet, unflipped.
+    let (a, b) = flipped((nbig, sheet), sh.sgn);
+    let thin = if DUAL { (a, b) } else { (big, big) };
+    let (a, b) = (S::select_ge(whole, half, big, a), S::select_ge(whole, half, big, b));
+    Many { seg: [(a, b), thin], whole, ext: missing.mul(crosses), other, far }
 }
 
-/// [`sheet_segments`] of a partial column with no crossing within the reach of p (`far`), where
+/// What [`sheet_many`] gives a column, lane by lane.
+struct Many<S> {
+    /// The one-sided segment ([`BIG`, `BIG`] where `whole`), and (with `DUAL`) the thin reading's.
+    seg: [(S, S); 2],
+    /// 1 where the one-sided solid is the column's intervals.
+    whole: S,
+    /// 1 where the plane stood in for the sheet across the chord (either reading).
+    ext: S,
+    /// 1 where another sheet crossed the chord in the inner disc (either reading).
+    other: S,
+    /// 1 for a partial lane with no crossing within the reach, where the plane does not stand
+    /// in (never in the thin reading).
+    far: S,
+}
+
+/// [`sheet_many`] of a partial column with no crossing within the reach of p (`far`), where
 /// the tangent plane does not stand in: the chord lies wholly on one side, which the complete
 /// z-columns through it tell where one is trusted there; else the tangent plane tells it
 /// (counted where it crosses the chord).

@@ -630,7 +630,10 @@ impl ColumnSet {
             }
         }
         let iv = &self.iv[self.start[k] as usize..self.start[k + 1] as usize];
-        out.extend(iv.iter().filter(|&&[a, b]| rel(b) >= -reach && rel(a) <= reach));
+        // Sorted and disjoint: a run of them.
+        let first = iv.iter().position(|&[_, b]| rel(b) >= -reach).unwrap_or(iv.len());
+        let n = iv[first..].iter().take_while(|&&[a, _]| rel(a) <= reach).count();
+        out.extend_from_slice(&iv[first..first + n]);
     }
 
     /// [`ColumnSet::near_intervals`] where it gives one interval or none (the same solid up to
