@@ -380,19 +380,11 @@ fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S
     let (fa, fb) = (a.mul(sh.sgn), b.mul(sh.sgn));
     let (lo, hi) = (fa.min(fb), fa.max(fb));
     let z0 = sh.gx.mul(dx).add(sh.gy.mul(dy)).mul(sh.sgn);
-    let d = hi.sub(z0);
-    let dist = d.max(zero.sub(d));
     // found: a top within the window of the plane and within the reach of p.
-    let found = S::select_ge(sh.reach, hi.max(zero.sub(hi)), S::select_ge(sh.win, dist, one, zero), zero);
+    let found = S::select_ge(sh.reach, abs(hi), S::select_ge(sh.win, abs(hi.sub(z0)), one, zero), zero);
     // Another sheet: the found interval's bottom inside the chord, in the inner disc.
     let other = found.mul(S::select_lt(zero.sub(w), lo, one, zero)).mul(S::select_lt(sh.inner, w, one, zero));
-    // (Helpers as functions, not closures, so that they inline into the AVX2 kernels.)
-    #[inline(always)]
-    fn within<S: F8>(lo: S, hi: S, h: S) -> S {
-        let (zero, one, nh) = (S::splat(0.0), S::splat(1.0), S::splat(0.0).sub(h));
-        S::select_lt(nh, lo, S::select_lt(lo, h, one, zero), zero).max(S::select_lt(nh, hi, S::select_lt(hi, h, one, zero), zero))
-    }
-    let within = |h: S| within(lo, hi, h);
+    let within = |h: S| within(lo, h).max(within(hi, h));
     let half = S::splat(0.5);
     // With `DUAL`, the reading of every lane as thin too (the same values as with `thin` set
     // below): everything below the sheet, or below the plane where the sheet is not found (so
@@ -433,6 +425,19 @@ fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S
     // Back to the lane's frame.
     let (ua, ub) = (lo2.mul(sh.sgn), hi2.mul(sh.sgn));
     Sheeted { ab: [(ua.min(ub), ua.max(ub)), thin(missing)], ext, other, far }
+}
+
+/// |x|, lane by lane (a function, not a closure, so that it inlines into the AVX2 kernels).
+#[inline(always)]
+fn abs<S: F8>(x: S) -> S {
+    x.max(S::splat(0.0).sub(x))
+}
+
+/// 1 where −h < z < h, lane by lane, else 0.
+#[inline(always)]
+fn within<S: F8>(z: S, h: S) -> S {
+    let (zero, one) = (S::splat(0.0), S::splat(1.0));
+    S::select_lt(zero.sub(h), z, S::select_lt(z, h, one, zero), zero)
 }
 
 /// What [`sheet_interval`] gives a column, lane by lane.
@@ -732,8 +737,6 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
             // Lanes whose column is read one by one, per reading: every lane outside the
             // rectangle, else the lanes whose column the gathered values do not settle.
             let (mut need, mut gathered) = ([[true; LANES]; 2], [false; LANES]);
-            // Lanes whose intervals are read (into `bufs`) one by one.
-            let mut read = [false; LANES];
             if inside {
                 // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
                 let at = S::index_add(base, run.dj * nx as i32 + o.di);
@@ -764,8 +767,8 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                     }
                     if a.any_nan() {
                         // Lanes of more intervals: gathered all the same where the ball reaches
-                        // one of them or none, as `near_intervals` reads them (kept for the
-                        // lanes read one by one below), or as `near_one` does where it reads
+                        // one of them or none, as `near_intervals` reads them (kept in `bufs`
+                        // for the lanes read one by one below), or as `near_one` does where it reads
                         // nothing of a partial one-sided column (no crossing within the reach:
                         // then at most one).
                         let (mut aa, mut bb) = (a.to_array(), b.to_array());
@@ -780,7 +783,6 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                             } else {
                                 (bufs[l].len() <= 1).then(|| bufs[l].first().copied())
                             };
-                            read[l] = one.is_none();
                             if let Some(v) = one {
                                 let [x, y] = v.unwrap_or([BIG; 2]);
                                 (aa[l], bb[l]) = ((x - pz[l]) as f32, (y - pz[l]) as f32);
@@ -840,11 +842,12 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                         continue;
                     }
                     debug_assert!(!DUAL || need[1][l], "a lane read one by one is read so in both readings");
-                    if !read[l] {
+                    // (Inside the rectangle, read already: the lanes its gathered values left.)
+                    if !inside {
                         near(l, col(l), &mut bufs[l]);
-                        read[l] = true;
                     }
                 }
+                let read: [bool; LANES] = std::array::from_fn(|l| need[0][l] && !gathered[l]);
                 // Each read lane's intervals relative to p, padded with empty ones.
                 let n = (0..LANES).filter(|&l| read[l]).map(|l| bufs[l].len()).max().unwrap_or(0);
                 ivs.clear();
@@ -934,19 +937,9 @@ fn sheet_many<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, iv: &[(S, S)], dx: S,
     let (nw, nbig, inf, ninf) = (zero.sub(w), S::splat(-BIG as f32), S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY));
     // (Helpers as functions, not closures, so that they inline into the AVX2 kernels.)
     #[inline(always)]
-    fn abs<S: F8>(x: S) -> S {
-        x.max(S::splat(0.0).sub(x))
-    }
-    #[inline(always)]
     fn flipped<S: F8>((a, b): (S, S), sgn: S) -> (S, S) {
         let (x, y) = (a.mul(sgn), b.mul(sgn));
         (x.min(y), x.max(y))
-    }
-    // 1 where z is finite and within ±h.
-    #[inline(always)]
-    fn within<S: F8>(z: S, h: S) -> S {
-        let (zero, one) = (S::splat(0.0), S::splat(1.0));
-        S::select_lt(abs(z), S::splat(FAR), S::select_lt(zero.sub(h), z, S::select_lt(z, h, one, zero), zero), zero)
     }
     let z0 = sh.gx.mul(dx).add(sh.gy.mul(dy)).mul(sh.sgn);
     // The sheet's distance from the plane (∞ while none), top and bottom, and the top of the
@@ -968,7 +961,8 @@ fn sheet_many<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, iv: &[(S, S)], dx: S,
         prev = hi;
     }
     let found = S::select_lt(best, inf, one, zero);
-    let wall = S::select_lt(abs(bottom), S::splat(FAR), S::select_lt(nw, bottom, S::select_lt(nw, under, zero, one), zero), zero);
+    // (An end at ±BIG is never inside the chord.)
+    let wall = S::select_lt(nw, bottom, S::select_lt(nw, under, zero, one), zero);
     let other = found.mul(wall).mul(S::select_lt(sh.inner, w, one, zero));
     let crosses = S::select_lt(abs(z0), w, one, zero);
     let missing = one.sub(found).mul(sh.open.max(sh.rim.mul(crosses.mul(one.sub(end_in)).max(one.sub(near)))));
