@@ -32,10 +32,12 @@
 //! **Kernels.** Eight balls at a time, one per lane (`integrate::lanes`): every lane walks the same
 //! list of column offsets from its cell, the [`DiscPattern`], so there is no per-ball row loop,
 //! no ragged row end and no sum across lanes. A lane's result therefore does not depend on which
-//! balls share its batch (nor would it on the lane width). Both passes run in `f32` with `f64` sums (the precision
-//! argument is at [`DiscPattern`]); the AVX2 version is chosen at run time (compiled with AVX-512's
-//! 32 registers where the CPU has them, the same operations), and the portable one runs the same
-//! operations in the same order (tested bit for bit).
+//! balls share its batch (nor would it on the lane width). Both passes run in `f32` with `f64`
+//! sums (the precision argument is at [`DiscPattern`]), products that are summed at once fused
+//! (one rounding, 6–15% off both passes, `cargo bench --bench columns`); the AVX2 and FMA version
+//! is chosen at run time (compiled with AVX-512's 32 registers where the CPU has them, the same
+//! operations), and the portable one runs the same operations in the same order, its fused
+//! multiply-adds IEEE's as the instruction's are (tested bit for bit).
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::avx2::A8;
@@ -164,26 +166,30 @@ fn run_row<S: F8>(c: &Cell<S>, run: &Run) -> (S, S) {
 #[inline(always)]
 fn chord<S: F8>(c: &Cell<S>, row: S, o: &Offset) -> [S; 3] {
     let dx = S::splat(o.x).sub(c.fx);
-    let rem = S::splat(o.r0).add(S::splat(o.two_x).mul(c.fx)).add(row);
+    let rem = S::splat(o.two_x).mul_add(c.fx, S::splat(o.r0)).add(row);
     [dx, dx.mul(dx), rem.max(S::splat(0.0)).sqrt()]
 }
 
 /// Length, 2∫z and 3∫z² of the segment [lo, hi] (hi ≥ lo); the factors ½ and ⅓ are applied
-/// to the final sums, [`Sums::moments`].
+/// to the final sums, [`Sums::moments`]. Factored, hi² − lo² = (hi − lo)(hi + lo) and
+/// hi³ − lo³ = (hi − lo)(hi² + hi·lo + lo²), so that an empty segment adds exact zeros whatever
+/// its ends (a ball's value then does not depend on how an empty column was read).
 #[inline(always)]
 fn segment<S: F8>(lo: S, hi: S) -> (S, S, S) {
-    let (h2, l2) = (hi.mul(hi), lo.mul(lo));
-    (hi.sub(lo), h2.sub(l2), h2.mul(hi).sub(l2.mul(lo)))
+    let len = hi.sub(lo);
+    (len, len.mul(hi.add(lo)), len.mul(hi.mul_add(lo, hi.mul_add(hi, lo.mul(lo)))))
 }
 
 /// Adds one segment per lane to a run's six sums: ∫1, dx∫1, dx²∫1, ∫z, dx∫z, ∫z² (up to the
 /// factors of [`segment`]).
 #[inline(always)]
 fn add_segment<S: F8>(acc: &mut [S; 6], [dx, dx2, _]: &[S; 3], (len, iz, izz): (S, S, S)) {
-    let t = [len, dx.mul(len), dx2.mul(len), iz, dx.mul(iz), izz];
-    for k in 0..6 {
-        acc[k] = acc[k].add(t[k]);
-    }
+    acc[0] = acc[0].add(len);
+    acc[1] = dx.mul_add(len, acc[1]);
+    acc[2] = dx2.mul_add(len, acc[2]);
+    acc[3] = acc[3].add(iz);
+    acc[4] = dx.mul_add(iz, acc[4]);
+    acc[5] = acc[5].add(izz);
 }
 
 /// Adds the intervals [a, b] clipped to the chords [−w, w] (empty when outside: lo = hi, both
@@ -495,30 +501,30 @@ impl<W: W4> Sums<W> {
     }
 }
 
-/// Evaluates `body` with the lane type `S` of the best build for this CPU: AVX2 compiled with
-/// AVX-512's 32 registers, AVX2, or portable. Each runs the same operations in the same order,
-/// so gives the same bits (tested); the SIMD builds are chosen by run-time detection, which is
-/// what makes them sound. Returns from the calling function.
+/// Evaluates `body` with the lane type `S` of the best build for this CPU: AVX2 and FMA compiled
+/// with AVX-512's 32 registers, AVX2 and FMA, or portable. Each runs the same operations in the
+/// same order, so gives the same bits (tested); the SIMD builds are chosen by run-time detection,
+/// which is what makes them sound. Returns from the calling function.
 macro_rules! dispatch {
     ($(<$(const $c:ident: $ct:ty),*>)? ($($arg:ident: $ty:ty = $val:expr),*) -> $ret:ty, $S:ident => $body:expr) => {{
         #[cfg(target_arch = "x86_64")]
         {
-            #[target_feature(enable = "avx2,avx512f,avx512vl")]
+            #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
             fn avx512$(<$(const $c: $ct),*>)?($($arg: $ty),*) -> $ret {
                 type $S = A8;
                 $body
             }
-            #[target_feature(enable = "avx2")]
+            #[target_feature(enable = "avx2,fma")]
             fn avx2$(<$(const $c: $ct),*>)?($($arg: $ty),*) -> $ret {
                 type $S = A8;
                 $body
             }
-            if std::is_x86_feature_detected!("avx512vl") {
+            if std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma") {
                 // SAFETY: the features were detected at run time.
                 return unsafe { avx512$(::<$($c),*>)?($($val),*) };
             }
-            if std::is_x86_feature_detected!("avx2") {
-                // SAFETY: the feature was detected at run time.
+            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+                // SAFETY: the features were detected at run time.
                 return unsafe { avx2$(::<$($c),*>)?($($val),*) };
             }
         }
@@ -1018,7 +1024,7 @@ fn far_segment(col: (i64, i64), pz: f64, sh: &Sheet, dx: f32, dy: f32, w: f32, r
 fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [Moments; LANES] {
     let c = cell::<S>(pts);
     let lanes = |f: fn(&Control) -> f64| S::from_array(ctl.map(|k| f(&k) as f32));
-    let (szz, inv) = (lanes(|k| k.s[2]), lanes(|k| 1.0 / k.s[2]));
+    let (szz, inv, nszz) = (lanes(|k| k.s[2]), lanes(|k| 1.0 / k.s[2]), lanes(|k| -k.s[2]));
     let (sxx, syy, two_sxy, sxz, syz) =
         (lanes(|k| k.s[0]), lanes(|k| k.s[1]), lanes(|k| 2.0 * k.s[3]), lanes(|k| k.s[4]), lanes(|k| k.s[5]));
     let (two_nx, two_ny, nz) = (lanes(|k| 2.0 * k.n.x), lanes(|k| 2.0 * k.n.y), lanes(|k| k.n.z));
@@ -1036,9 +1042,9 @@ fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LA
             let ch = chord(&c, row, o);
             let [dx, dx2, w] = ch;
             let neg_w = zero.sub(w);
-            let cc = sxx.mul(dx2).add(lin_row.mul(dx)).add(c_row);
-            let b = b_row.add(sxz.mul(dx));
-            let disc = b.mul(b).sub(szz.mul(cc));
+            let cc = sxx.mul_add(dx2, lin_row.mul_add(dx, c_row));
+            let b = sxz.mul_add(dx, b_row);
+            let disc = nszz.mul_add(cc, b.mul(b));
             let sd = disc.max(zero).sqrt();
             // Roots without cancellation: t = −(b + sign(b)√D), z = t/S_zz and c/t.
             let t = zero.sub(b.add(sd.with_sign_of(b)));
@@ -1187,7 +1193,7 @@ mod tests {
         if !super::super::lanes::avx2_here() {
             return;
         }
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         fn avx2(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 3] {
             [
                 raw_batch::<A8, false, false>(pat, cols, None, pts, &NO_SHEETS)[0].0,
@@ -1205,6 +1211,8 @@ mod tests {
             let pat = DiscPattern::new(4.0 + 14.0 * rng.uniform());
             let ctl = std::array::from_fn(|l| {
                 let n = DVec3::new(rng.normal(), rng.normal(), 2.0 + rng.uniform()).normalize();
+                // Some facing down the column.
+                let n = if l % 4 == 3 { -n } else { n };
                 let (k1, k2) = (rng.normal() * 0.05, rng.normal() * 0.05);
                 if l % 2 == 0 {
                     Control::sphere(n, k1)
@@ -1220,8 +1228,8 @@ mod tests {
             // SAFETY: AVX2 was detected above.
             let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
-            if std::is_x86_feature_detected!("avx512vl") {
-                #[target_feature(enable = "avx2,avx512f,avx512vl")]
+            if std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma") {
+                #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
                 fn avx512(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 3] {
                     [
                         raw_batch::<A8, false, false>(pat, cols, None, pts, &NO_SHEETS)[0].0,
@@ -1295,14 +1303,14 @@ mod tests {
                 let portable = passes::<P8>(&pat, cols, b, sh);
                 #[cfg(target_arch = "x86_64")]
                 if super::super::lanes::avx2_here() {
-                    #[target_feature(enable = "avx2")]
+                    #[target_feature(enable = "avx2,fma")]
                     fn avx2(pat: &DiscPattern, cols: &ColumnSet, b: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
                         passes::<A8>(pat, cols, b, sh)
                     }
                     // SAFETY: AVX2 was detected.
                     assert_eq!(portable, unsafe { avx2(&pat, cols, b, sh) });
-                    if std::is_x86_feature_detected!("avx512vl") {
-                        #[target_feature(enable = "avx2,avx512f,avx512vl")]
+                    if std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma") {
+                        #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
                         fn avx512(pat: &DiscPattern, cols: &ColumnSet, b: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
                             passes::<A8>(pat, cols, b, sh)
                         }

@@ -1,8 +1,9 @@
 //! Eight-lane `f32` and four-lane `f64` arithmetic for the column kernels, written once against
 //! the [`F8`] trait and instantiated twice: on plain arrays (any processor) and on AVX2 vectors
-//! (chosen at run time). Every operation is lane-wise and IEEE-exact or defined the way the AVX2
-//! instruction defines it (`min`/`max` return the second operand unless the first is strictly
-//! smaller/larger), so both instantiations give the same bits, lane by lane.
+//! with FMA (chosen at run time). Every operation is lane-wise and IEEE-exact (the fused
+//! multiply-add rounds once, in both) or defined the way the AVX2 instruction defines it
+//! (`min`/`max` return the second operand unless the first is strictly smaller/larger), so both
+//! instantiations give the same bits, lane by lane.
 
 /// Eight `f32` lanes.
 pub trait F8: Copy {
@@ -18,6 +19,8 @@ pub trait F8: Copy {
     fn mul(self, o: Self) -> Self;
     fn div(self, o: Self) -> Self;
     fn sqrt(self) -> Self;
+    /// `self · a + b`, rounded once (fused).
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// `if self < o { self } else { o }`, lane by lane.
     fn min(self, o: Self) -> Self;
     /// `if self > o { self } else { o }`, lane by lane.
@@ -99,6 +102,10 @@ impl F8 for P8 {
     #[inline(always)]
     fn sqrt(self) -> Self {
         P8(self.0.map(f32::sqrt))
+    }
+    #[inline(always)]
+    fn mul_add(self, a: Self, b: Self) -> Self {
+        P8(std::array::from_fn(|l| self.0[l].mul_add(a.0[l], b.0[l])))
     }
     #[inline(always)]
     fn min(self, o: Self) -> Self {
@@ -230,6 +237,10 @@ pub mod avx2 {
             A8(avx!(_mm256_sqrt_ps(self.0)))
         }
         #[inline(always)]
+        fn mul_add(self, a: Self, b: Self) -> Self {
+            A8(avx!(_mm256_fmadd_ps(self.0, a.0, b.0)))
+        }
+        #[inline(always)]
         fn with_sign_of(self, s: Self) -> Self {
             A8(avx!(_mm256_or_ps(self.0, _mm256_and_ps(s.0, _mm256_set1_ps(-0.0)))))
         }
@@ -308,10 +319,10 @@ pub mod avx2 {
 #[cfg(test)]
 pub fn avx2_here() -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
+    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
         return true;
     }
-    eprintln!("SKIPPED: no AVX2 here");
+    eprintln!("SKIPPED: no AVX2 and FMA here");
     false
 }
 
@@ -327,7 +338,7 @@ mod tests {
         if !avx2_here() {
             return;
         }
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         fn run<S: F8>(a: [f32; 8], b: [f32; 8], iv: &[[f64; 2]], idx: [i32; 8], pz: &[f64; 8], nan_at: usize) -> Vec<u64> {
             let (x, y) = (S::from_array(a), S::from_array(b));
             let ops = [
@@ -335,6 +346,7 @@ mod tests {
                 x.sub(y),
                 x.mul(y),
                 x.div(y),
+                x.mul_add(y, S::splat(0.1)),
                 x.max(S::splat(0.0)).sqrt(),
                 x.min(y),
                 x.max(y),
