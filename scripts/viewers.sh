@@ -17,9 +17,9 @@ if [ ${#need[@]} -gt 0 ]; then
   $sudo apt-get install -y -q "${need[@]}" >/dev/null || { $sudo apt-get update -q >/dev/null && $sudo apt-get install -y -q "${need[@]}" >/dev/null; }
 fi
 [ -x "$venv/bin/python" ] || python3 -m venv "$venv"
-"$venv/bin/pip" install -q --disable-pip-version-check numpy plyfile trimesh open3d pymeshlab vtk
+"$venv/bin/pip" install -q --no-cache-dir --disable-pip-version-check numpy plyfile trimesh open3d pymeshlab vtk
 [ -x "$venv-blender/bin/python" ] || python3 -m venv "$venv-blender"
-"$venv-blender/bin/pip" install -q --disable-pip-version-check bpy "numpy<2"
+"$venv-blender/bin/pip" install -q --no-cache-dir --disable-pip-version-check bpy "numpy<2"
 cargo build --release --locked -q
 tmp=$(mktemp -d)
 trap 'rm -rf "$tmp"' EXIT
