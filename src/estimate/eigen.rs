@@ -23,7 +23,8 @@ pub fn sym_eigen(m: DMat3) -> ([f64; 3], [DVec3; 3]) {
     if let Some(n) = isolated_vector(&a) {
         let e1 = n.any_orthonormal_vector();
         let q = [e1, n.cross(e1), n];
-        let aq = q.map(|v| DMat3::from_cols_array_2d(&a) * v);
+        let am = DMat3::from_cols_array_2d(&a);
+        let aq = q.map(|v| am * v);
         a = std::array::from_fn(|i| std::array::from_fn(|j| q[i].dot(aq[j])));
         v = std::array::from_fn(|r| std::array::from_fn(|c| q[c][r]));
     }

@@ -347,6 +347,12 @@ struct SheetLanes<S> {
 }
 
 impl<S: F8> SheetLanes<S> {
+    /// The tangent plane's height at the column (dx, dy), in the flipped frame.
+    #[inline(always)]
+    fn plane(&self, dx: S, dy: S) -> S {
+        self.gx.mul(dx).add(self.gy.mul(dy)).mul(self.sgn)
+    }
+
     fn new(sh: &[Sheet; LANES], r: f64) -> Self {
         let f = |g: &dyn Fn(&Sheet) -> f32| S::from_array(std::array::from_fn(|l| g(&sh[l])));
         SheetLanes {
@@ -383,9 +389,8 @@ impl<S: F8> SheetLanes<S> {
 #[allow(clippy::too_many_arguments)]
 fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S, dy: S, w: S) -> Sheeted<S> {
     let (zero, one) = (S::splat(0.0), S::splat(1.0));
-    let (fa, fb) = (a.mul(sh.sgn), b.mul(sh.sgn));
-    let (lo, hi) = (fa.min(fb), fa.max(fb));
-    let z0 = sh.gx.mul(dx).add(sh.gy.mul(dy)).mul(sh.sgn);
+    let (lo, hi) = flipped((a, b), sh.sgn);
+    let z0 = sh.plane(dx, dy);
     // found: a top within the window of the plane and within the reach of p.
     let found = S::select_ge(sh.reach, abs(hi), S::select_ge(sh.win, abs(hi.sub(z0)), one, zero), zero);
     // Another sheet: the found interval's bottom inside the chord, in the inner disc.
@@ -401,8 +406,7 @@ fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S
             return (S::splat(0.0), S::splat(0.0));
         }
         let hi2 = S::select_ge(missing.max(S::splat(1.0).sub(found)), S::splat(0.5), z0, hi);
-        let (ua, ub) = (S::splat(-BIG as f32).mul(sgn), hi2.mul(sgn));
-        (ua.min(ub), ua.max(ub))
+        flipped((S::splat(-BIG as f32), hi2), sgn)
     }
     let thin = |missing: S| thin::<S, DUAL>(sh.sgn, missing, found, z0, hi);
     if sh.plain {
@@ -429,8 +433,15 @@ fn sheet_interval<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, a: S, b: S, dx: S
     let lo2 = S::select_ge(found.mul(sh.thin).max(plane), half, S::splat(-BIG as f32), lo);
     let hi2 = S::select_ge(plane, half, z0, hi);
     // Back to the lane's frame.
-    let (ua, ub) = (lo2.mul(sh.sgn), hi2.mul(sh.sgn));
-    Sheeted { ab: [(ua.min(ub), ua.max(ub)), thin(missing)], ext, other, far }
+    Sheeted { ab: [flipped((lo2, hi2), sh.sgn), thin(missing)], ext, other, far }
+}
+
+/// The segment (a, b) in the frame flipped by `sgn` (±1 per lane), ends in order: flipping
+/// twice gives it back.
+#[inline(always)]
+fn flipped<S: F8>((a, b): (S, S), sgn: S) -> (S, S) {
+    let (x, y) = (a.mul(sgn), b.mul(sgn));
+    (x.min(y), x.max(y))
 }
 
 /// |x|, lane by lane (a function, not a closure, so that it inlines into the AVX2 kernels).
@@ -519,11 +530,11 @@ macro_rules! dispatch {
                 type $S = A8;
                 $body
             }
-            if std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma") {
+            if super::lanes::avx512_here() {
                 // SAFETY: the features were detected at run time.
                 return unsafe { avx512$(::<$($c),*>)?($($val),*) };
             }
-            if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            if super::lanes::avx2_here() {
                 // SAFETY: the features were detected at run time.
                 return unsafe { avx2$(::<$($c),*>)?($($val),*) };
             }
@@ -941,13 +952,7 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
 fn sheet_many<S: F8, const DUAL: bool>(sh: &SheetLanes<S>, iv: &[(S, S)], dx: S, dy: S, w: S) -> Many<S> {
     let (zero, one, half) = (S::splat(0.0), S::splat(1.0), S::splat(0.5));
     let (nw, nbig, inf, ninf) = (zero.sub(w), S::splat(-BIG as f32), S::splat(f32::INFINITY), S::splat(f32::NEG_INFINITY));
-    // (Helpers as functions, not closures, so that they inline into the AVX2 kernels.)
-    #[inline(always)]
-    fn flipped<S: F8>((a, b): (S, S), sgn: S) -> (S, S) {
-        let (x, y) = (a.mul(sgn), b.mul(sgn));
-        (x.min(y), x.max(y))
-    }
-    let z0 = sh.gx.mul(dx).add(sh.gy.mul(dy)).mul(sh.sgn);
+    let z0 = sh.plane(dx, dy);
     // The sheet's distance from the plane (∞ while none), top and bottom, and the top of the
     // interval just below it in the flipped frame (−∞ for none): the one before where the
     // solid lies below unflipped, the one after otherwise (padding flips below everything).
@@ -1024,11 +1029,12 @@ fn far_segment(col: (i64, i64), pz: f64, sh: &Sheet, dx: f32, dy: f32, w: f32, r
 fn control_batch<S: F8, const OUTSIDE: bool>(pat: &DiscPattern, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [Moments; LANES] {
     let c = cell::<S>(pts);
     let lanes = |f: fn(&Control) -> f64| S::from_array(ctl.map(|k| f(&k) as f32));
-    let (szz, inv, nszz) = (lanes(|k| k.s[2]), lanes(|k| 1.0 / k.s[2]), lanes(|k| -k.s[2]));
+    let (szz, inv) = (lanes(|k| k.s[2]), lanes(|k| 1.0 / k.s[2]));
     let (sxx, syy, two_sxy, sxz, syz) =
         (lanes(|k| k.s[0]), lanes(|k| k.s[1]), lanes(|k| 2.0 * k.s[3]), lanes(|k| k.s[4]), lanes(|k| k.s[5]));
     let (two_nx, two_ny, nz) = (lanes(|k| 2.0 * k.n.x), lanes(|k| 2.0 * k.n.y), lanes(|k| k.n.z));
     let zero = S::splat(0.0);
+    let nszz = zero.sub(szz);
     let mut sums = Sums::<S::W>::new();
     for run in &pat.runs {
         let mut acc = [zero; 6];
@@ -1190,7 +1196,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn kernels_agree_bit_for_bit() {
-        if !super::super::lanes::avx2_here() {
+        if !super::super::lanes::avx2_tested() {
             return;
         }
         #[target_feature(enable = "avx2,fma")]
@@ -1228,7 +1234,7 @@ mod tests {
             // SAFETY: AVX2 was detected above.
             let fast = unsafe { avx2(&pat, &cols, &b, &ctl) };
             assert_eq!(format!("{portable:?}"), format!("{fast:?}"));
-            if std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma") {
+            if super::super::lanes::avx512_here() {
                 #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
                 fn avx512(pat: &DiscPattern, cols: &ColumnSet, pts: &[DVec3; LANES], ctl: &[Control; LANES]) -> [[Moments; LANES]; 3] {
                     [
@@ -1302,14 +1308,14 @@ mod tests {
                 let (b, sh): (&[DVec3; LANES], &[Sheet; LANES]) = (b.try_into().unwrap(), sh.try_into().unwrap());
                 let portable = passes::<P8>(&pat, cols, b, sh);
                 #[cfg(target_arch = "x86_64")]
-                if super::super::lanes::avx2_here() {
+                if super::super::lanes::avx2_tested() {
                     #[target_feature(enable = "avx2,fma")]
                     fn avx2(pat: &DiscPattern, cols: &ColumnSet, b: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
                         passes::<A8>(pat, cols, b, sh)
                     }
                     // SAFETY: AVX2 was detected.
                     assert_eq!(portable, unsafe { avx2(&pat, cols, b, sh) });
-                    if std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma") {
+                    if super::super::lanes::avx512_here() {
                         #[target_feature(enable = "avx2,fma,avx512f,avx512vl")]
                         fn avx512(pat: &DiscPattern, cols: &ColumnSet, b: &[DVec3; LANES], sh: &[Sheet; LANES]) -> String {
                             passes::<A8>(pat, cols, b, sh)

@@ -315,11 +315,23 @@ pub mod avx2 {
     }
 }
 
+/// Whether this CPU runs the [`avx2`] lanes: AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+pub fn avx2_here() -> bool {
+    std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+}
+
+/// Whether this CPU runs them compiled with AVX-512's 32 registers as well.
+#[cfg(target_arch = "x86_64")]
+pub fn avx512_here() -> bool {
+    std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma")
+}
+
 /// Whether the AVX2 side of a bit-for-bit test can run here; says so loudly when it cannot.
 #[cfg(test)]
-pub fn avx2_here() -> bool {
+pub fn avx2_tested() -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+    if avx2_here() {
         return true;
     }
     eprintln!("SKIPPED: no AVX2 and FMA here");
@@ -335,7 +347,7 @@ mod tests {
     #[test]
     #[cfg(target_arch = "x86_64")]
     fn portable_and_avx2_agree() {
-        if !avx2_here() {
+        if !avx2_tested() {
             return;
         }
         #[target_feature(enable = "avx2,fma")]
