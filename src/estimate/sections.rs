@@ -129,9 +129,15 @@ const D_MAX: f64 = 0.3;
 const ND: usize = 7;
 /// Angles per quarter of the table's quadrature (converged to 1e-11 at 8, `tests`).
 const NPHI: usize = 8;
+/// How far past |H| + g = 1 the nodes go: the model (its height clamped where a section would
+/// turn vertical) continued smoothly, so the tricubic stencil of a result inside |H| + g < 1,
+/// which reaches two steps up in H and g, finds no NaN node (without them the inversion gave
+/// up from max|k|·r ≈ 0.75: the meshed torus (1, 0.4) at r = 0.33, k1·r = 0.83, read k1 2.5%
+/// low all around the tube).
+const EXTRA: f64 = 0.2;
 
 /// The model's departure from the lens (module doc), per node (H, g, δ): ΔV, ΔT = Δ(M1 + M2)
-/// and A = (M2 − M1)/g; NaN where |H| + g ≥ 1 (r ≥ R for a curvature).
+/// and A = (M2 − M1)/g; NaN where |H| + g ≥ 1 + [`EXTRA`] or |H| ≥ 1 (r ≥ R for a curvature).
 pub struct Table {
     nodes: Vec<[f64; 3]>,
 }
@@ -145,7 +151,7 @@ impl Table {
                 let h = -1.0 + (i / (NG * ND)) as f64 * STEP;
                 let g = ((i / ND) % NG) as f64 * STEP;
                 let d = -D_MAX + (i % ND) as f64 * STEP_D;
-                if h.abs() + g >= 1.0 {
+                if h.abs() + g >= 1.0 + EXTRA || h.abs() >= 1.0 {
                     return [f64::NAN; 3];
                 }
                 // At g = 0 the model is the lens, and A is the limit.
@@ -201,8 +207,9 @@ impl Table {
 
 /// The curvatures k1 ≥ k2 and the centre's offset δ (units of `r`) whose model has volume `v`
 /// and the tangential eigenvalues M1 ≤ M2 of `p` (along k1 and k2), starting from the sphere fit
-/// (`kappa`, `delta`) of [`lens::invert`] and `p`'s leading-order anisotropy; `None` where the iteration leaves the table or does
-/// not converge. The chord method: the Jacobian at the start (finite differences), a few steps
+/// (`kappa`, `delta`) of [`lens::invert`] and `p`'s leading-order anisotropy; `None` where the iteration leaves the table, does
+/// not converge, or ends at |H| + g ≥ 1 (a curvature with r ≥ R, where the model is only the
+/// table's continuation). The chord method: the Jacobian at the start (finite differences), a few steps
 /// with it, since the g² terms change it little.
 pub fn invert(r: f64, v: f64, p: &Pca, (kappa, delta): (f64, f64)) -> Option<(f64, f64, f64)> {
     let table = Table::get();
@@ -231,7 +238,7 @@ pub fn invert(r: f64, v: f64, p: &Pca, (kappa, delta): (f64, f64)) -> Option<(f6
             break;
         }
     }
-    (f.abs().max_element() < 1e-10).then_some(((x.x + x.y) / r, (x.x - x.y) / r, x.z * r))
+    (f.abs().max_element() < 1e-10 && x.x.abs() + x.y < 1.0).then_some(((x.x + x.y) / r, (x.x - x.y) / r, x.z * r))
 }
 
 #[cfg(test)]
@@ -295,6 +302,15 @@ mod tests {
             (0.58, 0.16, 0.02, 2e-4),
             (0.3, -0.2, -0.13, 2e-4),
             (-0.2, -0.5, 0.22, 5e-4),
+            (0.83, 0.23, 0.0, 2e-4),
+            (0.83, -0.5, 0.0, 2e-4),
+            (0.9, 0.1, 0.01, 2e-4),
+            (0.78, 0.3, 0.0, 2e-4),
+            (0.93, -0.2, 0.0, 2e-4),
+            (-0.1, -0.85, 0.0, 2e-4),
+            (0.96, 0.5, 0.0, 2e-4),
+            (0.95, 0.75, -0.05, 2e-4),
+            (0.85, 0.2, 0.1, 2e-4),
         ] {
             let m = moments(k1, k2, d, 16);
             let start = lens::invert(1.0, m.v, m.xx + m.yy).unwrap();

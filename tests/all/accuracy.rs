@@ -242,7 +242,9 @@ fn ball_robust_converges() {
 /// outside the inscribed facets. On a 50k-triangle mesh (edge 0.024), r/h = 16, measured RMS
 /// k1/k2 (% of max|k|): sphere r = 0.1 (4 edges) 0.066 / 0.048, r = 0.2 0.023 / 0.018, r = 0.4
 /// 0.010 / 0.004; ellipsoid 1 × 0.7 × 0.5 r = 0.05 0.14 / 0.04; torus 1, 0.4 r = 0.1 0.13 / 0.15
-/// (before the anisotropic control: 0.13 / 0.06 / 0.03, 0.42, 0.82 / 1.00).
+/// (before the anisotropic control: 0.13 / 0.06 / 0.03, 0.42, 0.82 / 1.00); torus r = 0.35
+/// (k1·r = 0.875, the edge of the model's table) 1.34 / 1.58 (3.99 / 0.44 when the table
+/// stopped at |H| + g = 1 and this fell back to the leading-order anisotropy).
 #[test]
 fn ball_surface_is_exact_on_spheres_and_coarse_meshes() {
     use iicurv::estimate::Estimator;
@@ -252,6 +254,7 @@ fn ball_surface_is_exact_on_spheres_and_coarse_meshes() {
         (Shape::Sphere { radius: 1.0 }, 0.4, 0.0002),
         (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.05, 0.002),
         (Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, 0.002),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.35, 0.017),
     ] {
         let mesh = shape.mesh(0.024);
         let eval = subset(&mesh, 3000.0 / mesh.positions.len() as f64, 31);

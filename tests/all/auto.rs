@@ -18,8 +18,9 @@ fn rms(shape: &Shape, clean: &iicurv::mesh::Mesh, eval: &[bool], k: impl Fn(usiz
 /// On the 50k-triangle shapes, `ball-surface` over the default ladder (1%..16% of the diagonal):
 /// the automatic choice is near the best fixed radius of the same ladder (picked by the truth),
 /// and it reads the noise level. Measured here (auto / best fixed, RMS %): sphere σ 0.5% 1.62 /
-/// 1.35 (1.20×), ellipsoid clean 0.07 / 0.07, torus σ 0.5% 2.56 / 2.56, torus σ 2% 11.19 / 8.96
-/// (1.25×); before the pooled error (the walk alone) 1.20×, 5.0×, 1.92×, 1.25×. Where it
+/// 1.35 (1.20×), ellipsoid clean 0.07 / 0.07, torus σ 0.5% 2.65 / 2.65, torus σ 2% 11.19 / 8.88
+/// (1.26×; 2.56 / 2.56 and 11.19 / 8.96 while the table of `ball-surface`'s model stopped at
+/// |H|r + |g|r = 1); before the pooled error (the walk alone) 1.20×, 5.0×, 1.92×, 1.25×. Where it
 /// misses, the walk's bound stops it: heavy noise is read low (0.054 for 0.081), which narrows
 /// the walk's intervals.
 #[test]

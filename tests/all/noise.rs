@@ -72,11 +72,12 @@ fn patch_is_the_most_noise_sensitive() {
 /// The ball on the surface seen at scale r (`ball-surface`) under noise, on the issue's
 /// 50k-triangle shapes (edge 0.024), at the noisy vertices: it leads the offset-robust ball by
 /// more than 2×, and its fifth field denoises, the vertex moved by −offset·n lying closer to the
-/// clean surface (RMS distance measured 1.7e-2 → 9.6e-4 on the sphere at σ 0.5%, 8.1e-2 → 1.5e-2 on
+/// clean surface (RMS distance measured 1.7e-2 → 9.6e-4 on the sphere at σ 0.5%, 8.1e-2 → 1.3e-2 on
 /// the torus at σ 2%). Measured RMS k1/k2 (% of max|k|), ball / ballrobust / ballsurface: sphere
 /// σ 0.5% r 0.4 29.8 / 7.9 / 2.92, sphere σ 2% r 0.4 111 / 34 / 13.7, torus σ 0.5% r 0.3
-/// 24.1 / 8.9 / 2.98 (3.77 with the sphere's inversion and the leading-order anisotropy), torus
-/// σ 2% r 0.4 47.1 / 27.4 / 10.3.
+/// 24.1 / 8.9 / 3.02 (3.77 with the sphere's inversion and the leading-order anisotropy; 2.98
+/// while the model's table stopped at |H|r + |g|r = 1), torus σ 2% r 0.4 47.1 / 27.4 / 8.74
+/// (10.3 then).
 #[test]
 fn ball_surface_leads_under_noise_and_denoises() {
     let ests = [Estimator::BallRobust, Estimator::BallSurface];
@@ -88,7 +89,7 @@ fn ball_surface_leads_under_noise_and_denoises() {
         _ => unreachable!(),
     };
     for (shape, sigma, r, bound) in
-        [(&sphere, 0.005, 0.4, 0.04), (&sphere, 0.02, 0.4, 0.16), (&torus, 0.005, 0.3, 0.04), (&torus, 0.02, 0.4, 0.12)]
+        [(&sphere, 0.005, 0.4, 0.04), (&sphere, 0.02, 0.4, 0.16), (&torus, 0.005, 0.3, 0.04), (&torus, 0.02, 0.4, 0.10)]
     {
         let clean = shape.mesh(0.024);
         let noisy = clean.with_normal_noise(sigma * clean.bbox_diagonal(), 17);
