@@ -166,7 +166,8 @@ impl Table {
         Table { nodes }
     }
 
-    /// The table, built on first use (6027 quadratures, 0.05–0.09 s on 2 cores).
+    /// The table, built on first use (6027 nodes, 3829 of them quadratures; a 2k-vertex
+    /// `ball-surface` run takes 0.16 s with it, 0.13 s when 2800 were).
     pub fn get() -> &'static Table {
         static T: OnceLock<Table> = OnceLock::new();
         T.get_or_init(Table::build)
@@ -207,10 +208,10 @@ impl Table {
 
 /// The curvatures k1 ≥ k2 and the centre's offset δ (units of `r`) whose model has volume `v`
 /// and the tangential eigenvalues M1 ≤ M2 of `p` (along k1 and k2), starting from the sphere fit
-/// (`kappa`, `delta`) of [`lens::invert`] and `p`'s leading-order anisotropy; `None` where the iteration leaves the table, does
-/// not converge, or ends at |H| + g ≥ 1 (a curvature with r ≥ R, where the model is only the
-/// table's continuation). The chord method: the Jacobian at the start (finite differences), a few steps
-/// with it, since the g² terms change it little.
+/// (`kappa`, `delta`) of [`lens::invert`] and `p`'s leading-order anisotropy; `None` where the
+/// iteration leaves the table, does not converge, or ends at |H| + g ≥ 1 (a curvature with
+/// r ≥ R, where the model is only the table's continuation). The chord method: the Jacobian at
+/// the start (finite differences), a few steps with it, since the g² terms change it little.
 pub fn invert(r: f64, v: f64, p: &Pca, (kappa, delta): (f64, f64)) -> Option<(f64, f64, f64)> {
     let table = Table::get();
     // Dimensionless: r = 1; x = (H, g, δ).
