@@ -137,7 +137,7 @@ const NPHI: usize = 8;
 const EXTRA: f64 = 0.2;
 
 /// The model's departure from the lens (module doc), per node (H, g, δ): ΔV, ΔT = Δ(M1 + M2)
-/// and A = (M2 − M1)/g; NaN where |H| + g ≥ 1 + [`EXTRA`] or |H| ≥ 1 (r ≥ R for a curvature).
+/// and A = (M2 − M1)/g; NaN where |H| + g ≥ 1 + `EXTRA` or |H| ≥ 1 (r ≥ R for a curvature).
 pub struct Table {
     nodes: Vec<[f64; 3]>,
 }
