@@ -166,8 +166,7 @@ impl Table {
         Table { nodes }
     }
 
-    /// The table, built on first use (6027 nodes, 3829 of them quadratures; a 2k-vertex
-    /// `ball-surface` run takes 0.16 s with it, 0.13 s when 2800 were).
+    /// The table, built on first use (6027 nodes, 3829 of them quadratures, in parallel).
     pub fn get() -> &'static Table {
         static T: OnceLock<Table> = OnceLock::new();
         T.get_or_init(Table::build)

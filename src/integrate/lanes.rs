@@ -321,10 +321,11 @@ pub fn avx2_here() -> bool {
     std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
 }
 
-/// Whether this CPU runs them compiled with AVX-512's 32 registers as well.
+/// Whether this CPU runs them compiled with AVX-512's 32 registers as well: every feature that
+/// build enables (AVX2, FMA, AVX-512F and VL).
 #[cfg(target_arch = "x86_64")]
 pub fn avx512_here() -> bool {
-    std::is_x86_feature_detected!("avx512vl") && std::is_x86_feature_detected!("fma")
+    avx2_here() && std::is_x86_feature_detected!("avx512f") && std::is_x86_feature_detected!("avx512vl")
 }
 
 /// Whether the AVX2 side of a bit-for-bit test can run here; says so loudly when it cannot.
