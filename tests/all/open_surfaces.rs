@@ -1,9 +1,11 @@
-//! Surfaces that do not bound a solid, against the exact curvature: spheres and tori with holes
+//! Surfaces that do not bound a solid, against the exact curvature (`ball`, and `ball-surface`
+//! where named): spheres and tori with holes
 //! punched, an open hemisphere, an open paraboloid height field, and a shell thinner than the
 //! ball. Holes are punched by removing the faces whose centroid is within the hole radius of a
 //! centre; "flagged" means a `cover` below [`COVERED`].
-use super::util::{iicurv, run, subset};
+use super::util::{iicurv, run, run_estimator, subset};
 use glam::DVec3;
+use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
 use iicurv::mesh::Mesh;
 use iicurv::mesh::shapes::Shape;
@@ -56,17 +58,18 @@ fn rim_distance(mesh: &Mesh) -> Vec<f64> {
     mesh.positions.iter().map(|p| rim.iter().map(|q| q.distance(*p)).fold(f64::INFINITY, f64::min)).collect()
 }
 
-/// Holes punched in a closed shape: far from the holes the values are the closed mesh's (within
-/// its own error against the truth), near them every value is either flagged or close to the
-/// truth, and none depends on the tiling.
-fn holed(shape: Shape, r: f64) {
+/// Holes punched in a closed shape: far from the holes the values of `est` are the closed
+/// mesh's (within its own error against the truth), near them every value is either flagged or
+/// within `near_bound` RMS of the truth (relative to max |k|), and none depends on the tiling.
+fn holed(shape: Shape, r: f64, est: Estimator, near_bound: f64) {
     let closed = shape.mesh(0.01);
     let hs = holes(&closed, r);
     let open = punch(&closed, &hs);
     let eval = subset(&closed, 0.3, 3);
-    let (a, b) = (run(&closed, &eval, r, 16.0, Integrator::Columns, 192), run(&open, &eval, r, 16.0, Integrator::Columns, 192));
+    let run = |m: &Mesh, tile: i64| run_estimator(m, &eval, r, 16.0, Integrator::Columns, tile, est);
+    let (a, b) = (run(&closed, 192), run(&open, 192));
     // Tiles of 24 columns (the halo then holds most of each tile) give the same records.
-    let fine = run(&open, &eval, r, 16.0, Integrator::Columns, 24);
+    let fine = run(&open, 24);
     assert_eq!(differing(&b, &fine, &eval), 0, "{shape:?}: vertices that differ with tiles of 24 columns");
     let used = open.referenced();
     let dist = rim_distance(&open);
@@ -89,7 +92,7 @@ fn holed(shape: Shape, r: f64) {
     }
     let (ec, eo, en) = (rms(&far_closed, kmax), rms(&far_open, kmax), rms(&near, kmax));
     eprintln!(
-        "{shape:?} with 10 holes, r = {r}: far from the holes {} vertices, RMS {:.3}% (closed {:.3}%); within r: {} flagged, {} trusted with RMS {:.2}%",
+        "{est:?}, {shape:?} with 10 holes, r = {r}: far from the holes {} vertices, RMS {:.3}% (closed {:.3}%); within r: {} flagged, {} trusted with RMS {:.2}%",
         far_open.len(),
         100.0 * eo,
         100.0 * ec,
@@ -100,28 +103,39 @@ fn holed(shape: Shape, r: f64) {
     assert!(far_open.len() > 1000 && flagged > 100);
     assert!(far_flagged * 200 <= far_open.len(), "{far_flagged} vertices far from the holes are flagged");
     assert!(eo <= ec * 1.02 + 1e-4, "far from the holes: {eo} against the closed mesh's {ec}");
-    // Trusted values near a hole are as good as the closed mesh's (its RMS is below 1%).
-    assert!(en <= 0.015, "trusted values within r of a hole: RMS {en}");
+    assert!(en <= near_bound, "trusted values within r of a hole: RMS {en}");
     for &(k1, k2, e1, e2) in &near {
         assert!((k1 - e1).abs().max((k2 - e2).abs()) <= 0.1 * kmax, "unflagged wild value near a hole: {k1} {k2} vs {e1} {e2}");
     }
 }
 
+// Trusted values near a hole are as good as the closed mesh's (its RMS is below 1%).
 #[test]
 fn sphere_with_holes() {
-    holed(Shape::Sphere { radius: 1.0 }, 0.15);
+    holed(Shape::Sphere { radius: 1.0 }, 0.15, Estimator::Ball, 0.015);
 }
 
 #[test]
 fn torus_with_holes() {
-    holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1);
+    holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, Estimator::Ball, 0.015);
+}
+
+#[test]
+fn sphere_with_holes_ball_surface() {
+    holed(Shape::Sphere { radius: 1.0 }, 0.15, Estimator::BallSurface, 0.015);
+}
+
+#[test]
+fn torus_with_holes_ball_surface() {
+    holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, Estimator::BallSurface, 0.015);
 }
 
 /// An open surface's interior (farther than r from its rim) meets the closed shapes' accuracy
-/// target (RMS of k1 and k2 ≤ 3% of max |k| at r/h = 16, `tests/all/accuracy.rs`).
-fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, exact: impl Fn(DVec3) -> (f64, f64)) -> f64 {
+/// target with `est` (RMS of k1 and k2 ≤ `bound` of max |k| at r/h = 16; 3% is
+/// `tests/all/accuracy.rs`'s target).
+fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, est: Estimator, bound: f64, exact: impl Fn(DVec3) -> (f64, f64)) -> f64 {
     let eval = subset(mesh, 0.3, 5);
-    let store = run(mesh, &eval, r, 16.0, Integrator::Columns, 192);
+    let store = run_estimator(mesh, &eval, r, 16.0, Integrator::Columns, 192, est);
     let dist = rim_distance(mesh);
     let used = mesh.referenced();
     let (mut vs, mut kmax, mut nan) = (vec![], 0.0f64, 0);
@@ -138,9 +152,9 @@ fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, exact: impl Fn(DVec3) -> (
         }
     }
     let e = rms(&vs, kmax);
-    eprintln!("{name}, r = {r}: {} interior vertices, RMS {:.3}%, {nan} without a value", vs.len(), 100.0 * e);
+    eprintln!("{name}, {est:?}, r = {r}: {} interior vertices, RMS {:.3}%, {nan} without a value", vs.len(), 100.0 * e);
     assert_eq!(nan, 0, "{name}: every vertex has a value");
-    assert!(vs.len() > 1000 && e <= 0.03, "{name}: RMS {e}");
+    assert!(vs.len() > 1000 && e <= bound, "{name}: RMS {e}");
     e
 }
 
@@ -148,7 +162,48 @@ fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, exact: impl Fn(DVec3) -> (
 fn open_hemisphere_interior_is_accurate() {
     let sphere = Shape::Sphere { radius: 1.0 }.mesh(0.01);
     let upper = punch(&sphere, &[(DVec3::new(0.0, 0.0, -1.0), 2f64.sqrt())]);
-    interior_accuracy("open hemisphere", &upper, 0.1, |_| (1.0, 1.0));
+    // Measured 0.27% and 0.020%.
+    for (est, bound) in [(Estimator::Ball, 0.005), (Estimator::BallSurface, 0.0005)] {
+        interior_accuracy("open hemisphere", &upper, 0.1, est, bound, |_| (1.0, 1.0));
+    }
+}
+
+/// A curved open surface whose rim lies far below the balls: the sphere of `tests/all/noise.rs`
+/// (edge 0.024, r = 0.4) without its lower half, clean and with noise of σ = 0.5% of the
+/// diagonal along the normal. The trusted interior vertices (farther than r from the rim) read
+/// as the closed sphere reads them. Many are flagged although their balls stay far from the
+/// rim: where a ball's columns reach beyond the sphere's outline the surface curves away from
+/// the tangent plane, and with a rim anywhere along those columns that reads as a possible hole
+/// (`docs/method.md`, "Columns without the sheet"). Measured 1,158 of 6,139 flagged clean and
+/// 1,966 of 6,015 noisy; the bounds hold that, to tighten when the rule tells the two apart.
+#[test]
+fn open_hemisphere_trusted_far_from_its_rim_read_as_closed() {
+    let clean = Shape::Sphere { radius: 1.0 }.mesh(0.024);
+    let (eval, r) = (subset(&clean, 0.5, 6), 0.4);
+    for (sigma, share) in [(0.0, 0.2), (0.005, 0.35)] {
+        let closed = clean.with_normal_noise(sigma * clean.bbox_diagonal(), 17);
+        let open = punch(&closed, &[(DVec3::new(0.0, 0.0, -1.0), 2f64.sqrt())]);
+        let run = |m: &Mesh| run_estimator(m, &eval, r, 16.0, Integrator::Columns, 192, Estimator::BallSurface);
+        let (a, b) = (run(&closed), run(&open));
+        let (dist, used) = (rim_distance(&open), open.referenced());
+        let (mut on_closed, mut on_open, mut interior) = (vec![], vec![], 0);
+        for v in (0..clean.positions.len()).filter(|&v| eval[v] && used[v] && dist[v] > r) {
+            let (c, o) = (value(&a, v).unwrap(), value(&b, v).expect("an interior vertex has a value"));
+            interior += 1;
+            if o.2 >= COVERED {
+                on_closed.push((c.0, c.1, 1.0, 1.0));
+                on_open.push((o.0, o.1, 1.0, 1.0));
+            }
+        }
+        let (ec, eo, flagged) = (rms(&on_closed, 1.0), rms(&on_open, 1.0), interior - on_open.len());
+        eprintln!(
+            "open hemisphere, σ {sigma}, r = {r}: {flagged} of {interior} interior vertices flagged; trusted RMS {:.2}% (closed {:.2}%)",
+            100.0 * eo,
+            100.0 * ec
+        );
+        assert!(interior > 5000 && flagged as f64 <= share * interior as f64, "σ {sigma}: {flagged} of {interior} flagged");
+        assert!(eo <= 1.1 * ec, "σ {sigma}: trusted RMS {eo} against the closed sphere's {ec}");
+    }
 }
 
 /// The height field z = (a x² + b y²)/2 over [−1, 1]² on an n × n grid, faces facing up.
@@ -315,7 +370,10 @@ fn a_third_flipped(good: &Mesh) -> Mesh {
 fn open_paraboloid_interior_is_accurate() {
     let (a, b) = (1.0, 0.4);
     let mesh = paraboloid(a, b, 200);
-    interior_accuracy("open paraboloid", &mesh, 0.1, |p| paraboloid_exact(a, b, p));
+    // Measured 0.28% and 0.066%.
+    for (est, bound) in [(Estimator::Ball, 0.005), (Estimator::BallSurface, 0.0015)] {
+        interior_accuracy("open paraboloid", &mesh, 0.1, est, bound, |p| paraboloid_exact(a, b, p));
+    }
 }
 
 /// The exact curvatures of [`paraboloid`] at p with the solid below: −(the graph's principal

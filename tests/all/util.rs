@@ -7,7 +7,21 @@ use iicurv::store::ResultStore;
 
 /// Runs the ball estimator at one radius on the vertices marked in `eval`.
 pub fn run(mesh: &Mesh, eval: &[bool], radius: f64, n: f64, integrator: Integrator, tile_cols: i64) -> ResultStore {
-    let cfg = JobConfig::ball(vec![radius], n, integrator, tile_cols);
+    run_estimator(mesh, eval, radius, n, integrator, tile_cols, iicurv::estimate::Estimator::Ball)
+}
+
+/// [`run`] with estimator `est` instead.
+pub fn run_estimator(
+    mesh: &Mesh,
+    eval: &[bool],
+    radius: f64,
+    n: f64,
+    integrator: Integrator,
+    tile_cols: i64,
+    est: iicurv::estimate::Estimator,
+) -> ResultStore {
+    let mut cfg = JobConfig::ball(vec![radius], n, integrator, tile_cols);
+    cfg.estimators = vec![est];
     job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
 }
 
