@@ -112,22 +112,16 @@ fn holed(shape: Shape, r: f64, est: Estimator, near_bound: f64) {
 // Trusted values near a hole are as good as the closed mesh's (its RMS is below 1%).
 #[test]
 fn sphere_with_holes() {
-    holed(Shape::Sphere { radius: 1.0 }, 0.15, Estimator::Ball, 0.015);
+    for est in [Estimator::Ball, Estimator::BallSurface] {
+        holed(Shape::Sphere { radius: 1.0 }, 0.15, est, 0.015);
+    }
 }
 
 #[test]
 fn torus_with_holes() {
-    holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, Estimator::Ball, 0.015);
-}
-
-#[test]
-fn sphere_with_holes_ball_surface() {
-    holed(Shape::Sphere { radius: 1.0 }, 0.15, Estimator::BallSurface, 0.015);
-}
-
-#[test]
-fn torus_with_holes_ball_surface() {
-    holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, Estimator::BallSurface, 0.015);
+    for est in [Estimator::Ball, Estimator::BallSurface] {
+        holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, est, 0.015);
+    }
 }
 
 /// An open surface's interior (farther than r from its rim) meets the closed shapes' accuracy
