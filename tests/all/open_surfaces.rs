@@ -3,7 +3,7 @@
 //! punched, an open hemisphere, an open paraboloid height field, and a shell thinner than the
 //! ball. Holes are punched by removing the faces whose centroid is within the hole radius of a
 //! centre; "flagged" means a `cover` below [`COVERED`].
-use super::util::{iicurv, run, run_estimator, subset};
+use super::util::{iicurv, run, run_estimators, subset};
 use glam::DVec3;
 use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
@@ -60,13 +60,13 @@ fn rim_distance(mesh: &Mesh) -> Vec<f64> {
 
 /// Holes punched in a closed shape: far from the holes the values of `est` are the closed
 /// mesh's (within its own error against the truth), near them every value is either flagged or
-/// within `near_bound` RMS of the truth (relative to max |k|), and none depends on the tiling.
-fn holed(shape: Shape, r: f64, est: Estimator, near_bound: f64) {
+/// close to the truth, and none depends on the tiling.
+fn holed(shape: Shape, r: f64, est: Estimator) {
     let closed = shape.mesh(0.01);
     let hs = holes(&closed, r);
     let open = punch(&closed, &hs);
     let eval = subset(&closed, 0.3, 3);
-    let run = |m: &Mesh, tile: i64| run_estimator(m, &eval, r, 16.0, Integrator::Columns, tile, est);
+    let run = |m: &Mesh, tile: i64| run_estimators(m, &eval, r, 16.0, Integrator::Columns, tile, &[est]);
     let (a, b) = (run(&closed, 192), run(&open, 192));
     // Tiles of 24 columns (the halo then holds most of each tile) give the same records.
     let fine = run(&open, 24);
@@ -103,24 +103,24 @@ fn holed(shape: Shape, r: f64, est: Estimator, near_bound: f64) {
     assert!(far_open.len() > 1000 && flagged > 100);
     assert!(far_flagged * 200 <= far_open.len(), "{far_flagged} vertices far from the holes are flagged");
     assert!(eo <= ec * 1.02 + 1e-4, "far from the holes: {eo} against the closed mesh's {ec}");
-    assert!(en <= near_bound, "trusted values within r of a hole: RMS {en}");
+    // Trusted values near a hole are as good as the closed mesh's (its RMS is below 1%).
+    assert!(en <= 0.015, "trusted values within r of a hole: RMS {en}");
     for &(k1, k2, e1, e2) in &near {
         assert!((k1 - e1).abs().max((k2 - e2).abs()) <= 0.1 * kmax, "unflagged wild value near a hole: {k1} {k2} vs {e1} {e2}");
     }
 }
 
-// Trusted values near a hole are as good as the closed mesh's (its RMS is below 1%).
 #[test]
 fn sphere_with_holes() {
     for est in [Estimator::Ball, Estimator::BallSurface] {
-        holed(Shape::Sphere { radius: 1.0 }, 0.15, est, 0.015);
+        holed(Shape::Sphere { radius: 1.0 }, 0.15, est);
     }
 }
 
 #[test]
 fn torus_with_holes() {
     for est in [Estimator::Ball, Estimator::BallSurface] {
-        holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, est, 0.015);
+        holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, est);
     }
 }
 
@@ -129,7 +129,7 @@ fn torus_with_holes() {
 /// `tests/all/accuracy.rs`'s target).
 fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, est: Estimator, bound: f64, exact: impl Fn(DVec3) -> (f64, f64)) -> f64 {
     let eval = subset(mesh, 0.3, 5);
-    let store = run_estimator(mesh, &eval, r, 16.0, Integrator::Columns, 192, est);
+    let store = run_estimators(mesh, &eval, r, 16.0, Integrator::Columns, 192, &[est]);
     let dist = rim_distance(mesh);
     let used = mesh.referenced();
     let (mut vs, mut kmax, mut nan) = (vec![], 0.0f64, 0);
@@ -177,7 +177,7 @@ fn open_hemisphere_trusted_far_from_its_rim_read_as_closed() {
     for (sigma, share) in [(0.0, 0.2), (0.005, 0.35)] {
         let closed = clean.with_normal_noise(sigma * clean.bbox_diagonal(), 17);
         let open = punch(&closed, &[(DVec3::new(0.0, 0.0, -1.0), 2f64.sqrt())]);
-        let run = |m: &Mesh| run_estimator(m, &eval, r, 16.0, Integrator::Columns, 192, Estimator::BallSurface);
+        let run = |m: &Mesh| run_estimators(m, &eval, r, 16.0, Integrator::Columns, 192, &[Estimator::BallSurface]);
         let (a, b) = (run(&closed), run(&open));
         let (dist, used) = (rim_distance(&open), open.referenced());
         let (mut on_closed, mut on_open, mut interior) = (vec![], vec![], 0);
@@ -386,13 +386,10 @@ fn paraboloid_exact(a: f64, b: f64, p: DVec3) -> (f64, f64) {
 /// the closed shapes' bound at r = 0.1 and edge r/10 (1% RMS, `accuracy::patch_and_curve_converge`).
 #[test]
 fn patch_and_curve_on_an_open_sheet() {
-    use iicurv::estimate::Estimator;
     let (a, b, r) = (1.0, 0.4, 0.1);
     let mesh = paraboloid(a, b, 200);
     let eval = subset(&mesh, 0.2, 6);
-    let mut cfg = iicurv::job::JobConfig::ball(vec![r], 16.0, Integrator::Columns, 192);
-    cfg.estimators = vec![Estimator::Patch, Estimator::Curve];
-    let store = iicurv::job::run_at(&mesh, &cfg, &eval, &|_, _, _| {}).0;
+    let store = run_estimators(&mesh, &eval, r, 16.0, Integrator::Columns, 192, &[Estimator::Patch, Estimator::Curve]);
     let dist = rim_distance(&mesh);
     for (slot, name) in ["patch", "curve"].into_iter().enumerate() {
         let (mut vs, mut kmax) = (Vec::new(), 0.0f64);

@@ -1,4 +1,5 @@
 //! Test helpers: running the pipeline on a generated shape, vertex subsets, the binary.
+use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
 use iicurv::job::{self, JobConfig};
 use iicurv::mesh::Mesh;
@@ -7,31 +8,28 @@ use iicurv::store::ResultStore;
 
 /// Runs the ball estimator at one radius on the vertices marked in `eval`.
 pub fn run(mesh: &Mesh, eval: &[bool], radius: f64, n: f64, integrator: Integrator, tile_cols: i64) -> ResultStore {
-    run_estimator(mesh, eval, radius, n, integrator, tile_cols, iicurv::estimate::Estimator::Ball)
+    run_estimators(mesh, eval, radius, n, integrator, tile_cols, &[Estimator::Ball])
 }
 
-/// [`run`] with estimator `est` instead.
-pub fn run_estimator(
+/// [`run`] with the estimators `ests` instead (slot k of the store is `ests[k]`).
+pub fn run_estimators(
     mesh: &Mesh,
     eval: &[bool],
     radius: f64,
     n: f64,
     integrator: Integrator,
     tile_cols: i64,
-    est: iicurv::estimate::Estimator,
+    ests: &[Estimator],
 ) -> ResultStore {
     let mut cfg = JobConfig::ball(vec![radius], n, integrator, tile_cols);
-    cfg.estimators = vec![est];
+    cfg.estimators = ests.to_vec();
     job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
 }
 
 /// Runs the ball, sphere (eq. 22) and sphere-triangulation estimators at one radius (slots 0,
 /// 1 and 2 of the store).
 pub fn run_ball_and_sphere(mesh: &Mesh, eval: &[bool], radius: f64, n: f64) -> ResultStore {
-    use iicurv::estimate::Estimator;
-    let mut cfg = JobConfig::ball(vec![radius], n, Integrator::Columns, 192);
-    cfg.estimators = vec![Estimator::Ball, Estimator::Sphere, Estimator::SphereTri];
-    job::run_at(mesh, &cfg, eval, &|_, _, _| {}).0
+    run_estimators(mesh, eval, radius, n, Integrator::Columns, 192, &[Estimator::Ball, Estimator::Sphere, Estimator::SphereTri])
 }
 
 /// A seeded random subset of about `frac` of the vertices.
