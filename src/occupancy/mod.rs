@@ -230,53 +230,149 @@ fn height([wa, wb, wc]: [f64; 3], [za, zb, zc]: [f64; 3], area: f64) -> f64 {
 }
 
 /// Calls `f(i, j, z, delta)` for every column (i, j) that the triangle (grid coordinates) crosses,
-/// with `delta` = +1 entering, −1 leaving (bottom-up).
+/// with `delta` = +1 entering, −1 leaving (bottom-up), row by row, by increasing i in a row.
+///
+/// A row strictly between the triangle's lowest and highest corner meets it in a segment whose
+/// inner columns, those more than the ends' rounding away from them, are strictly inside: they
+/// are emitted without tests, the height stepping along the row from that of the first one.
+/// Columns farther than that outside it are not crossed. Every other column (within rounding of
+/// an end, and along rows through a top or bottom corner, where the segment may be an edge)
+/// takes the exact test ([`Tri::exact_crossing`]).
 #[inline]
 pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i64, f64, i8)) {
+    let (i0, i1) = (ceil_i(a.x.min(b.x).min(cc.x)), floor_i(a.x.max(b.x).max(cc.x)));
+    let (ylo, yhi) = (a.y.min(b.y).min(cc.y), a.y.max(b.y).max(cc.y));
+    let (j0, j1) = (ceil_i(ylo), floor_i(yhi));
+    // (Most triangles of a fine mesh cross no column.)
+    if i0 > i1 || j0 > j1 {
+        return;
+    }
     let area = orient2d(c(a), c(b), c(cc));
     if area == 0.0 {
         return;
     }
-    let s = area.signum();
-    let flat = a.z == b.z && b.z == cc.z;
-    let (i0, i1) = (ceil_i(a.x.min(b.x).min(cc.x)), floor_i(a.x.max(b.x).max(cc.x)));
-    let (j0, j1) = (ceil_i(a.y.min(b.y).min(cc.y)), floor_i(a.y.max(b.y).max(cc.y)));
+    let t = Tri { a, b, cc, area, s: area.signum(), flat: a.z == b.z && b.z == cc.z };
     // Counter-clockwise from above means an upward normal: leaving the solid going up.
-    let delta: i8 = if s > 0.0 { -1 } else { 1 };
+    let delta: i8 = if t.s > 0.0 { -1 } else { 1 };
+    // The height's step per column along a row: ∂z/∂x of the plane, from the weights' slopes
+    // (the weight of corner a changes by b.y − c.y per column, and so on).
+    let zx = if t.flat { 0.0 } else { ((cc.y - a.y) * (b.z - a.z) + (a.y - b.y) * (cc.z - a.z)) / area };
+    // A bound on the rounding of a row's computed ends, far above the few ulps they carry.
+    let tol = 1e-12 * (1.0 + a.x.abs().max(b.x.abs()).max(cc.x.abs()));
+    let edges = [(a, b), (b, cc), (cc, a)].map(|(p, q)| (p, q, if p.y == q.y { 0.0 } else { (q.x - p.x) / (q.y - p.y) }));
     for j in j0..=j1 {
-        // Candidate columns of this row: the triangle's x-extent on the line y = j, widened by
-        // one column against rounding; the exact tests below decide.
+        // The triangle's x-extent on the line y = j.
         let y = j as f64;
         let (mut xl, mut xr) = (f64::INFINITY, f64::NEG_INFINITY);
-        for (p, q) in [(a, b), (b, cc), (cc, a)] {
+        for &(p, q, slope) in &edges {
             if (p.y <= y && y <= q.y) || (q.y <= y && y <= p.y) {
-                let x = if p.y == q.y { p.x } else { p.x + (y - p.y) * (q.x - p.x) / (q.y - p.y) };
-                let x2 = if p.y == q.y { q.x } else { x };
-                xl = xl.min(x.min(x2));
-                xr = xr.max(x.max(x2));
+                let (x, x2) = if p.y == q.y {
+                    (p.x, q.x)
+                } else {
+                    let x = p.x + (y - p.y) * slope;
+                    (x, x)
+                };
+                (xl, xr) = (xl.min(x.min(x2)), xr.max(x.max(x2)));
             }
         }
         if xl > xr {
             continue;
         }
-        for i in (ceil_i(xl) - 1).max(i0)..=(floor_i(xr) + 1).min(i1) {
-            let q = Coord { x: i as f64, y: j as f64 };
-            let (sa, wa) = orient_perturbed(b, cc, q);
-            if sa != s {
-                continue;
+        // Candidates: the columns within rounding of the extent or inside it.
+        let (lo, hi) = (ceil_i(xl - tol).max(i0), floor_i(xr + tol).min(i1));
+        let (mut in0, in1) = if y == ylo || y == yhi { (hi + 1, hi) } else { (ceil_i(xl + tol).max(lo), floor_i(xr - tol).min(hi)) };
+        // The inner run's first height, from the same weights as the exact test's.
+        let z0 = if in0 <= in1 { t.inner_height(Coord { x: in0 as f64, y }) } else { None };
+        if z0.is_none() {
+            in0 = hi + 1;
+        }
+        for i in lo..in0.min(hi + 1) {
+            if let Some(z) = t.exact_crossing(Coord { x: i as f64, y }) {
+                f(i, j, z, delta);
             }
-            let (sb, wb) = orient_perturbed(cc, a, q);
-            if sb != s {
-                continue;
+        }
+        if let Some(z0) = z0 {
+            for i in in0..=in1 {
+                f(i, j, z0 + zx * (i - in0) as f64, delta);
             }
-            let (sc, wc) = orient_perturbed(a, b, q);
-            if sc != s {
-                continue;
+        }
+        for i in (in1 + 1).max(in0)..=hi {
+            if let Some(z) = t.exact_crossing(Coord { x: i as f64, y }) {
+                f(i, j, z, delta);
             }
-            let z = if flat { a.z } else { height([wa, wb, wc], [a.z, b.z, cc.z], area) };
-            f(i, j, z, delta);
         }
     }
+}
+
+/// A triangle being rasterised ([`for_each_crossing`]): corners in grid coordinates, exact
+/// projected area and its sign, and whether it is horizontal.
+struct Tri {
+    a: DVec3,
+    b: DVec3,
+    cc: DVec3,
+    area: f64,
+    s: f64,
+    flat: bool,
+}
+
+impl Tri {
+    /// The three orientations at column point `q` (opposite a, b and c) at `orient2d`'s
+    /// floating-point stage (bit for bit, [`orient_filter`]), and whether all three are certain
+    /// and nonzero.
+    #[inline(always)]
+    fn weights(&self, q: Coord<f64>) -> ([f64; 3], bool) {
+        let (wa, ea) = orient_filter(self.b, self.cc, q);
+        let (wb, eb) = orient_filter(self.cc, self.a, q);
+        let (wc, ec) = orient_filter(self.a, self.b, q);
+        ([wa, wb, wc], ea & eb & ec)
+    }
+
+    #[inline(always)]
+    fn inside([wa, wb, wc]: [f64; 3], s: f64) -> bool {
+        (wa * s > 0.0) & (wb * s > 0.0) & (wc * s > 0.0)
+    }
+
+    /// The crossing height at column point `q` if the column crosses the triangle, by the exact
+    /// perturbed test: the certain floating-point weights decide where they can, else
+    /// [`orient_perturbed`].
+    #[inline(always)]
+    fn exact_crossing(&self, q: Coord<f64>) -> Option<f64> {
+        let (w, certain) = self.weights(q);
+        if certain {
+            return Self::inside(w, self.s).then(|| self.height(w));
+        }
+        let s = self.s;
+        let (sa, wa) = orient_perturbed(self.b, self.cc, q);
+        let (sb, wb) = if sa == s { orient_perturbed(self.cc, self.a, q) } else { return None };
+        let (sc, wc) = if sb == s { orient_perturbed(self.a, self.b, q) } else { return None };
+        (sc == s).then(|| self.height([wa, wb, wc]))
+    }
+
+    /// The height at a column point that the caller knows strictly inside, from the weights the
+    /// exact test would use; `None` if those are not all certain and of the triangle's sign
+    /// (which rounding beyond the caller's bound would mean: the caller then tests each column).
+    #[inline(always)]
+    fn inner_height(&self, q: Coord<f64>) -> Option<f64> {
+        let (w, certain) = self.weights(q);
+        (certain && Self::inside(w, self.s)).then(|| self.height(w))
+    }
+
+    #[inline(always)]
+    fn height(&self, w: [f64; 3]) -> f64 {
+        if self.flat { self.a.z } else { height(w, [self.a.z, self.b.z, self.cc.z], self.area) }
+    }
+}
+
+/// The floating-point stage of `orient2d(a, b, q)` (`robust`'s, bit for bit): its value, and
+/// whether that value is certain and nonzero (else the exact [`orient_perturbed`] decides).
+#[inline(always)]
+fn orient_filter(a: DVec3, b: DVec3, q: Coord<f64>) -> (f64, bool) {
+    let left = (a.x - q.x) * (b.y - q.y);
+    let right = (a.y - q.y) * (b.x - q.x);
+    let det = left - right;
+    // robust's THETA (Ozaki et al.'s bound).
+    let bound = 3.3306690621773722e-16 * (left + right).abs();
+    (det, (det > bound) | (-det > bound))
 }
 
 /// Turns one column's crossings into inside intervals; returns false if their number is odd
@@ -466,12 +562,18 @@ impl ColumnSet {
         start.push(0u32);
         let mut iv = Vec::with_capacity(sorted.len() / 2);
         let mut flags = Vec::with_capacity(nx * ny);
-        for k in 0..nx * ny {
-            let col = (rect.i0 + (k % nx) as i64, rect.j0 + (k / nx) as i64);
-            let cr = &mut sorted[cstart[k] as usize..cstart[k + 1] as usize];
-            cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
-            flags.push(close(col, cr, &mut iv));
-            start.push(iv.len() as u32);
+        // Row-major: k = (j − j0)·nx + (i − i0).
+        let mut k = 0;
+        for j in rect.j0..rect.j1 {
+            for i in rect.i0..rect.i1 {
+                let cr = &mut sorted[cstart[k] as usize..cstart[k + 1] as usize];
+                if cr.len() > 1 {
+                    cr.sort_unstable_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                }
+                flags.push(close((i, j), cr, &mut iv));
+                start.push(iv.len() as u32);
+                k += 1;
+            }
         }
         let (xz, xd) = sorted.into_iter().unzip();
         ColumnSet {
@@ -532,12 +634,13 @@ impl ColumnSet {
                 _ => [f64::NAN; 2],
             })
             .collect();
-        let pairs = (0..n)
-            .flat_map(|k| match count(k) {
+        let mut pairs = Vec::with_capacity(2 * n);
+        for k in 0..n {
+            pairs.extend_from_slice(&match count(k) {
                 2 if !tangled(k) => [self.iv[self.start[k] as usize], self.iv[self.start[k] as usize + 1]],
                 _ => [[f64::NAN; 2]; 2],
-            })
-            .collect();
+            });
+        }
         (self.single, self.pairs) = (single, pairs);
     }
 
@@ -782,6 +885,65 @@ impl ColumnSet {
 mod tests {
     use super::*;
     use crate::mesh::shapes::icosphere;
+
+    /// The rasteriser's untested inner runs against the exact test at every column of each
+    /// triangle's box, on random triangles of every kind a mesh brings: corners on grid points
+    /// and rows (edges along rows, rows through corners), horizontal and near-vertical facets,
+    /// slivers, large coordinates. The same columns, and heights within rounding.
+    #[test]
+    fn inner_runs_are_the_exact_test() {
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut rows, mut inner) = (0, 0);
+        for k in 0..20_000 {
+            let base = [0.0, 1e3, 1e6][k % 3];
+            let size = [0.5, 4.0, 40.0][(k / 3) % 3];
+            let mut pt = |snap: bool| {
+                let v = DVec3::new(base + size * next(), base + size * next(), size * next());
+                if snap { v.round() } else { v }
+            };
+            let snap = k % 4 == 0;
+            let (a, mut b, mut cc) = (pt(snap), pt(snap), pt(snap));
+            match k % 7 {
+                1 => b.y = a.y,                                           // an edge along a row
+                2 => (b.z, cc.z) = (a.z, a.z),                            // horizontal
+                3 => cc = a + (b - a) * 0.5 + DVec3::new(1e-9, 0.0, 1.0), // near-vertical sliver
+                4 => cc.y = a.y.round(),                                  // a corner on a row
+                _ => {}
+            }
+            let area = orient2d(c(a), c(b), c(cc));
+            if area == 0.0 {
+                continue;
+            }
+            let t = Tri { a, b, cc, area, s: area.signum(), flat: a.z == b.z && b.z == cc.z };
+            let mut want = Vec::new();
+            for j in ceil_i(a.y.min(b.y).min(cc.y))..=floor_i(a.y.max(b.y).max(cc.y)) {
+                rows += 1;
+                for i in ceil_i(a.x.min(b.x).min(cc.x))..=floor_i(a.x.max(b.x).max(cc.x)) {
+                    if let Some(z) = t.exact_crossing(Coord { x: i as f64, y: j as f64 }) {
+                        want.push((i, j, z));
+                    }
+                }
+            }
+            let mut got = Vec::new();
+            for_each_crossing(a, b, cc, |i, j, z, _| got.push((i, j, z)));
+            assert_eq!(got.len(), want.len(), "{a} {b} {cc}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!((g.0, g.1), (w.0, w.1), "{a} {b} {cc}");
+                let scale = a.z.abs().max(b.z.abs()).max(cc.z.abs()) + (a.z - b.z).abs() + (a.z - cc.z).abs();
+                assert!((g.2 - w.2).abs() <= 1e-12 * scale, "{a} {b} {cc}: {} against {}", g.2, w.2);
+                inner += (g.2 != w.2) as usize;
+            }
+        }
+        // Many columns took the inner runs: their stepped heights differ from the exact test's
+        // in the last bits.
+        assert!(rows > 50_000 && inner > 10_000, "{rows} rows, {inner} stepped heights");
+    }
 
     /// A fan of triangles around a vertex placed exactly on a column, and edges along grid
     /// lines: the column through the shared vertex and the ones on shared edges are counted once.
