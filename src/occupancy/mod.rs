@@ -239,12 +239,21 @@ fn height([wa, wb, wc]: [f64; 3], [za, zb, zc]: [f64; 3], area: f64) -> f64 {
 /// an end, and along rows through a top or bottom corner, where the segment may be an edge)
 /// takes the exact test ([`Tri::exact_crossing`]).
 #[inline]
-pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i64, f64, i8)) {
+pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, f: impl FnMut(i64, i64, f64, i8)) {
+    for_each_crossing_in(a, b, cc, ColumnRect { i0: i64::MIN, j0: i64::MIN, i1: i64::MAX, j1: i64::MAX }, f)
+}
+
+/// [`for_each_crossing`] for the columns of `clip` only.
+#[inline]
+pub fn for_each_crossing_in(a: DVec3, b: DVec3, cc: DVec3, clip: ColumnRect, mut f: impl FnMut(i64, i64, f64, i8)) {
+    // The triangle's columns, and those of them in `clip`: each row's runs are found over the
+    // former, so that a crossing's height does not depend on the clip (nor the tiling).
     let (i0, i1) = (ceil_i(a.x.min(b.x).min(cc.x)), floor_i(a.x.max(b.x).max(cc.x)));
+    let (ci0, ci1) = (i0.max(clip.i0), i1.min(clip.i1 - 1));
     let (ylo, yhi) = (a.y.min(b.y).min(cc.y), a.y.max(b.y).max(cc.y));
-    let (j0, j1) = (ceil_i(ylo), floor_i(yhi));
+    let (j0, j1) = (ceil_i(ylo).max(clip.j0), floor_i(yhi).min(clip.j1 - 1));
     // (Most triangles of a fine mesh cross no column.)
-    if i0 > i1 || j0 > j1 {
+    if ci0 > ci1 || j0 > j1 {
         return;
     }
     let area = orient2d(c(a), c(b), c(cc));
@@ -281,22 +290,23 @@ pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, mut f: impl FnMut(i64, i
         // Candidates: the columns within rounding of the extent or inside it.
         let (lo, hi) = (ceil_i(xl - tol).max(i0), floor_i(xr + tol).min(i1));
         let (mut in0, in1) = if y == ylo || y == yhi { (hi + 1, hi) } else { (ceil_i(xl + tol).max(lo), floor_i(xr - tol).min(hi)) };
-        // The inner run's first height, from the same weights as the exact test's.
-        let z0 = if in0 <= in1 { t.inner_height(Coord { x: in0 as f64, y }) } else { None };
+        // The inner run's first height, from the same weights as the exact test's (where the
+        // run meets the clip).
+        let z0 = if in0.max(ci0) <= in1.min(ci1) { t.inner_height(Coord { x: in0 as f64, y }) } else { None };
         if z0.is_none() {
             in0 = hi + 1;
         }
-        for i in lo..in0.min(hi + 1) {
+        for i in lo.max(ci0)..in0.min(hi + 1).min(ci1 + 1) {
             if let Some(z) = t.exact_crossing(Coord { x: i as f64, y }) {
                 f(i, j, z, delta);
             }
         }
         if let Some(z0) = z0 {
-            for i in in0..=in1 {
+            for i in in0.max(ci0)..=in1.min(ci1) {
                 f(i, j, z0 + zx * (i - in0) as f64, delta);
             }
         }
-        for i in (in1 + 1).max(in0)..=hi {
+        for i in (in1 + 1).max(in0).max(ci0)..=hi.min(ci1) {
             if let Some(z) = t.exact_crossing(Coord { x: i as f64, y }) {
                 f(i, j, z, delta);
             }
@@ -538,8 +548,8 @@ impl ColumnSet {
             if a.z.max(b.z).max(cc.z) <= z_range.0 || a.z.min(b.z).min(cc.z) >= z_range.1 {
                 continue;
             }
-            for_each_crossing(a, b, cc, |i, j, z, d| {
-                if i >= rect.i0 && i < rect.i1 && j >= rect.j0 && j < rect.j1 && z > z_range.0 && z < z_range.1 {
+            for_each_crossing_in(a, b, cc, rect, |i, j, z, d| {
+                if z > z_range.0 && z < z_range.1 {
                     hits.push((((j - rect.j0) as usize * nx + (i - rect.i0) as usize) as u32, z, d));
                 }
             });
@@ -889,7 +899,8 @@ mod tests {
     /// The rasteriser's untested inner runs against the exact test at every column of each
     /// triangle's box, on random triangles of every kind a mesh brings: corners on grid points
     /// and rows (edges along rows, rows through corners), horizontal and near-vertical facets,
-    /// slivers, large coordinates. The same columns, and heights within rounding.
+    /// slivers, large coordinates. The same columns, and heights within rounding; clipped to a
+    /// rectangle, the same crossings in it.
     #[test]
     fn inner_runs_are_the_exact_test() {
         let mut seed = 0x9e37_79b9_7f4a_7c15u64;
@@ -932,6 +943,13 @@ mod tests {
             }
             let mut got = Vec::new();
             for_each_crossing(a, b, cc, |i, j, z, _| got.push((i, j, z)));
+            // Clipped to a rectangle through the triangle, the same crossings inside it.
+            let m = (a + b + cc) / 3.0;
+            let clip = ColumnRect { i0: m.x as i64, j0: m.y as i64 - 1, i1: m.x as i64 + 3, j1: m.y as i64 + 1 };
+            let mut clipped = Vec::new();
+            for_each_crossing_in(a, b, cc, clip, |i, j, z, _| clipped.push((i, j, z)));
+            let inside = |&&(i, j, _): &&(i64, i64, f64)| i >= clip.i0 && i < clip.i1 && j >= clip.j0 && j < clip.j1;
+            assert_eq!(clipped, got.iter().filter(inside).copied().collect::<Vec<_>>(), "{a} {b} {cc}");
             assert_eq!(got.len(), want.len(), "{a} {b} {cc}");
             for (g, w) in got.iter().zip(&want) {
                 assert_eq!((g.0, g.1), (w.0, w.1), "{a} {b} {cc}");
