@@ -11,7 +11,8 @@
 //! Robustness: the point-in-triangle test uses Shewchuk's exact `orient2d` (crate `robust`) and
 //! symbolic perturbation of the column point by (ε, ε²). A column through a shared edge or
 //! vertex is thus counted by exactly one of the triangles around it, never missed, never twice;
-//! vertical triangles (zero projected area) are never hit.
+//! vertical triangles (zero projected area) are never hit. Only the columns within rounding of
+//! a triangle's boundary need the test ([`for_each_crossing`]).
 //!
 //! Open meshes: when a column has an odd number of crossings (it passes through a hole), a point
 //! counts as inside only if both the crossings below and those above it are odd in number; such
