@@ -238,7 +238,7 @@ fn height([wa, wb, wc]: [f64; 3], [za, zb, zc]: [f64; 3], area: f64) -> f64 {
 /// are emitted without tests, the height stepping along the row from that of the first one.
 /// Columns farther than that outside it are not crossed. Every other column (within rounding of
 /// an end, and along rows through a top or bottom corner, where the segment may be an edge)
-/// takes the exact test ([`Tri::exact_crossing`]).
+/// takes the exact test (`orient2d` with symbolic perturbation).
 #[inline]
 pub fn for_each_crossing(a: DVec3, b: DVec3, cc: DVec3, f: impl FnMut(i64, i64, f64, i8)) {
     for_each_crossing_in(a, b, cc, ColumnRect { i0: i64::MIN, j0: i64::MIN, i1: i64::MAX, j1: i64::MAX }, f)
