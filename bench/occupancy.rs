@@ -87,7 +87,7 @@ fn main() {
     let rect = ColumnRect { i0: 0, j0: 0, i1: 1000, j1: 1000 };
     let start = Start { at: 0.0, inside: false, winding: 0, trusted: true };
     let (t_z, _) = best(|| ColumnSet::build(&[], &[], &[], rect, 1).pairs().len());
-    let (t_side, _) = best(|| ColumnSet::build_clipped(&[], &[], &[], rect, (0.0, 10.0), 1, &|_, _| start).pairs().len());
+    let (t_side, _) = best(|| ColumnSet::build_clipped(&[], &[], &[], rect, (0.0, 10.0), 1, |_, _| start).pairs().len());
     println!();
     println!("empty column: {:.1} ns (z), {:.1} ns (along x or y)", 1e9 * t_z / 1e6, 1e9 * t_side / 1e6);
 }

@@ -82,5 +82,5 @@ pub fn side_columns(
         }
     }
     let start = |i: i64, j: i64| if one_sided { untrusted } else { starts[(j - j0) as usize * nx + (i - i0) as usize] };
-    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), &start)
+    ColumnSet::build_clipped(pg, triangles, tris, rect, (zs as f64, z1 as f64), zcols.orient(), start)
 }

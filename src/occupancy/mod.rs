@@ -501,7 +501,7 @@ impl ColumnSet {
         rect: ColumnRect,
         z_range: (f64, f64),
         orient: i8,
-        start: &dyn Fn(i64, i64) -> Start,
+        start: impl Fn(i64, i64) -> Start,
     ) -> ColumnSet {
         let mut wstart = Vec::with_capacity(rect.nx() * rect.ny());
         let mut cs = Self::from_crossings(grid, triangles, tris, rect, z_range, |(i, j), cr, iv| {
@@ -626,6 +626,7 @@ impl ColumnSet {
         // A one-sided column whose crossings do not alternate between bottoms and tops has a
         // stretch decided by one crossing alone, which may lie far from a ball: read one by one
         // ([`ColumnSet::near_intervals`]).
+        let (mut single, mut pairs) = (Vec::with_capacity(n), Vec::with_capacity(2 * n));
         for k in 0..n {
             let xd = &self.xd[self.xrange(k)];
             let alternating = xd.windows(2).all(|w| w[0] != w[1]);
@@ -634,21 +635,15 @@ impl ColumnSet {
             let balanced = xd.len().is_multiple_of(2) && xd.iter().enumerate().all(|(m, &d)| (d * orient < 0) == (m % 2 == 1));
             let set = if tangled { TANGLED } else { 0 } | if balanced { BALANCED } else { 0 };
             self.flags[k] = (self.flags[k] & !(TANGLED | BALANCED)) | set;
-        }
-        let tangled = |k: usize| self.flags[k] & TANGLED != 0;
-        let count = |k: usize| self.start[k + 1] - self.start[k];
-        let single = (0..n)
-            .map(|k| match count(k) {
-                _ if tangled(k) => [f64::NAN; 2],
-                0 => [BIG, BIG],
-                1 => self.iv[self.start[k] as usize],
+            let iv = &self.iv[self.start[k] as usize..self.start[k + 1] as usize];
+            single.push(match iv {
+                _ if tangled => [f64::NAN; 2],
+                [] => [BIG, BIG],
+                [one] => *one,
                 _ => [f64::NAN; 2],
-            })
-            .collect();
-        let mut pairs = Vec::with_capacity(2 * n);
-        for k in 0..n {
-            pairs.extend_from_slice(&match count(k) {
-                2 if !tangled(k) => [self.iv[self.start[k] as usize], self.iv[self.start[k] as usize + 1]],
+            });
+            pairs.extend_from_slice(&match iv {
+                [a, b] if !tangled => [*a, *b],
                 _ => [[f64::NAN; 2]; 2],
             });
         }
