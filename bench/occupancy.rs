@@ -1,14 +1,15 @@
 //! The occupancy builder alone, one core, best of five: nanoseconds per crossing of the
 //! rasteriser (`for_each_crossing`) and of a whole `ColumnSet::build` (crossings, counting sort,
-//! intervals, dense copies) over the job's tiles (cores of 192 columns, halo r/h + 2) along each
-//! of the three axes, at r/h = 16 for r = 1% of the diagonal on armadillo
+//! intervals, dense copies) over the tiles and triangle bins the job would use, along each of
+//! the three axes, at r/h = 16 for r = 1% of the diagonal on armadillo
 //! (../shared/meshes, skipped loudly when absent), whose triangles span many columns, and at
 //! r = 0.1 on the 655k-vertex ellipsoid, whose triangles span less than one; and the cost of an
 //! empty column, which a sparse mesh's tiles hold many of. Run by `scripts/bench.sh`.
 use glam::DVec3;
-use iicurv::brick::ColumnRect;
+use iicurv::brick::{Binning, ColumnRect, TilePlan, mem_alloc};
+use iicurv::job::JobConfig;
 use iicurv::mesh::shapes::Shape;
-use iicurv::mesh::{Mesh, read_ply};
+use iicurv::mesh::{Mesh, MeshView, read_ply};
 use iicurv::occupancy::{ColumnSet, Start, axes::SIGMA, for_each_crossing};
 use std::hint::black_box;
 use std::time::Instant;
@@ -24,33 +25,19 @@ fn best(f: impl Fn() -> usize) -> (f64, usize) {
     (secs, n)
 }
 
-fn case(name: &str, mesh: &Mesh, h: f64) {
-    let lo = mesh.positions.iter().fold(DVec3::INFINITY, |a, &p| a.min(p));
-    let (core, halo) = (192, 18);
+fn case(name: &str, mesh: &Mesh, r: f64) {
     for (axis, s) in SIGMA.iter().enumerate() {
-        let grid: Vec<DVec3> = mesh.positions.iter().map(|&p| (p - lo) / h + 2.0).map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
-        let hi = grid.iter().fold(DVec3::ZERO, |a, &g| a.max(g));
-        // Each tile with the triangles whose box meets it, as the binning gives them.
-        let mut tiles = Vec::new();
-        for tj in 0..=(hi.y as i64 / core) {
-            for ti in 0..=(hi.x as i64 / core) {
-                let rect =
-                    ColumnRect { i0: ti * core - halo, j0: tj * core - halo, i1: (ti + 1) * core + halo, j1: (tj + 1) * core + halo };
-                let tris: Vec<u32> = (0..mesh.triangles.len() as u32)
-                    .filter(|&t| {
-                        let [a, b, c] = mesh.triangles[t as usize].map(|v| grid[v as usize]);
-                        let (l, u) = (a.min(b).min(c), a.max(b).max(c));
-                        u.x >= rect.i0 as f64 && l.x < rect.i1 as f64 && u.y >= rect.j0 as f64 && l.y < rect.j1 as f64
-                    })
-                    .collect();
-                if !tris.is_empty() {
-                    tiles.push((rect, tris));
-                }
-            }
-        }
+        // The mesh in the frame where `axis` plays z, planned and binned as the job does its
+        // z-columns (`job::ScalePlan`: halo r/h + 2).
+        let positions: Vec<DVec3> = mesh.positions.iter().map(|p| DVec3::new(p[s[0]], p[s[1]], p[s[2]])).collect();
+        let view = MeshView { positions: &positions, triangles: &mesh.triangles, pieces: &[] };
+        let plan = TilePlan::new(view.bbox(), r, r / 16.0, JobConfig::DEFAULT_TILE_COLS, 1).widened(1);
+        let bin = Binning::new(&plan, view, None, &mem_alloc).unwrap();
+        let grid: Vec<DVec3> = positions.iter().map(|&p| plan.frame.to_grid(p)).collect();
+        let tiles: Vec<(ColumnRect, &[u32])> = (0..bin.len()).map(|k| (plan.extended(bin.tile(k)), bin.triangles(k))).collect();
         let (t_cross, n) = best(|| {
             let mut n = 0;
-            for (_, tris) in &tiles {
+            for &(_, tris) in &tiles {
                 for &t in tris {
                     let [a, b, c] = mesh.triangles[t as usize].map(|v| grid[v as usize]);
                     for_each_crossing(a, b, c, |i, j, z, _| {
@@ -62,7 +49,7 @@ fn case(name: &str, mesh: &Mesh, h: f64) {
             n
         });
         let (t_build, _) =
-            best(|| tiles.iter().map(|(rect, tris)| ColumnSet::build(&grid, &mesh.triangles, tris, *rect, 1).pairs().len()).sum());
+            best(|| tiles.iter().map(|&(rect, tris)| ColumnSet::build(&grid, &mesh.triangles, tris, rect, 1).pairs().len()).sum());
         let visits: usize = tiles.iter().map(|t| t.1.len()).sum();
         println!(
             "| {name} | {axis} | {visits} | {:.1} | {:.1} | {:.1} |",
@@ -79,11 +66,11 @@ fn main() {
     let arm = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/meshes/armadillo.ply");
     if arm.exists() {
         let mesh = read_ply(&arm).unwrap().0;
-        case("armadillo 43k", &mesh, 0.01 * mesh.bbox_diagonal() / 16.0);
+        case("armadillo 43k", &mesh, 0.01 * mesh.bbox_diagonal());
     } else {
         eprintln!("SKIPPED: {} is absent", arm.display());
     }
-    case("ellipsoid 655k", &Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.005), 0.1 / 16.0);
+    case("ellipsoid 655k", &Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }.mesh(0.005), 0.1);
     let rect = ColumnRect { i0: 0, j0: 0, i1: 1000, j1: 1000 };
     let start = Start { at: 0.0, inside: false, winding: 0, trusted: true };
     let (t_z, _) = best(|| ColumnSet::build(&[], &[], &[], rect, 1).pairs().len());

@@ -257,16 +257,12 @@ pub fn for_each_crossing_in(a: DVec3, b: DVec3, cc: DVec3, clip: ColumnRect, mut
     if ci0 > ci1 || j0 > j1 {
         return;
     }
-    let area = orient2d(c(a), c(b), c(cc));
-    if area == 0.0 {
-        return;
-    }
-    let t = Tri { a, b, cc, area, s: area.signum(), flat: a.z == b.z && b.z == cc.z };
+    let Some(t) = Tri::new(a, b, cc) else { return };
     // Counter-clockwise from above means an upward normal: leaving the solid going up.
     let delta: i8 = if t.s > 0.0 { -1 } else { 1 };
     // The height's step per column along a row: ∂z/∂x of the plane, from the weights' slopes
     // (the weight of corner a changes by b.y − c.y per column, and so on).
-    let zx = if t.flat { 0.0 } else { ((cc.y - a.y) * (b.z - a.z) + (a.y - b.y) * (cc.z - a.z)) / area };
+    let zx = if t.flat { 0.0 } else { ((cc.y - a.y) * (b.z - a.z) + (a.y - b.y) * (cc.z - a.z)) / t.area };
     // A bound on the rounding of a row's computed ends, far above the few ulps they carry.
     let tol = 1e-12 * (1.0 + a.x.abs().max(b.x.abs()).max(cc.x.abs()));
     let edges = [(a, b), (b, cc), (cc, a)].map(|(p, q)| (p, q, if p.y == q.y { 0.0 } else { (q.x - p.x) / (q.y - p.y) }));
@@ -327,6 +323,14 @@ struct Tri {
 }
 
 impl Tri {
+    /// The triangle (grid coordinates), or `None` if its projection has no area (a vertical
+    /// triangle, which no column crosses).
+    #[inline(always)]
+    fn new(a: DVec3, b: DVec3, cc: DVec3) -> Option<Tri> {
+        let area = orient2d(c(a), c(b), c(cc));
+        (area != 0.0).then(|| Tri { a, b, cc, area, s: area.signum(), flat: a.z == b.z && b.z == cc.z })
+    }
+
     /// The three orientations at column point `q` (opposite a, b and c) at `orient2d`'s
     /// floating-point stage (bit for bit, [`orient_filter`]), and whether all three are certain
     /// and nonzero.
@@ -338,9 +342,10 @@ impl Tri {
         ([wa, wb, wc], ea & eb & ec)
     }
 
+    /// Whether weights `w` all have the triangle's sign.
     #[inline(always)]
-    fn inside([wa, wb, wc]: [f64; 3], s: f64) -> bool {
-        (wa * s > 0.0) & (wb * s > 0.0) & (wc * s > 0.0)
+    fn inside(&self, [wa, wb, wc]: [f64; 3]) -> bool {
+        (wa * self.s > 0.0) & (wb * self.s > 0.0) & (wc * self.s > 0.0)
     }
 
     /// The crossing height at column point `q` if the column crosses the triangle, by the exact
@@ -350,7 +355,7 @@ impl Tri {
     fn exact_crossing(&self, q: Coord<f64>) -> Option<f64> {
         let (w, certain) = self.weights(q);
         if certain {
-            return Self::inside(w, self.s).then(|| self.height(w));
+            return self.inside(w).then(|| self.height(w));
         }
         let s = self.s;
         let (sa, wa) = orient_perturbed(self.b, self.cc, q);
@@ -365,7 +370,7 @@ impl Tri {
     #[inline(always)]
     fn inner_height(&self, q: Coord<f64>) -> Option<f64> {
         let (w, certain) = self.weights(q);
-        (certain && Self::inside(w, self.s)).then(|| self.height(w))
+        (certain && self.inside(w)).then(|| self.height(w))
     }
 
     #[inline(always)]
@@ -923,11 +928,7 @@ mod tests {
                 4 => cc.y = a.y.round(),                                  // a corner on a row
                 _ => {}
             }
-            let area = orient2d(c(a), c(b), c(cc));
-            if area == 0.0 {
-                continue;
-            }
-            let t = Tri { a, b, cc, area, s: area.signum(), flat: a.z == b.z && b.z == cc.z };
+            let Some(t) = Tri::new(a, b, cc) else { continue };
             let mut want = Vec::new();
             for j in ceil_i(a.y.min(b.y).min(cc.y))..=floor_i(a.y.max(b.y).max(cc.y)) {
                 rows += 1;
