@@ -488,7 +488,7 @@ fn columns(
         let s = SIGMA[axis];
         let pg: Vec<DVec3> = grid.iter().map(|g| DVec3::new(g[s[0]], g[s[1]], g[s[2]])).collect();
         let vs: Vec<u32> = order[axis].iter().map(|&(_, l)| l).collect();
-        let c = axes::side_columns(axis, &vs, &pg, &zcols, ext, plan.radius_vox, tris, all);
+        let c = axes::side_columns(axis, &vs, &pg, &zcols, ext, plan.halo_cols, tris, all);
         (pg, Some(c))
     };
     let ((g0, c0), (g1, c1)) = rayon::join(|| side(0), || side(1));

@@ -14,7 +14,8 @@ use glam::DVec3;
 pub const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
 
 /// Columns along x (`axis` 0) or y (1) for the vertices `vs` (in the permuted frame `pg`),
-/// over their box plus the radius `r`, clamped to the tile's extended rectangle `ext` along
+/// over their box plus `reach` (the tile halo: the radius, the stencil, and how far the
+/// estimators' balls move or grow, `Request::halo_vox`) and a column, clamped to the tile's extended rectangle `ext` along
 /// grid x and y; the state at each column's start comes from `zcols`.
 #[allow(clippy::too_many_arguments)]
 pub fn side_columns(
@@ -23,7 +24,7 @@ pub fn side_columns(
     pg: &[DVec3],
     zcols: &ColumnSet,
     ext: ColumnRect,
-    r: f64,
+    reach: i64,
     triangles: &[[u32; 3]],
     tris: &[u32],
 ) -> ColumnSet {
@@ -31,8 +32,7 @@ pub fn side_columns(
     // The permuted frame's (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
     let (ex, ey) = ((ext.i0, ext.i1 - 1), (ext.j0, ext.j1 - 1));
     let span = |l: f64, h: f64, clamp: Option<(i64, i64)>| {
-        // One column of stencil beyond the radius, and SPHERE_DR more for the sphere estimator.
-        let (a, b) = ((l - r).floor() as i64 - 2, (h + r).ceil() as i64 + 2);
+        let (a, b) = (l.floor() as i64 - reach - 1, h.ceil() as i64 + reach + 1);
         clamp.map_or((a, b), |(c0, c1)| (a.max(c0), b.min(c1)))
     };
     let (cx, cy, along) = if axis == 0 { (Some(ey), None, ex) } else { (None, Some(ex), ey) };

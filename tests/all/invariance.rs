@@ -77,6 +77,29 @@ fn one_tile_or_many_gives_identical_bits() {
     }
 }
 
+/// Regression: `ball-surface` moves its balls by up to half the radius, and the sphere
+/// estimator reads a larger ball; the columns along x and y a tile builds must cover those
+/// balls too (they covered the radius alone, and 27 vertices of this noisy torus differed
+/// between tiles of 1000 and 40 columns).
+#[test]
+fn moved_and_grown_balls_do_not_depend_on_the_tiling() {
+    use iicurv::estimate::Estimator;
+    let clean = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.03);
+    let noisy = clean.with_normal_noise(0.02 * clean.bbox_diagonal(), 17);
+    let eval = subset(&noisy, 0.5, 4);
+    let ests = [Estimator::BallSurface, Estimator::Sphere];
+    let one = super::util::run_estimators(&noisy, &eval, 0.3, 12.0, Integrator::Columns, 1000, &ests);
+    for tile in [40, 24] {
+        let many = super::util::run_estimators(&noisy, &eval, 0.3, 12.0, Integrator::Columns, tile, &ests);
+        for slot in 0..ests.len() {
+            let differ = (0..noisy.positions.len())
+                .filter(|&v| one.get(v, slot).iter().zip(many.get(v, slot)).any(|(x, y)| x.to_bits() != y.to_bits()))
+                .count();
+            assert_eq!(differ, 0, "{:?}, tiles of {tile} columns: {differ} vertices differ from one tile", ests[slot]);
+        }
+    }
+}
+
 /// Regression: with the torus scaled by 2.5 its lowest ring of vertices lies exactly on a grid
 /// plane, and a column along y that ran along those facets took a wrong inside state at a tile
 /// edge from the z-columns (k1 off by 2% at one vertex, only with 64-column tiles).

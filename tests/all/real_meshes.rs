@@ -38,7 +38,9 @@ fn real_meshes_run_end_to_end_with_finite_output() {
 /// crossings lie exactly at its height, and the faces' orientation is voted once for the whole
 /// mesh. (Before, 579 of bunny's 35,947 vertices differed, 14 of armadillo's, 178 of
 /// featuretype's 1,722 on its faces on grid planes, and soup-100's, whose faces are not
-/// consistently oriented, with each tile's own vote.)
+/// consistently oriented, with each tile's own vote.) The same for `ball-surface`, whose balls
+/// move off the vertex: at 2% and 6%, 1 to 1,848 vertices of 24 of the 25 shared mesh files differed while
+/// the columns along x and y covered the radius alone.
 #[test]
 fn shared_meshes_do_not_depend_on_the_tiling() {
     let Some(dir) = super::util::shared_dir() else { return };
@@ -49,16 +51,31 @@ fn shared_meshes_do_not_depend_on_the_tiling() {
     for name in &names {
         let input = dir.join(name);
         let dir = tempfile::tempdir().unwrap();
-        let outs: Vec<Vec<u8>> = ["192", "24"]
-            .iter()
-            .map(|t| {
-                let out = dir.path().join(format!("out{t}.ply"));
-                iicurv(&[&"curvature", &input, &"-o", &out, &"--radius", &"1%,3%", &"--tile-columns", t, &"--progress", &"none"]);
-                std::fs::read(&out).unwrap()
-            })
-            .collect();
-        assert!(outs[0] == outs[1], "{name}: tiles of 192 and 24 columns give different output");
-        eprintln!("{name}: tiles of 192 and 24 columns give the same {} bytes", outs[0].len());
+        for (est, radii) in [("ball", "1%,3%"), ("ball-surface", "3%")] {
+            let outs: Vec<Vec<u8>> = ["192", "24"]
+                .iter()
+                .map(|t| {
+                    let out = dir.path().join(format!("out{t}.ply"));
+                    iicurv(&[
+                        &"curvature",
+                        &input,
+                        &"-o",
+                        &out,
+                        &"--estimator",
+                        &est,
+                        &"--radius",
+                        &radii,
+                        &"--tile-columns",
+                        t,
+                        &"--progress",
+                        &"none",
+                    ]);
+                    std::fs::read(&out).unwrap()
+                })
+                .collect();
+            assert!(outs[0] == outs[1], "{name}, {est}: tiles of 192 and 24 columns give different output");
+            eprintln!("{name}, {est}: tiles of 192 and 24 columns give the same {} bytes", outs[0].len());
+        }
     }
 }
 
