@@ -724,12 +724,16 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
     let rect = cols.rect;
     let nx = rect.nx() as i64;
     let pairs = cols.pairs();
-    let inside = pairs.len() < i32::MAX as usize
-        && (0..LANES).all(|l| {
-            c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1
-        });
-    let base = S::index(std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as i32 } else { 0 }));
+    let inside = (0..LANES).all(|l| {
+        c.cx[l] + pat.lo.0 >= rect.i0 && c.cx[l] + pat.hi.0 < rect.i1 && c.cy[l] + pat.lo.1 >= rect.j0 && c.cy[l] + pat.hi.1 < rect.j1
+    });
+    // Each lane's cell in `single` and in `pairs` (two entries a column), where every lane's
+    // pattern lies inside the rectangle.
+    let base = std::array::from_fn(|l| if inside { ((c.cy[l] - rect.j0) * nx + c.cx[l] - rect.i0) as usize } else { 0 });
+    let (at1, at2): ([*const [f64; 2]; LANES], [*const [f64; 2]; LANES]) =
+        (base.map(|b| single.as_ptr().wrapping_add(b)), base.map(|b| pairs.as_ptr().wrapping_add(2 * b)));
     let pz = pts.map(|p| p.z);
+    let zs = S::heights(&pz);
     let sh = SheetLanes::<S>::new(sheets, pat.r);
     let reach = (pat.r + REACH) as f32;
     // Per reading: the counters, the sums, a run's sums.
@@ -755,9 +759,9 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
             // rectangle, else the lanes whose column the gathered values do not settle.
             let (mut need, mut gathered) = ([[true; LANES]; 2], [false; LANES]);
             if inside {
-                // SAFETY: every lane's pattern lies inside the rectangle, so the index is in bounds.
-                let at = S::index_add(base, run.dj * nx as i32 + o.di);
-                let (mut a, mut b) = unsafe { S::gather_ends(single, at, &pz) };
+                // SAFETY: every lane's pattern lies inside the rectangle, so the column is in bounds.
+                let k = run.dj as isize * nx as isize + o.di as isize;
+                let (mut a, mut b) = unsafe { S::gather_ends(&at1, k, &zs) };
                 if !SHEET {
                     if !a.any_nan() {
                         // A single oriented crossing has no even-odd interval.
@@ -769,9 +773,8 @@ fn raw_batch<S: F8, const SHEET: bool, const DUAL: bool>(
                         // Lanes of two intervals: the one the ball reaches, or none where it
                         // reaches neither ([`ColumnSet::pairs`]); NaN where it reaches both.
                         // SAFETY: as above, `pairs` holding two entries per column.
-                        let twice = S::index_twice(at);
-                        let (a0, b0) = unsafe { S::gather_ends(pairs, twice, &pz) };
-                        let (a1, b1) = unsafe { S::gather_ends(pairs, S::index_add(twice, 1), &pz) };
+                        let (a0, b0) = unsafe { S::gather_ends(&at2, 2 * k, &zs) };
+                        let (a1, b1) = unsafe { S::gather_ends(&at2, 2 * k + 1, &zs) };
                         let hits = |a: S, b: S| S::select_ge(b, nreach, S::select_ge(reach8, a, one, zero), zero);
                         let (h0, h1) = (hits(a0, b0), hits(a1, b1));
                         // NaN where the column has no pair (and so a0 is NaN).

@@ -9,8 +9,8 @@
 pub trait F8: Copy {
     /// Four `f64` lanes, for sums widened from these lanes.
     type W: W4;
-    /// Eight `i32` lanes (column indices).
-    type I: Copy;
+    /// Each lane's height, as [`F8::gather_ends`] subtracts it.
+    type Z: Copy;
     fn splat(x: f32) -> Self;
     fn from_array(a: [f32; 8]) -> Self;
     fn to_array(self) -> [f32; 8];
@@ -35,17 +35,14 @@ pub trait F8: Copy {
     fn any_nan(self) -> bool;
     /// Lanes 0–3 and 4–7 in `f64`.
     fn widen(self) -> (Self::W, Self::W);
-    fn index(a: [i32; 8]) -> Self::I;
-    /// Adds `k` to every lane.
-    fn index_add(i: Self::I, k: i32) -> Self::I;
-    /// Doubles every lane.
-    fn index_twice(i: Self::I) -> Self::I;
+    /// The heights `pz` as [`F8::gather_ends`] takes them.
+    fn heights(pz: &[f64; 8]) -> Self::Z;
     /// `(x[l][0] − pz[l], x[l][1] − pz[l])` rounded to `f32` (to nearest, as `as f32` does), for
-    /// x[l] = `cols[idx[l]]`.
+    /// x[l] = `*at[l].offset(k)`: each lane's pointer into its columns, all moved by one offset.
     ///
     /// # Safety
-    /// Every index must be in bounds of `cols`.
-    unsafe fn gather_ends(cols: &[[f64; 2]], idx: Self::I, pz: &[f64; 8]) -> (Self, Self);
+    /// Every `at[l].offset(k)` must lie in the slice `at[l]` points into.
+    unsafe fn gather_ends(at: &[*const [f64; 2]; 8], k: isize, pz: &Self::Z) -> (Self, Self);
 }
 
 /// Four `f64` lanes.
@@ -70,7 +67,7 @@ fn zip8(a: P8, b: P8, f: impl Fn(f32, f32) -> f32) -> P8 {
 
 impl F8 for P8 {
     type W = P4;
-    type I = [i32; 8];
+    type Z = [f64; 8];
     #[inline(always)]
     fn splat(x: f32) -> Self {
         P8([x; 8])
@@ -136,23 +133,15 @@ impl F8 for P8 {
         (P4(std::array::from_fn(|l| self.0[l] as f64)), P4(std::array::from_fn(|l| self.0[l + 4] as f64)))
     }
     #[inline(always)]
-    fn index(a: [i32; 8]) -> [i32; 8] {
-        a
+    fn heights(pz: &[f64; 8]) -> [f64; 8] {
+        *pz
     }
     #[inline(always)]
-    fn index_add(i: [i32; 8], k: i32) -> [i32; 8] {
-        i.map(|x| x + k)
-    }
-    #[inline(always)]
-    fn index_twice(i: [i32; 8]) -> [i32; 8] {
-        i.map(|x| 2 * x)
-    }
-    #[inline(always)]
-    unsafe fn gather_ends(cols: &[[f64; 2]], idx: [i32; 8], pz: &[f64; 8]) -> (Self, Self) {
+    unsafe fn gather_ends(at: &[*const [f64; 2]; 8], k: isize, pz: &[f64; 8]) -> (Self, Self) {
         let (mut a, mut b) = ([0.0; 8], [0.0; 8]);
         for l in 0..8 {
             // SAFETY: the caller guarantees the bounds.
-            let [x, y] = unsafe { *cols.get_unchecked(idx[l] as usize) };
+            let [x, y] = unsafe { *at[l].offset(k) };
             a[l] = (x - pz[l]) as f32;
             b[l] = (y - pz[l]) as f32;
         }
@@ -216,7 +205,8 @@ pub mod avx2 {
 
     impl F8 for A8 {
         type W = A4;
-        type I = __m256i;
+        /// [pz_l pz_l pz_l+1 pz_l+1] for l = 0, 2, 4, 6.
+        type Z = [__m256d; 4];
         #[inline(always)]
         fn splat(x: f32) -> Self {
             A8(avx!(_mm256_set1_ps(x)))
@@ -261,33 +251,22 @@ pub mod avx2 {
             avx!((A4(_mm256_cvtps_pd(_mm256_castps256_ps128(self.0))), A4(_mm256_cvtps_pd(_mm256_extractf128_ps::<1>(self.0)))))
         }
         #[inline(always)]
-        fn index(a: [i32; 8]) -> __m256i {
-            avx!(_mm256_loadu_si256(a.as_ptr() as *const __m256i))
+        fn heights(pz: &[f64; 8]) -> [__m256d; 4] {
+            std::array::from_fn(|m| avx!(_mm256_set_pd(pz[2 * m + 1], pz[2 * m + 1], pz[2 * m], pz[2 * m])))
         }
+        /// One 16-byte load of each lane's [a, b] pair through the lane's own pointer, pairs of
+        /// lanes joined, the subtraction in `f64` of heights paired once per batch, rounding to
+        /// `f32`, then a de-interleave. Plain loads are faster here than four `vgatherdpd`, and
+        /// per-lane pointers than an index vector unpacked at every column (the raw pass 22–26%
+        /// faster: `cargo bench --bench columns`).
         #[inline(always)]
-        fn index_add(i: __m256i, k: i32) -> __m256i {
-            avx!(_mm256_add_epi32(i, _mm256_set1_epi32(k)))
-        }
-        #[inline(always)]
-        fn index_twice(i: __m256i) -> __m256i {
-            avx!(_mm256_add_epi32(i, i))
-        }
-        /// One 16-byte load of each lane's [a, b] pair, pairs of lanes joined, the subtraction in
-        /// `f64`, rounding to `f32`, then a de-interleave (plain loads are faster here than four
-        /// `vgatherdpd`: `cargo bench --bench columns`).
-        #[inline(always)]
-        unsafe fn gather_ends(cols: &[[f64; 2]], idx: __m256i, pz: &[f64; 8]) -> (Self, Self) {
-            let p = cols.as_ptr() as *const f64;
+        unsafe fn gather_ends(at: &[*const [f64; 2]; 8], k: isize, pz: &[__m256d; 4]) -> (Self, Self) {
             // SAFETY: the caller guarantees the bounds.
             unsafe {
-                let mut at = [0i32; 8];
-                _mm256_storeu_si256(at.as_mut_ptr() as *mut __m256i, idx);
                 let pair = |l: usize| {
-                    let lo = _mm_loadu_pd(p.add(2 * at[l] as usize));
-                    let both = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), _mm_loadu_pd(p.add(2 * at[l + 1] as usize)));
-                    // [pz_l pz_l pz_l+1 pz_l+1]
-                    let z = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(_mm_set1_pd(pz[l])), _mm_set1_pd(pz[l + 1]));
-                    _mm256_cvtpd_ps(_mm256_sub_pd(both, z))
+                    let lo = _mm_loadu_pd(at[l].offset(k) as *const f64);
+                    let both = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), _mm_loadu_pd(at[l + 1].offset(k) as *const f64));
+                    _mm256_cvtpd_ps(_mm256_sub_pd(both, pz[l / 2]))
                 };
                 let lo = _mm256_set_m128(pair(2), pair(0)); // a0 b0 a1 b1 | a2 b2 a3 b3
                 let hi = _mm256_set_m128(pair(6), pair(4)); // a4 b4 a5 b5 | a6 b6 a7 b7
@@ -368,7 +347,8 @@ mod tests {
                 S::select_ge(x, y, x, y),
             ];
             // SAFETY: the indices are in bounds (the caller draws them so).
-            let (la, lb) = unsafe { S::gather_ends(iv, S::index_add(S::index(idx), 1), pz) };
+            let at: [*const [f64; 2]; 8] = std::array::from_fn(|l| iv[idx[l] as usize..].as_ptr());
+            let (la, lb) = unsafe { S::gather_ends(&at, 1, &S::heights(pz)) };
             let mut out: Vec<u64> = Vec::new();
             for v in ops.iter().chain([la, lb].iter()) {
                 let (lo, hi) = v.widen();
