@@ -91,11 +91,11 @@ fn moved_and_grown_balls_do_not_depend_on_the_tiling() {
     let one = super::util::run_estimators(&noisy, &eval, 0.3, 12.0, Integrator::Columns, 1000, &ests);
     for tile in [40, 24] {
         let many = super::util::run_estimators(&noisy, &eval, 0.3, 12.0, Integrator::Columns, tile, &ests);
-        for slot in 0..ests.len() {
+        for (slot, est) in ests.iter().enumerate() {
             let differ = (0..noisy.positions.len())
                 .filter(|&v| one.get(v, slot).iter().zip(many.get(v, slot)).any(|(x, y)| x.to_bits() != y.to_bits()))
                 .count();
-            assert_eq!(differ, 0, "{:?}, tiles of {tile} columns: {differ} vertices differ from one tile", ests[slot]);
+            assert_eq!(differ, 0, "{est:?}, tiles of {tile} columns: {differ} vertices differ from one tile");
         }
     }
 }
