@@ -269,7 +269,7 @@ impl ZColumns<'_> {
     /// as a column's perturbation sees it), when the z-column through it has a crossing within
     /// `reach` of it or is balanced ([`ColumnSet::balanced`]); else its state could come through
     /// a hole far off.
-    fn state(&self, (i, j): (i64, i64), c: i64, reach: f64) -> Option<bool> {
+    pub(crate) fn state(&self, (i, j): (i64, i64), c: i64, reach: f64) -> Option<bool> {
         // Permuted (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
         let (x, y, h) = if self.axis == 0 { (c, i, j as f64) } else { (j, c, i as f64) };
         (self.cols.balanced(x, y) || self.cols.crossings(x, y).any(|(z, _)| (z - h).abs() < reach)).then(|| self.cols.inside_above(x, y, h))

@@ -5,13 +5,18 @@
 //! three corners agree on inside/outside is taken whole or dropped; otherwise it is split into
 //! four (midpoints pushed onto the sphere), down to [`LEVELS`] splits, where the face's centre
 //! decides. Inside tests read the column occupancy at the nearest column, which is the voxel
-//! resolution the paper works at.
+//! resolution the paper works at. Like the ball integrators, they read only crossings that every
+//! tile holds, so that the result does not depend on the tiling: a one-sided column's crossings
+//! within r + h of p ([`ColumnSet::near_intervals`]), and where a column along x or y has none
+//! there, the z-columns' state at the point, else the tangent plane's side (as
+//! `integrate::columns` reads such a column).
 //!
 //! Beyond the paper: each face adds its *exact* area, first and second moments on the unit
 //! sphere (from a table built once by integrating every face of every level on a 4³-times finer
 //! split), so the only error left is where the boundary of D ∩ S is resolved.
 
 use super::Moments;
+use super::columns::{REACH, Sheet, ZColumns};
 use crate::occupancy::ColumnSet;
 use glam::DVec3;
 use std::sync::OnceLock;
@@ -80,17 +85,31 @@ fn table() -> &'static Table {
     })
 }
 
-/// Moments of S(r, p) ∩ D about p (grid units: `v` is the area), with inside tests on `cols`.
-pub fn sphere_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
+/// Moments of S(r, p) ∩ D about p (grid units: `v` is the area), with inside tests on `cols`
+/// (the point's columns, in their permuted frame), `sheet` the point's (for columns along x or
+/// y, [`Sheet::partial`], with the tile's z-columns `z`).
+pub fn sphere_moments(cols: &ColumnSet, z: Option<&ZColumns>, sheet: &Sheet, p: DVec3, r: f64) -> Moments {
     let t = table();
-    let inside = |u: DVec3| {
+    let reach = (r + REACH) as f32;
+    let mut near = Vec::new();
+    let mut inside = |u: DVec3| {
         let x = p + u * r;
-        cols.inside(x.x.round() as i64, x.y.round() as i64, x.z)
+        let (i, j) = (x.x.round() as i64, x.y.round() as i64);
+        cols.near_intervals(i, j, |h| (h - p.z) as f32, reach, !sheet.partial, &mut near);
+        if !near.is_empty() || !sheet.partial || !cols.is_delta(i, j) {
+            return near.iter().any(|&[a, b]| x.z > a && x.z < b);
+        }
+        // No crossing within the reach of a column along x or y read one-sided: the state of
+        // the z-column through the point where it is known, else the tangent plane's side.
+        z.and_then(|z| z.state((i, j), x.z.round() as i64, reach as f64)).unwrap_or_else(|| {
+            let plane = sheet.gx * (i as f64 - p.x) + sheet.gy * (j as f64 - p.y);
+            (x.z - p.z < plane) == sheet.below
+        })
     };
     let mut unit = Moments::default();
     let mut stack: Vec<(Face, usize, usize, [bool; 3])> = Vec::with_capacity(64);
     for (f, face) in t.base.iter().enumerate() {
-        stack.push((*face, 0, f, face.map(inside)));
+        stack.push((*face, 0, f, face.map(&mut inside)));
         while let Some((g, l, id, ins)) = stack.pop() {
             let take = if ins[0] == ins[1] && ins[1] == ins[2] {
                 ins[0]
@@ -99,7 +118,7 @@ pub fn sphere_moments(cols: &ColumnSet, p: DVec3, r: f64) -> Moments {
             } else {
                 let kids = split(&g);
                 let [a, b, c] = ins;
-                let [ab, bc, ca] = kids[3].map(inside);
+                let [ab, bc, ca] = kids[3].map(&mut inside);
                 let corners = [[a, ab, ca], [ab, b, bc], [ca, bc, c], [ab, bc, ca]];
                 for (k, kid) in kids.iter().enumerate() {
                     stack.push((*kid, l + 1, 4 * id + k, corners[k]));

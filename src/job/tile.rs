@@ -639,18 +639,19 @@ fn evaluate_points(
         .iter()
         .map(|q| match *q {
             Request::BallAt { dr_vox } => columns_moments(&columns::BallKernel::new(r + dr_vox)).into_iter().map(|(m, _)| m).collect(),
-            Request::SphereTriangulation => points
-                .par_iter()
-                .with_min_len(64)
-                .map(|&(axis, _, l)| {
-                    crate::integrate::sphere_tri::sphere_moments(
-                        p.cols[axis].as_ref().expect("columns of the point's axis"),
-                        p.grids[axis][l as usize],
-                        r,
-                    )
-                    .unpermute(axis)
-                })
-                .collect(),
+            Request::SphereTriangulation => {
+                let flat: Vec<&Sheet> = sheets.iter().flatten().collect();
+                points
+                    .par_iter()
+                    .zip(flat)
+                    .with_min_len(64)
+                    .map(|(&(axis, _, l), sheet)| {
+                        let z = (axis != 2).then(|| columns::ZColumns { cols: p.cols[2].as_ref().expect("z-columns"), axis });
+                        let cols = p.cols[axis].as_ref().expect("columns of the point's axis");
+                        crate::integrate::sphere_tri::sphere_moments(cols, z.as_ref(), sheet, p.grids[axis][l as usize], r).unpermute(axis)
+                    })
+                    .collect()
+            }
             Request::Patch => surface.iter().map(|m| m.0).collect(),
             Request::Curve => surface.iter().map(|m| m.1).collect(),
             Request::OnSurface => {

@@ -464,6 +464,21 @@ fn open_torus_is_tiling_independent() {
     assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
 }
 
+/// The paper's sphere triangulation (`sphere-tri`) on the torus with holes: its inside tests
+/// read the same one-sided solid as the balls, so it does not depend on the tiling either.
+/// (Reading each column's intervals whole, from the crossings its tile held, 775 to 938
+/// vertices differed from one tile here, and 2 to 7,569 on 14 of the 25 shared mesh files at 3%.)
+#[test]
+fn open_torus_sphere_triangulation_is_tiling_independent() {
+    let closed = Shape::Torus { major: 1.0, minor: 0.4 }.mesh(0.02);
+    let open = punch(&closed, &holes(&closed, 0.12));
+    let eval = subset(&open, 0.3, 4);
+    let tri = |tile| run_estimators(&open, &eval, 0.12, 8.0, Integrator::Columns, tile, &[Estimator::SphereTri]);
+    let one = tri(192);
+    let d: Vec<(i64, usize)> = [48, 24, 12].into_iter().map(|tile| (tile, differing(&one, &tri(tile), &eval))).collect();
+    assert!(d.iter().all(|&(_, n)| n == 0), "differing vertices per tile width: {d:?}");
+}
+
 /// The lower half of a cylinder of radius R = 1 (axis along y, 171° of arc), faces towards the
 /// axis: an open concave trough, k1 = 0 and k2 = −1. Interior vertices (farther than r from the
 /// rim) that are not flagged are within 1.5% RMS and 5% worst, up to r = 0.5 R. The balls of
