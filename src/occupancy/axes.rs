@@ -14,9 +14,10 @@ use glam::DVec3;
 pub const SIGMA: [[usize; 3]; 3] = [[1, 2, 0], [2, 0, 1], [0, 1, 2]];
 
 /// Columns along x (`axis` 0) or y (1) for the vertices `vs` (in the permuted frame `pg`),
-/// over their box plus `reach` (the tile halo: the radius, the stencil, and how far the
-/// estimators' balls move or grow, `Request::halo_vox`) and a column, clamped to the tile's extended rectangle `ext` along
-/// grid x and y; the state at each column's start comes from `zcols`.
+/// over their box plus `reach` and a column (`reach` the tile halo: the radius, the stencil,
+/// and how far the estimators' balls move or grow, `Request::halo_vox`), clamped to the tile's
+/// extended rectangle `ext` along grid x and y; the state at each column's start comes from
+/// `zcols`.
 #[allow(clippy::too_many_arguments)]
 pub fn side_columns(
     axis: usize,
