@@ -95,8 +95,12 @@ pub fn sphere_moments(cols: &ColumnSet, z: Option<&ZColumns>, sheet: &Sheet, p: 
     let mut inside = |u: DVec3| {
         let x = p + u * r;
         let (i, j) = (x.x.round() as i64, x.y.round() as i64);
+        if !cols.is_delta(i, j) {
+            // Its intervals near p are those `near_intervals` gives, and x lies within r of p.
+            return cols.inside(i, j, x.z);
+        }
         cols.near_intervals(i, j, |h| (h - p.z) as f32, reach, !sheet.partial, &mut near);
-        if !near.is_empty() || !sheet.partial || !cols.is_delta(i, j) {
+        if !near.is_empty() || !sheet.partial {
             return near.iter().any(|&[a, b]| x.z > a && x.z < b);
         }
         // No crossing within the reach of a column along x or y read one-sided: the state of
