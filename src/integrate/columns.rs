@@ -269,7 +269,7 @@ impl ZColumns<'_> {
     /// as a column's perturbation sees it), when the z-column through it has a crossing within
     /// `reach` of it or is balanced ([`ColumnSet::balanced`]); else its state could come through
     /// a hole far off.
-    pub(crate) fn state(&self, (i, j): (i64, i64), c: i64, reach: f64) -> Option<bool> {
+    fn state(&self, (i, j): (i64, i64), c: i64, reach: f64) -> Option<bool> {
         // Permuted (x, y, z) are grid (y, z, x) for axis 0 and (z, x, y) for axis 1.
         let (x, y, h) = if self.axis == 0 { (c, i, j as f64) } else { (j, c, i as f64) };
         (self.cols.balanced(x, y) || self.cols.crossings(x, y).any(|(z, _)| (z - h).abs() < reach)).then(|| self.cols.inside_above(x, y, h))
@@ -1023,6 +1023,27 @@ fn far_segment(col: (i64, i64), pz: f64, sh: &Sheet, dx: f32, dy: f32, w: f32, r
         Some(false) => ([0.0; 2], [0.0; 2]),
         None => (back(-BIG as f32, z0), [0.0, (z0.abs() < w) as u8 as f32]),
     }
+}
+
+/// Whether the point `x` (permuted grid frame) lies inside the one-sided solid that a ball at
+/// `p` with sheet `sh` reads on the nearest column, as the raw pass reads a column: a one-sided
+/// column from its crossings within `reach` of p ([`ColumnSet::near_intervals`], `buf` its
+/// scratch), and where a partial one has none there, the z-columns' state at x, else the
+/// tangent plane's side (`far_segment` for a whole chord). x must lie within r of p.
+pub fn point_inside(cols: &ColumnSet, z: Option<&ZColumns>, sh: &Sheet, p: DVec3, x: DVec3, reach: f32, buf: &mut Vec<[f64; 2]>) -> bool {
+    let (i, j) = (x.x.round() as i64, x.y.round() as i64);
+    if !cols.is_delta(i, j) {
+        // Its intervals near p are those `near_intervals` gives.
+        return cols.inside(i, j, x.z);
+    }
+    cols.near_intervals(i, j, |h| (h - p.z) as f32, reach, !sh.partial, buf);
+    if !buf.is_empty() || !sh.partial {
+        return buf.iter().any(|&[a, b]| x.z > a && x.z < b);
+    }
+    z.and_then(|z| z.state((i, j), x.z.round() as i64, reach as f64)).unwrap_or_else(|| {
+        let plane = sh.gx * (i as f64 - p.x) + sh.gy * (j as f64 - p.y);
+        (x.z - p.z < plane) == sh.below
+    })
 }
 
 /// The control pass: along each column, C is where q(z) = S_zz z² + 2b z + c ≤ 0 (b and c from

@@ -5,18 +5,16 @@
 //! three corners agree on inside/outside is taken whole or dropped; otherwise it is split into
 //! four (midpoints pushed onto the sphere), down to [`LEVELS`] splits, where the face's centre
 //! decides. Inside tests read the column occupancy at the nearest column, which is the voxel
-//! resolution the paper works at. Like the ball integrators, they read only crossings that every
-//! tile holds, so that the result does not depend on the tiling: a one-sided column's crossings
-//! within r + h of p ([`ColumnSet::near_intervals`]), and where a column along x or y has none
-//! there, the z-columns' state at the point, else the tangent plane's side (as
-//! `integrate::columns` reads such a column).
+//! resolution the paper works at, and the one-sided solid the balls read there
+//! ([`super::columns::point_inside`]): only crossings that every tile holds, so that the result
+//! does not depend on the tiling.
 //!
 //! Beyond the paper: each face adds its *exact* area, first and second moments on the unit
 //! sphere (from a table built once by integrating every face of every level on a 4³-times finer
 //! split), so the only error left is where the boundary of D ∩ S is resolved.
 
 use super::Moments;
-use super::columns::{REACH, Sheet, ZColumns};
+use super::columns::{REACH, Sheet, ZColumns, point_inside};
 use crate::occupancy::ColumnSet;
 use glam::DVec3;
 use std::sync::OnceLock;
@@ -92,24 +90,7 @@ pub fn sphere_moments(cols: &ColumnSet, z: Option<&ZColumns>, sheet: &Sheet, p: 
     let t = table();
     let reach = (r + REACH) as f32;
     let mut near = Vec::new();
-    let mut inside = |u: DVec3| {
-        let x = p + u * r;
-        let (i, j) = (x.x.round() as i64, x.y.round() as i64);
-        if !cols.is_delta(i, j) {
-            // Its intervals near p are those `near_intervals` gives, and x lies within r of p.
-            return cols.inside(i, j, x.z);
-        }
-        cols.near_intervals(i, j, |h| (h - p.z) as f32, reach, !sheet.partial, &mut near);
-        if !near.is_empty() || !sheet.partial {
-            return near.iter().any(|&[a, b]| x.z > a && x.z < b);
-        }
-        // No crossing within the reach of a column along x or y read one-sided: the state of
-        // the z-column through the point where it is known, else the tangent plane's side.
-        z.and_then(|z| z.state((i, j), x.z.round() as i64, reach as f64)).unwrap_or_else(|| {
-            let plane = sheet.gx * (i as f64 - p.x) + sheet.gy * (j as f64 - p.y);
-            (x.z - p.z < plane) == sheet.below
-        })
-    };
+    let mut inside = |u: DVec3| point_inside(cols, z, sheet, p, p + u * r, reach, &mut near);
     let mut unit = Moments::default();
     let mut stack: Vec<(Face, usize, usize, [bool; 3])> = Vec::with_capacity(64);
     for (f, face) in t.base.iter().enumerate() {
