@@ -29,7 +29,7 @@ import pymeshlab as ml
 
 LADDER = [1.5, 3.0, 6.0, 12.0, 24.0]
 NOISE = [0.0, 0.005, 0.02]
-IICURV_ESTIMATORS = ["ball", "ball-robust", "ball-surface"]
+IICURV_ESTIMATORS = ["ball", "ball-robust", "ball-surface", "normal-field"]
 
 
 def torus_sdf(cx):

@@ -93,8 +93,9 @@ pub struct RunArgs {
     /// offset from the surface eliminated, for noisy scans), ball-surface (the ball centred on the
     /// surface seen at scale r, inverted exactly for spheres and cylinders: for noisy scans and coarse meshes), sphere (Thm 4, moments by eq. 22),
     /// sphere-tri (Thm 4 on the paper's hierarchical sphere triangulation), patch (Thm 6, the
-    /// mesh inside the ball) and curve (Thm 5, where the mesh meets the sphere); the sphere ones
-    /// need the columns integrator. Default: ball, or ball-surface with --radius auto.
+    /// mesh inside the ball), curve (Thm 5, where the mesh meets the sphere) and normal-field (the
+    /// derivative of the ball's normal field over √2·r: for heavy noise); the sphere ones need
+    /// the columns integrator. Default: ball, or ball-surface with --radius auto.
     #[arg(long, value_delimiter = ',', value_parser = estimator_parser())]
     pub estimator: Vec<Estimator>,
     /// Worker threads (default: all cores).

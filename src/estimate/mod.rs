@@ -13,6 +13,7 @@
 //! | `sphere-tri` | [`sphere::SphereTri`] | N_s on the paper's sphere triangulation | Thm 4 |
 //! | `patch` | [`surface::Patch`] | B(r, p) ∩ Φ | Thm 6 |
 //! | `curve` | [`surface::Curve`] | S(r, p) ∩ Φ | Thm 5 |
+//! | `normal-field` | [`normal_field::NormalField`] | the normals of N_b at the vertices within √2·r | the normal field's derivative, beyond the paper |
 //!
 //! An estimator declares what it reads ([`Estimate::requests`]: ball moments at neighbouring
 //! radii, the sphere triangulation, the mesh's patch or curve), its cost, and the name and
@@ -31,6 +32,7 @@ pub mod eigen;
 #[cfg(test)]
 pub(crate) mod exact;
 pub mod lens;
+pub mod normal_field;
 pub mod pca;
 pub mod sections;
 pub mod sphere;
@@ -63,11 +65,14 @@ pub enum Estimator {
     /// c_s = S(r, p) ∩ Φ: Thm 5 on the exact arcs where the mesh meets the sphere
     /// ([`surface::Curve`]).
     Curve,
+    /// The derivative of the ball's normal field over the vertices within √2·r (not in the
+    /// paper): for noisy scans ([`normal_field::NormalField`]).
+    NormalField,
 }
 
 impl Estimator {
     /// Every estimator, in the order `--help` lists them.
-    pub const ALL: [Estimator; 7] = [
+    pub const ALL: [Estimator; 8] = [
         Estimator::Ball,
         Estimator::Sphere,
         Estimator::SphereTri,
@@ -75,6 +80,7 @@ impl Estimator {
         Estimator::BallSurface,
         Estimator::Patch,
         Estimator::Curve,
+        Estimator::NormalField,
     ];
 
     /// Its implementation.
@@ -87,6 +93,7 @@ impl Estimator {
             Estimator::BallSurface => &ball_surface::BallSurface,
             Estimator::Patch => &surface::Patch,
             Estimator::Curve => &surface::Curve,
+            Estimator::NormalField => &normal_field::NormalField,
         }
     }
 
@@ -105,6 +112,7 @@ impl Estimator {
             Estimator::BallSurface => "ball-surface",
             Estimator::Patch => "patch",
             Estimator::Curve => "curve",
+            Estimator::NormalField => "normal-field",
         }
     }
 }
@@ -223,6 +231,11 @@ pub trait Estimate: Sync {
     /// The curvature at p from `inputs` (grid units) on a grid of step `h_world`; `None` where
     /// the neighbourhood is degenerate.
     fn estimate(&self, inputs: &Inputs, h_world: f64) -> Option<BallCurvature>;
+    /// Whether its records are derived from the tile stage's records of other vertices once
+    /// every tile is done (`job::derive`: [`normal_field`]).
+    fn derived(&self) -> bool {
+        false
+    }
 }
 
 /// Curvature at one point, world units.

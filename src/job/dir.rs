@@ -36,8 +36,8 @@ use crate::occupancy::orientation;
 use crate::output::view::{Pick, View};
 use crate::output::{Format, OutputError, OutputFile, csv, ply};
 use crate::progress::{Progress, Stage};
-use crate::store::schema::{ResultHeader, ScaleHeader};
-use crate::store::{RECORD, RecordColumns, Units, VertexValues};
+use crate::store::schema::{COVERED, ResultHeader, ScaleHeader};
+use crate::store::{RECORD, RecordColumns, Records, Units, VertexValues};
 use glam::DVec3;
 use std::fs::{File, OpenOptions};
 use std::io;
@@ -340,7 +340,7 @@ impl OutputSummary {
         for (s, &n) in self.nan.iter().enumerate() {
             if n > 0 {
                 w.push(format!(
-                    "scale {s}: {n} vertices have no value (NaN): {} unreferenced, {} degenerate balls",
+                    "scale {s}: {n} vertices have no value (NaN): {} unreferenced, {} with a degenerate ball or (normal-field) too few samples around them",
                     self.unreferenced,
                     n.saturating_sub(self.unreferenced)
                 ));
@@ -1073,6 +1073,7 @@ impl Job {
                 });
             }
         }
+        records.derive(mapped.view().positions, &cfg, &|name, bytes| scratch_map(&self.dir.join(name), bytes)).map_err(io_at(&self.dir))?;
         let info = &m.mesh.as_ref().expect("set-up ingests").info;
         let mut summary = OutputSummary {
             vertices: info.vertices,
@@ -1086,6 +1087,12 @@ impl Job {
         let per_scale = |f: fn(&Entry) -> usize| records.entries.iter().map(|es| es.iter().flatten().map(f).sum()).collect::<Vec<usize>>();
         summary.unbalanced = per_scale(|e| e.counts.unbalanced);
         summary.flagged = per_scale(|e| e.counts.flagged);
+        // A derived first estimator's cover is its own (its samples'), not the tile stage's.
+        let ne = cfg.estimators.len();
+        for (slot, _) in super::derived_slots(&cfg).into_iter().filter(|(slot, _)| slot % ne == 0) {
+            let flagged = (0..records.vertex_count()).filter(|&v| (records.stored(v, slot)[11] as f64) < COVERED).count();
+            summary.flagged[slot / ne] = flagged;
+        }
         summary.topology = m.topology.unwrap_or_default();
         summary.turned = m.turned.unwrap_or_default();
         summary.viewpoint = m.viewpoint();

@@ -26,12 +26,12 @@ mod tile;
 pub use tile::{TileCounts, TileResult};
 
 use crate::brick::{Binning, TilePlan, mem_alloc};
-use crate::estimate::Estimator;
+use crate::estimate::{BallCurvature, Estimator, normal_field};
 use crate::integrate::{Integrator, fft};
 use crate::mesh::{Mesh, MeshView};
 use crate::occupancy::Solid;
 use crate::occupancy::orientation::orient;
-use crate::store::{RECORD, ResultStore, Units};
+use crate::store::{RECORD, Records, ResultStore, Units};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -233,9 +233,10 @@ pub fn run(mesh: &Mesh, cfg: &JobConfig, progress: TileProgress) -> (ResultStore
     run_inner(mesh, cfg, None, progress)
 }
 
-/// Runs the job on the vertices marked in `eval` only (the others stay NaN).
+/// Runs the job on the vertices marked in `eval` only (the others stay NaN); on every vertex
+/// where `cfg` has a derived estimator (`normal-field`), whose fit reads the neighbours' records.
 pub fn run_at(mesh: &Mesh, cfg: &JobConfig, eval: &[bool], progress: TileProgress) -> (ResultStore, Vec<ScaleReport>) {
-    run_inner(mesh, cfg, Some(eval), progress)
+    run_inner(mesh, cfg, Some(eval).filter(|_| derived_slots(cfg).is_empty()), progress)
 }
 
 fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: TileProgress) -> (ResultStore, Vec<ScaleReport>) {
@@ -296,8 +297,45 @@ fn run_inner(mesh: &Mesh, cfg: &JobConfig, eval: Option<&[bool]>, progress: Tile
         progress(s, done, total);
         Ok(())
     });
+    for (slot, r) in derived_slots(cfg) {
+        let mut out = vec![[f32::NAN; RECORD]; store.len()];
+        derive(&mesh.positions, &store, slot, r, &mut out);
+        for (v, rec) in out.iter().enumerate() {
+            store.put(v as u32, slot, rec);
+        }
+    }
     for (s, rep) in reports.iter_mut().enumerate() {
         rep.nan = store.nan_count(s * ne);
     }
     (store, reports)
+}
+
+/// The slots of `cfg` whose records come from other vertices' records once every tile is done
+/// (`normal-field`), with their radius (world units).
+pub fn derived_slots(cfg: &JobConfig) -> Vec<(usize, f64)> {
+    let ne = cfg.estimators.len();
+    cfg.radii_world
+        .iter()
+        .enumerate()
+        .flat_map(|(s, &r)| cfg.estimators.iter().enumerate().filter(|e| e.1.imp().derived()).map(move |(e, _)| (s * ne + e, r)))
+        .collect()
+}
+
+/// The records of derived slot `slot` (radius `r`, world units) into `out` (stored units, one
+/// per vertex), from the tile stage's records of that slot: `normal-field`'s fit of the ball
+/// normals ([`normal_field::fit`]).
+pub fn derive(positions: &[DVec3], records: &dyn Records, slot: usize, r: f64, out: &mut [[f32; RECORD]]) {
+    let (units, e) = (records.units(), records.estimator_of(slot));
+    let sample = |v: usize| {
+        let rec = records.record_f64(v, slot);
+        let n = DVec3::new(rec[5], rec[6], rec[7]);
+        (rec[0].is_finite() && n.is_finite() && n != DVec3::ZERO)
+            .then(|| normal_field::Sample { normal: n.normalize(), reliability: [rec[11], rec[12]] })
+    };
+    normal_field::fit(positions, r, sample, out, |v, o, f| {
+        *o = f.map_or([f32::NAN; RECORD], |f| {
+            let c = BallCurvature { h_ball: records.record_f64(v, slot)[4], ..f.curvature };
+            units.store(e, &c, f.reliability)
+        })
+    });
 }

@@ -12,10 +12,12 @@
 //! in name order) whose bytes match its checksum is used; a tile with none is damaged or missing
 //! and is recomputed before anything is read ([`super::dir::Job::records`]).
 
+use super::JobConfig;
 use super::journal::Entry;
-use crate::brick::Binning;
+use crate::brick::{Alloc, Binning, Buf};
 use crate::estimate::Estimator;
 use crate::store::{RECORD, Records, Units};
+use glam::DVec3;
 use std::fs::{File, OpenOptions};
 use std::io::{self, Seek, Write};
 use std::path::Path;
@@ -108,6 +110,9 @@ pub struct JobRecords {
     n_vertices: usize,
     /// The chosen entry of every (scale, tile), for the run's totals.
     pub entries: Vec<Vec<Option<Entry>>>,
+    /// The records of derived slots ([`super::derive`]), one per vertex, in place of the tile
+    /// stage's.
+    derived: Vec<(usize, Buf)>,
 }
 
 impl JobRecords {
@@ -143,7 +148,18 @@ impl JobRecords {
                 }
             }
         }
-        Ok(JobRecords { stores: mapped, blocks, bins, estimators: estimators.to_vec(), units, n_vertices, entries })
+        Ok(JobRecords { stores: mapped, blocks, bins, estimators: estimators.to_vec(), units, n_vertices, entries, derived: Vec::new() })
+    }
+
+    /// Computes the records of the derived slots of `cfg` into buffers from `alloc` (named
+    /// `derived-<slot>`), which then stand in for the tile stage's records of those slots.
+    pub fn derive(&mut self, positions: &[DVec3], cfg: &JobConfig, alloc: Alloc) -> io::Result<()> {
+        for (slot, r) in super::derived_slots(cfg) {
+            let mut buf = alloc(&format!("derived-{slot}"), self.n_vertices * RECORD * 4)?;
+            super::derive(positions, self, slot, r, bytemuck::cast_slice_mut(buf.typed_mut::<f32>()));
+            self.derived.push((slot, buf));
+        }
+        Ok(())
     }
 
     /// The (scale, tile) pairs without a verified block.
@@ -172,6 +188,9 @@ impl Records for JobRecords {
         self.units
     }
     fn stored(&self, v: usize, s: usize) -> &[f32] {
+        if let Some((_, b)) = self.derived.iter().find(|d| d.0 == s) {
+            return &b.typed::<f32>().expect("whole records")[v * RECORD..][..RECORD];
+        }
         let ne = self.estimators.len();
         let (scale, e) = (s / ne, s % ne);
         let Some((k, rank)) = self.bins[scale].locate(v) else { return &NAN_RECORD };

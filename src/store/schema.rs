@@ -279,7 +279,7 @@ pub fn result_columns(
 
 /// Reads a result PLY written by `iicurv curvature` back as a field: the scale whose header
 /// radius is `radius` (`radius_of(diagonal)` in world units), and the first estimator with full
-/// records among ballsurface, ballrobust, ball, sphere, spheretri, patch, curve. The file is
+/// records among ballsurface, normalfield, ballrobust, ball, sphere, spheretri, patch, curve. The file is
 /// read three times: its header, the mesh, the record's columns (each a decompression, for a
 /// compressed one).
 pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<ResultField, ResultError> {
@@ -292,6 +292,7 @@ pub fn read_result(path: &Path, radius_of: impl FnOnce(f64) -> f64) -> Result<Re
     };
     for est in [
         Estimator::BallSurface,
+        Estimator::NormalField,
         Estimator::BallRobust,
         Estimator::Ball,
         Estimator::Sphere,

@@ -11,6 +11,7 @@ mod fuzz;
 mod integrators;
 mod invariance;
 mod noise;
+mod normal_field;
 mod open_surfaces;
 mod real_meshes;
 mod reliability;

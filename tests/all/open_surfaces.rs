@@ -78,7 +78,7 @@ fn holed(shape: Shape, r: f64, est: Estimator) {
         let (e1, e2, _) = shape.exact(closed.positions[v], 0.0).unwrap();
         kmax = kmax.max(e1.abs()).max(e2.abs());
         let (c, o) = (value(&a, v).unwrap(), value(&b, v).expect("every vertex of the holed mesh has a value"));
-        if dist[v] > 2.0 * r {
+        if dist[v] > (reach(est) + 1.0) * r {
             far_closed.push((c.0, c.1, e1, e2));
             far_open.push((o.0, o.1, e1, e2));
             far_flagged += (o.2 < COVERED) as usize;
@@ -110,16 +110,22 @@ fn holed(shape: Shape, r: f64, est: Estimator) {
     }
 }
 
+/// How far from a vertex (units of r) the balls its value reads reach: its own, and for
+/// `normal-field` those of its samples within √2·r.
+fn reach(est: Estimator) -> f64 {
+    if est == Estimator::NormalField { 1.1 + iicurv::estimate::normal_field::SPAN } else { 1.0 }
+}
+
 #[test]
 fn sphere_with_holes() {
-    for est in [Estimator::Ball, Estimator::BallSurface] {
+    for est in [Estimator::Ball, Estimator::BallSurface, Estimator::NormalField] {
         holed(Shape::Sphere { radius: 1.0 }, 0.15, est);
     }
 }
 
 #[test]
 fn torus_with_holes() {
-    for est in [Estimator::Ball, Estimator::BallSurface] {
+    for est in [Estimator::Ball, Estimator::BallSurface, Estimator::NormalField] {
         holed(Shape::Torus { major: 1.0, minor: 0.4 }, 0.1, est);
     }
 }
@@ -138,7 +144,7 @@ fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, est: Estimator, bound: f64
             nan += 1;
             continue;
         };
-        if dist[v] > r {
+        if dist[v] > reach(est) * r {
             let (e1, e2) = exact(mesh.positions[v]);
             kmax = kmax.max(e1.abs()).max(e2.abs());
             assert!(cover >= COVERED, "{name}: interior vertex {v} flagged (cover {cover})");
@@ -156,8 +162,8 @@ fn interior_accuracy(name: &str, mesh: &Mesh, r: f64, est: Estimator, bound: f64
 fn open_hemisphere_interior_is_accurate() {
     let sphere = Shape::Sphere { radius: 1.0 }.mesh(0.01);
     let upper = punch(&sphere, &[(DVec3::new(0.0, 0.0, -1.0), 2f64.sqrt())]);
-    // Measured 0.27% and 0.020%.
-    for (est, bound) in [(Estimator::Ball, 0.005), (Estimator::BallSurface, 0.0005)] {
+    // Measured 0.27%, 0.020% and 0.007% (`normal-field`, farther than (1 + √2)·r from the rim).
+    for (est, bound) in [(Estimator::Ball, 0.005), (Estimator::BallSurface, 0.0005), (Estimator::NormalField, 0.0002)] {
         interior_accuracy("open hemisphere", &upper, 0.1, est, bound, |_| (1.0, 1.0));
     }
 }
@@ -364,8 +370,8 @@ fn a_third_flipped(good: &Mesh) -> Mesh {
 fn open_paraboloid_interior_is_accurate() {
     let (a, b) = (1.0, 0.4);
     let mesh = paraboloid(a, b, 200);
-    // Measured 0.28% and 0.066%.
-    for (est, bound) in [(Estimator::Ball, 0.005), (Estimator::BallSurface, 0.0015)] {
+    // Measured 0.28%, 0.066% and 0.25%.
+    for (est, bound) in [(Estimator::Ball, 0.005), (Estimator::BallSurface, 0.0015), (Estimator::NormalField, 0.004)] {
         interior_accuracy("open paraboloid", &mesh, 0.1, est, bound, |p| paraboloid_exact(a, b, p));
     }
 }

@@ -51,7 +51,7 @@ fn shared_meshes_do_not_depend_on_the_tiling() {
     for name in &names {
         let input = dir.join(name);
         let dir = tempfile::tempdir().unwrap();
-        for (est, radii) in [("ball", "1%,3%"), ("ball-surface", "3%")] {
+        for (est, radii) in [("ball", "1%,3%"), ("ball-surface", "3%"), ("normal-field", "3%")] {
             let outs: Vec<Vec<u8>> = ["192", "24"]
                 .iter()
                 .map(|t| {
