@@ -41,12 +41,13 @@ pub const SPAN: f64 = std::f64::consts::SQRT_2;
 /// 2.4–8.8% of max|k|) at four times the samples; one vertex per cell instead of the cells'
 /// means lost up to 0.3 even at 16.
 pub const CELLS: f64 = 4.0;
-/// Fewest samples a fit takes (a flat disc of radius ρ meets about π·[`CELLS`]² ≈ 50 cells,
-/// and a mesh with vertices ρ/2 apart puts a dozen in it).
-const MIN_SAMPLES: f64 = 10.0;
-/// Least spread of the samples a fit takes (the smaller eigenvalue of their weighted
-/// covariance in units of ρ², 1/6 over a whole disc).
-const MIN_SPREAD: f64 = 0.02;
+/// Fewest samples a fit takes (a flat disc of radius ρ meets about π·[`CELLS`]² ≈ 50 cells; a
+/// mesh with vertices ρ/1.5 apart puts about six in it).
+const MIN_SAMPLES: f64 = 6.0;
+/// Least spread of the samples a fit takes: the smaller eigenvalue of their weighted
+/// covariance in units of ρ², 1/6 over a whole disc, near 0 along a line. Measured on the
+/// shared meshes at r = 2%: 0.02 left 319 of armadillo's vertices without a value, 0.01 none.
+const MIN_SPREAD: f64 = 0.01;
 
 /// The `normal-field` estimator: the tile stage stores the ball's record at r, whose normal
 /// [`fit`] reads (`job` calls it once every tile is done).
