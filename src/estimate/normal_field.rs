@@ -13,9 +13,10 @@
 //! No model of the surface's higher-order terms enters (which is what `ball-surface`'s bias at
 //! large r comes from), and the normal, a first moment, carries less noise than the second
 //! moments of eq. 27: measured on 50k-triangle analytic shapes with noise of 2% of the diagonal
-//! along the normal (`docs/method.md`), the best radius of this estimator is 1.2–1.9× more
-//! accurate than `ball-surface`'s. It smooths more than `ball`: features thinner than ρ
-//! vanish, and on clean meshes `ball-surface` is the more accurate.
+//! along the normal (`docs/method.md`), this estimator at its best radius is 1.4–2.3× more
+//! accurate than `ball-surface` at its own on the ellipsoid, torus and genus-2 surface, 5.7× on
+//! the sphere. It smooths more than `ball`: features thinner than ρ vanish, and on clean meshes
+//! other than spheres `ball-surface` is the more accurate.
 //!
 //! **Samples.** The fit reads the cells of a global lattice of step ρ/[`CELLS`]: each cell's
 //! vertices facing one of six sides (the normal's largest component and its sign) give one
