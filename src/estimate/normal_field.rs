@@ -62,6 +62,11 @@ impl Estimate for NormalField {
     fn fifth_field(&self) -> FifthField {
         FifthField { name: "Hball", length_power: -1 }
     }
+    /// The fit, against a whole `ball` run: 1.34× its time, the median of seven pairs on the
+    /// 500k-triangle sphere at r/h = 16 (`docs/method.md`).
+    fn extra_cost(&self) -> f64 {
+        0.34
+    }
     fn estimate(&self, inputs: &Inputs, h_world: f64) -> Option<BallCurvature> {
         ball_curvature(inputs.ball, inputs.ball_radius_vox, h_world)
     }
