@@ -75,14 +75,16 @@ impl Estimate for NormalField {
     }
 }
 
-/// A vertex's ball normal at r, as the tile stage recorded it: the unit normal and the ball's
-/// `cover` and `other`.
+/// A vertex's ball at r, as the tile stage recorded it: the unit normal, the ball's `cover` and
+/// `other`, and its H_ball, which the vertex's fit keeps as its fifth field.
 #[derive(Clone, Copy, Debug)]
 pub struct Sample {
     /// Outward unit normal.
     pub normal: DVec3,
     /// The ball's cover and other-sheet shares.
     pub reliability: [f64; 2],
+    /// The ball's H_ball (eq. 28).
+    pub h_ball: f64,
 }
 
 /// Vertices of one sample cell: sums, or with [`Cell::mean`] means, of their positions, normals
@@ -133,14 +135,15 @@ const CHUNK: usize = 1 << 14;
 /// The fitted curvature and the reliability of its samples.
 #[derive(Clone, Copy, Debug)]
 pub struct Fitted {
-    /// k1 ≥ k2, the normal (p's ball normal) and d1, world units; `h_ball` left to the caller.
+    /// k1 ≥ k2, the normal (p's ball normal, or its samples' where that disagrees with them),
+    /// d1 and the vertex's ball's H_ball, world units.
     pub curvature: BallCurvature,
     /// The samples' cover and other-sheet share, weighted as in the fit.
     pub reliability: [f64; 2],
 }
 
 /// The shape operator at every vertex from the ball normals `sample(v)` (world units; `None`
-/// where the vertex has none) of the samples within ρ = [`SPAN`]·`r`: `put(v, out[v], fit)`
+/// where the vertex has none) of the samples within ρ = [`SPAN`]·`r`: `put(out[v], fit)`
 /// receives each vertex's fit, or `None` where it has no normal or too few samples. Parallel
 /// over vertices; the result does not depend on the thread count.
 pub fn fit<T: Send>(
@@ -148,7 +151,7 @@ pub fn fit<T: Send>(
     r: f64,
     sample: impl Fn(usize) -> Option<Sample> + Sync,
     out: &mut [T],
-    put: impl Fn(usize, &mut T, Option<Fitted>) + Sync,
+    put: impl Fn(&mut T, Option<Fitted>) + Sync,
 ) {
     let rho = SPAN * r;
     let cell = |p: DVec3, step: f64| (p / step).floor().as_i64vec3().to_array();
@@ -206,7 +209,7 @@ pub fn fit<T: Send>(
             });
             fit_at(p, s, rho, &near)
         });
-        put(v, o, f);
+        put(o, f);
     });
 }
 
@@ -217,9 +220,9 @@ pub fn fit<T: Send>(
 fn fit_at(p: DVec3, s: Sample, rho: f64, near: &[&[Cell]]) -> Option<Fitted> {
     let first = Sums::of(p, s.normal, rho, near);
     if first.m.x_axis.x >= 0.25 * first.all {
-        first.solve(rho)
+        first.solve(rho, s.h_ball)
     } else if first.sum.length() >= 0.8 * first.all {
-        Sums::of(p, first.sum.normalize(), rho, near).solve(rho)
+        Sums::of(p, first.sum.normalize(), rho, near).solve(rho, s.h_ball)
     } else {
         None
     }
@@ -271,9 +274,9 @@ impl Sums {
         o
     }
 
-    /// The symmetrized shape operator's principal curvatures and d1; `None` for too few samples
-    /// or samples along a line.
-    fn solve(&self, rho: f64) -> Option<Fitted> {
+    /// The symmetrized shape operator's principal curvatures and d1 (with `h_ball` as the fifth
+    /// field); `None` for too few samples or samples along a line.
+    fn solve(&self, rho: f64, h_ball: f64) -> Option<Fitted> {
         let (mut m, (t1, t2)) = (self.m, self.frame);
         (m.y_axis.x, m.z_axis.x, m.y_axis.z) = (m.x_axis.y, m.x_axis.z, m.z_axis.y);
         // The samples' spread in the tangent plane: the weighted covariance of u/ρ, whose
@@ -293,7 +296,7 @@ impl Sums {
         let (mean, half) = (0.5 * (a + c), (0.25 * (a - c) * (a - c) + off * off).sqrt());
         let theta = 0.5 * (2.0 * off).atan2(a - c);
         let d1 = t1 * theta.cos() + t2 * theta.sin();
-        let curvature = BallCurvature { k1: mean + half, k2: mean - half, h_ball: f64::NAN, normal: self.n, d1 };
+        let curvature = BallCurvature { k1: mean + half, k2: mean - half, h_ball, normal: self.n, d1 };
         Some(Fitted { curvature, reliability: self.reliability.map(|x| x / sw) })
     }
 }
@@ -318,7 +321,7 @@ mod tests {
 
     fn run(ps: &[DVec3], ns: &[DVec3], r: f64) -> Vec<Option<Fitted>> {
         let mut out = vec![None; ps.len()];
-        fit(ps, r, |v| Some(Sample { normal: ns[v], reliability: [1.0, 0.0] }), &mut out, |_, o, f| *o = f);
+        fit(ps, r, |v| Some(Sample { normal: ns[v], reliability: [1.0, 0.0], h_ball: 0.0 }), &mut out, |o, f| *o = f);
         out
     }
 

@@ -26,7 +26,7 @@ mod tile;
 pub use tile::{TileCounts, TileResult};
 
 use crate::brick::{Binning, TilePlan, mem_alloc};
-use crate::estimate::{BallCurvature, Estimator, normal_field};
+use crate::estimate::{Estimator, normal_field};
 use crate::integrate::{Integrator, fft};
 use crate::mesh::{Mesh, MeshView};
 use crate::occupancy::Solid;
@@ -329,13 +329,11 @@ pub fn derive(positions: &[DVec3], records: &dyn Records, slot: usize, r: f64, o
     let sample = |v: usize| {
         let rec = records.record_f64(v, slot);
         let n = DVec3::new(rec[5], rec[6], rec[7]);
-        (rec[0].is_finite() && n.is_finite() && n != DVec3::ZERO)
-            .then(|| normal_field::Sample { normal: n.normalize(), reliability: [rec[11], rec[12]] })
-    };
-    normal_field::fit(positions, r, sample, out, |v, o, f| {
-        *o = f.map_or([f32::NAN; RECORD], |f| {
-            let c = BallCurvature { h_ball: records.record_f64(v, slot)[4], ..f.curvature };
-            units.store(e, &c, f.reliability)
+        (rec[0].is_finite() && n.is_finite() && n != DVec3::ZERO).then(|| normal_field::Sample {
+            normal: n.normalize(),
+            reliability: [rec[11], rec[12]],
+            h_ball: rec[4],
         })
-    });
+    };
+    normal_field::fit(positions, r, sample, out, |o, f| *o = f.map_or([f32::NAN; RECORD], |f| units.store(e, &f.curvature, f.reliability)));
 }
