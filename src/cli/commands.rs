@@ -239,7 +239,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
     };
     let smooth = a.on == PlaceArg::Smooth;
     if smooth && !a.from_result && params.estimators[0].imp().fifth_field().name != "offset" {
-        bail!("--on smooth needs the offsets of --estimator ball-surface or ball-robust, not {}", params.estimators[0]);
+        bail!("--on smooth needs the offsets of --estimator ball-surface, normal-field or ball-robust, not {}", params.estimators[0]);
     }
     if !(0.0..=1.0).contains(&a.min_cover) {
         bail!("--min-cover must lie in [0, 1], got {}", a.min_cover);
@@ -301,8 +301,23 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
                 );
                 warn(&w, json);
             }
+            if all.is_empty() {
+                // Seeds need a value and a trusted ball: say which the mesh lacked.
+                let (n, min) = (mesh.positions.len(), a.min_cover);
+                let (none, low) = (0..n).fold((0, 0), |(x, y), v| {
+                    let rec = records.record(v, 0);
+                    if rec[0].is_nan() { (x + 1, y) } else { (x, y + ((rec[11] as f64) < min) as usize) }
+                });
+                warn(
+                    &format!(
+                        "no curves traced: of {n} vertices {none} have no value and {low} are flagged (cover < {min}: their balls reach past holes or rims): try a smaller --radius or a lower --min-cover"
+                    ),
+                    json,
+                );
+            }
             let count = |f: Family| all.iter().filter(|c| c.family == f).count();
-            let length: f64 = all.iter().map(|c| c.length()).sum();
+            // (+ 0.0: an empty sum is −0.)
+            let length: f64 = all.iter().map(|c| c.length()).sum::<f64>() + 0.0;
             let (peak, anon) = budget::memory_now();
             if json {
                 let ends: serde_json::Map<String, serde_json::Value> =
@@ -357,7 +372,7 @@ pub fn curves(a: &CurvesArgs) -> Result<()> {
             let f = crate::store::schema::read_result(&a.input, |d| a.radius.world(d))?;
             if smooth && f.estimator.imp().fifth_field().name != "offset" {
                 bail!(
-                    "{}: --on smooth needs the offsets of ballsurface or ballrobust records; these are {}'s",
+                    "{}: --on smooth needs the offsets of ballsurface, normalfield or ballrobust records; these are {}'s",
                     a.input.display(),
                     f.estimator.name()
                 );

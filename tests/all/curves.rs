@@ -330,8 +330,33 @@ fn curves_command_writes_ply_and_obj() {
     let o = run(&same, &["--estimator", "ball-robust", "--integrator", "columns", "--voxels-per-radius", "16", "--threads", "1"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(std::fs::read(&same).unwrap() == bytes, "the default spelled out changed the curves");
-    let o = run(&same, &["--estimator", "ball-surface", "--on", "smooth"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for est in ["ball-surface", "normal-field"] {
+        let o = run(&same, &["--estimator", est, "--on", "smooth"]);
+        let said = String::from_utf8_lossy(&o.stdout) + String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success() && !said.contains(" 0 curves"), "{est}: {said}");
+    }
+    // A patch smaller than the ball: every vertex is flagged, and the run says so.
+    let at = |i: u32| -0.1 + 0.02 * i as f64;
+    let patch = iicurv::mesh::Mesh::from_triangles(
+        (0..=10).flat_map(|j| (0..=10).map(move |i| glam::DVec3::new(at(i), at(j), 0.0))).collect(),
+        (0..10)
+            .flat_map(|j| {
+                (0..10).flat_map(move |i| [[j * 11 + i, j * 11 + i + 1, j * 11 + i + 12], [j * 11 + i, j * 11 + i + 12, j * 11 + i + 11]])
+            })
+            .collect(),
+    );
+    let small = d.path().join("patch.ply");
+    write_mesh(&patch, &small, false);
+    let o = Command::new(bin())
+        .arg("curves")
+        .arg(&small)
+        .arg("-o")
+        .arg(&same)
+        .args(["--radius", "0.2", "--progress", "none"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("no curves traced") && err.contains("121 are flagged"), "{err}");
     for (extra, says) in [
         (&["--estimator", "ball", "--on", "smooth"][..], "--on smooth needs the offsets"),
         (&["--estimator", "ball,ball-robust"][..], "one --estimator"),
