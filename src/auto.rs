@@ -23,23 +23,25 @@
 //! ball: at a crease the estimate falls as 1/r, past a limb's size it reads the limb and stops
 //! changing, and the squared changes fall again. So the choice never goes past the last radius
 //! whose estimate agreed with the one before, per vertex (after Lepski's method): from the first
-//! radius whose noise spread is below [`INFORMATIVE`]/r (below it the estimates have heavy
-//! tails) up, k1 and k2 agree with the previous radius's when both differ by at most [`GAMMA`]
-//! spreads of the difference, s(r) = C·σ·√(A/π)/r³ + ε/r (ε = [`FLOOR`], the resolution); two
+//! radius whose balls average the noise (it moves them by at most [`INFORMATIVE`]·r, whatever
+//! the estimator that reads them; below it the estimates have heavy tails) up, k1 and k2 agree
+//! with the previous radius's when both differ by at most [`GAMMA`] spreads of the difference, s(r) = C·σ·√(A/π)/r³ + ε/r (ε = [`FLOOR`], C the estimator's); two
 //! disagreements in a row stop the walk (one alone is an outlier). Alone, the walk went past the
 //! best radius on clean and noisy tori (1.4–2.5× its error); the pooled error alone chose 11% of
 //! the diagonal on CAD parts and scans (`docs/method.md`).
 //!
 //! **The noise model**: moving the vertices off the surface by N(0, σ²) moves a ball's volume
 //! and second moments by sums over the ≈ πr²/A vertices in its disc (A: area per vertex), each ∝
-//! σ; inverted that is a curvature spread C·σ·√(A/π)/r³, C = [`NOISE_GAIN`], measured with
-//! `ball-surface` on noisy spheres (σ = 0.5% and 2% of the diagonal, r = 0.2–0.4;
-//! `tests/all/auto.rs`). σ is the scan's: 1.4826 × the median |offset| (the fifth field of
-//! `ball-surface` or `ball-robust`: the vertex's distance from the surface the ball sees) over
-//! the vertices, the median over the radii: at small radii the surface the ball sees follows the
-//! noise (offsets too small), at radii near the surface's own radii of curvature its shape moves
-//! them (too large). Measured on a sphere and a torus at σ = 0.5% of the diagonal: 0.0169 for
-//! 0.0173, 0.0198 for 0.0202.
+//! σ; inverted that is a curvature spread C·σ·√(A/π)/r³, C the estimator's
+//! ([`crate::estimate::Estimate::noise_gain`]: [`NOISE_GAIN`] for `ball-surface`), measured on
+//! noisy spheres (σ = 0.5% and 2% of the diagonal, r = 0.2–0.4; `tests/all/auto.rs`). σ is the
+//! scan's: 1.4826 × the median |offset| (the fifth field of `ball-surface`, `normal-field` or
+//! `ball-robust`: the vertex's distance from the surface seen at scale r) over the vertices,
+//! the median over the radii: at small radii the surface seen follows the noise (offsets too
+//! small), at radii near the surface's own radii of curvature its shape moves them (too large).
+//! Measured on a sphere and a torus at σ = 0.5% of the diagonal: 0.0169 for 0.0173, 0.0198 for
+//! 0.0202; heavy noise is read low (the torus at σ = 2%: 0.055 for 0.081), which the wide C of
+//! `ball-surface`'s walk makes up for (`docs/method.md`).
 //!
 //! Where no trusted vertex is near, the walk alone chooses; a vertex without a value at the
 //! walk's first radius takes the pooled choice, and one without a value at any radius has none.
@@ -50,15 +52,21 @@ use glam::DVec3;
 use rayon::prelude::*;
 use std::collections::HashMap;
 
-/// C of the noise spread (measured, module doc).
+/// C of `ball-surface`'s and `ball-robust`'s noise spread: measured 4.6–7.7 on noisy spheres
+/// (`tests/all/auto.rs`), set wider for the walk (module doc; at 6.75 it stopped one radius
+/// short on the noisy sphere, 2.2× the best fixed radius's error).
 pub const NOISE_GAIN: f64 = 9.0;
 /// ε of the spread's resolution term: k·r to 0.02% (the clean sphere's error at r/h = 16).
 pub const FLOOR: f64 = 2e-4;
 /// How many spreads of their difference two estimates may differ by and agree.
 pub const GAMMA: f64 = 2.5;
-/// The largest noise spread, times r, of a radius the walk starts from: below it the noise
-/// moves the vertices by more than the ball can average (estimates with heavy tails).
-pub const INFORMATIVE: f64 = 0.5;
+/// The largest share of r by which the noise, averaged over the ≈ πr²/A vertices of a ball's
+/// disc, moves it (σ·√(A/π)/r) at a radius the walk starts from: above it the ball cannot
+/// average the noise (estimates with heavy tails). At 1/18, 15 of the 24k vertices of the noisy
+/// torus (σ = 0.5% of the diagonal) stopped at the start with `normal-field`, at errors near
+/// 100% of max|k| (1.40× the best fixed radius, 1.01× at 1/36); `ball-surface` lost nothing at
+/// 1/36 on the 9 shapes of `scripts/compare-peers`.
+pub const INFORMATIVE: f64 = 1.0 / 36.0;
 /// The width of a pooling cell in largest radii of the ladder. Measured with the rule replayed
 /// on the records of the 50k-triangle analytic shapes of `scripts/compare-peers` (all 12
 /// cases, against the best fixed radius, without the walk's bound): cells of 1 × rₘ reach 1.36×
@@ -81,6 +89,8 @@ pub struct AutoScale {
     pub sigma: f64,
     /// Surface area per vertex A, world units².
     pub area_per_vertex: f64,
+    /// Each estimator's noise gain C ([`crate::estimate::Estimate::noise_gain`]).
+    gains: Vec<f64>,
     /// The chosen scale per vertex and estimator slot (vertex major); `u16::MAX`: none.
     chosen: Vec<u16>,
     slots: usize,
@@ -115,6 +125,7 @@ impl AutoScale {
             radii: radii.to_vec(),
             sigma: if sigma.is_finite() { sigma } else { 0.0 },
             area_per_vertex,
+            gains: records.estimators().iter().map(|e| e.imp().noise_gain()).collect(),
             chosen: Vec::new(),
             slots: ne,
         };
@@ -130,14 +141,15 @@ impl AutoScale {
         auto
     }
 
-    /// The noise spread C·σ·√(A/π)/r³ at radius `r`.
-    fn noise(&self, r: f64) -> f64 {
-        NOISE_GAIN * self.sigma * (self.area_per_vertex / std::f64::consts::PI).sqrt() / r.powi(3)
+    /// The noise spread C·σ·√(A/π)/r³ of estimator slot `e` at radius `r`.
+    fn noise(&self, r: f64, e: usize) -> f64 {
+        self.gains[e] * self.sigma * (self.area_per_vertex / std::f64::consts::PI).sqrt() / r.powi(3)
     }
 
-    /// The spread s(r) of an estimate at radius `r`: the noise and the resolution (module doc).
-    pub fn spread(&self, r: f64) -> f64 {
-        self.noise(r) + FLOOR / r
+    /// The spread s(r) of estimator slot `e`'s estimate at radius `r`: the noise and the
+    /// resolution (module doc).
+    pub fn spread(&self, r: f64, e: usize) -> f64 {
+        self.noise(r, e) + FLOOR / r
     }
 
     /// The walk's bound for vertex `v`, estimator slot `e` (module doc): the last scale whose
@@ -148,12 +160,14 @@ impl AutoScale {
             let rec = records.record(v, s * ne + e);
             (!rec[0].is_nan()).then(|| [rec[0] as f64, rec[1] as f64])
         };
-        let j0 = self.radii.iter().position(|&r| self.noise(r) * r <= INFORMATIVE).unwrap_or(self.radii.len() - 1);
+        // The first radius whose balls average the noise, whatever the estimator that reads them.
+        let averaged = |r: f64| self.sigma * (self.area_per_vertex / std::f64::consts::PI).sqrt() / r <= INFORMATIVE * r;
+        let j0 = self.radii.iter().position(|&r| averaged(r)).unwrap_or(self.radii.len() - 1);
         let mut prev = k(j0)?;
         let (mut chosen, mut strikes) = (j0, 0);
         for j in j0 + 1..self.radii.len() {
             let Some(cur) = k(j) else { break };
-            let t = GAMMA * (self.spread(self.radii[j]).powi(2) + self.spread(self.radii[j - 1]).powi(2)).sqrt();
+            let t = GAMMA * (self.spread(self.radii[j], e).powi(2) + self.spread(self.radii[j - 1], e).powi(2)).sqrt();
             if (cur[0] - prev[0]).abs() > t || (cur[1] - prev[1]).abs() > t {
                 strikes += 1;
                 if strikes == 2 {
@@ -235,7 +249,7 @@ impl AutoScale {
         let mut mse: Vec<f64> =
             (0..m.saturating_sub(1)).map(|j| if den[j] > 0.0 { num[j] / den[j] / (q(j) - 1.0).powi(2) } else { f64::INFINITY }).collect();
         if m >= 2 {
-            let (a, b) = (self.noise(self.radii[m - 2]).powi(2), self.noise(self.radii[m - 1]).powi(2));
+            let (a, b) = (self.noise(self.radii[m - 2], e).powi(2), self.noise(self.radii[m - 1], e).powi(2));
             let qq = q(m - 2);
             let bias2 = (mse[m - 2] - (a + b) / (qq - 1.0).powi(2)).max(0.0);
             mse.push(qq * qq * bias2 + b);

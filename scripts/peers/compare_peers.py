@@ -30,6 +30,8 @@ import pymeshlab as ml
 LADDER = [1.5, 3.0, 6.0, 12.0, 24.0]
 NOISE = [0.0, 0.005, 0.02]
 IICURV_ESTIMATORS = ["ball", "ball-robust", "ball-surface", "normal-field"]
+# Those run again with the radius chosen per vertex (`--radius a..b`): the ones with offsets.
+AUTO_ESTIMATORS = ["ball-surface", "normal-field"]
 
 
 def torus_sdf(cx):
@@ -188,12 +190,14 @@ def iicurv_tool(binary, ply, truth, radii, workdir):
             tool, mult, e, _ = best
             _, secs = run_iicurv(binary, ply, [radii[LADDER.index(mult)]], [est], workdir)
             results.append((tool, mult, e, secs))
-    # The automatic scale over the same span (a ladder √2 apart), one run.
-    d, secs = run_iicurv(binary, ply, [f"{radii[0]:.9g}..{radii[-1]:.9g}"], ["ball-surface"], workdir)
-    col = lambda f: d[f"ballsurface_{f}_auto"]
-    e = truth.errors(col("k1"), col("k2"), np.stack([col("d1x"), col("d1y"), col("d1z")], 1))
+    # The automatic scale over the same span (a ladder √2 apart), one run each.
     edge = radii[0] / LADDER[0]
-    results.append(("iicurv ball-surface, --radius auto", float(np.nanmedian(col("radius"))) / edge, e, secs))
+    for est in AUTO_ESTIMATORS:
+        pre = est.replace("-", "")
+        d, secs = run_iicurv(binary, ply, [f"{radii[0]:.9g}..{radii[-1]:.9g}"], [est], workdir)
+        col = lambda f: d[f"{pre}_{f}_auto"]
+        e = truth.errors(col("k1"), col("k2"), np.stack([col("d1x"), col("d1y"), col("d1z")], 1))
+        results.append((f"iicurv {est}, --radius auto", float(np.nanmedian(col("radius"))) / edge, e, secs))
     return results
 
 

@@ -231,6 +231,12 @@ pub trait Estimate: Sync {
     /// The curvature at p from `inputs` (grid units) on a grid of step `h_world`; `None` where
     /// the neighbourhood is degenerate.
     fn estimate(&self, inputs: &Inputs, h_world: f64) -> Option<BallCurvature>;
+    /// C of the automatic scale's noise model: the spread of its k1 and k2 on a scan whose
+    /// vertices are off the surface by N(0, σ²) is C·σ·√(A/π)/r³ (A: area per vertex;
+    /// [`crate::auto`]; measured in `tests/all/auto.rs`).
+    fn noise_gain(&self) -> f64 {
+        crate::auto::NOISE_GAIN
+    }
     /// Whether its records are derived from the tile stage's records of other vertices once
     /// every tile is done (`job::derive`: [`normal_field`]).
     fn derived(&self) -> bool {

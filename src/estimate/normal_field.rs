@@ -28,6 +28,13 @@
 //! vertex the noise moved far off, whose ball tilted), their mean.
 //! The record's `cover` and `other` are the samples', weighted as in the fit: the share of the
 //! fit's weight from balls that found the surface, flagged below 0.999 as a ball is.
+//!
+//! **The offset.** The fit describes a surface too: where the normals' tangential parts are
+//! c + S·u, its height over p's tangent plane is f₀ − c·u − ½uᵀS·u, whose f₀ the samples'
+//! heights give. The fifth field is the vertex's offset −f₀ outside it (the vertex moved by
+//! −offset·n lies on it: a denoised position, 9× closer to the clean surface than the noisy
+//! vertex on the torus at σ = 0.5% of the diagonal and r = 6 edges), and `--radius auto` reads
+//! the scan's noise level from it as from `ball-surface`'s.
 
 use super::ball::ball_curvature;
 use super::{BallCurvature, Estimate, FifthField, Inputs};
@@ -38,6 +45,10 @@ use rustc_hash::FxHashMap;
 /// The fit's radius ρ in units of the ball's r: measured best among 1, √2 and 1.5 on the noisy
 /// torus, ellipsoid and genus-2 surface (`docs/method.md`).
 pub const SPAN: f64 = std::f64::consts::SQRT_2;
+/// C of the automatic scale's noise model ([`Estimate::noise_gain`]): measured 0.75–1.3, set
+/// wider for the walk (at 1.2 it stopped short of the largest radius on the noisy sphere of
+/// `scripts/compare-peers`, 0.51% against 0.22%).
+pub const NOISE_GAIN: f64 = 1.5;
 /// Sample cells per ρ: measured on those shapes, 8 changed the RMS error by −0.03 to +0.07 (of
 /// 2.4–8.8% of max|k|) at four times the samples; one vertex per cell instead of the cells'
 /// means lost up to 0.3 even at 16.
@@ -58,9 +69,9 @@ impl Estimate for NormalField {
     fn prefix(&self) -> &'static str {
         "normalfield"
     }
-    /// The ball's H_ball at r (eq. 28).
+    /// The vertex's offset δ outside the fitted surface, world units (module doc).
     fn fifth_field(&self) -> FifthField {
-        FifthField { name: "Hball", length_power: -1 }
+        FifthField { name: "offset", length_power: 1 }
     }
     /// The fit, against a whole `ball` run: 1.34× its time, the median of seven pairs on the
     /// 500k-triangle sphere at r/h = 16 (`docs/method.md`).
@@ -70,31 +81,37 @@ impl Estimate for NormalField {
     fn estimate(&self, inputs: &Inputs, h_world: f64) -> Option<BallCurvature> {
         ball_curvature(inputs.ball, inputs.ball_radius_vox, h_world)
     }
+    /// Measured 0.75–1.3 on noisy spheres (σ = 0.5% and 2% of the diagonal, r = 0.2–0.4):
+    /// the normals, first moments averaged again over ρ, carry a sixth of `ball-surface`'s
+    /// noise.
+    fn noise_gain(&self) -> f64 {
+        NOISE_GAIN
+    }
     fn derived(&self) -> bool {
         true
     }
 }
 
-/// A vertex's ball at r, as the tile stage recorded it: the unit normal, the ball's `cover` and
-/// `other`, and its H_ball, which the vertex's fit keeps as its fifth field.
+/// A vertex's ball at r, as the tile stage recorded it: the unit normal and the ball's `cover`
+/// and `other`.
 #[derive(Clone, Copy, Debug)]
 pub struct Sample {
     /// Outward unit normal.
     pub normal: DVec3,
     /// The ball's cover and other-sheet shares.
     pub reliability: [f64; 2],
-    /// The ball's H_ball (eq. 28).
-    pub h_ball: f64,
 }
 
 /// Vertices of one sample cell: sums, or with [`Cell::mean`] means, of their positions, normals
-/// and reliabilities, and their number.
+/// and reliabilities, and their number; and the sum of their squared distances from the cell's
+/// corner, or their mean squared distance from their mean position (their scatter).
 #[derive(Clone, Copy, Debug, Default)]
 struct Cell {
     q: DVec3,
     n: DVec3,
     reliability: [f64; 2],
     count: f64,
+    scatter: f64,
 }
 
 impl Cell {
@@ -103,13 +120,17 @@ impl Cell {
         self.n += o.n;
         self.reliability = [self.reliability[0] + o.reliability[0], self.reliability[1] + o.reliability[1]];
         self.count += o.count;
+        self.scatter += o.scatter;
     }
 
-    /// The means, weighted by the count. The mean normal is not normalized: on a sphere it is
-    /// the normal's affine function at the mean position, so the fit stays exact.
-    fn mean(&self) -> Cell {
+    /// The means, weighted by the count, of the sums of the cell with `corner`. The mean normal
+    /// is not normalized: on a sphere it is the normal's affine function at the mean position,
+    /// so the fit stays exact.
+    fn mean(&self, corner: DVec3) -> Cell {
         let k = 1.0 / self.count;
-        Cell { q: self.q * k, n: self.n * k, reliability: self.reliability.map(|x| x * k), count: self.count }
+        let q = self.q * k;
+        let scatter = (self.scatter * k - (q - corner).length_squared()).max(0.0);
+        Cell { q, n: self.n * k, reliability: self.reliability.map(|x| x * k), count: self.count, scatter }
     }
 }
 
@@ -136,7 +157,7 @@ const CHUNK: usize = 1 << 14;
 #[derive(Clone, Copy, Debug)]
 pub struct Fitted {
     /// k1 ≥ k2, the normal (p's ball normal, or its samples' where that disagrees with them),
-    /// d1 and the vertex's ball's H_ball, world units.
+    /// d1 and, as the fifth field, the vertex's offset outside the fitted surface, world units.
     pub curvature: BallCurvature,
     /// The samples' cover and other-sheet share, weighted as in the fit.
     pub reliability: [f64; 2],
@@ -159,6 +180,7 @@ pub fn fit<T: Send>(
     // sign, so the two walls of a thin one stay apart), summed in vertex order within chunks
     // of fixed size merged in order: the same bits whatever the thread count.
     let step = rho / CELLS;
+    let corner = |key: [i64; 3]| DVec3::from(key.map(|x| x as f64)) * step;
     let n = positions.len();
     let parts: Vec<FxHashMap<CellKey, Cell>> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
@@ -166,11 +188,13 @@ pub fn fit<T: Send>(
             let mut m = FxHashMap::<CellKey, Cell>::default();
             for v in c * CHUNK..n.min((c + 1) * CHUNK) {
                 if let Some(s) = sample(v) {
-                    m.entry((cell(positions[v], step), side(s.normal))).or_default().add(&Cell {
-                        q: positions[v],
+                    let (q, key) = (positions[v], cell(positions[v], step));
+                    m.entry((key, side(s.normal))).or_default().add(&Cell {
+                        q,
                         n: s.normal,
                         reliability: s.reliability,
                         count: 1.0,
+                        scatter: (q - corner(key)).length_squared(),
                     });
                 }
             }
@@ -187,7 +211,7 @@ pub fn fit<T: Send>(
     let mut samples: Vec<([i64; 3], CellKey, Cell)> = cells
         .into_iter()
         .map(|(k, c)| {
-            let m = c.mean();
+            let m = c.mean(corner(k.0));
             (cell(m.q, rho), k, m)
         })
         .collect();
@@ -220,22 +244,25 @@ pub fn fit<T: Send>(
 fn fit_at(p: DVec3, s: Sample, rho: f64, near: &[&[Cell]]) -> Option<Fitted> {
     let first = Sums::of(p, s.normal, rho, near);
     if first.m.x_axis.x >= 0.25 * first.all {
-        first.solve(rho, s.h_ball)
+        first.solve(rho)
     } else if first.sum.length() >= 0.8 * first.all {
-        Sums::of(p, first.sum.normalize(), rho, near).solve(rho, s.h_ball)
+        Sums::of(p, first.sum.normalize(), rho, near).solve(rho)
     } else {
         None
     }
 }
 
-/// The fit's sums in the tangent frame of normal `n`: Σ w·a·aᵀ and Σ w·a·vᵀ with a = (1, u/ρ)
-/// (scaled, so that the spread test is unitless) over the samples facing `n`, and the weight
-/// and weighted normal of all samples within ρ.
+/// The fit's sums in the tangent frame of normal `n`: Σ w·a·aᵀ, Σ w·a·vᵀ with a = (1, u/ρ)
+/// (scaled, so that the spread test is unitless), Σ w·h of the heights h = n·(q − p) and the
+/// weighted scatter over the samples facing `n`, and the weight and weighted normal of all
+/// samples within ρ.
 struct Sums {
     n: DVec3,
     frame: (DVec3, DVec3),
     m: DMat3,
     b: [DVec3; 2],
+    h: f64,
+    scatter: f64,
     count: usize,
     reliability: [f64; 2],
     all: f64,
@@ -245,8 +272,18 @@ struct Sums {
 impl Sums {
     fn of(p: DVec3, n: DVec3, rho: f64, near: &[&[Cell]]) -> Sums {
         let (t1, t2) = n.any_orthonormal_pair();
-        let mut o =
-            Sums { n, frame: (t1, t2), m: DMat3::ZERO, b: [DVec3::ZERO; 2], count: 0, reliability: [0.0; 2], all: 0.0, sum: DVec3::ZERO };
+        let mut o = Sums {
+            n,
+            frame: (t1, t2),
+            m: DMat3::ZERO,
+            b: [DVec3::ZERO; 2],
+            h: 0.0,
+            scatter: 0.0,
+            count: 0,
+            reliability: [0.0; 2],
+            all: 0.0,
+            sum: DVec3::ZERO,
+        };
         for sj in near.iter().flat_map(|b| b.iter()) {
             let d = sj.q - p;
             let w = sj.count * (1.0 - d.length_squared() / (rho * rho));
@@ -268,15 +305,25 @@ impl Sums {
             o.m.z_axis.z += wa.z * a.z;
             o.b[0] += wa * vj.x;
             o.b[1] += wa * vj.y;
+            o.h += w * d.dot(n);
+            o.scatter += w * sj.scatter;
             o.count += 1;
             o.reliability = [o.reliability[0] + w * sj.reliability[0], o.reliability[1] + w * sj.reliability[1]];
         }
         o
     }
 
-    /// The symmetrized shape operator's principal curvatures and d1 (with `h_ball` as the fifth
-    /// field); `None` for too few samples or samples along a line.
-    fn solve(&self, rho: f64, h_ball: f64) -> Option<Fitted> {
+    /// The symmetrized shape operator's principal curvatures and d1, and the vertex's offset;
+    /// `None` for too few samples or samples along a line.
+    ///
+    /// The offset is the heights': where the normals' tangential parts are v = c + S·u, the
+    /// surface's height over the tangent plane is f(u) = f₀ − c·u − ½uᵀS·u (v = −∇f to first
+    /// order), so f₀ is the weighted mean of h + c·u + ½uᵀS·u over the samples, and the vertex
+    /// lies −f₀ outside the surface: moved by −offset·n it lies on it (a denoised position). A
+    /// sample's height is its vertices' mean, whose ½uᵀS·u exceeds its mean position's by
+    /// ½tr(S·Σ) (Σ: their tangential covariance, taken as half the cell's scatter on each axis;
+    /// without it the offset read 2% more on a sphere, r = 0.2, R = 2).
+    fn solve(&self, rho: f64) -> Option<Fitted> {
         let (mut m, (t1, t2)) = (self.m, self.frame);
         (m.y_axis.x, m.z_axis.x, m.y_axis.z) = (m.x_axis.y, m.x_axis.z, m.z_axis.y);
         // The samples' spread in the tangent plane: the weighted covariance of u/ρ, whose
@@ -293,10 +340,14 @@ impl Sums {
         // Rows 1 and 2 of the solution: ∂v/∂u, i.e. S (scaled by 1/ρ back to world units).
         let (x0, x1) = (inv * self.b[0], inv * self.b[1]);
         let (a, c, off) = (x0.y / rho, x1.z / rho, 0.5 * (x0.z + x1.y) / rho);
+        // Σ w·(c·u + ½uᵀS·u) from the sums of a = (1, u/ρ).
+        let tilt = x0.x * m.x_axis.y + x1.x * m.x_axis.z;
+        let bend = 0.5 * (x0.y * m.y_axis.y + (x0.z + x1.y) * m.z_axis.y + x1.z * m.z_axis.z);
+        let offset = -(self.h + rho * (tilt + bend) + 0.25 * (a + c) * self.scatter) / sw;
         let (mean, half) = (0.5 * (a + c), (0.25 * (a - c) * (a - c) + off * off).sqrt());
         let theta = 0.5 * (2.0 * off).atan2(a - c);
         let d1 = t1 * theta.cos() + t2 * theta.sin();
-        let curvature = BallCurvature { k1: mean + half, k2: mean - half, h_ball, normal: self.n, d1 };
+        let curvature = BallCurvature { k1: mean + half, k2: mean - half, h_ball: offset, normal: self.n, d1 };
         Some(Fitted { curvature, reliability: self.reliability.map(|x| x / sw) })
     }
 }
@@ -321,7 +372,7 @@ mod tests {
 
     fn run(ps: &[DVec3], ns: &[DVec3], r: f64) -> Vec<Option<Fitted>> {
         let mut out = vec![None; ps.len()];
-        fit(ps, r, |v| Some(Sample { normal: ns[v], reliability: [1.0, 0.0], h_ball: 0.0 }), &mut out, |o, f| *o = f);
+        fit(ps, r, |v| Some(Sample { normal: ns[v], reliability: [1.0, 0.0] }), &mut out, |o, f| *o = f);
         out
     }
 
@@ -351,6 +402,32 @@ mod tests {
             assert!((c.normal - ns[ps.len() / 2]).length() < 1e-12, "{name}: the vertex's normal");
             if let Some(d) = d1 {
                 assert!(c.d1.dot(d).abs() > 1.0 - 1e-9, "{name}: d1 {}", c.d1);
+            }
+        }
+    }
+
+    /// The offset is the vertex's distance outside the fitted surface: the centre of a sphere,
+    /// a cylinder and a tilted plane moved off them along the normal by ±0.01 reads it (the
+    /// vertex's own share of its cell moves the surface by the rest).
+    #[test]
+    fn the_offset_is_the_distance_from_the_fitted_surface() {
+        let big = 2.0;
+        let sphere = |u: f64, v: f64| {
+            let n = DVec3::new((u / big).sin() * (v / big).cos(), (v / big).sin(), (u / big).cos() * (v / big).cos());
+            (n * big, n)
+        };
+        let cylinder = |u: f64, v: f64| {
+            (DVec3::new(big * (u / big).sin(), v, big * (u / big).cos()), DVec3::new((u / big).sin(), 0.0, (u / big).cos()))
+        };
+        let plane = |u: f64, v: f64| (DVec3::new(u, v, 0.3 * u), DVec3::new(-0.3, 0.0, 1.0).normalize());
+        for (name, at) in [("sphere", &sphere as &dyn Fn(f64, f64) -> (DVec3, DVec3)), ("cylinder", &cylinder), ("plane", &plane)] {
+            for delta in [0.01, -0.01] {
+                let (mut ps, ns) = patch(at, 0.011, 40);
+                let c = ps.len() / 2;
+                ps[c] += delta * ns[c];
+                let offset = run(&ps, &ns, 0.2)[c].expect("enough samples").curvature.h_ball;
+                // (Measured within 2.8e-5; 2.1e-4 on the sphere without the cells' scatter.)
+                assert!((offset - delta).abs() < 5e-5, "{name}: offset {offset} for {delta}");
             }
         }
     }

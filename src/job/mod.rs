@@ -329,11 +329,8 @@ pub fn derive(positions: &[DVec3], records: &dyn Records, slot: usize, r: f64, o
     let sample = |v: usize| {
         let rec = records.record_f64(v, slot);
         let n = DVec3::new(rec[5], rec[6], rec[7]);
-        (rec[0].is_finite() && n.is_finite() && n != DVec3::ZERO).then(|| normal_field::Sample {
-            normal: n.normalize(),
-            reliability: [rec[11], rec[12]],
-            h_ball: rec[4],
-        })
+        (rec[0].is_finite() && n.is_finite() && n != DVec3::ZERO)
+            .then(|| normal_field::Sample { normal: n.normalize(), reliability: [rec[11], rec[12]] })
     };
     normal_field::fit(positions, r, sample, out, |o, f| *o = f.map_or([f32::NAN; RECORD], |f| units.store(e, &f.curvature, f.reliability)));
 }

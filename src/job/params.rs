@@ -179,7 +179,8 @@ impl Params {
             }
             if !self.estimators.iter().any(|e| e.imp().fifth_field().name == "offset") {
                 return invalid(
-                    "--radius auto reads the noise from the vertices' offsets: add --estimator ball-surface (or ball-robust)".into(),
+                    "--radius auto reads the noise from the vertices' offsets: add --estimator ball-surface (or normal-field, ball-robust)"
+                        .into(),
                 );
             }
         }
