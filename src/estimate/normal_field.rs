@@ -377,7 +377,9 @@ mod tests {
     }
 
     /// Exact on spheres and cylinders (the normal is affine in the position), whatever the
-    /// samples' layout, and a plane reads zero.
+    /// samples' layout, and a plane reads zero; the centre moved off them along the normal by
+    /// ±0.01 reads that as its offset outside the fitted surface (less the vertex's own share
+    /// of its cell).
     #[test]
     fn exact_on_spheres_cylinders_and_planes() {
         let big = 2.0;
@@ -403,29 +405,10 @@ mod tests {
             if let Some(d) = d1 {
                 assert!(c.d1.dot(d).abs() > 1.0 - 1e-9, "{name}: d1 {}", c.d1);
             }
-        }
-    }
-
-    /// The offset is the vertex's distance outside the fitted surface: the centre of a sphere,
-    /// a cylinder and a tilted plane moved off them along the normal by ±0.01 reads it (the
-    /// vertex's own share of its cell moves the surface by the rest).
-    #[test]
-    fn the_offset_is_the_distance_from_the_fitted_surface() {
-        let big = 2.0;
-        let sphere = |u: f64, v: f64| {
-            let n = DVec3::new((u / big).sin() * (v / big).cos(), (v / big).sin(), (u / big).cos() * (v / big).cos());
-            (n * big, n)
-        };
-        let cylinder = |u: f64, v: f64| {
-            (DVec3::new(big * (u / big).sin(), v, big * (u / big).cos()), DVec3::new((u / big).sin(), 0.0, (u / big).cos()))
-        };
-        let plane = |u: f64, v: f64| (DVec3::new(u, v, 0.3 * u), DVec3::new(-0.3, 0.0, 1.0).normalize());
-        for (name, at) in [("sphere", &sphere as &dyn Fn(f64, f64) -> (DVec3, DVec3)), ("cylinder", &cylinder), ("plane", &plane)] {
             for delta in [0.01, -0.01] {
-                let (mut ps, ns) = patch(at, 0.011, 40);
-                let c = ps.len() / 2;
-                ps[c] += delta * ns[c];
-                let offset = run(&ps, &ns, 0.2)[c].expect("enough samples").curvature.h_ball;
+                let (mut moved, centre) = (ps.clone(), ps.len() / 2);
+                moved[centre] += delta * ns[centre];
+                let offset = run(&moved, &ns, 0.2)[centre].expect("enough samples").curvature.h_ball;
                 // (Measured within 2.8e-5; 2.1e-4 on the sphere without the cells' scatter.)
                 assert!((offset - delta).abs() < 5e-5, "{name}: offset {offset} for {delta}");
             }

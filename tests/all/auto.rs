@@ -57,7 +57,6 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
             let chosen = |v: usize| auto.choose(v, e);
             let (err, missing) = rms(&shape, &clean, &eval, |v| chosen(v).and_then(|s| at(v, s)));
             let est = cfg.estimators[e];
-
             eprintln!(
                 "{est} {shape:?} σ {sigma}: auto {err:.2}% against the best fixed {best:.2}% ({:.2}×); fixed {}; noise read {:.4} for {:.4}",
                 err / best,
