@@ -110,9 +110,9 @@ pub struct JobRecords {
     n_vertices: usize,
     /// The chosen entry of every (scale, tile), for the run's totals.
     pub entries: Vec<Vec<Option<Entry>>>,
-    /// The records of derived slots ([`super::derive`]), one per vertex, in place of the tile
-    /// stage's.
-    derived: Vec<(usize, Buf)>,
+    /// Per slot, the records of a derived one ([`super::derive`]), one per vertex, in place of
+    /// the tile stage's; empty without derived slots.
+    derived: Vec<Option<Buf>>,
 }
 
 impl JobRecords {
@@ -157,7 +157,8 @@ impl JobRecords {
         for (slot, r) in super::derived_slots(cfg) {
             let mut buf = alloc(&format!("derived-{slot}"), self.n_vertices * RECORD * 4)?;
             super::derive(positions, self, slot, r, bytemuck::cast_slice_mut(buf.typed_mut::<f32>()));
-            self.derived.push((slot, buf));
+            self.derived.resize_with(self.derived.len().max(slot + 1), || None);
+            self.derived[slot] = Some(buf);
         }
         Ok(())
     }
@@ -188,7 +189,7 @@ impl Records for JobRecords {
         self.units
     }
     fn stored(&self, v: usize, s: usize) -> &[f32] {
-        if let Some((_, b)) = self.derived.iter().find(|d| d.0 == s) {
+        if let Some(b) = self.derived.get(s).and_then(Option::as_ref) {
             return &b.typed::<f32>().expect("whole records")[v * RECORD..][..RECORD];
         }
         let ne = self.estimators.len();

@@ -2,7 +2,7 @@
 //! up to the normals' own error on spheres, clean and coarse; ahead of `ball-surface` at the
 //! same radius under noise; and the same records whatever the tiling and whichever path (in
 //! memory, a job directory, shards) computed them.
-use super::util::{bin, write_mesh};
+use super::util::{bin, rms_error, write_mesh};
 use iicurv::estimate::Estimator;
 use iicurv::integrate::Integrator;
 use iicurv::job::{self, JobConfig};
@@ -19,10 +19,8 @@ fn run(mesh: &Mesh, r: f64, ests: &[Estimator], tile: i64) -> ResultStore {
 /// RMS of k1 and k2 together against the exact curvature at the `clean` positions, relative to
 /// max|k|, and the vertices without a value.
 fn error(shape: &Shape, clean: &Mesh, store: &ResultStore, slot: usize) -> (f64, usize) {
-    let nan = (0..clean.positions.len()).filter(|&v| store.get(v, slot)[0].is_nan()).count();
-    let (e1, e2, _) =
-        shape.rms_error(&clean.positions, |v| Some(store.get(v, slot)).filter(|r| !r[0].is_nan()).map(|r| (r[0] as f64, r[1] as f64)), 0.0);
-    (((e1 * e1 + e2 * e2) / 2.0).sqrt(), nan)
+    let (e1, e2, count) = rms_error(clean, store, slot, shape, 0.0);
+    (((e1 * e1 + e2 * e2) / 2.0).sqrt(), clean.positions.len() - count)
 }
 
 /// On spheres the ball's normal is exact by symmetry and the fit is exact for exact normals:
