@@ -12,7 +12,7 @@ use crate::job::{self, JobConfig, ScaleReport};
 use crate::mesh::Mesh;
 use crate::mesh::topology::Topology;
 use crate::progress::{NoProgress, Progress, Stage};
-use crate::store::{Records, ResultStore};
+use crate::store::{RECORD, Records, ResultStore};
 use glam::DVec3;
 
 /// A curvature computation on an in-memory mesh, configured by its setters (each documents its
@@ -165,6 +165,21 @@ pub struct VertexCurvature {
 }
 
 impl VertexCurvature {
+    /// A record's fields (world units); `None` where it has no value.
+    fn of(r: [f64; RECORD]) -> Option<VertexCurvature> {
+        (!r[0].is_nan()).then(|| VertexCurvature {
+            k1: r[0],
+            k2: r[1],
+            mean: r[2],
+            gauss: r[3],
+            fifth: r[4],
+            normal: DVec3::new(r[5], r[6], r[7]),
+            d1: DVec3::new(r[8], r[9], r[10]),
+            cover: r[11],
+            other: r[12],
+        })
+    }
+
     /// Unit direction of k2, completing (d1, d2, n) to a right-handed frame.
     pub fn d2(&self) -> DVec3 {
         self.normal.cross(self.d1)
@@ -202,18 +217,7 @@ impl CurvatureField {
         if scale >= self.scales.len() || vertex >= self.vertex_count() {
             return None;
         }
-        let r = self.store.record_f64(vertex, scale * self.estimators().len() + e);
-        (!r[0].is_nan()).then(|| VertexCurvature {
-            k1: r[0],
-            k2: r[1],
-            mean: r[2],
-            gauss: r[3],
-            fifth: r[4],
-            normal: DVec3::new(r[5], r[6], r[7]),
-            d1: DVec3::new(r[8], r[9], r[10]),
-            cover: r[11],
-            other: r[12],
-        })
+        VertexCurvature::of(self.store.record_f64(vertex, scale * self.estimators().len() + e))
     }
 
     /// With [`Curvature::radius_range`]: the curvature of `vertex` by `estimator` at the radius
@@ -225,8 +229,8 @@ impl CurvatureField {
         if vertex >= self.vertex_count() {
             return None;
         }
-        let s = auto.choose(vertex, e)?;
-        Some((self.get(vertex, s, estimator)?, self.scales[s].radius_world))
+        let (r, radius) = auto.record(&self.store, vertex, e)?;
+        Some((VertexCurvature::of(r)?, radius))
     }
 
     /// The records as a store (for writers, features and curves).

@@ -20,9 +20,9 @@ fn rms(shape: &Shape, clean: &iicurv::mesh::Mesh, eval: &[bool], k: impl Fn(usiz
 /// ladder (picked by the truth), and it reads the noise level. Measured here (auto / best fixed,
 /// RMS %), `ball-surface`: sphere σ 0.5% 1.35 / 1.35, ellipsoid clean 0.07 / 0.07, torus σ 0.5%
 /// 2.65 / 2.65, torus σ 2% 11.03 / 8.88 (1.24×; before the pooled error, the walk alone, 1.20×,
-/// 5.0×, 1.92×, 1.25×); `normal-field`: 0.22 / 0.22, 0.10 / 0.10, 2.08 / 2.08, 6.93 /
-/// 4.72 (1.47×: past 0.32, near the tube's radius 0.4, its bias grows faster than r², and the
-/// pooled error, which reads the change to the next radius as r²'s, stops one radius short).
+/// 5.0×, 1.92×, 1.25×); `normal-field`: 0.22 / 0.22, 0.10 / 0.10, 1.36 / 2.08 (0.66×: the
+/// extrapolation to r → 0 from two radii; 1.00× without it), 5.65 / 4.72 (1.20×; 1.47×
+/// without it: past 0.32, near the tube's radius 0.4, the bias grows faster than r²).
 /// Where `ball-surface` misses, the walk's bound stops it: heavy noise is read low (0.055 for
 /// 0.081), which narrows the walk's intervals.
 #[test]
@@ -31,8 +31,8 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
     for (shape, sigma, bounds) in [
         (Shape::Sphere { radius: 1.0 }, 0.005, [1.05, 1.05]),
         (Shape::Ellipsoid { a: 1.0, b: 0.7, c: 0.5 }, 0.0, [1.05, 1.05]),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.005, [1.05, 1.05]),
-        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, [1.25, 1.5]),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.005, [1.05, 0.75]),
+        (Shape::Torus { major: 1.0, minor: 0.4 }, 0.02, [1.25, 1.25]),
     ] {
         let clean = shape.mesh(0.024);
         let diag = clean.bbox_diagonal();
@@ -54,8 +54,8 @@ fn auto_scale_is_near_the_best_radius_and_reads_the_noise() {
                 })
                 .collect();
             let best = fixed.iter().copied().fold(f64::INFINITY, f64::min);
-            let chosen = |v: usize| auto.choose(v, e);
-            let (err, missing) = rms(&shape, &clean, &eval, |v| chosen(v).and_then(|s| at(v, s)));
+            let chosen = |v: usize| auto.record(&store, v, e).map(|(r, _)| (r[0], r[1])).filter(|k| !k.0.is_nan());
+            let (err, missing) = rms(&shape, &clean, &eval, chosen);
             let est = cfg.estimators[e];
             eprintln!(
                 "{est} {shape:?} σ {sigma}: auto {err:.2}% against the best fixed {best:.2}% ({:.2}×); fixed {}; noise read {:.4} for {:.4}",
