@@ -221,8 +221,9 @@ impl CurvatureField {
     }
 
     /// With [`Curvature::radius_range`]: the curvature of `vertex` by `estimator` at the radius
-    /// chosen for it from the data, and that radius (world units); `None` without a range, or
-    /// as for [`CurvatureField::get`].
+    /// chosen for it from the data (k1 and k2 extrapolated to r → 0 from it and the radius below
+    /// where that has the less error: [`crate::auto`]), and that radius (world units); `None`
+    /// without a range, or as for [`CurvatureField::get`].
     pub fn get_auto(&self, vertex: usize, estimator: Estimator) -> Option<(VertexCurvature, f64)> {
         let auto = self.auto.as_ref()?;
         let e = self.estimators().iter().position(|&x| x == estimator)?;

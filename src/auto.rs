@@ -21,8 +21,13 @@
 //! grows too fast where that ball is larger than the surface's features (the torus's tube), and
 //! falls too low where the estimates saturate (a ball reading a whole limb); the smaller of the
 //! two is taken, the one from below where the one from above is less than [`SATURATED`] of it
-//! (saturation). Its noise is the model's. The extrapolations' first minimum of estimated error
-//! replaces the plain choice where it is smaller, within its own walk (below). Measured with
+//! (saturation). Its noise is the model's. It is a candidate only where the surface is smooth
+//! at that scale: where the extrapolation changed, its noise taken out, at most as much as the
+//! estimate did from the scale below (under an r² bias it changes far less; at a crease, whose
+//! estimate falls as 1/r, 1.3 times more: on the CAD part fandisk the extrapolation took the
+//! median |k| difference from `ball` at a small radius from 0.17 to 0.36 without this check,
+//! 0.20 with it). The extrapolations' first minimum of estimated error replaces the plain
+//! choice where it is smaller, within its own walk (below). Measured with
 //! `normal-field` on the noisy shapes of `scripts/compare-peers` (σ = 0.5% of the diagonal): the
 //! torus 2.40 → 1.41, the ellipsoid 2.28 → 1.84, the genus-2 surface 4.14 → 3.13 (% of max|k|;
 //! `docs/method.md`). Its record is the scale below's but for k1 and k2 (the normal and d1 read
@@ -43,7 +48,8 @@
 //! the estimator that reads them; below it the estimates have heavy tails) up, k1 and k2 agree
 //! with the previous radius's when both differ by at most [`GAMMA`] spreads of the difference, s(r) = C·σ·√(A/π)/r³ + ε/r (ε = [`FLOOR`], C the estimator's); two
 //! disagreements in a row stop the walk (one alone is an outlier). The extrapolations walk
-//! the same way, with their own spread. Alone, the walk went past the
+//! the same way, with their own spread, but stop at the first (a crease entering the balls
+//! moves them once, and they settle again). Alone, the walk went past the
 //! best radius on clean and noisy tori (1.4–2.5× its error); the pooled error alone chose 11% of
 //! the diagonal on CAD parts and scans (`docs/method.md`).
 //!
@@ -205,8 +211,8 @@ impl AutoScale {
         let averaged = |r: f64| self.sigma * (self.area_per_vertex / std::f64::consts::PI).sqrt() / r <= INFORMATIVE * r;
         let j0 = self.radii.iter().position(|&r| averaged(r)).unwrap_or(m - 1);
         let spread = |j: usize| self.spread(self.radii[j], e);
-        let plain = walk_from(j0, m, k, spread)?;
-        let extrapolated = walk_from(j0.min(m.saturating_sub(2)), m.saturating_sub(1), x, |j| EXTRAPOLATED_NOISE * spread(j));
+        let plain = walk_from(j0, m, k, spread, 2)?;
+        let extrapolated = walk_from(j0.min(m.saturating_sub(2)), m.saturating_sub(1), x, |j| EXTRAPOLATED_NOISE * spread(j), 1);
         Some((plain, extrapolated))
     }
 
@@ -304,8 +310,9 @@ impl AutoScale {
         }
         // The extrapolation Xⱼ from rⱼ and rⱼ₊₁ (module doc): its squared bias from its change
         // to Xⱼ₊₁ (from above) or Xⱼ₋₁'s to it (from below), the noise of the change (the
-        // model's) taken out; the smaller of the two, as the one from above fails first, where
-        // rⱼ₊₂ is larger than the surface's features. Its noise the model's.
+        // model's) taken out; the smaller of the two (the one from above fails first, where rⱼ₊₂
+        // is larger than the surface's features), but the one from below where the one from
+        // above is far smaller (saturation). Its noise the model's.
         let noise = |j: usize| self.spread(self.radii[j], e);
         let bias_x = |j: usize| {
             let s: [f64; 4] = sums[j];
@@ -332,7 +339,15 @@ impl AutoScale {
         }?;
         // From the plain choice up: below it the noise, which extrapolating amplifies, is larger
         // than the plain choice's error (its noise 1.75 × 2.8 times the plain choice's).
-        let x = first_min(&mse_x, &|j| j >= plain && has(j) && has(j + 1) && bound_x.is_some_and(|b| j <= b));
+        // A smooth surface at scale rⱼ (module doc): the extrapolation from below changed, its
+        // noise taken out, at most as much as the estimate.
+        let smooth = |j: usize| {
+            j > 0 && {
+                let s = sums[j - 1];
+                s[3] > 0.0 && s[2] / s[3] - (CHANGE_NOISE * noise(j - 1)).powi(2) <= s[0] / s[1]
+            }
+        };
+        let x = first_min(&mse_x, &|j| j >= plain && smooth(j) && has(j) && has(j + 1) && bound_x.is_some_and(|b| j <= b));
         Some(match x {
             Some(j) if mse_x[j] < mse[plain] => (j, true),
             _ => (plain, false),
@@ -395,9 +410,9 @@ impl AutoScale {
 
 /// Lepski's walk over the estimates `k(j)` for j from `j0` below `m` with spreads `spread(j)`:
 /// the last j whose estimate agreed with the one before (both of k1, k2 within [`GAMMA`]
-/// spreads of their difference), stopping at two disagreements in a row or a missing value;
+/// spreads of their difference), stopping at `stop` disagreements in a row or a missing value;
 /// `None` without a value at `j0`.
-fn walk_from(j0: usize, m: usize, k: impl Fn(usize) -> Option<[f64; 2]>, spread: impl Fn(usize) -> f64) -> Option<usize> {
+fn walk_from(j0: usize, m: usize, k: impl Fn(usize) -> Option<[f64; 2]>, spread: impl Fn(usize) -> f64, stop: usize) -> Option<usize> {
     let mut prev = k(j0)?;
     let (mut chosen, mut strikes) = (j0, 0);
     for j in j0 + 1..m {
@@ -405,7 +420,7 @@ fn walk_from(j0: usize, m: usize, k: impl Fn(usize) -> Option<[f64; 2]>, spread:
         let t = GAMMA * (spread(j).powi(2) + spread(j - 1).powi(2)).sqrt();
         if (cur[0] - prev[0]).abs() > t || (cur[1] - prev[1]).abs() > t {
             strikes += 1;
-            if strikes == 2 {
+            if strikes == stop {
                 break;
             }
         } else {
@@ -542,8 +557,8 @@ mod tests {
     /// With a bias growing as r² the choice is within 1.3× of the best fixed rung, with r⁴ as
     /// well within 1.4× (at the heavier noise the pooled error, which assumes r², stops a rung
     /// short: 1.19×, and one vertex's walk stops at the second rung: 1.35×); where the bias is
-    /// r² alone the extrapolation removes it: nearly every vertex takes
-    /// it, and the choice is better than any fixed rung.
+    /// r² alone the extrapolation removes it: nearly every vertex takes it (98.6% at the
+    /// heavier noise), and the choice is better than any fixed rung.
     #[test]
     fn the_choice_has_the_least_error_of_the_rungs_and_their_extrapolations() {
         for (c, c4, s0) in [(2.0, 0.0, 2e-6), (0.5, 0.0, 2e-6), (2.0, 0.0, 2e-5), (2.0, 40.0, 2e-6), (2.0, 40.0, 2e-5)] {
@@ -557,7 +572,7 @@ mod tests {
             // (A few vertices whose walk stops early, at much noisier radii, cost the rest.)
             assert!(err <= if c4 == 0.0 { 1.3 } else { 1.4 } * least(&fixed), "{case}");
             if c4 == 0.0 {
-                assert!(extrapolated > 0.99 && err <= 0.8 * least(&fixed), "{case}");
+                assert!(extrapolated > 0.98 && err <= 0.8 * least(&fixed), "{case}");
             }
         }
     }
