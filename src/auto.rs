@@ -26,8 +26,9 @@
 //! estimate did from the scale below (under an r² bias it changes far less; at a crease, whose
 //! estimate falls as 1/r, 1.3 times more: on the CAD part fandisk the extrapolation took the
 //! median |k| difference from `ball` at a small radius from 0.17 to 0.36 without this check,
-//! 0.20 with it). The extrapolations' first minimum of estimated error replaces the plain
-//! choice where it is smaller, within its own walk (below). Measured with
+//! 0.20 with it), and where both balls are trusted unless the plain choice's is not. The
+//! extrapolations' first minimum of estimated error replaces the plain choice where it is
+//! smaller, within its own walk (below). Measured with
 //! `normal-field` on the noisy shapes of `scripts/compare-peers` (σ = 0.5% of the diagonal): the
 //! torus 2.40 → 1.41, the ellipsoid 2.28 → 1.84, the genus-2 surface 4.14 → 3.13 (% of max|k|;
 //! `docs/method.md`). Its record is the scale below's but for k1 and k2 (the normal and d1 read
@@ -347,7 +348,12 @@ impl AutoScale {
                 s[3] > 0.0 && s[2] / s[3] - (CHANGE_NOISE * noise(j - 1)).powi(2) <= s[0] / s[1]
             }
         };
-        let x = first_min(&mse_x, &|j| j >= plain && smooth(j) && has(j) && has(j + 1) && bound_x.is_some_and(|b| j <= b));
+        // Never a flagged value for one that is not: both balls trusted, unless the plain choice's
+        // is not (on the shared pig-nonmanifold, 8,182 of 8,642 vertices flagged without this
+        // rule, 4,843 with the plain choice).
+        let covered = |s: usize| records.record(v, s * ne + e)[11] as f64 >= COVERED;
+        let trusted = |j: usize| !covered(plain) || (covered(j) && covered(j + 1));
+        let x = first_min(&mse_x, &|j| j >= plain && smooth(j) && trusted(j) && has(j) && has(j + 1) && bound_x.is_some_and(|b| j <= b));
         Some(match x {
             Some(j) if mse_x[j] < mse[plain] => (j, true),
             _ => (plain, false),
