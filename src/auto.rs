@@ -227,14 +227,13 @@ impl AutoScale {
             .map(|run| {
                 let trusted = |r: &[f32; RECORD]| r[0].is_finite() && r[1].is_finite() && r[11] as f64 >= COVERED;
                 let mut cells: HashMap<[i64; 3], Vec<[f64; 4]>> = HashMap::new();
+                let mut k: Vec<Option<[f64; 2]>> = vec![None; m];
                 for v in run * RUN..((run + 1) * RUN).min(records.vertex_count()) {
                     let key = (positions[v] / cell).floor().as_i64vec3().to_array();
-                    let k: Vec<Option<[f64; 2]>> = (0..m)
-                        .map(|s| {
-                            let r = records.record(v, s * ne + e);
-                            trusted(&r).then(|| [r[0] as f64, r[1] as f64])
-                        })
-                        .collect();
+                    for (s, k) in k.iter_mut().enumerate() {
+                        let r = records.record(v, s * ne + e);
+                        *k = trusted(&r).then(|| [r[0] as f64, r[1] as f64]);
+                    }
                     let sq = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2);
                     for j in 0..steps {
                         let (Some(a), Some(b)) = (k[j], k[j + 1]) else { continue };
@@ -454,17 +453,15 @@ impl<'a> AutoValues<'a> {
         AutoValues { cols, records, auto, names }
     }
 
-    /// Fills `out` with the chosen record and radius of each estimator (world units).
-    fn fill(&self, v: usize, out: &mut [f64]) {
-        for (e, o) in out.chunks_exact_mut(RECORD + 1).enumerate() {
-            match self.auto.record(self.records, v, e) {
-                Some((rec, r)) => {
-                    o[..RECORD].copy_from_slice(&rec);
-                    o[RECORD] = r;
-                }
-                None => o.fill(f64::NAN),
-            }
+    /// The chosen record and radius of estimator slot `e` at vertex `v` (world units; NaN
+    /// without a choice).
+    fn chosen(&self, v: usize, e: usize) -> [f64; RECORD + 1] {
+        let mut o = [f64::NAN; RECORD + 1];
+        if let Some((rec, r)) = self.auto.record(self.records, v, e) {
+            o[..RECORD].copy_from_slice(&rec);
+            o[RECORD] = r;
         }
+        o
     }
 }
 
@@ -476,16 +473,18 @@ impl VertexValues for AutoValues<'_> {
         let (rec, auto) = out.split_at_mut(self.cols.names().len());
         self.cols.values(v, rec);
         // The f64 record narrowed: the bits of the f32 one where nothing is extrapolated.
-        let mut wide = vec![0.0; auto.len()];
-        self.fill(v, &mut wide);
-        for (o, w) in auto.iter_mut().zip(wide) {
-            *o = w as f32;
+        for (e, o) in auto.chunks_exact_mut(RECORD + 1).enumerate() {
+            for (o, w) in o.iter_mut().zip(self.chosen(v, e)) {
+                *o = w as f32;
+            }
         }
     }
     fn values_f64(&self, v: usize, out: &mut [f64]) {
         let (rec, auto) = out.split_at_mut(self.cols.names().len());
         self.cols.values_f64(v, rec);
-        self.fill(v, auto);
+        for (e, o) in auto.chunks_exact_mut(RECORD + 1).enumerate() {
+            o.copy_from_slice(&self.chosen(v, e));
+        }
     }
     fn needs_double(&self) -> bool {
         self.cols.needs_double()

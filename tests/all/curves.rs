@@ -1,7 +1,7 @@
 //! Principal curves at scale r on generated shapes: straight rulings on a cylinder and a cone,
 //! tube circles on a torus, nothing on a sphere, the scale effect on a noisy cylinder, the same
 //! curves whatever the tiling, and `iicurv curves` end to end.
-use super::util::{bin, write_mesh};
+use super::util::{bin, iicurv, write_mesh};
 use glam::{DMat3, DVec2, DVec3};
 use iicurv::curves::{Adjacency, Curve, Family, Params, Tracer};
 use iicurv::integrate::Integrator;
@@ -347,16 +347,8 @@ fn curves_command_writes_ply_and_obj() {
     );
     let small = d.path().join("patch.ply");
     write_mesh(&patch, &small, false);
-    let o = Command::new(bin())
-        .arg("curves")
-        .arg(&small)
-        .arg("-o")
-        .arg(&same)
-        .args(["--radius", "0.2", "--progress", "none"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success() && err.contains("no curves traced") && err.contains("121 are flagged"), "{err}");
+    let (_, err) = iicurv(&[&"curves", &small, &"-o", &same, &"--radius", &"0.2", &"--progress", &"none"]);
+    assert!(err.contains("no curves traced") && err.contains("121 are flagged"), "{err}");
     for (extra, says) in [
         (&["--estimator", "ball", "--on", "smooth"][..], "--on smooth needs the offsets"),
         (&["--estimator", "ball,ball-robust"][..], "one --estimator"),
